@@ -1,0 +1,57 @@
+# capslight — `make help` lists the targets. Every target installs what it needs first.
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+
+PYTHON ?= python3.11
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+DATA   ?= data/synth
+# Arguments passed through to Hydra, e.g. `make train ARGS="trainer.max_steps=100"`.
+ARGS   ?=
+export PYTHONHASHSEED ?= 0
+
+help: ## Show this help
+	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*?## "}; {printf "  \033[36m%-12s\033[0m %s\n", $$1, $$2}'
+
+# The venv is rebuilt only when pyproject.toml changes (the stamp is newer otherwise).
+$(STAMP): pyproject.toml
+	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found (set PYTHON=...)"; exit 1; }
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+setup: $(STAMP) ## Create .venv and install capslight with its dev tools (idempotent)
+
+$(DATA)/.complete: $(STAMP)
+	$(VENV)/bin/capslight-data synth out=$(DATA)
+
+data: $(DATA)/.complete ## Build the embedded default dataset (synthetic pose pairs) if absent
+
+train: setup data ## Train the default config on the embedded dataset, evaluate against SIFT, say where results are
+	$(VENV)/bin/capslight-train data.root=$(DATA) $(ARGS)
+
+ablate: setup data ## Hydra multirun over ablation x supervision on the embedded dataset, aggregated table + plot
+	$(VENV)/bin/capslight-train -m experiment=ablate data.root=$(DATA) $(ARGS)
+
+eval: setup ## Evaluate: make eval ARGS="benchmark=hpatches benchmark.root=../shared/data/homography method=sift"
+	$(VENV)/bin/capslight-eval $(ARGS)
+
+test: setup ## Run the test suite (fast tests; slow ones with `make test-slow`)
+	$(PY) -m pytest -m "not slow and not gpu" -q $(ARGS)
+
+test-slow: setup ## Run only the slow tests
+	$(PY) -m pytest -m "slow" -q $(ARGS)
+
+bench: setup ## Speed and memory benchmarks (JSON + markdown under experiments/bench/)
+	$(PY) -m capslight.bench $(ARGS)
+
+lint: setup ## ruff check
+	$(VENV)/bin/ruff check src tests
+
+clean: ## Remove the venv, generated data and run outputs
+	rm -rf $(VENV) outputs multirun data .pytest_cache
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +
+
+.PHONY: help setup data train ablate eval test test-slow bench lint clean

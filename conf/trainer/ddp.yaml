@@ -1,0 +1,6 @@
+# Multi-GPU / multi-node through Lightning DDP. On a CPU machine: trainer.accelerator=cpu trainer.devices=2.
+accelerator: auto
+devices: auto
+num_nodes: 1
+strategy: ddp
+precision: bf16-mixed

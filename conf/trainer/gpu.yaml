@@ -1,0 +1,7 @@
+accelerator: gpu
+devices: 1
+precision: bf16-mixed
+max_steps: 200000
+val_check_interval: 5000
+limit_val_batches: 50
+log_every_n_steps: 50

@@ -1,0 +1,242 @@
+"""Typed structured configs for training (Hydra ConfigStore).
+
+``conf/train.yaml`` starts its defaults list with ``train_schema`` (the :class:`TrainConfig` below), so every YAML
+file of every group is merged *into* these dataclasses: an unknown key (a misspelt override or a typo in a YAML file)
+or a value of the wrong type fails at compose time with a message naming the key and the dataclass.
+Semantic checks that a type cannot express (a negative lr, an unknown backbone) are in :func:`validate`, which runs
+before any data is read.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig, OmegaConf
+
+BACKBONES = ("resnet18", "resnet34", "resnet50")
+SUPERVISIONS = ("pose", "gt_l2", "triplet", "pose_gt")
+ABLATIONS = ("none", "from_scratch", "no_c2f", "no_cycle", "no_reweight")
+
+
+@dataclass
+class BackboneConfig:
+    name: str = "resnet18"  # resnet18 | resnet34 | resnet50 (torchvision), truncated after layer3
+    # null: random init (default, and every test); "imagenet": torchvision's weights API (needs the weights cached
+    # or a network); any other string: a local state-dict file of a torchvision ResNet.
+    weights: str | None = None
+    coarse_dim: int = 128
+    fine_dim: int = 128
+
+
+@dataclass
+class MatchingConfig:
+    similarity: str = "correlation"  # correlation (the paper) | neg_distance
+    temperature: float = 1.0  # logits are divided by this
+    window_frac: float = 0.125  # fine window side as a fraction of the fine map's side (the paper: 1/8)
+    window_center: str = "argmax"  # argmax (the paper) | expectation of the coarse distribution
+
+
+@dataclass
+class ModelConfig:
+    backbone: BackboneConfig = field(default_factory=BackboneConfig)
+    matching: MatchingConfig = field(default_factory=MatchingConfig)
+    coarse_to_fine: bool = True  # false: single-scale (ablation no_c2f): the fine map searched over the whole image
+    channels_last: bool = True  # memory format of the backbone (about 3x faster with bf16 on CPU)
+
+
+@dataclass
+class SupervisionConfig:
+    name: str = "pose"  # pose | gt_l2 | triplet | pose_gt
+    w_epipolar: float = 1.0
+    w_cycle: float = 0.1  # lambda of Eq. 3
+    w_gt: float = 0.0  # L2 to the ground-truth correspondence (gt_l2, pose_gt)
+    w_triplet: float = 0.0  # UCN-style triplet loss (triplet)
+    reweight: bool = True  # 1/sigma weights, normalised to sum 1, detached (Eq. 5)
+    coarse_weight: float = 1.0  # the loss applies at both levels
+    fine_weight: float = 1.0
+    # Queries whose coarse prediction is farther than this (pixels of the input image) from the epipolar line
+    # are dropped from the fine-level loss: their fine window cannot contain the match, so the fine loss would
+    # teach noise. null disables the mask.
+    coarse_mask_px: float | None = 32.0
+    # Queries whose epipolar line misses image 1 or whose F is degenerate are always dropped.
+    triplet_margin: float = 1.0
+    triplet_neg_radius_px: float = 16.0  # negatives are mined outside this radius of the true match
+    triplet_num_neg: int = 1
+
+
+@dataclass
+class AblationConfig:
+    name: str = "none"  # none | from_scratch | no_c2f | no_cycle | no_reweight (Sec. 4.3)
+
+
+@dataclass
+class ColorJitterConfig:
+    brightness: float = 1.0  # the paper's (strong) jitter
+    contrast: float = 1.0
+    saturation: float = 1.0
+    hue: float = 0.4
+    p: float = 1.0  # probability a pair is jittered (each image independently)
+
+
+@dataclass
+class DataConfig:
+    root: str = "data/synth"  # a folder with train/ val/ test/ shard folders, or see the globs below
+    train_shards: str = "${data.root}/train/*.h5"
+    val_shards: str = "${data.root}/val/*.h5"
+    test_shards: str = "${data.root}/test/*.h5"
+    image_size: list[int] = field(default_factory=lambda: [240, 320])  # H, W fed to the network
+    num_queries: int = 500
+    sift_fraction: float = 0.9  # the rest random
+    batch_size: int = 4
+    num_workers: int = 0
+    color_jitter: ColorJitterConfig = field(default_factory=ColorJitterConfig)
+    augment: bool = True  # colour jitter on the train split
+    max_bad_fraction: float = 0.01  # more bad samples than this stops the run, naming the shards
+    max_val_pairs: int | None = None
+    max_rotation_deg: float | None = None  # drop pairs with a larger relative rotation (MegaDepth: 80)
+
+
+@dataclass
+class OptimConfig:
+    lr: float = 1e-4
+    weight_decay: float = 0.0
+    lr_step: int = 80_000  # StepLR step in optimizer steps (the reference halves every 80k iterations)
+    lr_gamma: float = 0.5
+
+
+@dataclass
+class TrainerConfig:
+    accelerator: str = "auto"
+    devices: Any = "auto"
+    num_nodes: int = 1
+    strategy: str = "auto"
+    precision: str = "bf16-mixed"
+    max_steps: int = 2000
+    max_epochs: int = -1
+    val_check_interval: Any = 500
+    check_val_every_n_epoch: int | None = None
+    limit_val_batches: Any = 1.0
+    limit_train_batches: Any = 1.0
+    log_every_n_steps: int = 10
+    gradient_clip_val: float | None = None
+    accumulate_grad_batches: int = 1
+    deterministic: bool = False
+    fast_dev_run: Any = False
+    enable_progress_bar: bool = True
+    num_sanity_val_steps: int = 0
+
+
+@dataclass
+class LoggerConfig:
+    name: str = "wandb"  # wandb | csv | tensorboard | none
+    project: str = "capslight"
+    offline: bool = True  # wandb: offline unless asked, so it needs no account or network; `wandb sync` later
+    group: str | None = None
+    tags: list[str] = field(default_factory=list)
+    figure_every_n_steps: int = 500  # correspondence/epipolar-line figure (paper Figs. 1-2)
+
+
+@dataclass
+class CallbacksConfig:
+    checkpoint_monitor: str = "val/epipolar_px"
+    checkpoint_mode: str = "min"
+    save_last: bool = True
+    save_top_k: int = 1
+    every_n_train_steps: int | None = None
+    save_on_signal: bool = True  # SIGTERM/SIGINT save a checkpoint before exiting (SLURM preemption)
+    max_consecutive_nonfinite: int = 5  # non-finite losses in a row stop the run
+
+
+@dataclass
+class PathsConfig:
+    root_dir: str = "."
+    output_dir: str = "${hydra:runtime.output_dir}"
+    log_dir: str = "${paths.output_dir}"
+
+
+@dataclass
+class EvalAfterTrainConfig:
+    enabled: bool = True  # evaluate the best checkpoint on the test split against SIFT at the same keypoints
+    max_pairs: int | None = None
+    num_keypoints: int = 1024
+    thresholds: list[float] = field(default_factory=lambda: [1.0, 3.0, 5.0])
+
+
+@dataclass
+class TrainConfig:
+    model: ModelConfig = field(default_factory=ModelConfig)
+    supervision: SupervisionConfig = field(default_factory=SupervisionConfig)
+    ablation: AblationConfig = field(default_factory=AblationConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    trainer: TrainerConfig = field(default_factory=TrainerConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    callbacks: CallbacksConfig = field(default_factory=CallbacksConfig)
+    paths: PathsConfig = field(default_factory=PathsConfig)
+    evaluation: EvalAfterTrainConfig = field(default_factory=EvalAfterTrainConfig)
+    task_name: str = "train"
+    experiment_name: str = "default"
+    seed: int = 0
+    ckpt_path: str | None = None  # null | last (resume this run's last.ckpt) | a path
+    train: bool = True
+
+
+def register_configs() -> None:
+    """Register the schema with Hydra's ConfigStore (idempotent)."""
+    cs = ConfigStore.instance()
+    cs.store(name="train_schema", node=TrainConfig)
+
+
+def validate(cfg: DictConfig | TrainConfig) -> None:
+    """Semantic checks that run before any data is read. Raises ``ValueError`` naming the key."""
+    c = cfg
+    errors: list[str] = []
+    if c.model.backbone.name not in BACKBONES:
+        errors.append(f"model.backbone.name={c.model.backbone.name!r} is not one of {BACKBONES}")
+    if c.model.matching.similarity not in ("correlation", "neg_distance"):
+        errors.append(f"model.matching.similarity={c.model.matching.similarity!r} is not correlation|neg_distance")
+    if c.model.matching.window_center not in ("argmax", "expectation"):
+        errors.append(f"model.matching.window_center={c.model.matching.window_center!r} is not argmax|expectation")
+    if not 0 < c.model.matching.window_frac <= 1:
+        errors.append(f"model.matching.window_frac={c.model.matching.window_frac} must be in (0, 1] (the window "
+                      "cannot be larger than the fine map)")
+    if c.model.matching.temperature <= 0:
+        errors.append(f"model.matching.temperature={c.model.matching.temperature} must be > 0")
+    if c.supervision.name not in SUPERVISIONS:
+        errors.append(f"supervision.name={c.supervision.name!r} is not one of {SUPERVISIONS}")
+    if c.ablation.name not in ABLATIONS:
+        errors.append(f"ablation.name={c.ablation.name!r} is not one of {ABLATIONS}")
+    if c.optim.lr <= 0:
+        errors.append(f"optim.lr={c.optim.lr} must be > 0")
+    if c.optim.lr_step <= 0 or not 0 < c.optim.lr_gamma <= 1:
+        errors.append(f"optim.lr_step={c.optim.lr_step} must be > 0 and optim.lr_gamma={c.optim.lr_gamma} in (0, 1]")
+    h, w = c.data.image_size
+    if h < 32 or w < 32 or h % 16 or w % 16:
+        errors.append(f"data.image_size={list(c.data.image_size)} must be multiples of 16, at least 32")
+    if c.data.num_queries <= 0:
+        errors.append(f"data.num_queries={c.data.num_queries} must be > 0")
+    if not 0 <= c.data.sift_fraction <= 1:
+        errors.append(f"data.sift_fraction={c.data.sift_fraction} must be in [0, 1]")
+    if c.data.batch_size <= 0:
+        errors.append(f"data.batch_size={c.data.batch_size} must be > 0")
+    if c.logger.name not in ("wandb", "csv", "tensorboard", "none"):
+        errors.append(f"logger.name={c.logger.name!r} is not wandb|csv|tensorboard|none")
+    fine_hw = (h // 4, w // 4)
+    win = max(1, round(min(fine_hw) * c.model.matching.window_frac))
+    if win > min(fine_hw):
+        errors.append(f"fine window {win} is larger than the fine map {fine_hw}")
+    if errors:
+        raise ValueError("invalid config:\n  " + "\n  ".join(errors))
+
+
+def to_yaml(cfg: DictConfig) -> str:
+    return OmegaConf.to_yaml(cfg, resolve=True)
+
+
+__all__ = [
+    "BackboneConfig", "MatchingConfig", "ModelConfig", "SupervisionConfig", "AblationConfig", "DataConfig",
+    "ColorJitterConfig", "OptimConfig", "TrainerConfig", "LoggerConfig", "CallbacksConfig", "PathsConfig",
+    "EvalAfterTrainConfig", "TrainConfig", "register_configs", "validate", "MISSING",
+]
