@@ -1,0 +1,426 @@
+"""Versioned HDF5 shards of posed images and image pairs (layout in ``docs/data-format.md``).
+
+``ShardWriter`` writes ``<path>.tmp`` and renames it to ``<path>`` only when it is closed without error, so
+an interrupted build never leaves a half-written shard under the final name. ``ShardReader`` opens its h5py
+handle lazily in the process that uses it (and re-opens it after a fork), so a reader can be built in the main
+process and pickled into DataLoader workers. Nothing in a shard is a pickle: strings are h5py string datasets,
+arrays are datasets, encoded images are raw ``uint8`` datasets holding the bytes as the source had them.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import cv2
+import h5py
+import numpy as np
+
+__all__ = [
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "ShardError",
+    "ShardWriter",
+    "ShardReader",
+    "rotation_angle_deg",
+    "decode_image",
+    "encode_image",
+]
+
+FORMAT_NAME = "capslight-pose-pairs"
+FORMAT_VERSION = 1
+_STR = h5py.string_dtype("utf-8")
+
+
+class ShardError(ValueError):
+    """A shard is unreadable, of the wrong version or lacks a valid key; ``shard`` and ``key`` name it."""
+
+    def __init__(self, shard: str | Path, key: str, msg: str):
+        self.shard = str(shard)
+        self.key = key
+        super().__init__(f"{shard}: [{key}] {msg}")
+
+
+def rotation_angle_deg(R: np.ndarray) -> float:
+    """Angle in degrees of a rotation matrix ``(3, 3)`` (clipped so rounding never gives NaN)."""
+    c = (np.trace(np.asarray(R, np.float64)[:3, :3]) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+def decode_image(data: bytes | np.ndarray) -> np.ndarray | None:
+    """Decode JPEG/PNG bytes to uint8 ``(H, W, 3)`` RGB; ``None`` when OpenCV cannot decode them."""
+    buf = np.frombuffer(data, np.uint8) if isinstance(data, bytes | bytearray) else np.asarray(data, np.uint8)
+    if buf.size == 0:
+        return None
+    bgr = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+    if bgr is None:
+        return None
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def encode_image(image: np.ndarray, fmt: str = "jpeg", quality: int = 95) -> bytes:
+    """Encode uint8 ``(H, W, 3)`` RGB as JPEG or PNG bytes."""
+    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError(f"image must be uint8 (H, W, 3); got {image.dtype} {image.shape}")
+    bgr = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    if fmt == "jpeg":
+        ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    elif fmt == "png":
+        ok, buf = cv2.imencode(".png", bgr, [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    else:
+        raise ValueError(f"fmt must be jpeg|png; got {fmt!r}")
+    if not ok:
+        raise ValueError("OpenCV failed to encode the image")
+    return buf.tobytes()
+
+
+def _sniff_format(data: bytes) -> str:
+    if data[:3] == b"\xff\xd8\xff":
+        return "jpeg"
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        return "png"
+    return "other"
+
+
+def _key(j: int) -> str:
+    return f"{j:06d}"
+
+
+class ShardWriter:
+    """Write one shard atomically.
+
+    Example::
+
+        with ShardWriter("out/train/000.h5") as w:
+            a = w.add_image(jpeg_bytes, K0, T0, name="a.jpg", scene="s", depth=d0, keypoints=kp0)
+            b = w.add_image(rgb_array, K1, T1, name="b.png", scene="s")
+            w.add_pair(a, b, overlap=0.4)
+
+    Image payloads, depth maps and keypoints go to the file as they are added (memory stays O(one image));
+    per-image and per-pair metadata are written on :meth:`close`, which then renames ``<path>.tmp`` to
+    ``<path>``.
+    Leaving the ``with`` block by an exception deletes the temporary file.
+    """
+
+    def __init__(self, path: str | Path, attrs: dict[str, Any] | None = None):
+        self.path = Path(path)
+        self.tmp_path = self.path.with_name(self.path.name + ".tmp")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._h5 = h5py.File(self.tmp_path, "w")
+        self._h5.attrs["format"] = FORMAT_NAME
+        self._h5.attrs["format_version"] = FORMAT_VERSION
+        for k, v in (attrs or {}).items():
+            self._h5.attrs[k] = v
+        for g in ("images", "encoded", "depth", "keypoints", "pairs", "scenes"):
+            self._h5.create_group(g)
+        self._scenes: dict[str, int] = {}
+        self._img: dict[str, list] = {k: [] for k in ("name", "scene", "width", "height", "K", "T_w2c", "fmt",
+                                                     "has_depth", "has_keypoints")}
+        self._pairs: dict[str, list] = {
+            k: [] for k in ("image0", "image1", "scene", "rotation_deg", "overlap")
+        }
+        self._closed = False
+
+    # -- writing -----------------------------------------------------------------------------------
+    def _scene_index(self, scene: str) -> int:
+        if scene not in self._scenes:
+            self._scenes[scene] = len(self._scenes)
+        return self._scenes[scene]
+
+    @property
+    def num_images(self) -> int:
+        return len(self._img["name"])
+
+    @property
+    def num_pairs(self) -> int:
+        return len(self._pairs["image0"])
+
+    def add_image(
+        self,
+        image: bytes | np.ndarray,
+        K: np.ndarray,
+        T_w2c: np.ndarray,
+        name: str,
+        scene: str,
+        depth: np.ndarray | None = None,
+        keypoints: np.ndarray | None = None,
+        fmt: str = "jpeg",
+    ) -> int:
+        """Add an image; returns its index.
+
+        Args:
+            image: encoded JPEG/PNG bytes (stored as they are) or uint8 ``(H, W, 3)`` RGB (encoded as
+                ``fmt``).
+            K: ``(3, 3)`` intrinsics of the stored image; T_w2c: ``(4, 4)`` world-to-camera pose.
+            depth: optional ``(H, W)`` z-depth along the optical axis, 0 where unknown (stored as float16).
+            keypoints: optional ``(M, 2)`` pixel coordinates (the query candidates, e.g. SIFT).
+        """
+        if self._closed:
+            raise ValueError(f"{self.path}: writer is closed")
+        if isinstance(image, np.ndarray):
+            data = encode_image(image, fmt)
+            h, w = image.shape[:2]
+        else:
+            data = bytes(image)
+            dec = decode_image(data)
+            if dec is None:
+                raise ValueError(f"image {name!r}: bytes are not a decodable JPEG/PNG")
+            h, w = dec.shape[:2]
+        K = np.asarray(K, np.float64)
+        T = np.asarray(T_w2c, np.float64)
+        if K.shape != (3, 3) or not np.isfinite(K).all():
+            raise ValueError(f"image {name!r}: K must be a finite (3, 3) array; got shape {K.shape}")
+        if T.shape != (4, 4) or not np.isfinite(T).all():
+            raise ValueError(f"image {name!r}: T_w2c must be a finite (4, 4) array; got shape {T.shape}")
+        j = self.num_images
+        self._h5["encoded"].create_dataset(_key(j), data=np.frombuffer(data, np.uint8))
+        if depth is not None:
+            depth = np.asarray(depth)
+            if depth.shape != (h, w):
+                raise ValueError(f"image {name!r}: depth shape {depth.shape} != image shape {(h, w)}")
+            d16 = np.nan_to_num(depth.astype(np.float32), nan=0.0, posinf=0.0, neginf=0.0).astype(np.float16)
+            self._h5["depth"].create_dataset(_key(j), data=d16, compression="gzip", compression_opts=4,
+                                             shuffle=True, chunks=True)
+        if keypoints is not None:
+            kp = np.asarray(keypoints, np.float32).reshape(-1, 2)
+            self._h5["keypoints"].create_dataset(_key(j), data=kp)
+        self._img["name"].append(name)
+        self._img["scene"].append(self._scene_index(scene))
+        self._img["width"].append(w)
+        self._img["height"].append(h)
+        self._img["K"].append(K)
+        self._img["T_w2c"].append(T)
+        self._img["fmt"].append(_sniff_format(data))
+        self._img["has_depth"].append(depth is not None)
+        self._img["has_keypoints"].append(keypoints is not None)
+        return j
+
+    def add_pair(
+        self, image0: int, image1: int, rotation_deg: float | None = None, overlap: float = -1.0
+    ) -> int:
+        """Add a pair of image indices; ``rotation_deg`` defaults to the angle of the relative rotation.
+
+        ``overlap`` is the co-visible fraction in [0, 1] when known, ``-1`` when unknown.
+        """
+        n = self.num_images
+        if not (0 <= image0 < n and 0 <= image1 < n) or image0 == image1:
+            raise ValueError(f"pair ({image0}, {image1}) must name two different images in [0, {n})")
+        if rotation_deg is None:
+            R = self._img["T_w2c"][image1][:3, :3] @ self._img["T_w2c"][image0][:3, :3].T
+            rotation_deg = rotation_angle_deg(R)
+        self._pairs["image0"].append(image0)
+        self._pairs["image1"].append(image1)
+        self._pairs["scene"].append(self._img["scene"][image0])
+        self._pairs["rotation_deg"].append(float(rotation_deg))
+        self._pairs["overlap"].append(float(overlap))
+        return self.num_pairs - 1
+
+    # -- finishing ---------------------------------------------------------------------------------
+    def close(self) -> Path:
+        """Write the metadata, close and rename to the final path. Returns the final path."""
+        if self._closed:
+            return self.path
+        h = self._h5
+        im, pr = self._img, self._pairs
+        n = self.num_images
+        g = h["images"]
+        g.create_dataset("name", data=np.array(im["name"], dtype=object), dtype=_STR)
+        g.create_dataset("scene", data=np.array(im["scene"], np.int32).reshape(n))
+        g.create_dataset("width", data=np.array(im["width"], np.int32).reshape(n))
+        g.create_dataset("height", data=np.array(im["height"], np.int32).reshape(n))
+        g.create_dataset("K", data=np.array(im["K"], np.float64).reshape(n, 3, 3))
+        g.create_dataset("T_w2c", data=np.array(im["T_w2c"], np.float64).reshape(n, 4, 4))
+        g.create_dataset("format", data=np.array(im["fmt"], dtype=object), dtype=_STR)
+        g.create_dataset("has_depth", data=np.array(im["has_depth"], bool).reshape(n))
+        g.create_dataset("has_keypoints", data=np.array(im["has_keypoints"], bool).reshape(n))
+        p = h["pairs"]
+        m = self.num_pairs
+        p.create_dataset("image0", data=np.array(pr["image0"], np.int32).reshape(m))
+        p.create_dataset("image1", data=np.array(pr["image1"], np.int32).reshape(m))
+        p.create_dataset("scene", data=np.array(pr["scene"], np.int32).reshape(m))
+        p.create_dataset("rotation_deg", data=np.array(pr["rotation_deg"], np.float64).reshape(m))
+        p.create_dataset("overlap", data=np.array(pr["overlap"], np.float64).reshape(m))
+        names = sorted(self._scenes, key=self._scenes.get)
+        h["scenes"].create_dataset("name", data=np.array(names, dtype=object), dtype=_STR)
+        h.attrs["num_images"] = n
+        h.attrs["num_pairs"] = m
+        h.close()
+        os.replace(self.tmp_path, self.path)
+        self._closed = True
+        return self.path
+
+    def abort(self) -> None:
+        """Close and delete the temporary file (nothing appears under the final path)."""
+        if not self._closed:
+            try:
+                self._h5.close()
+            finally:
+                self.tmp_path.unlink(missing_ok=True)
+                self._closed = True
+
+    def __enter__(self) -> ShardWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+class ShardReader:
+    """Read a shard; the h5py handle is opened lazily in the process that uses it and is never pickled.
+
+    The constructor opens the file once to check the format attributes and read the pair count (so a bad shard
+    fails early, in the main process) and closes it again before any DataLoader fork.
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self._h5: h5py.File | None = None
+        self._pid: int | None = None
+        if not self.path.is_file():
+            raise ShardError(self.path, "file", "not found")
+        f = self._file()
+        fmt, ver = f.attrs.get("format"), f.attrs.get("format_version")
+        if fmt != FORMAT_NAME:
+            self.close()
+            raise ShardError(self.path, "attrs/format", f"not a capslight shard (format={fmt!r})")
+        if ver is None or int(ver) != FORMAT_VERSION:
+            self.close()
+            raise ShardError(self.path, "attrs/format_version",
+                             f"version {ver!r} is not supported (expected {FORMAT_VERSION})")
+        try:
+            self._num_pairs = int(f["pairs/image0"].shape[0])
+            self._num_images = int(f["images/name"].shape[0])
+            self._scenes = [s.decode() if isinstance(s, bytes) else str(s) for s in f["scenes/name"][()]]
+        except KeyError as e:
+            self.close()
+            raise ShardError(self.path, str(e.args[0]) if e.args else "?", "missing key") from None
+        self.close()
+
+    # -- handle management -------------------------------------------------------------------------
+    def _file(self) -> h5py.File:
+        pid = os.getpid()
+        if self._h5 is None or self._pid != pid:
+            # A handle inherited through fork must not be used (HDF5 is not fork-safe): open a fresh one.
+            self._h5 = None
+            try:
+                self._h5 = h5py.File(self.path, "r")
+            except OSError as e:
+                raise ShardError(self.path, "file", f"cannot open as HDF5 ({e})") from None
+            self._pid = pid
+        return self._h5
+
+    def close(self) -> None:
+        if self._h5 is not None and self._pid == os.getpid():
+            self._h5.close()
+        self._h5 = None
+        self._pid = None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_h5"] = None
+        state["_pid"] = None
+        return state
+
+    def __enter__(self) -> ShardReader:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _read(self, key: str, index: Any = ()) -> Any:
+        try:
+            return self._file()[key][index]
+        except KeyError:
+            raise ShardError(self.path, key, "missing key") from None
+        except (OSError, RuntimeError, ValueError) as e:
+            # Truncated/corrupt files surface here as HDF5 read errors.
+            raise ShardError(self.path, key, f"read failed ({e})") from None
+
+    # -- public API -----------------------------------------------------------------------------------
+    def __len__(self) -> int:
+        return self._num_pairs
+
+    @property
+    def num_images(self) -> int:
+        return self._num_images
+
+    @property
+    def scenes(self) -> list[str]:
+        return list(self._scenes)
+
+    @property
+    def attrs(self) -> dict[str, Any]:
+        return dict(self._file().attrs)
+
+    def _check_pair(self, i: int) -> int:
+        if not 0 <= i < self._num_pairs:
+            raise IndexError(f"{self.path}: pair index {i} out of range [0, {self._num_pairs})")
+        return int(i)
+
+    def _check_image(self, j: int) -> int:
+        if not 0 <= j < self._num_images:
+            raise IndexError(f"{self.path}: image index {j} out of range [0, {self._num_images})")
+        return int(j)
+
+    def pair(self, i: int) -> dict[str, Any]:
+        """``{"image0": int, "image1": int, "scene": str, "rotation_deg": float, "overlap": float}``."""
+        i = self._check_pair(i)
+        s = int(self._read("pairs/scene", i))
+        return {
+            "image0": int(self._read("pairs/image0", i)),
+            "image1": int(self._read("pairs/image1", i)),
+            "scene": self._scenes[s] if 0 <= s < len(self._scenes) else str(s),
+            "rotation_deg": float(self._read("pairs/rotation_deg", i)),
+            "overlap": float(self._read("pairs/overlap", i)),
+        }
+
+    def pairs_table(self) -> dict[str, np.ndarray]:
+        """All pair metadata as arrays ``(P,)`` (for filtering without reading images)."""
+        return {k: self._read(f"pairs/{k}") for k in ("image0", "image1", "scene", "rotation_deg", "overlap")}
+
+    def encoded(self, j: int) -> bytes:
+        """The stored JPEG/PNG bytes of image ``j``."""
+        j = self._check_image(j)
+        return self._read(f"encoded/{_key(j)}").tobytes()
+
+    def image(self, j: int) -> np.ndarray:
+        """uint8 ``(H, W, 3)`` RGB of image ``j``."""
+        img = decode_image(self.encoded(j))
+        if img is None:
+            raise ShardError(self.path, f"encoded/{_key(j)}", "image bytes are not decodable")
+        return img
+
+    def camera(self, j: int) -> dict[str, Any]:
+        """``{"K": (3,3) f64, "T_w2c": (4,4) f64, "width", "height": int, "name": str, "scene": str}``."""
+        j = self._check_image(j)
+        name = self._read("images/name", j)
+        s = int(self._read("images/scene", j))
+        return {
+            "K": np.asarray(self._read("images/K", j), np.float64),
+            "T_w2c": np.asarray(self._read("images/T_w2c", j), np.float64),
+            "width": int(self._read("images/width", j)),
+            "height": int(self._read("images/height", j)),
+            "name": name.decode() if isinstance(name, bytes) else str(name),
+            "scene": self._scenes[s] if 0 <= s < len(self._scenes) else str(s),
+        }
+
+    def depth(self, j: int) -> np.ndarray | None:
+        """float32 ``(H, W)`` depth of image ``j`` (0 where unknown), or ``None`` when the shard has none."""
+        j = self._check_image(j)
+        if not bool(self._read("images/has_depth", j)):
+            return None
+        return self._read(f"depth/{_key(j)}").astype(np.float32)
+
+    def keypoints(self, j: int) -> np.ndarray | None:
+        """float32 ``(M, 2)`` stored keypoint candidates of image ``j`` (pixels), or ``None``."""
+        j = self._check_image(j)
+        if not bool(self._read("images/has_keypoints", j)):
+            return None
+        return np.asarray(self._read(f"keypoints/{_key(j)}"), np.float32).reshape(-1, 2)
+
+    def __repr__(self) -> str:
+        return f"ShardReader({str(self.path)!r}, pairs={self._num_pairs}, images={self._num_images})"

@@ -1,0 +1,134 @@
+"""Image transforms for pose pairs: resize/crop with intrinsics, deterministic colour jitter, normalisation.
+
+Every random choice takes an explicit ``numpy.random.Generator`` so that a sample is a pure function of
+``(seed, epoch, index)`` and does not depend on which worker made it.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import torch
+import torchvision.transforms.v2.functional as TF
+
+__all__ = [
+    "IMAGENET_MEAN",
+    "IMAGENET_STD",
+    "normalize",
+    "to_tensor",
+    "resize_crop",
+    "scale_intrinsics",
+    "transform_points",
+    "color_jitter",
+]
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+def to_tensor(image: np.ndarray) -> torch.Tensor:
+    """uint8 ``(H, W, 3)`` RGB to float32 ``(3, H, W)`` in [0, 1]."""
+    if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+        raise ValueError(f"image must be uint8 (H, W, 3); got {image.dtype} {image.shape}")
+    return torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1).float().div_(255.0)
+
+
+def normalize(image: torch.Tensor) -> torch.Tensor:
+    """ImageNet normalisation of ``(..., 3, H, W)`` in [0, 1]."""
+    mean = image.new_tensor(IMAGENET_MEAN)[:, None, None]
+    std = image.new_tensor(IMAGENET_STD)[:, None, None]
+    return (image - mean) / std
+
+
+def scale_intrinsics(K: np.ndarray, sx: float, sy: float) -> np.ndarray:
+    """Intrinsics of an image resized by ``(sx, sy)``: ``f' = f s``, ``c' = (c + 0.5) s - 0.5``.
+
+    The half-pixel terms follow from the pixel-centre convention of ``capslight.geometry``.
+    """
+    K = np.asarray(K, np.float64).copy()
+    K[0, :] *= sx
+    K[1, :] *= sy
+    K[0, 2] += 0.5 * sx - 0.5
+    K[1, 2] += 0.5 * sy - 0.5
+    return K
+
+
+def resize_crop(
+    image: np.ndarray,
+    K: np.ndarray,
+    size_hw: tuple[int, int],
+    depth: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, tuple[float, float, float, float]]:
+    """Resize (preserving the aspect ratio, scale to cover) then centre-crop to ``size_hw``.
+
+    Args:
+        image: uint8 ``(H, W, 3)``.
+        K: ``(3, 3)`` intrinsics of ``image``.
+        size_hw: target ``(H', W')``.
+        depth: optional ``(H, W)`` depth, resized with nearest neighbour (interpolating across a depth edge
+            would invent surfaces).
+
+    Returns:
+        ``(image', K', depth', (sx, sy, ox, oy))`` with ``x' = x * s + (s - 1) / 2 - o`` the map from original
+        pixel coordinates to output coordinates (``sx == sy``).
+    """
+    h, w = image.shape[:2]
+    th, tw = size_hw
+    s = max(th / h, tw / w)
+    nh, nw = max(th, round(h * s)), max(tw, round(w * s))
+    sx, sy = nw / w, nh / h
+    ox, oy = (nw - tw) // 2, (nh - th) // 2
+    if (nh, nw) != (h, w):
+        interp = cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR
+        image = cv2.resize(image, (nw, nh), interpolation=interp)
+        if depth is not None:
+            depth = cv2.resize(depth.astype(np.float32), (nw, nh), interpolation=cv2.INTER_NEAREST)
+    image = np.ascontiguousarray(image[oy : oy + th, ox : ox + tw])
+    if depth is not None:
+        depth = np.ascontiguousarray(depth[oy : oy + th, ox : ox + tw])
+    K2 = scale_intrinsics(K, sx, sy)
+    K2[0, 2] -= ox
+    K2[1, 2] -= oy
+    return image, K2, depth, (sx, sy, float(ox), float(oy))
+
+
+def transform_points(xy: np.ndarray, params: tuple[float, float, float, float]) -> np.ndarray:
+    """Map original pixel coordinates ``(M, 2)`` through :func:`resize_crop`'s ``(sx, sy, ox, oy)``."""
+    sx, sy, ox, oy = params
+    out = np.empty_like(xy, dtype=np.float32)
+    out[:, 0] = (xy[:, 0] + 0.5) * sx - 0.5 - ox
+    out[:, 1] = (xy[:, 1] + 0.5) * sy - 0.5 - oy
+    return out
+
+
+def color_jitter(
+    image: torch.Tensor,
+    rng: np.random.Generator,
+    brightness: float = 1.0,
+    contrast: float = 1.0,
+    saturation: float = 1.0,
+    hue: float = 0.4,
+) -> torch.Tensor:
+    """torchvision-style colour jitter of ``(3, H, W)`` in [0, 1] with factors drawn from ``rng``.
+
+    Factors are drawn like ``torchvision.transforms.ColorJitter``: brightness/contrast/saturation uniform in
+    ``[max(0, 1 - v), 1 + v]``, hue uniform in ``[-hue, hue]``, applied in a random order.
+    """
+    if not 0 <= hue <= 0.5:
+        raise ValueError(f"hue must be in [0, 0.5]; got {hue}")
+    ops = []
+    if brightness > 0:
+        f = rng.uniform(max(0.0, 1 - brightness), 1 + brightness)
+        ops.append(lambda im, f=f: TF.adjust_brightness(im, f))
+    if contrast > 0:
+        f = rng.uniform(max(0.0, 1 - contrast), 1 + contrast)
+        ops.append(lambda im, f=f: TF.adjust_contrast(im, f))
+    if saturation > 0:
+        f = rng.uniform(max(0.0, 1 - saturation), 1 + saturation)
+        ops.append(lambda im, f=f: TF.adjust_saturation(im, f))
+    if hue > 0:
+        f = rng.uniform(-hue, hue)
+        ops.append(lambda im, f=f: TF.adjust_hue(im, f))
+    for i in rng.permutation(len(ops)):
+        image = ops[i](image)
+    return image.clamp_(0.0, 1.0)
