@@ -1,7 +1,7 @@
 # Each run and each multirun job gets its own directory; the job number keeps two jobs that start in the same
 # second apart.
 run:
-  dir: outputs/${task_name}/${experiment_name}/${now:%Y-%m-%d_%H-%M-%S}
+  dir: outputs/${task_name}/${experiment_name}/${now:%Y-%m-%d_%H-%M-%S-%f}
 sweep:
   dir: experiments/${experiment_name}/${now:%Y-%m-%d_%H-%M-%S}
   subdir: ${hydra.job.num}_${hydra.job.override_dirname}
@@ -12,3 +12,6 @@ job:
       kv_sep: '='
       item_sep: ','
       exclude_keys: [data.root, experiment, trainer.max_steps]
+callbacks:
+  aggregate:
+    _target_: capslight.training.aggregate.AggregateResults

@@ -1,0 +1,144 @@
+"""Training callbacks: checkpoint on SIGTERM/SIGINT, correspondence figures, bad-sample accounting."""
+
+from __future__ import annotations
+
+import logging
+import signal
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import torch
+
+log = logging.getLogger(__name__)
+
+
+class SignalCheckpoint(L.Callback):
+    """Saves ``last.ckpt`` and stops cleanly on SIGTERM or SIGINT (SLURM preemption, Ctrl-C).
+
+    The handler only sets a flag; the checkpoint is written at the next batch boundary, where the training state
+    is consistent (a checkpoint written from inside a signal handler could catch an optimizer step half done).
+    A second signal while waiting restores the previous handler's behaviour (exit at once).
+    """
+
+    def __init__(self, ckpt_dir: str | Path):
+        self.ckpt_dir = Path(ckpt_dir)
+        self.received: int | None = None
+        self._previous: dict[int, object] = {}
+
+    def _handler(self, signum, frame):
+        if self.received is not None:  # second signal: give up waiting
+            prev = self._previous.get(signum)
+            if callable(prev):
+                prev(signum, frame)
+            raise KeyboardInterrupt
+        self.received = signum
+        log.warning("received %s: saving a checkpoint at the end of this batch", signal.Signals(signum).name)
+
+    def on_train_start(self, trainer, pl_module) -> None:
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            return
+        for s in (signal.SIGTERM, signal.SIGINT):
+            self._previous[s] = signal.getsignal(s)
+            signal.signal(s, self._handler)
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        if self.received is None:
+            return
+        path = self.ckpt_dir / "last.ckpt"
+        trainer.save_checkpoint(path)
+        log.warning("saved %s at step %d after %s; stopping", path, trainer.global_step,
+                    signal.Signals(self.received).name)
+        print(f"[capslight] {signal.Signals(self.received).name}: checkpoint saved to {path} "
+              f"(step {trainer.global_step}); resume with ckpt_path={path}", flush=True)
+        trainer.should_stop = True
+
+    def on_train_end(self, trainer, pl_module) -> None:
+        for s, h in self._previous.items():
+            signal.signal(s, h)
+        self._previous.clear()
+
+
+def correspondence_figure(batch: dict, out: dict, index: int = 0, max_points: int = 40):
+    """A figure like the paper's Figs. 1-2: queries in image 0, predicted matches and GT epipolar lines in image 1."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from capslight.data.transforms import IMAGENET_MEAN, IMAGENET_STD
+    from capslight.geometry import epipolar_lines
+
+    def to_img(t: torch.Tensor) -> np.ndarray:
+        mean = torch.tensor(IMAGENET_MEAN, device=t.device).view(3, 1, 1)
+        std = torch.tensor(IMAGENET_STD, device=t.device).view(3, 1, 1)
+        return (t.float() * std + mean).clamp(0, 1).permute(1, 2, 0).cpu().numpy()
+
+    im0, im1 = to_img(batch["image0"][index]), to_img(batch["image1"][index])
+    h, w = im0.shape[:2]
+    valid = batch["query_mask"][index].cpu().numpy()
+    sel = np.flatnonzero(valid)[:max_points]
+    q0 = batch["query0"][index].float().cpu().numpy()[sel]
+    p1 = out["xy1_f"][index].detach().float().cpu().numpy()[sel]
+    lines = epipolar_lines(batch["F"][index : index + 1].float(), batch["query0"][index : index + 1].float())
+    lines = lines[0].cpu().numpy()[sel]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    colors = plt.cm.hsv(np.linspace(0, 1, max(len(sel), 1), endpoint=False))
+    axes[0].imshow(im0)
+    axes[0].scatter(q0[:, 0], q0[:, 1], c=colors, s=12)
+    axes[0].set_title("queries (image 0)")
+    axes[1].imshow(im1)
+    xs = np.array([-0.5, w - 0.5])
+    for (a, b, c), col in zip(lines, colors):
+        if abs(b) > 1e-9:
+            axes[1].plot(xs, -(a * xs + c) / b, color=col, lw=0.6, alpha=0.7)
+    axes[1].scatter(p1[:, 0], p1[:, 1], c=colors, s=12, marker="x")
+    axes[1].set_title("fine predictions and GT epipolar lines (image 1)")
+    for ax in axes:
+        ax.set_xlim(-0.5, w - 0.5)
+        ax.set_ylim(h - 0.5, -0.5)
+        ax.axis("off")
+    fig.tight_layout()
+    return fig
+
+
+class CorrespondenceFigures(L.Callback):
+    """Every ``every_n_steps`` training steps (and after each validation) saves and logs a correspondence figure."""
+
+    def __init__(self, out_dir: str | Path, every_n_steps: int):
+        self.out_dir = Path(out_dir)
+        self.every = max(1, int(every_n_steps))
+
+    def _emit(self, trainer, batch_out, tag: str) -> None:
+        import matplotlib.pyplot as plt
+
+        if batch_out is None or not trainer.is_global_zero:
+            return
+        fig = correspondence_figure(*batch_out)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        path = self.out_dir / f"{tag}_step{trainer.global_step:07d}.png"
+        fig.savefig(path, dpi=80)
+        plt.close(fig)
+        for lg in trainer.loggers:
+            if type(lg).__name__ == "WandbLogger":
+                lg.log_image(key=f"figures/{tag}", images=[str(path)], step=trainer.global_step)
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        if trainer.global_step % self.every == 0 and trainer.global_step > 0:
+            self._emit(trainer, getattr(pl_module, "_last_train", None), "train")
+
+    def on_validation_epoch_end(self, trainer, pl_module) -> None:
+        if not trainer.sanity_checking:
+            self._emit(trainer, getattr(pl_module, "_last_val", None), "val")
+
+
+class BadSampleMonitor(L.Callback):
+    """Logs how many samples the data pipeline skipped as bad (corrupt image, NaN pose, ...)."""
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        dm = trainer.datamodule
+        n = getattr(dm, "bad_samples", None)
+        if n is not None and trainer.global_step % max(1, trainer.log_every_n_steps) == 0:
+            pl_module.log("data/bad_samples", float(n() if callable(n) else n), batch_size=1)

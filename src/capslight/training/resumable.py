@@ -1,0 +1,103 @@
+"""A train loader whose position can be checkpointed, so a resumed run sees exactly the batches it would have seen.
+
+Lightning saves the ``state_dict`` of a train ``DataLoader`` that has one (``_Stateful``) and restores it when it
+resumes mid-epoch; a plain ``DataLoader`` would restart the epoch from its first batch and the resumed run would
+train on different data. The order is a function of ``(seed, epoch)`` only, and each index carries its epoch
+(``k = epoch * n + i``) so that per-sample randomness (jitter, query sampling) can be derived from ``(seed, k)``
+inside any worker — the same batches with 0 or N workers.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import torch
+from torch.utils.data import DataLoader, Sampler
+
+
+def _dist_rank_world() -> tuple[int, int]:
+    if torch.distributed.is_available() and torch.distributed.is_initialized():
+        return torch.distributed.get_rank(), torch.distributed.get_world_size()
+    return 0, 1
+
+
+class EpochSeededSampler(Sampler[int]):
+    """Shuffled indices from ``(seed, epoch)``, sharded across DDP ranks, able to start mid-epoch.
+
+    Yields ``epoch * n + i`` (decode with :func:`decode_index`). Each rank gets every ``world``-th element of the
+    permutation (padded by wrapping so all ranks have the same length, as DDP requires).
+    """
+
+    def __init__(self, n: int, seed: int, shuffle: bool = True):
+        if n <= 0:
+            raise ValueError(f"EpochSeededSampler: n={n} must be > 0 (an empty dataset?)")
+        self.n, self.seed, self.shuffle = n, seed, shuffle
+        self.epoch = 0
+        self.start = 0  # samples of this rank already consumed in the current epoch (set on resume)
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def _indices(self) -> list[int]:
+        if self.shuffle:
+            g = torch.Generator().manual_seed(self.seed * 1_000_003 + self.epoch)
+            perm = torch.randperm(self.n, generator=g).tolist()
+        else:
+            perm = list(range(self.n))
+        rank, world = _dist_rank_world()
+        per_rank = -(-self.n // world)
+        perm = (perm * (1 + per_rank * world // self.n))[: per_rank * world]
+        return perm[rank::world]
+
+    def __len__(self) -> int:
+        _, world = _dist_rank_world()
+        return -(-self.n // world)
+
+    def __iter__(self) -> Iterator[int]:
+        idx = self._indices()[self.start :]
+        self.start = 0
+        base = self.epoch * self.n
+        return iter([base + i for i in idx])
+
+
+def decode_index(k: int, n: int) -> tuple[int, int]:
+    """``k = epoch * n + i`` -> ``(epoch, i)``."""
+    return k // n, k % n
+
+
+class ResumableDataLoader(DataLoader):
+    """A ``DataLoader`` over an :class:`EpochSeededSampler` that checkpoints how many batches it has served."""
+
+    def __init__(self, dataset, *, sampler: EpochSeededSampler, batch_size: int, **kwargs: Any):
+        super().__init__(dataset, sampler=sampler, batch_size=batch_size, drop_last=True, **kwargs)
+        self._served = 0
+        self._served_epoch = 0
+        # Lightning's fetcher pre-fetches a batch, so "batches yielded" runs ahead of "batches trained on". The
+        # LightningModule sets this to report the trainer's own count (epoch, batches processed) at save time.
+        self.progress_fn = None
+
+    def __iter__(self):
+        sampler: EpochSeededSampler = self.sampler  # type: ignore[assignment]
+        if self._served_epoch != sampler.epoch:
+            self._served, self._served_epoch = 0, sampler.epoch
+        sampler.start = self._served * self.batch_size
+        for batch in super().__iter__():
+            self._served += 1
+            yield batch
+        self._served = 0
+        self._served_epoch = sampler.epoch + 1
+
+    def __len__(self) -> int:
+        return len(self.sampler) // self.batch_size  # type: ignore[arg-type]
+
+    def state_dict(self) -> dict[str, int]:
+        if self.progress_fn is not None:
+            epoch, batches = self.progress_fn()
+            return {"epoch": int(epoch), "batches": int(batches)}
+        return {"epoch": self._served_epoch, "batches": self._served}
+
+    def load_state_dict(self, state: dict[str, int]) -> None:
+        self._served_epoch = int(state["epoch"])
+        self._served = int(state["batches"])
+        self.sampler.set_epoch(self._served_epoch)  # type: ignore[attr-defined]
