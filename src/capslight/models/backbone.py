@@ -1,0 +1,159 @@
+"""ResUNet feature extractor of CAPS (Sec. 3.5): a torchvision ResNet truncated after ``layer3``.
+
+* coarse head: one 1x1 convolution on ``layer3`` (stride 16) -> ``coarse_dim`` channels;
+* fine head: ``layer3`` up-sampled x2 and fused with ``layer2`` (stride 8), up-sampled x2 again and fused with
+  ``layer1`` (stride 4), then a 1x1 convolution -> ``fine_dim`` channels.
+
+**Any image size.** The input is zero-padded at the bottom and right to a multiple of 16 (zero is the ImageNet
+mean after normalisation), and each map is cropped back to ``ceil(H / stride) x ceil(W / stride)`` cells: the
+cells that overlap the real image. Because the padding is only bottom/right, cell ``(i, j)`` of a stride-``s``
+map is still centred on pixel ``(s*j + (s-1)/2, s*i + (s-1)/2)`` (the convention of
+:mod:`capslight.geometry`). For an image whose sides are multiples of 16 (every training image) nothing is
+padded and a map has exactly ``H/s x W/s`` cells. For other sizes a map of ``h`` cells covers ``h * s >= H``
+pixels, so sample it with ``image_hw = (h * s, w * s)`` (:func:`covered_hw`), which is what
+:class:`~capslight.models.caps_net.CAPSNet` does.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+import torchvision
+from torch import nn
+
+__all__ = ["ResUNet", "COARSE_STRIDE", "FINE_STRIDE", "covered_hw", "load_resnet_weights"]
+
+COARSE_STRIDE = 16
+FINE_STRIDE = 4
+# Channels of (layer1, layer2, layer3) of the torchvision ResNets.
+_CHANNELS = {"resnet18": (64, 128, 256), "resnet34": (64, 128, 256), "resnet50": (256, 512, 1024)}
+# ResNet parts we keep; everything else (layer4, fc) is dropped.
+_KEPT_PREFIXES = ("conv1.", "bn1.", "layer1.", "layer2.", "layer3.")
+
+
+def covered_hw(fmap: torch.Tensor, stride: int) -> tuple[int, int]:
+    """Pixel extent ``(h * stride, w * stride)`` that a ``(B, C, h, w)`` map of the given stride addresses."""
+    return int(fmap.shape[-2]) * stride, int(fmap.shape[-1]) * stride
+
+
+class _ConvBNReLU(nn.Sequential):
+    def __init__(self, cin: int, cout: int, k: int = 3):
+        conv = nn.Conv2d(cin, cout, k, padding=k // 2, bias=False)
+        super().__init__(conv, nn.BatchNorm2d(cout), nn.ReLU(True))
+
+
+def load_resnet_weights(resnet: nn.Module, name: str, weights: str | None) -> None:
+    """Fill a torchvision ResNet from ``weights``: None (random init), "imagenet" or a state-dict file.
+
+    Raises:
+        RuntimeError: ImageNet weights cannot be obtained (offline and not cached); the message says how
+            to pass a local file instead.
+        ValueError: the local file is missing or lacks keys of the truncated ResNet (naming the file).
+    """
+    if weights is None:
+        return
+    if weights.lower() == "imagenet":
+        enum = torchvision.models.get_model_weights(name).DEFAULT
+        try:
+            state = enum.get_state_dict(progress=False, check_hash=True)
+        except Exception as exc:  # URLError, HTTPError, OSError, hash mismatch: all mean "no weights here"
+            raise RuntimeError(
+                f"could not obtain the ImageNet weights of {name} ({type(exc).__name__}: {exc}). This "
+                f"machine is probably offline and the weights are not in the torch hub cache. Download "
+                f"{enum.url} elsewhere and pass the file instead: "
+                f"model.backbone.weights=/path/to/{Path(enum.url).name} "
+                "(or model.backbone.weights=null to train from scratch)."
+            ) from exc
+    else:
+        path = Path(weights).expanduser()
+        if not path.is_file():
+            raise ValueError(f"model.backbone.weights: no such file {str(path)!r} (expected null, "
+                             "'imagenet' or a torchvision ResNet state-dict file)")
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        if isinstance(state, dict) and "state_dict" in state and isinstance(state["state_dict"], dict):
+            state = state["state_dict"]
+        if not isinstance(state, dict):
+            raise ValueError(f"model.backbone.weights: {str(path)!r} does not hold a state dict")
+        # Checkpoints saved from DataParallel/DDP prefix every key with "module.".
+        state = {k.removeprefix("module."): v for k, v in state.items()}
+    own = resnet.state_dict()
+    missing = [k for k in own if k.startswith(_KEPT_PREFIXES) and k not in state]
+    if missing:
+        raise ValueError(f"model.backbone.weights={weights!r} is not a {name} state dict: "
+                         f"{len(missing)} missing key(s), e.g. {missing[:3]}")
+    kept = {k: v for k, v in state.items() if k.startswith(_KEPT_PREFIXES)}
+    bad = [k for k, v in kept.items() if k in own and tuple(v.shape) != tuple(own[k].shape)]
+    if bad:
+        raise ValueError(f"model.backbone.weights={weights!r}: shape mismatch for {bad[:3]} "
+                         f"(is it a {name}?)")
+    resnet.load_state_dict(kept, strict=False)
+
+
+class ResUNet(nn.Module):
+    """ResNet (truncated after layer3) + U-Net style decoder giving the coarse (1/16) and fine (1/4) maps.
+
+    Args:
+        name: ``resnet18`` | ``resnet34`` | ``resnet50``.
+        weights: None | ``"imagenet"`` | path of a torchvision ResNet state dict.
+        coarse_dim, fine_dim: output channels of the two heads.
+        with_coarse: False drops the coarse head (single-scale ablation ``no_c2f``): no unused parameter.
+        channels_last: run the backbone in channels-last memory format (weights and input).
+    """
+
+    def __init__(self, name: str = "resnet18", weights: str | None = None, coarse_dim: int = 128,
+                 fine_dim: int = 128, with_coarse: bool = True, channels_last: bool = False):
+        super().__init__()
+        if name not in _CHANNELS:
+            raise ValueError(f"model.backbone.name={name!r} is not one of {tuple(_CHANNELS)}")
+        if coarse_dim <= 0 or fine_dim <= 0:
+            raise ValueError(f"model.backbone coarse_dim={coarse_dim} and fine_dim={fine_dim} must be > 0")
+        resnet = torchvision.models.get_model(name, weights=None)
+        load_resnet_weights(resnet, name, weights)
+        c1, c2, c3 = _CHANNELS[name]
+        self.stem = nn.Sequential(resnet.conv1, resnet.bn1, resnet.relu, resnet.maxpool)
+        self.layer1, self.layer2, self.layer3 = resnet.layer1, resnet.layer2, resnet.layer3
+        self.coarse_head = nn.Conv2d(c3, coarse_dim, 1) if with_coarse else None
+        self.up3 = _ConvBNReLU(c3, c2)
+        self.fuse2 = _ConvBNReLU(2 * c2, c2)
+        self.up2 = _ConvBNReLU(c2, c1)
+        self.fuse1 = _ConvBNReLU(2 * c1, c1)
+        self.fine_head = nn.Conv2d(c1, fine_dim, 1)
+        self.coarse_dim = coarse_dim if with_coarse else 0
+        self.fine_dim = fine_dim
+        self.channels_last = channels_last
+        if channels_last:
+            self.to(memory_format=torch.channels_last)
+
+    @staticmethod
+    def _up(x: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+        # align_corners=False keeps the "cell = pixel area" convention across strides.
+        return F.interpolate(x, size=like.shape[-2:], mode="bilinear", align_corners=False)
+
+    def forward(self, image: torch.Tensor) -> dict[str, torch.Tensor]:
+        """``image (B, 3, H, W)`` -> ``{"coarse": (B, Cc, h16, w16), "fine": (B, Cf, h4, w4)}``.
+
+        ``h_s = ceil(H / s)``, ``w_s = ceil(W / s)``. Raw (not normalised) maps; no ``"coarse"`` without
+        the coarse head.
+        """
+        if image.ndim != 4 or image.shape[1] != 3:
+            raise ValueError(f"image must be (B, 3, H, W); got {tuple(image.shape)}")
+        h, w = image.shape[-2:]
+        if h < COARSE_STRIDE or w < COARSE_STRIDE:
+            raise ValueError(f"image is {w}x{h}, smaller than the coarse stride {COARSE_STRIDE}")
+        ph, pw = math.ceil(h / COARSE_STRIDE) * COARSE_STRIDE, math.ceil(w / COARSE_STRIDE) * COARSE_STRIDE
+        x = F.pad(image, (0, pw - w, 0, ph - h)) if (ph, pw) != (h, w) else image
+        if self.channels_last:
+            x = x.contiguous(memory_format=torch.channels_last)
+        x1 = self.layer1(self.stem(x))
+        x2 = self.layer2(x1)
+        x3 = self.layer3(x2)
+        y = self.fuse2(torch.cat([self._up(self.up3(x3), x2), x2], 1))  # reduce channels, then up-sample
+        y = self.fuse1(torch.cat([self._up(self.up2(y), x1), x1], 1))
+        fh, fw = math.ceil(h / FINE_STRIDE), math.ceil(w / FINE_STRIDE)
+        out = {"fine": self.fine_head(y)[..., :fh, :fw].contiguous()}
+        if self.coarse_head is not None:
+            out["coarse"] = self.coarse_head(x3).contiguous()  # ceil(H/16) cells: nothing to crop
+        return out

@@ -1,0 +1,215 @@
+"""The CAPS network with coarse-to-fine matching (Sec. 3.3, 3.5).
+
+Descriptors are L2-normalised per location before any correlation (as the reference implementation does). The
+correlation of unit vectors lies in [-1, 1], so the temperature sets how peaked the match distribution can
+get: the default ``model.matching.temperature = 0.1`` allows a probability ratio of up to ``e^20`` between the
+best and the worst cell, enough for a sub-cell peak, while a random network still starts from a broad
+distribution whose gradient reaches many cells (with T = 1 the distribution can never be sharper than a factor
+``e^2``, and a small network does not learn).
+
+``forward`` (training) produces, for queries ``query0`` in image 0:
+
+* coarse 0->1: expectation over the whole coarse map of image 1 -> ``xy1_c``, ``std1_c``;
+* coarse 1->0 (cycle): the coarse descriptor of image 1 sampled at ``xy1_c`` matched over image 0's coarse
+  map;
+* fine 0->1: expectation in the ``n x n`` fine window (``n = round(window_frac * min(fine h, w))``) centred at
+  the coarse peak (``window_center = argmax``, the paper) or the coarse expectation, detached -> ``xy1_f``;
+* fine 1->0 (cycle): the fine descriptor of image 1 at ``xy1_f`` matched in image 0's window centred at the
+  coarse 1->0 peak.
+
+With ``coarse_to_fine = False`` (ablation ``no_c2f``) the network has no coarse head and the fine level is
+matched over the whole fine map. Keys follow ``docs/contracts.md`` ("Network outputs").
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from capslight.geometry import check_points_inside, sample_at_pixels
+from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE, ResUNet, covered_hw
+from capslight.models.matching import Matcher, MatchResult, window_size
+
+__all__ = ["CAPSNet"]
+
+_STRIDES = {"coarse": COARSE_STRIDE, "fine": FINE_STRIDE}
+
+
+def _get(cfg: Any, key: str, default: Any) -> Any:
+    """Read ``key`` from a dataclass / DictConfig / dict config, with a default for optional fields."""
+    if isinstance(cfg, dict):
+        return cfg.get(key, default)
+    return getattr(cfg, key, default)
+
+
+class CAPSNet(nn.Module):
+    """ResUNet features + differentiable coarse-to-fine matching.
+
+    Args:
+        backbone: ``resnet18`` | ``resnet34`` | ``resnet50``.
+        weights: None | ``"imagenet"`` | a torchvision ResNet state-dict file.
+        coarse_dim, fine_dim: descriptor dimensions of the two levels.
+        similarity, temperature: of the matching layer (see :mod:`capslight.models.matching`).
+        window_frac: fine window side as a fraction of the fine map's shorter side.
+        window_center: ``argmax`` (the paper) | ``expectation`` of the coarse distribution.
+        coarse_to_fine: False: single-scale ablation (only the fine map, searched over the whole image).
+        channels_last: channels-last memory format for the backbone.
+    """
+
+    def __init__(self, backbone: str = "resnet18", weights: str | None = None, coarse_dim: int = 128,
+                 fine_dim: int = 128, similarity: str = "correlation", temperature: float = 0.1,
+                 window_frac: float = 0.125, window_center: str = "argmax", coarse_to_fine: bool = True,
+                 channels_last: bool = False):
+        super().__init__()
+        if window_center not in ("argmax", "expectation"):
+            raise ValueError(f"model.matching.window_center={window_center!r} is not argmax|expectation")
+        if not 0 < window_frac <= 1:
+            raise ValueError(f"model.matching.window_frac={window_frac} must be in (0, 1]")
+        self.net = ResUNet(backbone, weights, coarse_dim, fine_dim, with_coarse=coarse_to_fine,
+                           channels_last=channels_last)
+        self.matcher = Matcher(similarity, temperature)
+        self.window_frac = float(window_frac)
+        self.window_center = window_center
+        self.coarse_to_fine = bool(coarse_to_fine)
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> CAPSNet:
+        """Build from ``cfg.model`` (a :class:`~capslight.config.ModelConfig`, a DictConfig or a dict)."""
+        bb, m = _get(cfg, "backbone", {}), _get(cfg, "matching", {})
+        return cls(
+            backbone=_get(bb, "name", "resnet18"), weights=_get(bb, "weights", None),
+            coarse_dim=int(_get(bb, "coarse_dim", 128)), fine_dim=int(_get(bb, "fine_dim", 128)),
+            similarity=_get(m, "similarity", "correlation"), temperature=float(_get(m, "temperature", 0.1)),
+            window_frac=float(_get(m, "window_frac", 0.125)),
+            window_center=_get(m, "window_center", "argmax"),
+            coarse_to_fine=bool(_get(cfg, "coarse_to_fine", True)),
+            channels_last=bool(_get(cfg, "channels_last", False)),
+        )
+
+    @property
+    def descriptor_dim(self) -> int:
+        """Length of :meth:`describe`'s descriptors: ``Cc + Cf`` (``Cf`` without the coarse level)."""
+        return self.net.coarse_dim + self.net.fine_dim
+
+    # ----------------------------------------------------------------------------------------------- features
+    def features(self, image: torch.Tensor) -> dict[str, torch.Tensor]:
+        """``image (B, 3, H, W)`` -> unit-norm (per location, float32) maps.
+
+        ``{"coarse": (B, Cc, H/16, W/16), "fine": (B, Cf, H/4, W/4)}`` (sides rounded up when ``H, W`` are
+        not multiples of 16, see :mod:`capslight.models.backbone`); no ``"coarse"`` without the coarse level.
+        """
+        maps = self.net(image)
+        # Normalise in float32: under bf16 autocast the norm of 128 bf16 squares loses precision.
+        return {k: F.normalize(v.float(), dim=1) for k, v in maps.items()}
+
+    def _sample(self, fmap: torch.Tensor, xy: torch.Tensor, level: str) -> torch.Tensor:
+        """Unit descriptors ``(B, N, C)`` bilinearly sampled at pixel coords ``xy`` of the level's map."""
+        d = sample_at_pixels(fmap, xy, covered_hw(fmap, _STRIDES[level]))
+        return F.normalize(d, dim=-1)
+
+    def describe(self, feats: dict[str, torch.Tensor], xy: torch.Tensor,
+                 image_hw: tuple[int, int]) -> torch.Tensor:
+        """Hierarchical descriptors ``(B, N, Cc + Cf)`` at pixel coords ``xy (B, N, 2)`` of an image.
+
+        Coarse and fine descriptors are sampled bilinearly, each L2-normalised, concatenated and divided by
+        sqrt(2), so the result has unit norm (only the unit fine descriptor without the coarse level).
+        """
+        check_points_inside("xy", xy, image_hw)
+        parts = [self._sample(feats[k], xy, k) for k in ("coarse", "fine") if k in feats]
+        if not parts:
+            raise ValueError(f"feats has neither 'coarse' nor 'fine' (keys {list(feats)})")
+        return torch.cat(parts, -1) / math.sqrt(len(parts))
+
+    # ------------------------------------------------------------------------------------------------ helpers
+    def _check_inputs(self, image0: torch.Tensor, image1: torch.Tensor, query0: torch.Tensor) -> None:
+        for name, im in (("image0", image0), ("image1", image1)):
+            if im.ndim != 4 or im.shape[1] != 3:
+                raise ValueError(f"{name} must be (B, 3, H, W); got {tuple(im.shape)}")
+            if min(im.shape[-2:]) < COARSE_STRIDE:
+                raise ValueError(f"{name} is {im.shape[-1]}x{im.shape[-2]}, smaller than the stride "
+                                 f"{COARSE_STRIDE}")
+        if query0.ndim != 3 or query0.shape[-1] != 2:
+            raise ValueError(f"query0 must be (B, N, 2); got {tuple(query0.shape)}")
+        if not image0.shape[0] == image1.shape[0] == query0.shape[0]:
+            raise ValueError(f"batch sizes differ: image0 {image0.shape[0]}, image1 {image1.shape[0]}, "
+                             f"query0 {query0.shape[0]}")
+        check_points_inside("query0", query0, tuple(image0.shape[-2:]))
+
+    def _pair_features(self, image0: torch.Tensor, image1: torch.Tensor):
+        if image0.shape == image1.shape:
+            # One backbone pass for both images (and batch-norm statistics over the pair).
+            both = self.features(torch.cat([image0, image1], 0))
+            b = image0.shape[0]
+            return {k: v[:b] for k, v in both.items()}, {k: v[b:] for k, v in both.items()}
+        return self.features(image0), self.features(image1)
+
+    def _window_n(self, fine: torch.Tensor) -> int:
+        return window_size(tuple(fine.shape[-2:]), self.window_frac)
+
+    def _center(self, m: MatchResult) -> torch.Tensor:
+        return (m.peak_xy if self.window_center == "argmax" else m.xy).detach()
+
+    # ------------------------------------------------------------------------------------------------ forward
+    def forward(self, image0: torch.Tensor, image1: torch.Tensor, query0: torch.Tensor) -> dict[str, Any]:
+        """Training forward pass; see the module docstring and ``docs/contracts.md`` for the keys.
+
+        Args:
+            image0, image1: ``(B, 3, H, W)`` ImageNet-normalised images.
+            query0: ``(B, N, 2)`` pixel coordinates in image 0.
+        """
+        self._check_inputs(image0, image1, query0)
+        feats0, feats1 = self._pair_features(image0, image1)
+        f0, f1 = feats0["fine"], feats1["fine"]
+        out: dict[str, Any] = {"feats0": feats0, "feats1": feats1}
+        d0_f = self._sample(f0, query0, "fine")
+        if not self.coarse_to_fine:
+            fwd = self.matcher.full(d0_f, f1, FINE_STRIDE)
+            bwd = self.matcher.full(self._sample(f1, fwd.xy, "fine"), f0, FINE_STRIDE)
+        else:
+            c0, c1 = feats0["coarse"], feats1["coarse"]
+            fwd_c = self.matcher.full(self._sample(c0, query0, "coarse"), c1, COARSE_STRIDE)
+            bwd_c = self.matcher.full(self._sample(c1, fwd_c.xy, "coarse"), c0, COARSE_STRIDE)
+            center1, center0 = self._center(fwd_c), self._center(bwd_c)
+            fwd = self.matcher.window(d0_f, f1, center1, self._window_n(f1), FINE_STRIDE)
+            bwd = self.matcher.window(self._sample(f1, fwd.xy, "fine"), f0, center0, self._window_n(f0),
+                                      FINE_STRIDE)
+            out.update(xy1_c=fwd_c.xy, std1_c=fwd_c.std, xy0_c_cycle=bwd_c.xy, std0_c_cycle=bwd_c.std,
+                       center1_f=center1)
+        out.update(xy1_f=fwd.xy, std1_f=fwd.std, xy0_f_cycle=bwd.xy, std0_f_cycle=bwd.std)
+        return out
+
+    # ------------------------------------------------------------------------------------------ test time
+    @torch.no_grad()
+    def match_features(self, feats0: dict[str, torch.Tensor], feats1: dict[str, torch.Tensor],
+                       query0: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Nearest-neighbour matching of ``query0 (B, N, 2)`` with precomputed :meth:`features`.
+
+        Coarse NN over the whole coarse map, then fine NN in the window around it (or fine NN over the whole
+        fine map without the coarse level). Returns ``xy1 (B, N, 2)`` (pixel centre of the best fine cell),
+        ``score (B, N)`` (its probability in the fine distribution), ``std (B, N)`` (of that distribution),
+        ``xy1_c`` (coarse NN, only with the coarse level).
+        """
+        f0, f1 = feats0["fine"], feats1["fine"]
+        d0_f = self._sample(f0, query0, "fine")
+        out: dict[str, torch.Tensor] = {}
+        if "coarse" in feats0 and "coarse" in feats1 and self.coarse_to_fine:
+            m_c = self.matcher.full(self._sample(feats0["coarse"], query0, "coarse"), feats1["coarse"],
+                                    COARSE_STRIDE)
+            m = self.matcher.window(d0_f, f1, self._center(m_c), self._window_n(f1), FINE_STRIDE)
+            out["xy1_c"] = m_c.peak_xy
+        else:
+            m = self.matcher.full(d0_f, f1, FINE_STRIDE)
+        out.update(xy1=m.peak_xy, score=m.peak_prob, std=m.std)
+        return out
+
+    @torch.no_grad()
+    def match(self, image0: torch.Tensor, image1: torch.Tensor,
+              query0: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Test-time matching of ``query0 (B, N, 2)`` of image 0 into image 1 (:meth:`match_features`)."""
+        self._check_inputs(image0, image1, query0)
+        feats0, feats1 = self._pair_features(image0, image1)
+        return self.match_features(feats0, feats1, query0)

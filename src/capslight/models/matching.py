@@ -1,0 +1,230 @@
+"""The differentiable matching layer of CAPS (Sec. 3.2): pure functions plus a thin ``nn.Module``.
+
+For a query descriptor ``d`` and a map ``M`` of image 1, the match distribution over the map's cells is ``p(x)
+= softmax_x(s(d, M(x)) / T)`` with ``s`` the correlation ``d . M(x)`` (the paper) or the negative Euclidean
+distance ``-||d - M(x)||``. The predicted match is the expectation ``sum_x p(x) x`` (pixels of the image) and
+the uncertainty is the total variance ``sum_x p(x) ||x - E[x]||^2`` (trace of the covariance) with ``std =
+sqrt(var)``.
+
+Two versions:
+
+* :func:`match_full` - over every cell of the map (the coarse level; the fine level of the ``no_c2f``
+  ablation);
+* :func:`match_window` - over an ``n x n`` window of cells of the fine map (Sec. 3.3). The window lies on the
+  map's integer grid: it is the block of cells whose centre is nearest the requested centre, shifted to lie
+  inside the map. Each query is correlated with the *whole* map in one batched matmul ``(B, N, C) x (B, C,
+  h*w)`` and the window's cells are then gathered from those scores: cheaper than sampling ``n*n``
+  C-dimensional features per query (a ``(B, N, n*n, C)`` tensor), and memory stays linear in the number of
+  queries.
+
+Numerics: the scores may come out of a bf16 matmul under autocast; the softmax, expectation and variance
+always run in (at least) float32 with autocast disabled, so that pixel coordinates up to thousands keep
+sub-pixel precision. The variance is computed in two passes (``E||x - mean||^2``) to avoid cancellation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from capslight.geometry import feature_to_image, image_to_feature
+
+__all__ = [
+    "SIMILARITIES",
+    "MatchResult",
+    "similarity_scores",
+    "softmax_expectation",
+    "cell_centers",
+    "window_size",
+    "window_origin",
+    "window_cells",
+    "match_full",
+    "match_window",
+    "Matcher",
+]
+
+SIMILARITIES = ("correlation", "neg_distance")
+
+
+@dataclass
+class MatchResult:
+    """Output of the matching layer for ``N`` queries.
+
+    Attributes:
+        xy: ``(B, N, 2)`` expected location in image pixels (differentiable).
+        var: ``(B, N)`` total variance in pixels^2.
+        std: ``(B, N)`` ``sqrt(var)``.
+        peak_xy: ``(B, N, 2)`` pixel centre of the most probable cell (detached).
+        peak_prob: ``(B, N)`` probability of that cell (detached).
+    """
+
+    xy: torch.Tensor
+    var: torch.Tensor
+    std: torch.Tensor
+    peak_xy: torch.Tensor
+    peak_prob: torch.Tensor
+
+
+def _check_desc_map(desc: torch.Tensor, fmap: torch.Tensor) -> None:
+    if desc.ndim != 3 or fmap.ndim != 4:
+        raise ValueError(f"desc must be (B, N, C) and fmap (B, C, h, w); got desc {tuple(desc.shape)}, "
+                         f"fmap {tuple(fmap.shape)}")
+    if desc.shape[0] != fmap.shape[0]:
+        raise ValueError(f"batch sizes differ: desc has {desc.shape[0]}, fmap has {fmap.shape[0]}")
+    if desc.shape[2] != fmap.shape[1]:
+        raise ValueError(f"descriptor dims differ: desc has {desc.shape[2]}, fmap has {fmap.shape[1]}")
+
+
+def similarity_scores(desc: torch.Tensor, fmap: torch.Tensor,
+                      similarity: str = "correlation") -> torch.Tensor:
+    """Scores ``(B, N, h*w)`` of descriptors ``desc (B, N, C)`` against every cell of ``fmap (B, C, h, w)``.
+
+    ``correlation``: ``d . M(x)``; ``neg_distance``: ``-||d - M(x)||`` (from the same matmul).
+    """
+    _check_desc_map(desc, fmap)
+    if similarity not in SIMILARITIES:
+        raise ValueError(f"similarity={similarity!r} is not one of {SIMILARITIES}")
+    flat = fmap.flatten(2)  # (B, C, h*w)
+    corr = torch.bmm(desc, flat)
+    if similarity == "correlation":
+        return corr
+    corr = corr.float() if corr.dtype in (torch.float16, torch.bfloat16) else corr
+    sq = desc.pow(2).sum(-1, keepdim=True).to(corr.dtype) + flat.pow(2).sum(1)[:, None, :].to(corr.dtype)
+    # The clamp keeps sqrt's gradient finite where a descriptor equals a map cell exactly.
+    return -torch.sqrt((sq - 2 * corr).clamp_min(1e-12))
+
+
+def softmax_expectation(scores: torch.Tensor, coords: torch.Tensor, temperature: float = 1.0):
+    """Softmax over the last axis, expectation and total variance of the locations.
+
+    Args:
+        scores: ``(B, N, K)`` similarity scores of ``K`` candidate locations.
+        coords: ``(K, 2)`` or ``(B, N, K, 2)`` pixel coordinates of the candidates.
+        temperature: scores are divided by it (> 0).
+
+    Returns:
+        ``(prob (B, N, K), mean (B, N, 2), var (B, N))`` in ``promote(scores.dtype, float32)``.
+    """
+    if temperature <= 0:
+        raise ValueError(f"temperature={temperature} must be > 0")
+    if scores.ndim != 3:
+        raise ValueError(f"scores must be (B, N, K); got {tuple(scores.shape)}")
+    dtype = torch.promote_types(scores.dtype, torch.float32)
+    with torch.autocast(device_type=scores.device.type, enabled=False):
+        s = scores.to(dtype) / temperature
+        prob = torch.softmax(s, dim=-1)
+        c = coords.to(dtype)
+        if c.ndim == 2:
+            mean = prob @ c  # (B, N, 2); autocast is off, so this matmul stays in float32
+            diff = c[None, None] - mean[..., None, :]
+        else:
+            mean = (prob[..., None] * c).sum(-2)
+            diff = c - mean[..., None, :]
+        var = (prob * diff.pow(2).sum(-1)).sum(-1)
+    return prob, mean, var
+
+
+def cell_centers(h: int, w: int, stride: int, device=None, dtype=torch.float32) -> torch.Tensor:
+    """Pixel centres ``(h*w, 2)`` (x, y) of the cells of an ``h x w`` map of the given stride, row-major."""
+    ys, xs = torch.meshgrid(torch.arange(h, device=device, dtype=dtype),
+                            torch.arange(w, device=device, dtype=dtype), indexing="ij")
+    return feature_to_image(torch.stack([xs, ys], -1).reshape(-1, 2), stride)
+
+
+def window_size(fine_hw: tuple[int, int], window_frac: float) -> int:
+    """Side ``n`` (cells) of the square fine window: ``round(window_frac * min(h, w))``, at least 1."""
+    if not 0 < window_frac <= 1:
+        raise ValueError(f"window_frac={window_frac} must be in (0, 1]")
+    return max(1, int(round(window_frac * min(fine_hw))))
+
+
+def window_origin(center_xy: torch.Tensor, n: int, map_hw: tuple[int, int], stride: int) -> torch.Tensor:
+    """Integer ``(col, row)`` ``(B, N, 2)`` of the top-left cell of the ``n x n`` window around ``center_xy``.
+
+    The window is the block of cells whose centre is nearest ``center_xy`` (pixels), shifted inside the map.
+    """
+    h, w = map_hw
+    if n > min(h, w):
+        raise ValueError(f"window of {n} cells does not fit a {h}x{w} map")
+    uv = image_to_feature(center_xy.detach().float(), stride) - (n - 1) / 2.0
+    o = torch.floor(uv + 0.5).long()
+    lim = torch.tensor([w - n, h - n], device=o.device)
+    return torch.minimum(o.clamp_min(0), lim)
+
+
+def window_cells(origin: torch.Tensor, n: int, map_w: int, stride: int):
+    """Flat cell indices ``(B, N, n*n)`` and pixel centres ``(B, N, n*n, 2)`` of the windows at ``origin``."""
+    r = torch.arange(n, device=origin.device)
+    dy, dx = torch.meshgrid(r, r, indexing="ij")
+    off = torch.stack([dx, dy], -1).reshape(-1, 2)  # (n*n, 2) as (col, row)
+    cells = origin[..., None, :] + off  # (B, N, n*n, 2)
+    idx = cells[..., 1] * map_w + cells[..., 0]
+    return idx, feature_to_image(cells.float(), stride)
+
+
+def _result(prob: torch.Tensor, mean: torch.Tensor, var: torch.Tensor, coords: torch.Tensor) -> MatchResult:
+    with torch.no_grad():
+        pmax, imax = prob.max(-1)
+        if coords.ndim == 2:
+            peak = coords[imax].to(mean.dtype)
+        else:
+            sel = imax[..., None, None].expand(*imax.shape, 1, 2)
+            peak = coords.gather(-2, sel).squeeze(-2).to(mean.dtype)
+    # The clamp keeps sqrt's gradient finite for a one-hot distribution (var = 0).
+    std = torch.sqrt(var.clamp_min(1e-12))
+    return MatchResult(xy=mean, var=var, std=std, peak_xy=peak, peak_prob=pmax)
+
+
+def match_full(desc0: torch.Tensor, fmap1: torch.Tensor, stride: int, temperature: float = 1.0,
+               similarity: str = "correlation") -> MatchResult:
+    """Match ``desc0 (B, N, C)`` against every cell of ``fmap1 (B, C, h, w)`` (a map of the given stride).
+
+    Memory ``O(B * N * h * w)``.
+    """
+    scores = similarity_scores(desc0, fmap1, similarity)
+    h, w = fmap1.shape[-2:]
+    coords = cell_centers(h, w, stride, device=fmap1.device)
+    prob, mean, var = softmax_expectation(scores, coords, temperature)
+    return _result(prob, mean, var, coords)
+
+
+def match_window(desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: torch.Tensor, n: int, stride: int,
+                 temperature: float = 1.0, similarity: str = "correlation") -> MatchResult:
+    """Match ``desc0 (B, N, C)`` in the ``n x n`` window of ``fmap1 (B, C, h, w)`` around ``center_xy``.
+
+    ``center_xy`` (pixels) only places the window; no gradient flows through it.
+    """
+    if center_xy.shape != (*desc0.shape[:2], 2):
+        raise ValueError(f"center_xy must be (B, N, 2) = {(*desc0.shape[:2], 2)}; "
+                         f"got {tuple(center_xy.shape)}")
+    h, w = fmap1.shape[-2:]
+    origin = window_origin(center_xy, n, (h, w), stride)
+    idx, coords = window_cells(origin, n, w, stride)
+    scores = similarity_scores(desc0, fmap1, similarity).gather(-1, idx)  # (B, N, n*n)
+    prob, mean, var = softmax_expectation(scores, coords, temperature)
+    return _result(prob, mean, var, coords)
+
+
+class Matcher(nn.Module):
+    """Thin module holding the matching hyper-parameters (no learnable parameters)."""
+
+    def __init__(self, similarity: str = "correlation", temperature: float = 1.0):
+        super().__init__()
+        if similarity not in SIMILARITIES:
+            raise ValueError(f"model.matching.similarity={similarity!r} is not one of {SIMILARITIES}")
+        if temperature <= 0:
+            raise ValueError(f"model.matching.temperature={temperature} must be > 0")
+        self.similarity = similarity
+        self.temperature = float(temperature)
+
+    def full(self, desc0: torch.Tensor, fmap1: torch.Tensor, stride: int) -> MatchResult:
+        return match_full(desc0, fmap1, stride, self.temperature, self.similarity)
+
+    def window(self, desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: torch.Tensor, n: int,
+               stride: int) -> MatchResult:
+        return match_window(desc0, fmap1, center_xy, n, stride, self.temperature, self.similarity)
+
+    def extra_repr(self) -> str:
+        return f"similarity={self.similarity}, temperature={self.temperature}"
