@@ -5,6 +5,6 @@ coarse_to_fine: true
 channels_last: true
 matching:
   similarity: correlation
-  temperature: 1.0
+  temperature: 0.1  # descriptors are unit vectors: correlation in [-1, 1] / 0.1
   window_frac: 0.125
   window_center: argmax

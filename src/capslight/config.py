@@ -33,7 +33,9 @@ class BackboneConfig:
 @dataclass
 class MatchingConfig:
     similarity: str = "correlation"  # correlation (the paper) | neg_distance
-    temperature: float = 1.0  # logits are divided by this
+    # Scores are divided by this. Descriptors are unit vectors, so correlations lie in [-1, 1]: with T = 1 the
+    # distribution can never be sharper than e^2 between cells and a network does not learn; 0.1 allows e^20.
+    temperature: float = 0.1
     window_frac: float = 0.125  # fine window side as a fraction of the fine map's side (the paper: 1/8)
     window_center: str = "argmax"  # argmax (the paper) | expectation of the coarse distribution
 
