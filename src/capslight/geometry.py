@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F_nn
-from kornia.geometry.epipolar import fundamental_from_projections
 from kornia.geometry.conversions import convert_points_to_homogeneous
+from kornia.geometry.epipolar import fundamental_from_projections
 
 ALIGN_CORNERS = False  # see the module docstring: used by every grid_sample in capslight
 
@@ -79,7 +79,9 @@ def sample_at_pixels(fmap: torch.Tensor, xy: torch.Tensor, image_hw: tuple[int, 
         ``(B, N, C)`` features. At a cell centre this is exactly the map value there.
     """
     if fmap.ndim != 4 or xy.ndim != 3 or xy.shape[-1] != 2:
-        raise ValueError(f"fmap must be (B, C, h, w) and xy (B, N, 2); got fmap {tuple(fmap.shape)}, xy {tuple(xy.shape)}")
+        raise ValueError(
+            f"fmap must be (B, C, h, w) and xy (B, N, 2); got fmap {tuple(fmap.shape)}, xy {tuple(xy.shape)}"
+        )
     if fmap.shape[0] != xy.shape[0]:
         raise ValueError(f"batch sizes differ: fmap has {fmap.shape[0]}, xy has {xy.shape[0]}")
     grid = pixel_to_normalized(xy, image_hw).to(fmap.dtype).unsqueeze(2)  # (B, N, 1, 2)
@@ -123,7 +125,7 @@ def point_line_distance(x1: torch.Tensor, lines: torch.Tensor, eps: float = 1e-1
 
 
 def check_points_inside(name: str, xy: torch.Tensor, size_hw: tuple[int, int], tol: float = 1e-3) -> None:
-    """Raise ``ValueError`` naming ``name`` when a point of ``(B, N, 2)`` lies outside ``[-0.5, W-0.5] x [-0.5, H-0.5]``."""
+    """Raise ``ValueError`` naming ``name`` if a point of ``(B, N, 2)`` is outside ``[-0.5, W-0.5] x [-0.5, H-0.5]``."""
     h, w = size_hw
     if not torch.isfinite(xy).all():
         raise ValueError(f"{name} has non-finite coordinates")

@@ -172,7 +172,8 @@ def _say_where(run_dir: Path, results: dict[str, Any]) -> None:
     if (run_dir / "figures").exists():
         lines.append(f"[capslight] figures:       {run_dir / 'figures'}")
     if (run_dir / "wandb").exists():
-        lines.append(f"[capslight] W&B (offline): {run_dir / 'wandb'}  (sync with `wandb sync {run_dir}/wandb/offline-run-*`)")
+        lines.append(f"[capslight] W&B (offline): {run_dir / 'wandb'}  "
+                     f"(upload with `wandb sync {run_dir}/wandb/offline-run-*`)")
     if (run_dir / "csv").exists():
         lines.append(f"[capslight] metrics CSV:   {run_dir / 'csv' / 'metrics.csv'}")
     print("\n".join(lines), flush=True)

@@ -1,0 +1,63 @@
+"""The evaluation that ends ``make train``: trained CAPS descriptors against SIFT descriptors at the same SIFT
+keypoints on the test split of the training data (MMA from depth + pose ground truth, relative pose accuracy)."""
+
+from __future__ import annotations
+
+import glob
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import DictConfig
+
+log = logging.getLogger(__name__)
+
+
+def _load_best_into(module, ckpt_path: str | None) -> None:
+    if not ckpt_path or not Path(ckpt_path).is_file():
+        return
+    state = torch.load(ckpt_path, map_location="cpu", weights_only=True)["state_dict"]
+    module.load_state_dict(state)
+
+
+def flatten(res: dict[str, Any]) -> dict[str, float]:
+    """``{"caps/mma@3px": ..., "sift/pose_auc@10": ...}`` from the per-method summary dicts."""
+    flat: dict[str, float] = {}
+    for method, summary in res.get("methods", {}).items():
+        for k, v in summary.items():
+            if isinstance(v, int | float):
+                flat[f"{method}/{k}"] = float(v)
+    return flat
+
+
+def evaluate_after_training(cfg: DictConfig, module, ckpt_path: str | None, run_dir: Path) -> dict[str, Any]:
+    from capslight.evaluation.api import CAPS
+    from capslight.evaluation.methods import build_method
+    from capslight.evaluation.shards_eval import evaluate_shards, format_table
+
+    shards = sorted(glob.glob(cfg.data.test_shards))
+    if not shards:
+        log.warning("no test shards match data.test_shards=%s: skipping the evaluation", cfg.data.test_shards)
+        return {}
+    _load_best_into(module, ckpt_path)
+    net = module.net.eval()
+    device = "cuda" if torch.cuda.is_available() and cfg.trainer.accelerator in ("auto", "gpu", "cuda") else "cpu"
+    caps = CAPS(net.to(device), device=device)
+    e = cfg.evaluation
+    methods = {
+        "caps": build_method("caps", caps=caps, max_keypoints=e.num_keypoints),
+        "sift": build_method("sift", max_keypoints=e.num_keypoints),
+    }
+    res = evaluate_shards(shards, methods, max_pairs=e.max_pairs, num_keypoints=e.num_keypoints,
+                          thresholds=tuple(range(1, 11)))
+    res["flat"] = flatten(res)
+    table = format_table(res, thresholds=tuple(e.thresholds))
+    header = (f"# {cfg.experiment_name}: CAPS ({cfg.model.backbone.name}, supervision={cfg.supervision.name}, "
+              f"ablation={cfg.ablation.name}, {int(module.global_step)} steps) vs SIFT at the same SIFT keypoints\n\n"
+              f"Test split: {len(shards)} shard(s) matching `{cfg.data.test_shards}`.\n\n")
+    (run_dir / "results.md").write_text(header + table + "\n")
+    (run_dir / "evaluation.json").write_text(json.dumps(res, indent=2, default=float))
+    print("\n" + header + table, flush=True)
+    return res

@@ -1,0 +1,202 @@
+"""Training end to end on a tiny embedded dataset: every experiment/ablation/supervision, resume, signals,
+W&B offline, multirun aggregation, non-finite losses."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from capslight.config import register_configs
+from tests.conftest import CONF_DIR, REPO_ROOT
+
+register_configs()
+
+# Small enough for 2 CPU cores: a handful of steps at 96x128 with 32 queries.
+TINY = [
+    "data.image_size=[96,128]",
+    "data.num_queries=32",
+    "data.batch_size=2",
+    "data.num_workers=0",
+    "model.channels_last=false",
+    "trainer.limit_val_batches=1",
+    "trainer.enable_progress_bar=false",
+    "logger=csv",
+    "evaluation.max_pairs=2",
+    "evaluation.num_keypoints=128",
+]
+
+
+def _cfg(tmp: Path, data_root: Path, overrides: list[str]):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="train",
+                       overrides=[f"paths.output_dir={tmp}", f"data.root={data_root}", *TINY, *overrides])
+
+
+def _train(tmp, data_root, overrides):
+    from capslight.training.train import train
+
+    return train(_cfg(tmp, data_root, overrides))
+
+
+def _paper_overrides(name):
+    # The machine has no GPU and no ImageNet weights: run the experiment's structure on what it has.
+    if name == "caps_paper":
+        return ["model.backbone.weights=null", "trainer.accelerator=cpu", "trainer.precision=32-true",
+                "data.num_workers=0", "data.batch_size=2", "data.max_rotation_deg=null"]
+    return []
+
+
+EXPERIMENTS = sorted(p.stem for p in (CONF_DIR / "experiment").glob("*.yaml"))
+ABLATIONS = sorted(p.stem for p in (CONF_DIR / "ablation").glob("*.yaml"))
+SUPERVISIONS = sorted(p.stem for p in (CONF_DIR / "supervision").glob("*.yaml"))
+
+
+@pytest.mark.parametrize(
+    "override",
+    [f"experiment={e}" for e in EXPERIMENTS] + [f"ablation={a}" for a in ABLATIONS]
+    + [f"supervision={s}" for s in SUPERVISIONS],
+)
+def test_fast_dev_run(tmp_path, tiny_synth, override):
+    extra = _paper_overrides(override.split("=")[1]) if override.startswith("experiment=") else []
+    res = _train(tmp_path, tiny_synth, [override, "trainer.fast_dev_run=true", *TINY, *extra])
+    assert res["global_step"] == 1
+    m = res["train_metrics"]
+    assert "train/total" in m and torch.isfinite(torch.tensor(m["train/total"]))
+    assert (tmp_path / "results.json").is_file()
+
+
+def _weights(ckpt):
+    return torch.load(ckpt, map_location="cpu", weights_only=True)["state_dict"]
+
+
+def test_resume_matches_uninterrupted_run(tmp_path, tiny_synth):
+    common = ["trainer.precision=32-true", "trainer.val_check_interval=100", "evaluation.enabled=false",
+              "callbacks.every_n_train_steps=1", "data.augment=true", "seed=7"]
+    a = _train(tmp_path / "a", tiny_synth, [*common, "trainer.max_steps=6"])
+    _train(tmp_path / "b", tiny_synth, [*common, "trainer.max_steps=3"])  # 3 of 4 batches of the first epoch
+    b = _train(tmp_path / "b", tiny_synth, [*common, "trainer.max_steps=6", "ckpt_path=last"])
+    assert a["global_step"] == b["global_step"] == 6
+    wa, wb = _weights(tmp_path / "a/checkpoints/last.ckpt"), _weights(tmp_path / "b/checkpoints/last.ckpt")
+    assert wa.keys() == wb.keys()
+    for k in wa:
+        torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=1e-6, msg=k)
+    # And a different seed really gives different weights (the comparison above can fail).
+    c = _train(tmp_path / "c", tiny_synth, [*common[:-1], "seed=8", "trainer.max_steps=6"])
+    assert c["global_step"] == 6
+    wc = _weights(tmp_path / "c/checkpoints/last.ckpt")
+    assert any(not torch.equal(wa[k], wc[k]) for k in wa if wa[k].is_floating_point())
+
+
+def test_checkpoint_loads_weights_only_and_rebuilds_the_net(tmp_path, tiny_synth):
+    _train(tmp_path, tiny_synth, ["trainer.max_steps=2", "evaluation.enabled=false", "trainer.precision=32-true"])
+    ck = torch.load(tmp_path / "checkpoints/last.ckpt", map_location="cpu", weights_only=True)
+    assert ck["hyper_parameters"]["cfg"]["model"]["backbone"]["name"] == "resnet18"
+    assert all(k.startswith(("net.", "loss_fn.")) for k in ck["state_dict"])
+
+
+def test_nonfinite_loss_never_reaches_the_weights(tmp_path, tiny_synth, monkeypatch):
+    from capslight.training import module as module_mod
+
+    real_init = module_mod.CAPSModule.__init__
+
+    def patched_init(self, cfg):
+        real_init(self, cfg)
+        inner = self.loss_fn
+
+        def nan_loss(out, batch):
+            d = inner(out, batch)
+            d["total"] = d["total"] * float("nan")
+            return d
+
+        self.loss_fn = nan_loss
+
+    monkeypatch.setattr(module_mod.CAPSModule, "__init__", patched_init)
+    with pytest.raises(module_mod.NonFiniteLossError, match="consecutive non-finite"):
+        _train(tmp_path, tiny_synth, ["trainer.max_steps=20", "evaluation.enabled=false",
+                                      "callbacks.max_consecutive_nonfinite=3"])
+
+
+def _cli(args, cwd, **kw):
+    env = {**os.environ, "WANDB_MODE": "offline", "WANDB_SILENT": "true", "HYDRA_FULL_ERROR": "1"}
+    return subprocess.Popen([sys.executable, "-m", "capslight.training.train", *args], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
+
+
+def test_sigterm_saves_a_checkpoint(tmp_path, tiny_synth):
+    run = tmp_path / "run"
+    p = _cli([f"hydra.run.dir={run}", f"data.root={tiny_synth}", *TINY, "trainer.max_steps=100000",
+              "trainer.val_check_interval=100000", "evaluation.enabled=false", "logger.figure_every_n_steps=1000000"],
+             cwd=tmp_path)
+    deadline = time.time() + 240
+    lines = []
+    for line in p.stdout:  # wait until training has begun
+        lines.append(line)
+        if "Trainable params" in line or time.time() > deadline:
+            break
+    time.sleep(4)
+    p.send_signal(signal.SIGTERM)
+    out, _ = p.communicate(timeout=240)
+    text = "".join(lines) + out
+    assert p.returncode == 0, text[-3000:]
+    assert "SIGTERM: checkpoint saved" in text
+    ck = torch.load(run / "checkpoints/last.ckpt", map_location="cpu", weights_only=True)
+    assert ck["global_step"] >= 1
+
+
+def test_wandb_offline_run_has_the_logged_keys(tmp_path, tiny_synth):
+    res = _train(tmp_path, tiny_synth, ["logger=wandb", "trainer.max_steps=3", "trainer.val_check_interval=3",
+                                        "logger.figure_every_n_steps=2", "evaluation.enabled=false"])
+    assert res["global_step"] == 3
+    runs = list((tmp_path / "wandb").glob("offline-run-*"))
+    assert len(runs) == 1, list((tmp_path).rglob("*"))
+    summary = json.loads((runs[0] / "files" / "wandb-summary.json").read_text())
+    for key in ("train/total", "train/fine/epipolar", "train/coarse/epipolar", "val/epipolar_px"):
+        assert key in summary, sorted(summary)
+    assert (runs[0] / "files" / "config.yaml").is_file()
+    assert list((tmp_path / "figures").glob("train_step*.png"))
+
+
+def test_multirun_jobs_have_own_dirs_and_an_aggregated_table(tmp_path, tiny_synth):
+    sweep = tmp_path / "sweep"
+    p = _cli(["-m", f"hydra.sweep.dir={sweep}", f"data.root={tiny_synth}", *TINY, "trainer.max_steps=2",
+              "trainer.val_check_interval=2", "supervision=pose,gt_l2"], cwd=tmp_path)
+    out, _ = p.communicate(timeout=600)
+    assert p.returncode == 0, out[-4000:]
+    jobs = sorted(d for d in sweep.iterdir() if d.is_dir() and (d / "results.json").is_file())
+    assert len(jobs) == 2 and jobs[0] != jobs[1]
+    sups = {json.loads((j / "results.json").read_text())["config"]["supervision"]["name"] for j in jobs}
+    assert sups == {"pose", "gt_l2"}
+    table = (sweep / "summary.md").read_text()
+    assert "| pose |" in table and "| gt_l2 |" in table and "caps/mma@3px" in table
+    assert (sweep / "summary.csv").is_file() and (sweep / "mma_curves.png").is_file()
+
+
+@pytest.mark.slow
+def test_ddp_two_cpu_processes(tmp_path, tiny_synth):
+    run = tmp_path / "ddp"
+    p = _cli([f"hydra.run.dir={run}", f"data.root={tiny_synth}", *TINY, "trainer=ddp", "trainer.accelerator=cpu",
+              "trainer.devices=2", "trainer.precision=32-true", "trainer.max_steps=2", "evaluation.enabled=false",
+              "trainer.val_check_interval=2"], cwd=tmp_path)
+    out, _ = p.communicate(timeout=900)
+    assert p.returncode == 0, out[-4000:]
+    assert json.loads((run / "results.json").read_text())["global_step"] == 2
+
+
+def test_bad_config_fails_before_reading_data(tmp_path):
+    from capslight.training.train import train
+
+    cfg = _cfg(tmp_path, tmp_path / "does-not-exist", ["optim.lr=-1"])
+    with pytest.raises(ValueError, match=r"optim\.lr"):
+        train(cfg)
+
+
+_ = REPO_ROOT
