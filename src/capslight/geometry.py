@@ -5,8 +5,9 @@ Conventions (tested in ``tests/test_geometry.py``):
 * A point ``(x, y)`` is in **pixels** of the image it belongs to, **origin at the centre of the top-left
   pixel**: the centre of pixel (row i, column j) is ``(x, y) = (j, i)``; the image covers
   ``[-0.5, W - 0.5] x [-0.5, H - 0.5]``.
-* A feature map of stride ``s`` has cell ``(i, j)`` centred on image pixel ``(s * j + (s - 1) / 2, s * i + (s - 1) / 2)``
-  (it pools pixels ``s*j .. s*j + s - 1``). Feature-map coordinates are converted with :func:`image_to_feature`.
+* A feature map of stride ``s`` has cell ``(i, j)`` centred on image pixel
+  ``(s * j + (s - 1) / 2, s * i + (s - 1) / 2)`` (it pools pixels ``s*j .. s*j + s - 1``).
+  Feature-map coordinates are converted with :func:`image_to_feature`.
 * Sampling uses ``grid_sample(..., align_corners=False)`` with the image-size normalisation of
   :func:`pixel_to_normalized`: with ``align_corners=False`` the normalised range [-1, 1] spans the *edges* of the
   image, so the same normalised grid addresses the same physical point in the image and in every feature map whose
