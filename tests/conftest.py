@@ -36,3 +36,13 @@ def _seed_everything():
     np.random.seed(0)
     torch.manual_seed(0)
     yield
+
+
+@pytest.fixture(scope="session")
+def tiny_synth(tmp_path_factory) -> Path:
+    """A tiny embedded dataset (8 pairs per split, 240x320): a folder with train/ val/ test/ shards and .complete."""
+    from capslight.data.synth import build_synth_dataset
+
+    out = tmp_path_factory.mktemp("tiny_synth")
+    build_synth_dataset(out, seed=0, splits={"train": 8, "val": 8, "test": 8}, progress=False)
+    return out

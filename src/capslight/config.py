@@ -98,6 +98,7 @@ class DataConfig:
     max_bad_fraction: float = 0.01  # more bad samples than this stops the run, naming the shards
     max_val_pairs: int | None = None
     max_rotation_deg: float | None = None  # drop pairs with a larger relative rotation (MegaDepth: 80)
+    depth_rel_tol: float = 0.05  # ground truth from depth: max relative depth disagreement in view 1 (occlusion)
 
 
 @dataclass

@@ -9,12 +9,12 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import torch
-import torchvision.transforms.v2.functional as TF
 
 __all__ = [
     "IMAGENET_MEAN",
     "IMAGENET_STD",
     "normalize",
+    "normalize_np",
     "to_tensor",
     "resize_crop",
     "scale_intrinsics",
@@ -101,34 +101,57 @@ def transform_points(xy: np.ndarray, params: tuple[float, float, float, float]) 
     return out
 
 
+def _gray(image: np.ndarray) -> np.ndarray:
+    # ITU-R 601 luma, the weights torchvision's rgb_to_grayscale uses.
+    return image[..., 0] * 0.299 + image[..., 1] * 0.587 + image[..., 2] * 0.114
+
+
 def color_jitter(
-    image: torch.Tensor,
+    image: np.ndarray,
     rng: np.random.Generator,
     brightness: float = 1.0,
     contrast: float = 1.0,
     saturation: float = 1.0,
     hue: float = 0.4,
-) -> torch.Tensor:
-    """torchvision-style colour jitter of ``(3, H, W)`` in [0, 1] with factors drawn from ``rng``.
+) -> np.ndarray:
+    """torchvision-style colour jitter of float32 ``(H, W, 3)`` RGB in [0, 1], factors drawn from ``rng``.
 
-    Factors are drawn like ``torchvision.transforms.ColorJitter``: brightness/contrast/saturation uniform in
-    ``[max(0, 1 - v), 1 + v]``, hue uniform in ``[-hue, hue]``, applied in a random order.
+    As ``torchvision.transforms.ColorJitter``: brightness/contrast/saturation factors uniform in
+    ``[max(0, 1 - v), 1 + v]``, hue shift uniform in ``[-hue, hue]`` (fraction of the hue circle), applied in a
+    random order, each followed by clipping to [0, 1]. Written with numpy/OpenCV so it costs the same in the main
+    process and in workers (torch's per-op threading made it ~20x slower on a busy 2-core machine).
     """
     if not 0 <= hue <= 0.5:
         raise ValueError(f"hue must be in [0, 0.5]; got {hue}")
+    if image.dtype != np.float32 or image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError(f"image must be float32 (H, W, 3); got {image.dtype} {image.shape}")
     ops = []
     if brightness > 0:
         f = rng.uniform(max(0.0, 1 - brightness), 1 + brightness)
-        ops.append(lambda im, f=f: TF.adjust_brightness(im, f))
+        ops.append(lambda im, f=f: im * np.float32(f))
     if contrast > 0:
         f = rng.uniform(max(0.0, 1 - contrast), 1 + contrast)
-        ops.append(lambda im, f=f: TF.adjust_contrast(im, f))
+        ops.append(lambda im, f=f: im * np.float32(f) + np.float32((1 - f) * _gray(im).mean()))
     if saturation > 0:
         f = rng.uniform(max(0.0, 1 - saturation), 1 + saturation)
-        ops.append(lambda im, f=f: TF.adjust_saturation(im, f))
+        ops.append(lambda im, f=f: im * np.float32(f) + (np.float32(1 - f) * _gray(im))[..., None])
     if hue > 0:
         f = rng.uniform(-hue, hue)
-        ops.append(lambda im, f=f: TF.adjust_hue(im, f))
+
+        def _hue(im, f=f):
+            hsv = cv2.cvtColor(np.ascontiguousarray(im), cv2.COLOR_RGB2HSV)  # float32: H in [0, 360)
+            hsv[..., 0] = np.mod(hsv[..., 0] + np.float32(f * 360.0), 360.0)
+            return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
+
+        ops.append(_hue)
+    image = image.copy()
     for i in rng.permutation(len(ops)):
-        image = ops[i](image)
-    return image.clamp_(0.0, 1.0)
+        image = np.clip(ops[i](image), 0.0, 1.0, dtype=np.float32)
+    return image
+
+
+def normalize_np(image: np.ndarray) -> torch.Tensor:
+    """float32 ``(H, W, 3)`` in [0, 1] -> ImageNet-normalised ``(3, H, W)`` tensor."""
+    mean = np.asarray(IMAGENET_MEAN, np.float32)
+    std = np.asarray(IMAGENET_STD, np.float32)
+    return torch.from_numpy(np.ascontiguousarray(((image - mean) / std).transpose(2, 0, 1)))

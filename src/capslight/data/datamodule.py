@@ -1,0 +1,122 @@
+"""``PosePairDataModule``: train/val/test ``PosePairDataset``s over shard globs, built from ``DataConfig``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import lightning as L
+import torch
+from torch.utils.data import DataLoader
+
+from capslight.data.dataset import PosePairDataset
+from capslight.training.resumable import EpochSeededSampler, ResumableDataLoader
+
+__all__ = ["PosePairDataModule", "worker_init"]
+
+
+def _get(cfg: Any, key: str, default: Any = None) -> Any:
+    if isinstance(cfg, dict):
+        return cfg.get(key, default)
+    return getattr(cfg, key, default)
+
+
+def worker_init(_worker_id: int) -> None:
+    """One intra-op thread per worker: the workers already use the cores (and no RNG is seeded here on purpose:
+    all per-sample randomness comes from ``(seed, epoch, index)``)."""
+    torch.set_num_threads(1)
+
+
+class PosePairDataModule(L.LightningDataModule):
+    """Shards -> fixed-size batches of the contract in ``docs/contracts.md``.
+
+    ``PosePairDataModule(cfg.data, seed=cfg.seed)``. The shard globs are ``cfg.train_shards`` etc. (interpolated
+    from ``cfg.root``); HDF5 files are opened lazily in each worker. ``bad_samples`` / ``bad_shards`` count the
+    samples that were replaced because their data were bad (summed over the splits that were set up).
+    """
+
+    def __init__(self, cfg: Any, seed: int = 0):
+        super().__init__()
+        self.cfg = cfg
+        self.seed = int(seed)
+        self.train_set: PosePairDataset | None = None
+        self.val_set: PosePairDataset | None = None
+        self.test_set: PosePairDataset | None = None
+        self._train_sampler: EpochSeededSampler | None = None
+
+    def _dataset(self, split: str) -> PosePairDataset:
+        c = self.cfg
+        train = split == "train"
+        shards = _get(c, f"{split}_shards")
+        if shards is None:
+            raise ValueError(f"data.{split}_shards is not set")
+        return PosePairDataset(
+            shards if isinstance(shards, str) else list(shards),
+            image_size=list(_get(c, "image_size", (240, 320))),
+            num_queries=int(_get(c, "num_queries", 500)),
+            sift_fraction=float(_get(c, "sift_fraction", 0.9)),
+            augment=train and bool(_get(c, "augment", True)),
+            jitter=_get(c, "color_jitter"),
+            seed=self.seed + {"train": 0, "val": 1, "test": 2}[split],
+            max_rotation_deg=_get(c, "max_rotation_deg"),
+            max_pairs=None if train else _get(c, "max_val_pairs"),
+            depth_rel_tol=float(_get(c, "depth_rel_tol", 0.05)),
+            max_bad_fraction=float(_get(c, "max_bad_fraction", 0.01)),
+        )
+
+    def setup(self, stage: str | None = None) -> None:
+        if stage in (None, "fit") and self.train_set is None:
+            self.train_set = self._dataset("train")
+        if stage in (None, "fit", "validate") and self.val_set is None:
+            self.val_set = self._dataset("val")
+        if stage in (None, "test") and self.test_set is None:
+            self.test_set = self._dataset("test")
+
+    def _loader(self, ds: PosePairDataset, train: bool) -> DataLoader:
+        workers = int(_get(self.cfg, "num_workers", 0))
+        bs = int(_get(self.cfg, "batch_size", 4))
+        kw = dict(num_workers=workers, worker_init_fn=worker_init if workers > 0 else None,
+                  persistent_workers=False, pin_memory=False)
+        if train:
+            if len(ds) < bs:
+                raise ValueError(f"data.batch_size={bs} is larger than the {len(ds)} training pairs")
+            # Shuffled from (seed, epoch), sharded across DDP ranks, resumable mid-epoch; indices carry the
+            # epoch, so the dataset derives per-sample randomness from (seed, epoch, index). Full batches only.
+            self._train_sampler = EpochSeededSampler(len(ds), seed=self.seed, shuffle=True)
+            return ResumableDataLoader(ds, sampler=self._train_sampler, batch_size=bs, **kw)
+        return DataLoader(ds, batch_size=bs, shuffle=False, drop_last=False, **kw)
+
+    def train_dataloader(self) -> DataLoader:
+        if self.train_set is None:
+            self.setup("fit")
+        return self._loader(self.train_set, train=True)
+
+    def val_dataloader(self) -> DataLoader:
+        if self.val_set is None:
+            self.setup("validate")
+        return self._loader(self.val_set, train=False)
+
+    def test_dataloader(self) -> DataLoader:
+        if self.test_set is None:
+            self.setup("test")
+        return self._loader(self.test_set, train=False)
+
+    def set_epoch(self, epoch: int) -> None:
+        """Reshuffle the training order (Lightning also calls the sampler's ``set_epoch`` itself)."""
+        if self._train_sampler is not None:
+            self._train_sampler.set_epoch(epoch)
+
+    # -- bad-sample counters -----------------------------------------------------------------------------------
+    def _sets(self) -> list[PosePairDataset]:
+        return [d for d in (self.train_set, self.val_set, self.test_set) if d is not None]
+
+    @property
+    def bad_samples(self) -> int:
+        return sum(d.bad_samples for d in self._sets())
+
+    @property
+    def bad_shards(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for d in self._sets():
+            for k, v in d.bad_shards.items():
+                out[k] = out.get(k, 0) + v
+        return out

@@ -1,0 +1,354 @@
+"""``PosePairDataset``: pairs from shards -> the training batch items of ``docs/contracts.md``.
+
+Every random choice of a sample (query points, colour jitter) comes from a generator seeded by
+``(seed, epoch, index)``: the train sampler yields keys ``k = epoch * len + index``
+(``capslight.training.resumable.EpochSeededSampler``; a plain index is epoch 0), so a sample does not depend on
+which worker made it or in what order, and the same seed gives the same batches with any number of workers.
+
+Bad samples (an undecodable image, a missing key, a non-finite pose) are replaced by another deterministic sample
+and counted in shared memory (visible in the main process whatever the worker count); more than
+``max_bad_fraction`` of them stops the run with an error naming the shards.
+"""
+
+from __future__ import annotations
+
+import glob
+import multiprocessing as mp
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from capslight.data.keypoints import detect_sift
+from capslight.data.shards import ShardError, ShardReader
+from capslight.data.transforms import color_jitter, normalize_np, resize_crop, transform_points
+from capslight.geometry import epipolar_lines, fundamental_from_pose
+
+__all__ = [
+    "resolve_shards",
+    "PosePairDataset",
+    "BadDataError",
+    "lines_cross_image",
+    "gt_from_depth",
+    "sample_queries",
+]
+
+_MAX_REPLACEMENTS = 16
+
+
+class BadDataError(RuntimeError):
+    """Too many bad samples; ``shards`` names the shards they came from."""
+
+    def __init__(self, msg: str, shards: Sequence[str]):
+        self.shards = list(shards)
+        super().__init__(msg)
+
+
+def resolve_shards(spec: str | Path | Sequence[str | Path]) -> list[Path]:
+    """A glob, a folder (``*.h5`` inside), a file, or a list of those -> sorted shard paths (ValueError if none)."""
+    specs = [spec] if isinstance(spec, str | Path) else list(spec)
+    out: list[Path] = []
+    for s in specs:
+        p = Path(s)
+        if p.is_dir():
+            out += sorted(p.glob("*.h5"))
+        elif any(ch in str(s) for ch in "*?["):
+            out += sorted(Path(m) for m in glob.glob(str(s)))
+        elif p.is_file():
+            out.append(p)
+        else:
+            raise ValueError(f"no shard at {s}")
+    out = [p for p in out if not p.name.endswith(".tmp")]
+    if not out:
+        raise ValueError(f"no shards match {spec}")
+    return out
+
+
+def lines_cross_image(lines: torch.Tensor, size_hw: tuple[int, int]) -> torch.Tensor:
+    """``(..., 3)`` lines -> ``(...)`` bool: the line passes through the image ``[-0.5, W-0.5] x [-0.5, H-0.5]``.
+
+    A line crosses a convex rectangle iff its four corners are not all strictly on one side. A degenerate line
+    (``a = b = 0``) crosses nothing.
+    """
+    h, w = size_hw
+    corners = lines.new_tensor([[-0.5, -0.5, 1], [w - 0.5, -0.5, 1], [-0.5, h - 0.5, 1], [w - 0.5, h - 0.5, 1]])
+    side = lines @ corners.T  # (..., 4)
+    crosses = (side.amax(-1) >= 0) & (side.amin(-1) <= 0)
+    return crosses & (lines[..., :2].norm(dim=-1) > 1e-12 * lines.norm(dim=-1).clamp_min(1e-30))
+
+
+def _bilinear_depth(depth: np.ndarray, xy: np.ndarray, rel_tol: float) -> np.ndarray:
+    """Depth at sub-pixel points ``(M, 2)``; 0 where a neighbour is unknown or the four disagree (a depth edge)."""
+    h, w = depth.shape
+    x, y = xy[:, 0], xy[:, 1]
+    x0 = np.floor(x).astype(np.int64)
+    y0 = np.floor(y).astype(np.int64)
+    inside = (x0 >= 0) & (y0 >= 0) & (x0 + 1 < w) & (y0 + 1 < h)
+    # Points in the outermost half pixel use their nearest pixel.
+    edge = ~inside & (x > -0.5) & (y > -0.5) & (x < w - 0.5) & (y < h - 0.5)
+    out = np.zeros(len(xy), np.float64)
+    if inside.any():
+        xi, yi = x0[inside], y0[inside]
+        fx, fy = x[inside] - xi, y[inside] - yi
+        d = np.stack([depth[yi, xi], depth[yi, xi + 1], depth[yi + 1, xi], depth[yi + 1, xi + 1]], -1).astype(
+            np.float64)
+        ok = (d.min(-1) > 0) & (d.max(-1) <= d.min(-1) * (1 + rel_tol))
+        val = (d[:, 0] * (1 - fx) * (1 - fy) + d[:, 1] * fx * (1 - fy) + d[:, 2] * (1 - fx) * fy
+               + d[:, 3] * fx * fy)
+        out[inside] = np.where(ok, val, 0.0)
+    if edge.any():
+        xi = np.clip(np.round(x[edge]).astype(np.int64), 0, w - 1)
+        yi = np.clip(np.round(y[edge]).astype(np.int64), 0, h - 1)
+        out[edge] = depth[yi, xi]
+    return out
+
+
+def gt_from_depth(
+    xy0: np.ndarray,
+    depth0: np.ndarray,
+    depth1: np.ndarray,
+    K0: np.ndarray,
+    K1: np.ndarray,
+    T_0to1: np.ndarray,
+    rel_tol: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ground-truth matches ``(M, 2)`` in image 1 and validity ``(M,)`` of points ``xy0 (M, 2)`` of image 0.
+
+    Unprojects with ``depth0``, transforms by ``T_0to1``, projects with ``K1``; valid where the depth is known,
+    the projection is in front of camera 1 and inside image 1, and ``depth1`` there agrees with the transformed
+    depth to ``rel_tol`` (otherwise the point is occluded in view 1).
+    """
+    z0 = _bilinear_depth(depth0, xy0.astype(np.float64), rel_tol)
+    X0 = np.concatenate([xy0, np.ones((len(xy0), 1))], 1) @ np.linalg.inv(K0).T * z0[:, None]
+    X1 = X0 @ T_0to1[:3, :3].T + T_0to1[:3, 3]
+    z1 = X1[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x1 = X1 @ K1.T
+        x1 = x1[:, :2] / x1[:, 2:3]
+    h, w = depth1.shape
+    valid = (z0 > 0) & (z1 > 1e-9) & np.isfinite(x1).all(1)
+    valid &= (x1[:, 0] >= -0.5) & (x1[:, 0] <= w - 0.5) & (x1[:, 1] >= -0.5) & (x1[:, 1] <= h - 0.5)
+    d1 = np.zeros(len(xy0))
+    if valid.any():
+        d1[valid] = _bilinear_depth(depth1, x1[valid], rel_tol)
+    valid &= (d1 > 0) & (np.abs(d1 - z1) <= rel_tol * np.abs(z1))
+    return np.where(valid[:, None], x1, 0.0).astype(np.float32), valid
+
+
+def sample_queries(
+    rng: np.random.Generator,
+    keypoints: np.ndarray,
+    F: torch.Tensor,
+    size_hw: tuple[int, int],
+    num_queries: int,
+    sift_fraction: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``num_queries`` query points ``(N, 2)`` of image 0 and their mask ``(N,)``.
+
+    ``round(sift_fraction * N)`` come from ``keypoints`` (inside image 0), the rest are uniform random; candidates
+    whose epipolar line misses image 1 are pruned (the paper's pruning). A shortfall of SIFT points is filled with
+    random ones; if still short, pruned candidates pad the array with ``mask = False``.
+    """
+    h, w = size_hw
+    kp = keypoints[(keypoints[:, 0] >= 0) & (keypoints[:, 0] <= w - 1) & (keypoints[:, 1] >= 0)
+                   & (keypoints[:, 1] <= h - 1)] if len(keypoints) else np.zeros((0, 2), np.float32)
+    kp = kp[rng.permutation(len(kp))]
+    rnd = rng.uniform([0, 0], [w - 1, h - 1], (2 * num_queries, 2)).astype(np.float32)
+    cand = np.concatenate([kp, rnd]).astype(np.float32)
+    is_sift = np.arange(len(cand)) < len(kp)
+    lines = epipolar_lines(F[None].double(), torch.from_numpy(cand)[None].double())[0]
+    ok = lines_cross_image(lines, size_hw).numpy()
+    n_sift = min(int(round(sift_fraction * num_queries)), int((ok & is_sift).sum()))
+    chosen = list(np.flatnonzero(ok & is_sift)[:n_sift])
+    chosen += list(np.flatnonzero(ok & ~is_sift)[: num_queries - len(chosen)])
+    n_valid = len(chosen)
+    if n_valid < num_queries:
+        chosen += list(np.flatnonzero(~ok)[: num_queries - n_valid])
+    q = np.zeros((num_queries, 2), np.float32)
+    mask = np.zeros(num_queries, bool)
+    q[: len(chosen)] = cand[chosen]
+    mask[:n_valid] = True
+    return q, mask
+
+
+class PosePairDataset(Dataset):
+    """Pose pairs from shards; ``ds[epoch * len(ds) + i]`` (or ``ds[(epoch, i)]``) is one batch-contract item.
+
+    Args:
+        shards: glob / folder / file / list of them.
+        image_size: ``(H, W)`` of the output images.
+        num_queries: N (fixed; padding is masked out).
+        sift_fraction: fraction of queries at stored SIFT keypoints.
+        augment: colour jitter (``jitter`` = dict or ColorJitterConfig with brightness/contrast/saturation/hue/p).
+        max_rotation_deg: drop pairs with a larger stored relative rotation.
+        max_pairs: keep this many pairs, evenly spaced (deterministic validation subsets).
+        depth_rel_tol: depth-consistency tolerance of the ground truth.
+        max_bad_fraction: more bad samples than this fraction raises :class:`BadDataError`.
+    """
+
+    def __init__(
+        self,
+        shards: str | Path | Sequence[str | Path],
+        image_size: Sequence[int] = (240, 320),
+        num_queries: int = 500,
+        sift_fraction: float = 0.9,
+        augment: bool = False,
+        jitter: Any = None,
+        seed: int = 0,
+        max_rotation_deg: float | None = None,
+        max_pairs: int | None = None,
+        depth_rel_tol: float = 0.05,
+        max_bad_fraction: float = 0.01,
+        num_sift: int = 1024,
+    ):
+        self.shard_paths = resolve_shards(shards)
+        self.readers = [ShardReader(p) for p in self.shard_paths]
+        self.image_size = (int(image_size[0]), int(image_size[1]))
+        self.num_queries = int(num_queries)
+        self.sift_fraction = float(sift_fraction)
+        self.augment = bool(augment)
+        self.jitter = _jitter_dict(jitter)
+        self.seed = int(seed)
+        self.depth_rel_tol = float(depth_rel_tol)
+        self.max_bad_fraction = float(max_bad_fraction)
+        self.num_sift = int(num_sift)
+        index = []
+        for s, r in enumerate(self.readers):
+            rot = r.pairs_table()["rotation_deg"]
+            keep = np.arange(len(r)) if max_rotation_deg is None else np.flatnonzero(rot <= max_rotation_deg)
+            index.append(np.stack([np.full(len(keep), s), keep], 1))
+        idx = np.concatenate(index).astype(np.int64) if index else np.zeros((0, 2), np.int64)
+        if max_pairs is not None and len(idx) > max_pairs:
+            idx = idx[np.linspace(0, len(idx) - 1, int(max_pairs)).round().astype(np.int64)]
+        if len(idx) == 0:
+            raise ValueError(f"no pairs in {[str(p) for p in self.shard_paths]} (after max_rotation_deg)")
+        self.index = idx  # (P, 2) shard, pair: O(pairs) integers, no images are preloaded
+        # Shared counters: inherited by DataLoader workers (fork or spawn), read in the main process.
+        self._bad = mp.Array("l", len(self.readers))
+        self._seen = mp.Value("l", 0)
+
+    # -- bad-sample accounting ------------------------------------------------------------------------------------
+    @property
+    def bad_samples(self) -> int:
+        return int(sum(self._bad[:]))
+
+    @property
+    def samples_seen(self) -> int:
+        return int(self._seen.value)
+
+    @property
+    def bad_shards(self) -> dict[str, int]:
+        """``{shard file name: bad samples}`` for shards with at least one."""
+        return {self.shard_paths[i].name: int(c) for i, c in enumerate(self._bad[:]) if c}
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, key: int | tuple[int, int]) -> dict[str, Any]:
+        if isinstance(key, int | np.integer):
+            epoch, i = divmod(int(key), len(self))  # k = epoch * n + i (EpochSeededSampler)
+        else:
+            epoch, i = int(key[0]), int(key[1])
+        with self._seen.get_lock():
+            self._seen.value += 1
+        last: Exception | None = None
+        for attempt in range(_MAX_REPLACEMENTS):
+            # The replacement of a bad sample is itself deterministic in (index, attempt).
+            j = i if attempt == 0 else int(np.random.default_rng([self.seed, i, attempt]).integers(len(self)))
+            try:
+                return self.load(j, epoch)
+            except (ShardError, ValueError) as e:
+                last = e
+                s = int(self.index[j, 0])
+                with self._bad.get_lock():
+                    self._bad[s] += 1
+                self._check_bad()
+        raise BadDataError(f"{_MAX_REPLACEMENTS} bad samples in a row around index {i}: {last}",
+                           list(self.bad_shards))
+
+    def _check_bad(self) -> None:
+        bad = self.bad_samples
+        if bad > self.max_bad_fraction * max(self.samples_seen, len(self)):
+            shards = self.bad_shards
+            raise BadDataError(
+                f"{bad} bad samples (more than data.max_bad_fraction={self.max_bad_fraction} of "
+                f"{max(self.samples_seen, len(self))}); bad shards: {shards}", list(shards))
+
+    # -- one sample -------------------------------------------------------------------------------------------------
+    def load(self, j: int, epoch: int = 0) -> dict[str, Any]:
+        """Item ``j`` of the (filtered) pair list; raises ``ShardError``/``ValueError`` for bad data."""
+        s, p = (int(v) for v in self.index[j])
+        r = self.readers[s]
+        rng = np.random.default_rng([self.seed, epoch, j])
+        pair = r.pair(p)
+        H, W = self.image_size
+        views = []
+        for v in ("image0", "image1"):
+            k = pair[v]
+            cam = r.camera(k)
+            if not (np.isfinite(cam["K"]).all() and np.isfinite(cam["T_w2c"]).all()):
+                raise ShardError(r.path, f"images/{'K' if not np.isfinite(cam['K']).all() else 'T_w2c'}[{k}]",
+                                 "non-finite camera")
+            img = r.image(k)
+            depth = r.depth(k)
+            kp = r.keypoints(k) if v == "image0" else None
+            if v == "image0" and kp is None and self.sift_fraction > 0:
+                kp = detect_sift(img, self.num_sift)  # shards without stored candidates (slow path)
+            img2, K2, d2, params = resize_crop(img, cam["K"], (H, W), depth)
+            if kp is not None:
+                kp = transform_points(kp, params)
+            views.append((img2, K2, d2, kp, cam["T_w2c"]))
+        (im0, K0, d0, kp0, T0), (im1, K1, d1, _, T1) = views
+        T_0to1 = T1 @ np.linalg.inv(T0)
+        if not np.isfinite(T_0to1).all():
+            raise ShardError(r.path, f"images/T_w2c[{pair['image0']}]", "singular pose")
+        Ft = fundamental_from_pose(torch.from_numpy(K0)[None], torch.from_numpy(K1)[None],
+                                   torch.from_numpy(T_0to1)[None])[0]
+        q, qmask = sample_queries(rng, kp0 if kp0 is not None else np.zeros((0, 2), np.float32), Ft, (H, W),
+                                  self.num_queries, self.sift_fraction)
+        has_gt = d0 is not None and d1 is not None
+        if has_gt:
+            gt1, gmask = gt_from_depth(q, d0, d1, K0, K1, T_0to1, self.depth_rel_tol)
+            gmask &= qmask
+            gt1[~gmask] = 0
+        else:
+            gt1, gmask = np.zeros_like(q), np.zeros(len(q), bool)
+        t0, t1 = im0.astype(np.float32) / 255.0, im1.astype(np.float32) / 255.0
+        if self.augment:
+            jit = self.jitter
+            params = {k: jit[k] for k in ("brightness", "contrast", "saturation", "hue")}
+            if rng.random() < jit["p"]:
+                t0 = color_jitter(t0, rng, **params)
+            if rng.random() < jit["p"]:
+                t1 = color_jitter(t1, rng, **params)
+        return {
+            "image0": normalize_np(t0),
+            "image1": normalize_np(t1),
+            "K0": torch.from_numpy(K0).float(),
+            "K1": torch.from_numpy(K1).float(),
+            "T_0to1": torch.from_numpy(T_0to1).float(),
+            "F": Ft.float(),
+            "query0": torch.from_numpy(q),
+            "query_mask": torch.from_numpy(qmask),
+            "gt1": torch.from_numpy(gt1),
+            "gt_mask": torch.from_numpy(gmask),
+            "has_gt": torch.tensor(has_gt),
+            "scene": pair["scene"],
+            "pair_id": f"{r.path.name}:{p}",
+        }
+
+
+def _jitter_dict(jitter: Any) -> dict[str, float]:
+    d = {"brightness": 1.0, "contrast": 1.0, "saturation": 1.0, "hue": 0.4, "p": 1.0}
+    if jitter is None:
+        return d
+    for k in d:
+        if isinstance(jitter, dict):
+            if k in jitter:
+                d[k] = float(jitter[k])
+        elif hasattr(jitter, k):
+            d[k] = float(getattr(jitter, k))
+    return d

@@ -1,0 +1,529 @@
+"""The embedded default dataset: piecewise-planar scenes textured with scikit-image's bundled photographs.
+
+A scene is a room corner (a floor, a back wall and optionally side walls) with a few boxes on the floor; every
+plane is textured with a crop of a real photograph that ships inside the scikit-image wheel (read from
+``skimage.data``'s folder directly, so nothing is ever fetched). Views are rendered by exact ray casting: every pixel
+ray is intersected with every plane (the per-pixel form of the plane-induced homography), the nearest hit wins (a
+z-buffer), and the texture is sampled with ``cv2.remap`` from a mip level that matches the footprint. Depth is
+therefore exact (z along the optical axis, 0 where no plane is hit) and occlusions are right.
+
+Per view, illumination (light direction, ambient level), gain, gamma, colour tint, blur and noise change, and the
+camera moves around the scene so relative rotations run from a few degrees to ``max_rotation_deg`` (60).
+Train, val and test use disjoint photographs. Every shard is a pure function of ``(seed, split, shard index)``,
+so an interrupted build resumes by skipping finished shards and still yields the same dataset.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from capslight.data.keypoints import detect_sift
+from capslight.data.shards import ShardReader, ShardWriter, rotation_angle_deg
+
+__all__ = [
+    "SPLIT_PHOTOS",
+    "Plane",
+    "Scene",
+    "load_photo",
+    "sample_scene",
+    "sample_camera",
+    "render_view",
+    "pair_overlap",
+    "build_synth_shard",
+    "build_synth_dataset",
+]
+
+# Disjoint photographs per split. All are files inside the scikit-image wheel (skimage/data/), not pooch downloads.
+SPLIT_PHOTOS: dict[str, tuple[str, ...]] = {
+    "train": ("astronaut.png", "coffee.png", "motorcycle_left.png", "brick.png", "grass.png", "camera.png",
+              "ihc.png", "retina.jpg", "cell.png"),
+    "val": ("rocket.jpg", "gravel.png", "page.png"),
+    "test": ("chelsea.png", "coins.png", "hubble_deep_field.jpg", "moon.png"),
+}
+_SPLIT_ID = {"train": 0, "val": 1, "test": 2}
+GENERATOR_VERSION = 1
+
+
+@lru_cache(maxsize=32)
+def load_photo(name: str) -> np.ndarray:
+    """A bundled scikit-image photograph as float32 ``(H, W, 3)`` RGB in [0, 1] (grey images replicated)."""
+    import skimage.data
+
+    path = Path(skimage.data.data_dir) / name
+    if not path.is_file():
+        raise ValueError(f"photo {name!r} is not bundled with scikit-image at {path}")
+    im = cv2.imread(str(path), cv2.IMREAD_COLOR)  # 3 channels, alpha dropped
+    if im is None:
+        raise ValueError(f"cannot decode {path}")
+    return cv2.cvtColor(im, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0
+
+
+@dataclass
+class Plane:
+    """A textured rectangle ``X = origin + s a + t b`` for ``s, t`` in [0, 1] (``a`` orthogonal to ``b``).
+
+    ``normal`` points to the visible side; ``texture`` is float32 ``(h, w, 3)``; ``reps`` mirrors the texture
+    that many times along each axis (large walls).
+    """
+
+    origin: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    normal: np.ndarray
+    texture: np.ndarray
+    reps: float = 1.0
+    albedo: float = 1.0
+
+
+@dataclass
+class Scene:
+    planes: list[Plane]
+    room_half: float
+    room_height: float
+    boxes: list[tuple[np.ndarray, float, float, float]]  # (centre xz, half extent along x', z', yaw) for collisions
+    light_world: np.ndarray
+
+
+def _texture_for(rng: np.random.Generator, photos: tuple[str, ...], aspect: float) -> np.ndarray:
+    """A random crop of a random photo with about the given width/height aspect, randomly flipped."""
+    img = load_photo(photos[rng.integers(len(photos))])
+    h, w = img.shape[:2]
+    aspect = float(np.clip(aspect, 0.5, 2.0))
+    frac = rng.uniform(0.45, 1.0)
+    ch = int(min(h, w / aspect) * frac)
+    cw = int(min(w, ch * aspect))
+    ch, cw = max(ch, 16), max(cw, 16)
+    y0 = rng.integers(0, h - ch + 1)
+    x0 = rng.integers(0, w - cw + 1)
+    tex = img[y0 : y0 + ch, x0 : x0 + cw]
+    if rng.random() < 0.5:
+        tex = tex[:, ::-1]
+    # Cap the size: a 320x240 render never needs more than about 512 texels along a side.
+    s = 512.0 / max(tex.shape[:2])
+    if s < 1:
+        tex = cv2.resize(tex, (round(tex.shape[1] * s), round(tex.shape[0] * s)), interpolation=cv2.INTER_AREA)
+    return np.ascontiguousarray(tex)
+
+
+def _face(centre, normal, right, down, width, height, tex, reps=1.0, albedo=1.0) -> Plane:
+    centre, right, down = (np.asarray(v, np.float64) for v in (centre, right, down))
+    return Plane(origin=centre - right * width / 2 - down * height / 2, a=right * width, b=down * height,
+                 normal=np.asarray(normal, np.float64), texture=tex, reps=reps, albedo=albedo)
+
+
+def sample_scene(rng: np.random.Generator, photos: tuple[str, ...]) -> Scene:
+    """A room corner (floor, back wall, optional side walls) with 1-3 boxes, all textured."""
+    L = rng.uniform(5.5, 7.0)  # room half size
+    Hr = rng.uniform(3.5, 5.0)
+    ex, ey, ez = np.eye(3)
+    planes = [
+        _face([0, 0, 0], ey, ex, -ez, 2 * L, 2 * L, _texture_for(rng, photos, 1.0), reps=rng.uniform(2, 4)),
+        _face([0, Hr / 2, -L], ez, ex, -ey, 2 * L, Hr, _texture_for(rng, photos, 2 * L / Hr),
+              reps=rng.uniform(1.5, 3)),
+    ]
+    if rng.random() < 0.7:  # left wall, seen from inside: right vector is -z
+        planes.append(_face([-L, Hr / 2, 0], ex, -ez, -ey, 2 * L, Hr, _texture_for(rng, photos, 2 * L / Hr),
+                            reps=rng.uniform(1.5, 3)))
+    if rng.random() < 0.7:
+        planes.append(_face([L, Hr / 2, 0], -ex, ez, -ey, 2 * L, Hr, _texture_for(rng, photos, 2 * L / Hr),
+                            reps=rng.uniform(1.5, 3)))
+    boxes = []
+    for _ in range(int(rng.integers(1, 4))):
+        for _try in range(20):
+            c = rng.uniform(-2.0, 2.0, 2)
+            hx, hz, h = rng.uniform(0.3, 0.9), rng.uniform(0.3, 0.9), rng.uniform(0.4, 1.6)
+            if all(np.linalg.norm(c - b[0]) > np.hypot(hx, hz) + np.hypot(b[1], b[2]) for b in boxes):
+                break
+        else:
+            continue
+        yaw = rng.uniform(0, 2 * np.pi)
+        cy, sy = np.cos(yaw), np.sin(yaw)
+        u = np.array([cy, 0, -sy])  # box-local x' axis in the world
+        w = np.array([sy, 0, cy])  # box-local z' axis
+        base = np.array([c[0], 0.0, c[1]])
+        boxes.append((c, hx, hz, yaw))
+        for n, half_n, half_r in ((u, hx, hz), (-u, hx, hz), (w, hz, hx), (-w, hz, hx)):
+            right = np.cross(-n, ey)  # seen from outside, looking along -n with y up
+            width = 2 * half_r
+            planes.append(_face(base + n * half_n + ey * h / 2, n, right, -ey, width, h,
+                                _texture_for(rng, photos, width / h), albedo=rng.uniform(0.7, 1.1)))
+        planes.append(_face(base + ey * h, ey, u, w, 2 * hx, 2 * hz, _texture_for(rng, photos, hx / hz),
+                            albedo=rng.uniform(0.7, 1.1)))
+    light = np.array([rng.uniform(-1, 1), rng.uniform(0.5, 1.5), rng.uniform(-0.2, 1.0)])
+    return Scene(planes=planes, room_half=L, room_height=Hr, boxes=boxes, light_world=light / np.linalg.norm(light))
+
+
+def _look_at(C: np.ndarray, target: np.ndarray, roll_rad: float) -> np.ndarray:
+    """World-to-camera ``(4, 4)`` for an OpenCV camera (x right, y down, z forward) at ``C`` looking at ``target``."""
+    f = target - C
+    f = f / np.linalg.norm(f)
+    r = np.cross(f, [0.0, 1.0, 0.0])
+    r = r / np.linalg.norm(r)
+    d = np.cross(f, r)
+    R_c2w = np.stack([r, d, f], axis=1)
+    cr, sr = np.cos(roll_rad), np.sin(roll_rad)
+    roll = np.array([[cr, -sr, 0], [sr, cr, 0], [0, 0, 1]])
+    R_w2c = roll @ R_c2w.T
+    T = np.eye(4)
+    T[:3, :3] = R_w2c
+    T[:3, 3] = -R_w2c @ C
+    return T
+
+
+def sample_camera(
+    rng: np.random.Generator,
+    scene: Scene,
+    size_hw: tuple[int, int],
+    near: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """Random intrinsics ``(3, 3)`` and world-to-camera pose ``(4, 4)`` inside the room, looking at the boxes.
+
+    ``near = (centre, target)`` of an earlier view asks for a small perturbation of it (a narrow baseline);
+    otherwise the camera is anywhere on a 130-degree arc around the scene. Returns ``(K, T_w2c, (C, target))``.
+    """
+    h, w = size_hw
+    f = rng.uniform(0.7, 1.05) * w
+    K = np.array([[f, 0, (w - 1) / 2 + rng.uniform(-4, 4)], [0, f, (h - 1) / 2 + rng.uniform(-4, 4)], [0, 0, 1]])
+    for _ in range(200):
+        if near is not None:
+            C = near[0] + rng.normal(0, 0.35, 3)
+            target = near[1] + rng.normal(0, 0.25, 3)
+        else:
+            target = np.array([rng.uniform(-1.2, 1.2), rng.uniform(0.2, 1.0), rng.uniform(-1.2, 1.2)])
+            az = np.radians(rng.uniform(-65, 65))
+            el = np.radians(rng.uniform(10, 45))
+            r = rng.uniform(3.2, 5.0)
+            C = target + r * np.array([np.sin(az) * np.cos(el), np.sin(el), np.cos(az) * np.cos(el)])
+        m = 0.4
+        if abs(C[0]) > scene.room_half - m or abs(C[2]) > scene.room_half - m or not m < C[1] < scene.room_height - m:
+            continue
+        if np.linalg.norm(target - C) < 1.5:
+            continue
+        if any(np.linalg.norm(C[[0, 2]] - c) < np.hypot(hx, hz) + m for c, hx, hz, _ in scene.boxes):
+            continue
+        return K, _look_at(C, target, np.radians(rng.uniform(-10, 10))), (C, target)
+    raise RuntimeError("could not place a camera in the scene")
+
+
+def _mip_sample(pyr: list[np.ndarray], u: np.ndarray, v: np.ndarray, level: int) -> np.ndarray:
+    """Bilinear texture lookup at texel coordinates (pixel-centre convention) of level 0, from pyramid level."""
+    s = 2.0**level
+    tex = pyr[level]
+    mu = ((u + 0.5) / s - 0.5).astype(np.float32)
+    mv = ((v + 0.5) / s - 0.5).astype(np.float32)
+    return cv2.remap(tex, mu, mv, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+
+
+def _plane_hits(p: Plane, C: np.ndarray, rays_w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Depth ``z`` (camera z, since rays have unit z in the camera) and plane coordinates ``(s, t)`` of rays."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = (p.normal @ (p.origin - C)) / (rays_w @ p.normal)
+    d = C - p.origin
+    s = (d @ p.a + z * (rays_w @ p.a)) / (p.a @ p.a)
+    t = (d @ p.b + z * (rays_w @ p.b)) / (p.b @ p.b)
+    return z, s, t
+
+
+def render_view(
+    scene: Scene,
+    K: np.ndarray,
+    T_w2c: np.ndarray,
+    size_hw: tuple[int, int],
+    light: np.ndarray | None = None,
+    ambient: float = 0.5,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ray-cast the scene.
+
+    Returns:
+        ``(image, depth)``: float32 ``(H, W, 3)`` linear RGB in [0, 1] (before any photometric change) and
+        float32 ``(H, W)`` z-depth, 0 where no plane is hit.
+    """
+    h, w = size_hw
+    R, t = T_w2c[:3, :3], T_w2c[:3, 3]
+    C = -R.T @ t
+    xs, ys = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    # World directions of the camera rays with unit camera z: R^T K^-1 [x, y, 1]^T. Written as a sum of
+    # broadcast rows because a (HW, 3) @ (3, 3) matmul is needlessly slow in numpy.
+    M = np.linalg.inv(K).T @ R  # rows: contributions of x, y and 1
+    rays_w = xs.reshape(-1, 1) * M[0] + ys.reshape(-1, 1) * M[1] + M[2]
+    rays_dx = rays_w + M[0]  # the neighbouring pixel's ray, for the texel footprint
+    light = scene.light_world if light is None else light
+    depth = np.full(h * w, np.inf)
+    owner = np.full(h * w, -1, np.int32)
+    for k, p in enumerate(scene.planes):
+        if p.normal @ (C - p.origin) <= 1e-9:  # back face: the plane is seen from behind (single-sided walls)
+            continue
+        z, s, tt = _plane_hits(p, C, rays_w)
+        hit = (z > 1e-3) & (s >= 0) & (s <= 1) & (tt >= 0) & (tt <= 1) & (z < depth)
+        depth[hit] = z[hit]
+        owner[hit] = k
+    image = np.full((h * w, 3), 0.25, np.float32)  # background (outside the room), depth 0
+    for k in np.unique(owner[owner >= 0]):
+        p = scene.planes[k]
+        idx = np.flatnonzero(owner == k)
+        _, s, tt = _plane_hits(p, C, rays_w[idx])
+        th, tw = p.texture.shape[:2]
+        u = s * tw * p.reps - 0.5
+        v = tt * th * p.reps - 0.5
+        # Mip level from the median texel footprint of one pixel on this plane (avoids aliasing far away).
+        sub = idx[:: max(1, idx.size // 256)]
+        _, s2, t2 = _plane_hits(p, C, rays_dx[sub])
+        _, s1, t1 = _plane_hits(p, C, rays_w[sub])
+        foot = float(np.median(np.hypot((s2 - s1) * tw * p.reps, (t2 - t1) * th * p.reps)))
+        pyr = _pyramid(p)
+        level = int(np.clip(np.floor(np.log2(max(foot, 1e-6))), 0, len(pyr) - 1))
+        # remap wants 2D maps under 32767 columns: lay the owned pixels out in rows of 1024.
+        m = u.size
+        rows = -(-m // 1024)
+        U = np.zeros(rows * 1024)
+        V = np.zeros(rows * 1024)
+        U[:m], V[:m] = u, v
+        col = _mip_sample(pyr, U.reshape(rows, 1024), V.reshape(rows, 1024), level).reshape(-1, 3)[:m]
+        shade = p.albedo * (ambient + (1 - ambient) * max(0.0, float(p.normal @ light)))
+        image[idx] = col * shade
+    depth = np.where(np.isfinite(depth), depth, 0.0).astype(np.float32).reshape(h, w)
+    return np.clip(image.reshape(h, w, 3), 0, 1), depth
+
+
+def _pyramid(p: Plane) -> list[np.ndarray]:
+    pyr = getattr(p, "_pyr", None)
+    if pyr is None:
+        pyr = [p.texture]
+        while min(pyr[-1].shape[:2]) >= 16 and len(pyr) < 6:
+            pyr.append(cv2.pyrDown(pyr[-1]))
+        p._pyr = pyr  # cached on the plane: the views of a scene share it
+    return pyr
+
+
+def _photometric(rng: np.random.Generator, image: np.ndarray) -> np.ndarray:
+    """Per-view gain, gamma, colour tint, blur and sensor noise of a linear float image in [0, 1]."""
+    gain = rng.uniform(0.6, 1.35)
+    gamma = rng.uniform(0.65, 1.5)
+    tint = rng.uniform(0.88, 1.12, 3).astype(np.float32)
+    out = np.clip(image * gain * tint, 0, 1) ** gamma
+    if rng.random() < 0.4:
+        out = cv2.GaussianBlur(out, (0, 0), rng.uniform(0.4, 1.2))
+    out = out + rng.normal(0, rng.uniform(0.0, 0.02), out.shape).astype(np.float32)
+    return np.clip(out, 0, 1)
+
+
+def pair_overlap(depth0, K0, T0, depth1, K1, T1, stride: int = 4, rel_tol: float = 0.02) -> float:
+    """Fraction of depth-valid pixels of view 0 (on a ``stride`` grid) that are visible in view 1."""
+    h, w = depth0.shape
+    ys, xs = np.mgrid[0:h:stride, 0:w:stride]
+    z0 = depth0[ys, xs]
+    ok = z0 > 0
+    if not ok.any():
+        return 0.0
+    pts = np.stack([xs[ok], ys[ok], np.ones(ok.sum())], -1) * z0[ok][:, None]
+    X0 = pts @ np.linalg.inv(K0).T
+    T01 = T1 @ np.linalg.inv(T0)
+    X1 = X0 @ T01[:3, :3].T + T01[:3, 3]
+    z1 = X1[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x1 = X1 @ K1.T
+        x1 = x1[:, :2] / x1[:, 2:3]
+    xi, yi = np.round(x1[:, 0]), np.round(x1[:, 1])
+    inside = (z1 > 0) & (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+    d1 = np.zeros_like(z1)
+    d1[inside] = depth1[yi[inside].astype(int), xi[inside].astype(int)]
+    vis = inside & (d1 > 0) & (np.abs(d1 - z1) < rel_tol * np.maximum(z1, 1e-9))
+    return float(vis.mean())
+
+
+def build_synth_shard(
+    path: Path,
+    split: str,
+    num_pairs: int,
+    seed: int,
+    shard_index: int,
+    image_size: tuple[int, int] = (240, 320),
+    views_per_scene: int = 5,
+    max_rotation_deg: float = 60.0,
+    min_overlap: float = 0.2,
+    num_keypoints: int = 1024,
+    photometric: bool = True,
+) -> dict:
+    """Render scenes until ``num_pairs`` pairs are collected and write them to one shard. Returns stats."""
+    if split not in SPLIT_PHOTOS:
+        raise ValueError(f"split must be one of {tuple(SPLIT_PHOTOS)}; got {split!r}")
+    photos = SPLIT_PHOTOS[split]
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), _SPLIT_ID[split], int(shard_index)]))
+    attrs = {"source": "capslight-synth", "generator_version": GENERATOR_VERSION, "split": split,
+             "seed": int(seed), "shard_index": int(shard_index), "photos": json.dumps(photos),
+             "image_size": json.dumps([int(v) for v in image_size]), "photometric": bool(photometric),
+             "num_keypoints": int(num_keypoints)}
+    rots: list[float] = []
+    n_scenes = 0
+    with ShardWriter(path, attrs=attrs) as wr:
+        while wr.num_pairs < num_pairs:
+            scene = sample_scene(rng, photos)
+            n_scenes += 1
+            ambient = rng.uniform(0.35, 0.65)
+            views, placed = [], []
+            for v in range(views_per_scene):
+                # About a third of the views are near an earlier one, so narrow baselines are common too.
+                near = placed[rng.integers(len(placed))] if v and rng.random() < 0.35 else None
+                K, T, where = sample_camera(rng, scene, image_size, near=near)
+                placed.append(where)
+                if photometric:
+                    lv = scene.light_world + rng.normal(0, 0.5, 3)
+                    lv = lv / max(np.linalg.norm(lv), 1e-9)
+                    lin, depth = render_view(scene, K, T, image_size, light=lv, ambient=rng.uniform(0.3, 0.7))
+                    img = _photometric(rng, lin)
+                else:
+                    img, depth = render_view(scene, K, T, image_size, ambient=ambient)
+                views.append((K, T, (img * 255 + 0.5).astype(np.uint8), depth))
+            # Candidate pairs of this scene, shuffled so that truncation at the quota is not biased.
+            cands = []
+            for i, j in itertools.combinations(range(views_per_scene), 2):
+                Ki, Ti, _, di = views[i]
+                Kj, Tj, _, dj = views[j]
+                rot = rotation_angle_deg(Tj[:3, :3] @ Ti[:3, :3].T)
+                if rot > max_rotation_deg:
+                    continue
+                ov = min(pair_overlap(di, Ki, Ti, dj, Kj, Tj), pair_overlap(dj, Kj, Tj, di, Ki, Ti))
+                if ov >= min_overlap:
+                    cands.append((i, j, rot, ov))
+            rng.shuffle(cands)
+            index: dict[int, int] = {}
+            for i, j, rot, ov in cands:
+                if wr.num_pairs >= num_pairs:
+                    break
+                for v in (i, j):
+                    if v not in index:
+                        K, T, img, depth = views[v]
+                        index[v] = wr.add_image(img, K, T, name=f"s{n_scenes:04d}_v{v}.jpg",
+                                                scene=f"{split}_{shard_index:03d}_{n_scenes:04d}", depth=depth,
+                                                keypoints=detect_sift(img, num_keypoints), fmt="jpeg")
+                if rng.random() < 0.5:  # both orders: the network sees each view as query image
+                    i, j = j, i
+                wr.add_pair(index[i], index[j], rotation_deg=rot, overlap=ov)
+                rots.append(rot)
+        n_images = wr.num_images
+    return {"pairs": len(rots), "images": n_images, "scenes": n_scenes, "rotation_deg": rots}
+
+
+def build_synth_dataset(
+    out: str | Path,
+    pairs: int = 2000,
+    seed: int = 0,
+    image_size: tuple[int, int] = (240, 320),
+    splits: dict[str, int] | tuple[str, ...] | None = None,
+    pairs_per_shard: int = 250,
+    num_keypoints: int = 1024,
+    photometric: bool = True,
+    workers: int = 1,
+    progress: bool = True,
+) -> dict:
+    """Build ``out/{train,val,test}/*.h5`` and ``out/.complete``; finished shards of an earlier run are kept.
+
+    Args:
+        out: output folder.
+        pairs: train pairs; val and test get ``max(pairs // 10, 8)`` each unless ``splits`` gives counts.
+        splits: ``{"train": n, "val": n, "test": n}`` pair counts, or a tuple of split names (default counts).
+        workers: shards rendered in parallel processes.
+
+    Returns:
+        A summary dict (also written to ``out/.complete`` as JSON).
+    """
+    from tqdm.auto import tqdm
+
+    out = Path(out)
+    if splits is None:
+        splits = ("train", "val", "test")
+    if not isinstance(splits, dict):
+        small = max(pairs // 10, 8)
+        splits = {s: (pairs if s == "train" else small) for s in splits}
+    for s, n in splits.items():
+        if s not in SPLIT_PHOTOS:
+            raise ValueError(f"splits: unknown split {s!r} (known: {tuple(SPLIT_PHOTOS)})")
+        if int(n) <= 0:
+            raise ValueError(f"splits: {s} needs a positive pair count; got {n}")
+    if pairs_per_shard <= 0:
+        raise ValueError(f"pairs_per_shard must be > 0; got {pairs_per_shard}")
+    h, w = (int(v) for v in image_size)
+    (out / ".complete").unlink(missing_ok=True)
+    jobs = []
+    for split, n in splits.items():
+        n_shards = -(-int(n) // pairs_per_shard)
+        for k in range(n_shards):
+            quota = min(pairs_per_shard, int(n) - k * pairs_per_shard)
+            jobs.append((out / split / f"{split}_{k:03d}.h5", split, quota, seed, k, (h, w), num_keypoints,
+                         photometric))
+    t0 = time.perf_counter()
+    todo, skipped = [], 0
+    for job in jobs:
+        if job[0].is_file() and _shard_matches(job):
+            skipped += 1
+        else:
+            todo.append(job)
+    bar = tqdm(total=sum(j[2] for j in todo), unit="pair", desc=f"synth -> {out}", disable=not progress)
+    if workers > 1 and len(todo) > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(min(workers, len(todo))) as pool:
+            for st in pool.imap_unordered(_run_job, todo):
+                bar.update(st["pairs"])
+    else:
+        for job in todo:
+            st = _run_job(job)
+            bar.update(st["pairs"])
+    bar.close()
+    summary = _summarise(out, splits)
+    summary.update(seed=seed, image_size=[h, w], seconds=round(time.perf_counter() - t0, 1),
+                   shards_skipped=skipped, generator_version=GENERATOR_VERSION)
+    (out / ".complete").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def _run_job(job) -> dict:
+    path, split, quota, seed, k, hw, nkp, photometric = job
+    return build_synth_shard(path, split, quota, seed, k, image_size=hw, num_keypoints=nkp, photometric=photometric)
+
+
+def _shard_matches(job) -> bool:
+    """A finished shard of an earlier run with the same parameters (the atomic rename makes it complete)."""
+    path, split, quota, seed, k, hw, nkp, photometric = job
+    try:
+        r = ShardReader(path)
+        a = r.attrs
+        return (len(r) == quota and a.get("split") == split and int(a.get("seed", -1)) == seed
+                and int(a.get("shard_index", -1)) == k and json.loads(a.get("image_size", "[]")) == list(hw)
+                and bool(a.get("photometric")) == photometric and int(a.get("num_keypoints", -1)) == nkp
+                and int(a.get("generator_version", -1)) == GENERATOR_VERSION)
+    except (ValueError, KeyError):
+        return False
+    finally:
+        if "r" in locals():
+            r.close()
+
+
+def _summarise(out: Path, splits: dict[str, int]) -> dict:
+    res: dict = {"splits": {}}
+    for split in splits:
+        n_p = n_i = 0
+        rots = []
+        for p in sorted((out / split).glob("*.h5")):
+            r = ShardReader(p)
+            n_p += len(r)
+            n_i += r.num_images
+            rots.append(r.pairs_table()["rotation_deg"])
+            r.close()
+        rot = np.concatenate(rots) if rots else np.zeros(0)
+        res["splits"][split] = {
+            "pairs": n_p, "images": n_i, "shards": len(rots),
+            "rotation_deg": {"min": float(rot.min()) if rot.size else None,
+                             "median": float(np.median(rot)) if rot.size else None,
+                             "max": float(rot.max()) if rot.size else None},
+            "photos": list(SPLIT_PHOTOS[split]),
+        }
+    return res
