@@ -218,6 +218,7 @@ class PosePairDataset(Dataset):
         index = []
         for s, r in enumerate(self.readers):
             rot = r.pairs_table()["rotation_deg"]
+            r.close()  # reopened lazily where used: no HDF5 handle is inherited by a forked worker
             keep = np.arange(len(r)) if max_rotation_deg is None else np.flatnonzero(rot <= max_rotation_deg)
             index.append(np.stack([np.full(len(keep), s), keep], 1))
         idx = np.concatenate(index).astype(np.int64) if index else np.zeros((0, 2), np.int64)
