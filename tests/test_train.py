@@ -107,22 +107,33 @@ def test_nonfinite_loss_never_reaches_the_weights(tmp_path, tiny_synth, monkeypa
     from capslight.training import module as module_mod
 
     real_init = module_mod.CAPSModule.__init__
+    made = []
 
-    def patched_init(self, cfg):
-        real_init(self, cfg)
-        inner = self.loss_fn
+    class NanLoss(torch.nn.Module):
+        def __init__(self, inner):
+            super().__init__()
+            self.inner = inner
 
-        def nan_loss(out, batch):
-            d = inner(out, batch)
+        def forward(self, out, batch):
+            d = self.inner(out, batch)
             d["total"] = d["total"] * float("nan")
             return d
 
-        self.loss_fn = nan_loss
+    def patched_init(self, cfg):
+        real_init(self, cfg)
+        self.loss_fn = NanLoss(self.loss_fn)
+        made.append((self, {k: v.detach().clone() for k, v in self.net.named_parameters()}))
 
     monkeypatch.setattr(module_mod.CAPSModule, "__init__", patched_init)
-    with pytest.raises(module_mod.NonFiniteLossError, match="consecutive non-finite"):
+    with pytest.raises(module_mod.NonFiniteLossError, match="3 consecutive non-finite") as e:
         _train(tmp_path, tiny_synth, ["trainer.max_steps=20", "evaluation.enabled=false",
-                                      "callbacks.max_consecutive_nonfinite=3"])
+                                      "callbacks.max_consecutive_nonfinite=3", "data.augment=false"])
+    assert ".h5:" in str(e.value)  # names the pairs of the offending batch
+    module, before = made[0]
+    assert module.nonfinite_total == 3
+    after = dict(module.net.named_parameters())
+    for k, v in before.items():
+        assert torch.equal(v, after[k]), k
 
 
 def _cli(args, cwd, **kw):
@@ -153,15 +164,20 @@ def test_sigterm_saves_a_checkpoint(tmp_path, tiny_synth):
 
 
 def test_wandb_offline_run_has_the_logged_keys(tmp_path, tiny_synth):
+    from capslight.training.wandb_offline import read_offline_run
+
     res = _train(tmp_path, tiny_synth, ["logger=wandb", "trainer.max_steps=3", "trainer.val_check_interval=3",
-                                        "logger.figure_every_n_steps=2", "evaluation.enabled=false"])
+                                        "trainer.log_every_n_steps=1", "logger.figure_every_n_steps=2",
+                                        "evaluation.enabled=false"])
     assert res["global_step"] == 3
     runs = list((tmp_path / "wandb").glob("offline-run-*"))
-    assert len(runs) == 1, list((tmp_path).rglob("*"))
-    summary = json.loads((runs[0] / "files" / "wandb-summary.json").read_text())
-    for key in ("train/total", "train/fine/epipolar", "train/coarse/epipolar", "val/epipolar_px"):
-        assert key in summary, sorted(summary)
-    assert (runs[0] / "files" / "config.yaml").is_file()
+    assert len(runs) == 1, list(tmp_path.rglob("*"))
+    run = read_offline_run(runs[0])
+    keys = {k for row in run["history"] for k in row}
+    for key in ("train/total", "train/fine/epipolar", "train/coarse/epipolar", "train/coarse/cycle",
+                "train/std_f", "train/mask_fraction", "train/epipolar_px_f", "val/epipolar_px", "figures/train/_type"):
+        assert key in keys, sorted(keys)
+    assert run["config"]["supervision"]["name"] == "pose" and run["config"]["model"]["backbone"]["name"] == "resnet18"
     assert list((tmp_path / "figures").glob("train_step*.png"))
 
 
