@@ -1,0 +1,208 @@
+"""The differentiable matching layer: analytic distributions, gradients, batch vs loop, the fine window."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+import torch.nn.functional as F
+
+from capslight.geometry import feature_to_image, sample_at_pixels
+from capslight.models.matching import (
+    Matcher,
+    cell_centers,
+    match_full,
+    match_window,
+    similarity_scores,
+    softmax_expectation,
+    window_cells,
+    window_origin,
+    window_size,
+)
+
+
+def _unit(x: torch.Tensor, dim: int) -> torch.Tensor:
+    return F.normalize(x, dim=dim)
+
+
+def test_peaked_distribution_gives_the_peak_and_zero_variance():
+    coords = cell_centers(5, 7, 4)
+    scores = torch.zeros(2, 3, 35)
+    peaks = torch.tensor([[0, 17, 34], [5, 6, 20]])
+    scores.scatter_(-1, peaks[..., None], 1e3)
+    _, mean, var = softmax_expectation(scores, coords)
+    torch.testing.assert_close(mean, coords[peaks])
+    assert var.abs().max() < 1e-6
+
+
+def test_uniform_over_full_map_has_analytic_mean_and_variance():
+    h, w, s = 6, 10, 16
+    fmap = torch.ones(1, 4, h, w)  # every cell has the same descriptor -> uniform distribution
+    desc = torch.randn(1, 5, 4)
+    m = match_full(desc, fmap, stride=s, temperature=0.1)
+    centre = torch.tensor([s * (w - 1) / 2 + (s - 1) / 2, s * (h - 1) / 2 + (s - 1) / 2])
+    torch.testing.assert_close(m.xy, centre.expand(1, 5, 2))
+    var = s**2 * (w**2 - 1) / 12 + s**2 * (h**2 - 1) / 12  # per-axis variance of a uniform grid, summed
+    torch.testing.assert_close(m.var, torch.full((1, 5), var), rtol=1e-5, atol=1e-3)
+    torch.testing.assert_close(m.std, m.var.sqrt())
+
+
+@pytest.mark.parametrize("n", [4, 8])
+def test_uniform_window_gives_window_centre_and_analytic_variance(n):
+    s = 4
+    fmap = torch.ones(2, 3, 30, 40)
+    desc = torch.randn(2, 4, 3)
+    # Coarse cell centres (16 j + 7.5), as window_center=argmax gives, away from the border: an even window is
+    # centred exactly on them.
+    centers = torch.tensor([[23.5, 39.5], [55.5, 39.5], [103.5, 71.5], [71.5, 55.5]]).expand(2, 4, 2)
+    m = match_window(desc, fmap, centers, n, s, temperature=0.1)
+    torch.testing.assert_close(m.xy, centers)
+    var = 2 * s**2 * (n**2 - 1) / 12
+    torch.testing.assert_close(m.var, torch.full((2, 4), var), rtol=1e-5, atol=1e-4)
+
+
+def test_neg_distance_scores_are_negative_euclidean_distances():
+    gen = torch.Generator().manual_seed(0)
+    desc = torch.randn(2, 5, 8, generator=gen, dtype=torch.float64)
+    fmap = torch.randn(2, 8, 3, 4, generator=gen, dtype=torch.float64)
+    got = similarity_scores(desc, fmap, "neg_distance")
+    want = -torch.cdist(desc, fmap.flatten(2).transpose(1, 2))
+    torch.testing.assert_close(got, want)
+    torch.testing.assert_close(similarity_scores(desc, fmap), desc @ fmap.flatten(2))
+
+
+def test_temperature_sharpens_the_distribution():
+    gen = torch.Generator().manual_seed(1)
+    desc = _unit(torch.randn(1, 20, 16, generator=gen), -1)
+    fmap = _unit(torch.randn(1, 16, 6, 8, generator=gen), 1)
+    hot = match_full(desc, fmap, 16, temperature=1.0)
+    cold = match_full(desc, fmap, 16, temperature=0.05)
+    # the peak probability of softmax(s / T) grows as T falls; unit correlations / 1 stay nearly uniform
+    assert (cold.peak_prob > hot.peak_prob).all()
+    assert hot.peak_prob.max() < 8.0 / 48  # at most e^2 times the others' mean on 48 cells
+
+
+def _tiny_problem(dtype=torch.float64):
+    gen = torch.Generator().manual_seed(2)
+    f0 = torch.randn(1, 3, 6, 7, generator=gen, dtype=dtype, requires_grad=True)
+    f1 = torch.randn(1, 3, 6, 7, generator=gen, dtype=dtype, requires_grad=True)
+    q = torch.rand(1, 4, 2, generator=gen, dtype=dtype) * torch.tensor([27.0, 23.0], dtype=dtype)
+    return f0, f1, q
+
+
+def test_gradcheck_full_matching_reaches_both_maps():
+    f0, f1, q = _tiny_problem()
+
+    def fn(a, b):
+        d = _unit(sample_at_pixels(a, q, (24, 28)), -1)
+        m = match_full(d, _unit(b, 1), stride=4, temperature=0.5)
+        return m.xy, m.std
+
+    assert torch.autograd.gradcheck(fn, (f0, f1), eps=1e-6, atol=1e-5)
+    xy, std = fn(f0, f1)
+    (xy.sum() + std.sum()).backward()
+    assert f0.grad.abs().sum() > 0 and f1.grad.abs().sum() > 0
+
+
+def test_gradcheck_window_matching_reaches_both_maps():
+    f0, f1, q = _tiny_problem()
+    centers = torch.tensor([[9.5, 9.5], [13.5, 5.5], [1.5, 21.5], [25.5, 1.5]], dtype=torch.float64)[None]
+
+    def fn(a, b):
+        d = _unit(sample_at_pixels(a, q, (24, 28)), -1)
+        m = match_window(d, _unit(b, 1), centers, n=3, stride=4, temperature=0.5, similarity="neg_distance")
+        return m.xy, m.std
+
+    assert torch.autograd.gradcheck(fn, (f0, f1), eps=1e-6, atol=1e-5)
+
+
+def test_batch_equals_loop():
+    gen = torch.Generator().manual_seed(3)
+    desc = _unit(torch.randn(3, 11, 8, generator=gen), -1)
+    fmap = _unit(torch.randn(3, 8, 12, 16, generator=gen), 1)
+    centers = torch.rand(3, 11, 2, generator=gen) * torch.tensor([63.0, 47.0])
+    mf = match_full(desc, fmap, 4, 0.1)
+    mw = match_window(desc, fmap, centers, 4, 4, 0.1)
+    for b in range(3):
+        lf = match_full(desc[b:b + 1], fmap[b:b + 1], 4, 0.1)
+        lw = match_window(desc[b:b + 1], fmap[b:b + 1], centers[b:b + 1], 4, 4, 0.1)
+        for got, want in ((mf, lf), (mw, lw)):
+            torch.testing.assert_close(got.xy[b:b + 1], want.xy)
+            torch.testing.assert_close(got.var[b:b + 1], want.var)
+            torch.testing.assert_close(got.peak_xy[b:b + 1], want.peak_xy)
+
+
+def test_window_equals_full_matching_restricted_to_the_window():
+    # Renormalising the full distribution over the window's cells must give the window's distribution.
+    gen = torch.Generator().manual_seed(4)
+    desc = _unit(torch.randn(1, 6, 8, generator=gen, dtype=torch.float64), -1)
+    fmap = _unit(torch.randn(1, 8, 10, 12, generator=gen, dtype=torch.float64), 1)
+    centers = torch.rand(1, 6, 2, generator=gen, dtype=torch.float64) * torch.tensor([47.0, 39.0])
+    n = 4
+    origin = window_origin(centers, n, (10, 12), 4)
+    idx, coords = window_cells(origin, n, 12, 4)
+    prob_full, _, _ = softmax_expectation(similarity_scores(desc, fmap), cell_centers(10, 12, 4, dtype=torch.float64),
+                                          0.2)
+    p = prob_full.gather(-1, idx)
+    p = p / p.sum(-1, keepdim=True)
+    want = (p[..., None] * coords.double()).sum(-2)
+    got = match_window(desc, fmap, centers, n, 4, 0.2).xy
+    torch.testing.assert_close(got, want)
+
+
+def test_fine_window_contains_true_match_when_coarse_cell_is_right():
+    # Any true match, anywhere in a 240x320 image (borders included): the window centred on its coarse cell
+    # (what a correct coarse argmax gives) contains it, with the paper's window (1/8 of the fine map).
+    gen = torch.Generator().manual_seed(5)
+    H, W = 240, 320
+    xy = torch.rand(1, 2000, 2, generator=gen) * torch.tensor([W - 1.0, H - 1.0]) - 0.49
+    cell = torch.floor((xy + 0.5) / 16)
+    coarse_peak = feature_to_image(cell, 16)
+    n = window_size((H // 4, W // 4), 0.125)
+    assert n == 8
+    origin = window_origin(coarse_peak, n, (H // 4, W // 4), 4)
+    _, coords = window_cells(origin, n, W // 4, 4)
+    lo = coords.amin(-2) - 2.0  # the window's cells cover +-2 px around their centres
+    hi = coords.amax(-2) + 2.0
+    assert ((xy >= lo) & (xy <= hi)).all()
+    # and a match is not in the window of a coarse cell two cells away
+    far = window_origin(coarse_peak + 32.0, n, (H // 4, W // 4), 4)
+    _, far_coords = window_cells(far, n, W // 4, 4)
+    inside_far = ((xy >= far_coords.amin(-2) - 2) & (xy <= far_coords.amax(-2) + 2)).all(-1)
+    interior = (xy[..., 0] < W - 64) & (xy[..., 1] < H - 64)
+    assert not inside_far[interior].any()
+
+
+def test_window_is_shifted_inside_the_map():
+    origin = window_origin(torch.tensor([[[-0.5, -0.5], [1000.0, 1000.0]]]), 8, (60, 80), 4)
+    assert origin.tolist() == [[[0, 0], [72, 52]]]
+
+
+def test_bf16_autocast_keeps_float32_expectation():
+    gen = torch.Generator().manual_seed(6)
+    desc = _unit(torch.randn(2, 50, 32, generator=gen), -1)
+    fmap = _unit(torch.randn(2, 32, 15, 20, generator=gen), 1)
+    ref = match_full(desc, fmap, 16, 0.1)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        m = match_full(desc, fmap, 16, 0.1)
+    assert m.xy.dtype == torch.float32 and m.var.dtype == torch.float32
+    # bf16 scores (8-bit mantissa) move the expectation a little, far less than a coarse cell
+    assert (m.xy - ref.xy).abs().max() < 4.0
+    assert torch.isfinite(m.std).all()
+
+
+def test_bad_inputs_raise_value_error_naming_the_argument():
+    desc, fmap = torch.randn(2, 5, 8), torch.randn(3, 8, 4, 4)
+    with pytest.raises(ValueError, match="batch sizes"):
+        match_full(desc, fmap, 4)
+    with pytest.raises(ValueError, match="descriptor dims"):
+        match_full(torch.randn(3, 5, 7), fmap, 4)
+    with pytest.raises(ValueError, match="similarity"):
+        Matcher(similarity="cosine")
+    with pytest.raises(ValueError, match="temperature"):
+        Matcher(temperature=0.0)
+    with pytest.raises(ValueError, match="window"):
+        match_window(torch.randn(3, 5, 8), fmap, torch.zeros(3, 5, 2), n=5, stride=4)
+    with pytest.raises(ValueError, match="center_xy"):
+        match_window(torch.randn(3, 5, 8), fmap, torch.zeros(3, 4, 2), n=2, stride=4)
+    with pytest.raises(ValueError, match="window_frac"):
+        window_size((60, 80), 0.0)
