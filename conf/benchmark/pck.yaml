@@ -1,0 +1,5 @@
+# Dense matching: grid queries in image 1, NN over the dense map of image k; PCK at 1..10 px.
+name: pck
+thresholds: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]
+query_step: 16
+dense_stride: 4

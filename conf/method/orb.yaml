@@ -1,0 +1,3 @@
+name: orb
+detector: orb
+max_keypoints: 2048

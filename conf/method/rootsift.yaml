@@ -1,0 +1,3 @@
+name: rootsift
+detector: sift
+max_keypoints: 2048

@@ -1,0 +1,3 @@
+name: sift
+detector: sift
+max_keypoints: 2048

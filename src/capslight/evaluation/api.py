@@ -1,0 +1,178 @@
+"""Inference API: ``CAPS.from_checkpoint(path).extract(image, keypoints="sift")`` and ``match_pair``.
+
+Descriptors are the paper's hierarchical descriptors (Sec. 3.4, "Matching at Test Time"): coarse and fine
+features bilinearly interpolated at the keypoints, each L2-normalised and concatenated (``CAPSNet.describe``;
+256-d for the default 128 + 128 and unit norm overall), matched by Euclidean distance.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from capslight.evaluation.keypoints import DETECTORS, detect_keypoints, grid_points
+from capslight.evaluation.matching import Matches, mutual_nn_match
+
+__all__ = ["CAPS", "match_pair", "load_checkpoint_net"]
+
+
+def load_checkpoint_net(path: str | Path, map_location: str | torch.device = "cpu"):
+    """Rebuild the ``CAPSNet`` of a capslight Lightning checkpoint, reading it with ``weights_only=True``.
+
+    The layout (docs/contracts.md): ``state_dict`` keys ``net.*`` and ``hyper_parameters["cfg"]["model"]``.
+    """
+    from capslight.models.caps_net import CAPSNet
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"checkpoint file not found: {path}")
+    try:
+        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as e:  # a corrupt file or a pickle that needs arbitrary classes
+        raise ValueError(f"cannot read checkpoint {path} with weights_only=True: {e}") from e
+    try:
+        model_cfg = ckpt["hyper_parameters"]["cfg"]["model"]
+        state = ckpt["state_dict"]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"{path}: not a capslight checkpoint (needs state_dict and hyper_parameters.cfg.model)") from None
+    net_state = {k[len("net."):]: v for k, v in state.items() if k.startswith("net.")}
+    if not net_state:
+        raise ValueError(f"{path}: state_dict has no 'net.*' keys")
+    # the backbone's init weights are irrelevant here (the state dict overwrites them) and may not be on disk
+    model_cfg = {**model_cfg, "backbone": {**model_cfg.get("backbone", {}), "weights": None}}
+    net = CAPSNet.from_config(model_cfg)
+    net.load_state_dict(net_state)
+    return net, model_cfg
+
+
+def _to_input(image: np.ndarray | torch.Tensor) -> tuple[torch.Tensor, np.ndarray | None]:
+    """One image -> ``(3, H, W)`` ImageNet-normalised float32, plus the uint8 RGB array when one was given.
+
+    uint8 ``(H, W, 3)`` RGB numpy, or a float tensor ``(3, H, W)`` in [0, 1] (not yet normalised)."""
+    from capslight.data.transforms import normalize, to_tensor
+
+    if isinstance(image, np.ndarray):
+        if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+            raise ValueError(f"image must be uint8 (H, W, 3) RGB; got {image.dtype} {image.shape}")
+        return normalize(to_tensor(image)), image
+    if isinstance(image, torch.Tensor):
+        if image.ndim != 3 or image.shape[0] != 3 or not image.is_floating_point():
+            raise ValueError(f"image tensor must be float (3, H, W) in [0, 1]; got {image.dtype} "
+                             f"{tuple(image.shape)}")
+        if image.min() < -1e-3 or image.max() > 1 + 1e-3:
+            raise ValueError("image tensor values must be in [0, 1] (normalisation happens inside)")
+        u8 = (image.detach().clamp(0, 1) * 255).round().byte().permute(1, 2, 0).cpu().numpy()
+        return normalize(image.float().cpu()), u8
+    raise ValueError(f"image must be a numpy array or a torch tensor; got {type(image).__name__}")
+
+
+class CAPS:
+    """Dense CAPS descriptors at keypoints.
+
+    Args:
+        net: a ``CAPSNet`` (``features(image)``, ``describe(feats, xy, image_hw)``).
+        device: ``"cpu"``, ``"cuda"``, ... (default: CUDA when available).
+        max_keypoints: the detector's default keypoint budget.
+    """
+
+    def __init__(self, net: torch.nn.Module, device: str | torch.device | None = None, max_keypoints: int = 2048):
+        self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+        self.net = net.to(self.device).eval()
+        self.max_keypoints = max_keypoints
+        self.model_cfg: dict[str, Any] | None = None
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str | torch.device | None = None, **kwargs) -> CAPS:
+        net, model_cfg = load_checkpoint_net(path)
+        caps = cls(net, device=device, **kwargs)
+        caps.model_cfg = model_cfg
+        return caps
+
+    def _keypoints(self, u8: np.ndarray | None, hw: tuple[int, int], keypoints, max_keypoints):
+        if keypoints is None:
+            # no detector: the dense fine grid (centres of the stride-4 cells)
+            return grid_points(hw, 4), None
+        if isinstance(keypoints, str):
+            if keypoints not in DETECTORS:
+                raise ValueError(f"keypoints={keypoints!r}: not a detector name {DETECTORS}")
+            return detect_keypoints(u8, keypoints, max_keypoints)
+        xy = np.asarray(keypoints.detach().cpu() if isinstance(keypoints, torch.Tensor) else keypoints,
+                        np.float32)
+        if xy.ndim != 2 or xy.shape[1] != 2:
+            raise ValueError(f"keypoints must be (N, 2); got shape {xy.shape}")
+        return xy, None
+
+    @torch.no_grad()
+    def extract(self, image, keypoints=None, *, max_keypoints: int | None = None, return_dense: bool = False,
+                chunk: int = 8192):
+        """Descriptors of one image or a list of images.
+
+        Args:
+            image: uint8 ``(H, W, 3)`` RGB, float ``(3, H, W)`` tensor in [0, 1], or a list of those (batched in
+                one forward pass when all share a size). Any size: the network pads internally.
+            keypoints: ``None`` (the dense stride-4 grid), a detector name (``"sift"``, ``"orb"``, ...), or an
+                ``(N, 2)`` array of pixel coordinates; for a list of images, one entry per image.
+            return_dense: also return the dense maps ``{"coarse": (Cc, h, w), "fine": (Cf, h', w')}``.
+
+        Returns:
+            A dict (or a list of dicts): ``keypoints (N, 2)`` f32 pixels of the input image, ``descriptors
+            (N, D)`` f32 unit-norm, ``scores (N,)`` f32 (detector response; 1 for given points), ``image_hw``.
+        """
+        batched = isinstance(image, (list, tuple))
+        images = list(image) if batched else [image]
+        if batched and keypoints is not None and not isinstance(keypoints, str):
+            if len(keypoints) != len(images):
+                raise ValueError(f"{len(images)} images but {len(keypoints)} keypoint arrays")
+            kp_list = list(keypoints)
+        else:
+            kp_list = [keypoints] * len(images)
+        inputs = [_to_input(im) for im in images]
+        max_kp = max_keypoints or self.max_keypoints
+        # group same-size images into one forward pass
+        by_size: dict[tuple[int, int], list[int]] = {}
+        for i, (t, _) in enumerate(inputs):
+            by_size.setdefault(tuple(t.shape[-2:]), []).append(i)
+        outs: dict[int, dict] = {}
+        for hw, idx in by_size.items():
+            batch = torch.stack([inputs[i][0] for i in idx]).to(self.device)
+            feats = self.net.features(batch)
+            for b, i in enumerate(idx):
+                xy, scores = self._keypoints(inputs[i][1], hw, kp_list[i], max_kp)
+                fb = {k: v[b : b + 1] for k, v in feats.items()}
+                desc = []
+                for s in range(0, len(xy), chunk):
+                    pts = torch.from_numpy(np.ascontiguousarray(xy[s : s + chunk])).to(self.device)[None]
+                    desc.append(self.net.describe(fb, pts, hw)[0].float().cpu())
+                d = torch.cat(desc).numpy() if desc else np.zeros((0, self._dim(fb)), np.float32)
+                out = {"keypoints": xy.astype(np.float32), "descriptors": d.astype(np.float32),
+                       "scores": (np.ones(len(xy), np.float32) if scores is None else scores.astype(np.float32)),
+                       "image_hw": np.array(hw, np.int64)}
+                if return_dense:
+                    out["dense"] = {k: v[0].float().cpu() for k, v in fb.items()}
+                outs[i] = out
+        results = [outs[i] for i in range(len(images))]
+        return results if batched else results[0]
+
+    def _dim(self, feats: dict[str, torch.Tensor]) -> int:
+        return int(sum(v.shape[1] for v in feats.values()))
+
+    def describer(self):
+        """A ``describe(image_uint8_rgb, keypoints (N, 2) f32) -> (N, D) f32`` callable (for ``evaluate_shards``)."""
+        return lambda image, kpts: self.extract(image, keypoints=np.asarray(kpts, np.float32))["descriptors"]
+
+
+def match_pair(feats0: dict, feats1: dict, **match_kwargs) -> dict[str, np.ndarray]:
+    """Mutual-NN match two ``extract`` outputs. Returns ``matches (M, 2)``, ``mkpts0``, ``mkpts1`` ``(M, 2)``,
+    ``distances (M,)``; ``match_kwargs`` go to :func:`~capslight.evaluation.matching.mutual_nn_match`."""
+    for name, f in (("feats0", feats0), ("feats1", feats1)):
+        if not isinstance(f, dict) or "descriptors" not in f or "keypoints" not in f:
+            raise ValueError(f"{name} must be a dict with 'keypoints' and 'descriptors' (CAPS.extract output)")
+    m: Matches = mutual_nn_match(feats0["descriptors"], feats1["descriptors"], **match_kwargs)
+    k0, k1 = np.asarray(feats0["keypoints"]), np.asarray(feats1["keypoints"])
+    return {"matches": m.indices, "mkpts0": k0[m.indices[:, 0]], "mkpts1": k1[m.indices[:, 1]],
+            "distances": m.distances}
+

@@ -1,0 +1,140 @@
+"""``capslight-extract``: hloc-compatible ``features.h5`` and ``matches.h5`` so hloc / COLMAP users can drop CAPS in.
+
+features.h5: one group per image, named by its path relative to the image folder (``/`` makes nested groups, as
+hloc's ``extract_features`` does), with ``keypoints (N, 2)`` float32 (pixel centres at integers, hloc's
+convention; hloc adds 0.5 when importing into COLMAP), ``descriptors (D, N)``, ``scores (N,)``,
+``image_size (2,)`` = (W, H).
+
+matches.h5: one group per pair named by hloc's ``names_to_pair``: each name with ``/`` replaced by ``-``,
+joined by the separator. Current hloc writes ``/`` (nested groups) and its ``find_pair`` also accepts the older
+``_`` (``names_to_pair_old``) and either order; ``--pair-separator`` picks one. Each group holds ``matches0 (N0,)``
+int32 (index into image 1's keypoints, -1 when unmatched) and ``matching_scores0 (N0,)`` float32.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import h5py
+import numpy as np
+from tqdm import tqdm
+
+from capslight.evaluation.keypoints import read_image
+
+__all__ = ["names_to_pair", "read_image_pairs", "write_features", "write_matches", "export", "main"]
+
+
+def names_to_pair(name0: str, name1: str, separator: str = "/") -> str:
+    """hloc's pair key: ``name0`` and ``name1`` with ``/`` replaced by ``-``, joined by ``separator``."""
+    return separator.join((name0.replace("/", "-"), name1.replace("/", "-")))
+
+
+def read_image_pairs(path: str | Path) -> list[tuple[str, str]]:
+    """An hloc pairs list: ``name0 name1`` per line (``#`` comments and blank lines ignored)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"pairs file not found: {path}")
+    pairs = []
+    for lineno, line in enumerate(path.read_text().splitlines(), start=1):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        f = s.split()
+        if len(f) != 2:
+            raise ValueError(f"{path}:{lineno}: expected 2 fields (name0 name1), got {len(f)}")
+        pairs.append((f[0], f[1]))
+    return pairs
+
+
+def write_features(path: str | Path, name: str, feats: dict[str, np.ndarray]) -> None:
+    """Add (or replace) one image's group in an hloc ``features.h5``."""
+    with h5py.File(path, "a") as f:
+        if name in f:
+            del f[name]
+        g = f.create_group(name)
+        g.create_dataset("keypoints", data=np.asarray(feats["keypoints"], np.float32))
+        g.create_dataset("descriptors", data=np.ascontiguousarray(np.asarray(feats["descriptors"]).T))
+        g.create_dataset("scores", data=np.asarray(feats["scores"], np.float32))
+        h, w = (int(v) for v in feats["image_hw"])
+        g.create_dataset("image_size", data=np.array([w, h], np.int64))
+
+
+def write_matches(path: str | Path, name0: str, name1: str, indices: np.ndarray, scores: np.ndarray, n0: int,
+                  separator: str = "/") -> str:
+    """Add one pair to an hloc ``matches.h5``; returns the pair key."""
+    matches0 = np.full(n0, -1, np.int32)
+    mscores0 = np.zeros(n0, np.float32)
+    if len(indices):
+        matches0[indices[:, 0]] = indices[:, 1]
+        mscores0[indices[:, 0]] = scores
+    key = names_to_pair(name0, name1, separator)
+    with h5py.File(path, "a") as f:
+        if key in f:
+            del f[key]
+        g = f.create_group(key)
+        g.create_dataset("matches0", data=matches0)
+        g.create_dataset("matching_scores0", data=mscores0)
+    return key
+
+
+def export(image_dir: str | Path, features_path: str | Path, method, *, names: list[str] | None = None,
+           pairs_path: str | Path | None = None, matches_path: str | Path | None = None, match_kwargs=None,
+           separator: str = "/", progress: bool = True) -> dict:
+    """Extract ``method``'s features for the images and (with ``pairs_path``) match the listed pairs."""
+    from capslight.evaluation.matching import mutual_nn_match
+    from capslight.evaluation.sfm import list_images
+
+    image_dir = Path(image_dir)
+    pairs = read_image_pairs(pairs_path) if pairs_path is not None else []
+    if names is None:
+        names = list_images(image_dir) if not pairs else sorted({n for p in pairs for n in p})
+    for n in names:
+        if not (image_dir / n).is_file():
+            raise ValueError(f"image {n!r} not found in {image_dir}")
+    Path(features_path).parent.mkdir(parents=True, exist_ok=True)
+    feats = {}
+    for n in tqdm(names, desc=f"extract/{method.name}", disable=not progress):
+        feats[n] = method.extract(read_image(image_dir / n))
+        write_features(features_path, n, feats[n])
+    out = {"features": str(features_path), "num_images": len(names)}
+    if pairs:
+        if matches_path is None:
+            raise ValueError("a pairs list needs matches_path (--matches)")
+        Path(matches_path).parent.mkdir(parents=True, exist_ok=True)
+        for a, b in tqdm(pairs, desc="match", disable=not progress):
+            for n in (a, b):
+                if n not in feats:
+                    raise ValueError(f"{pairs_path}: pair ({a}, {b}) names {n!r}, which was not extracted")
+            m = mutual_nn_match(feats[a]["descriptors"], feats[b]["descriptors"], **dict(match_kwargs or {}))
+            write_matches(matches_path, a, b, m.indices, m.scores(), len(feats[a]["keypoints"]), separator)
+        out.update(matches=str(matches_path), num_pairs=len(pairs))
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    from capslight.evaluation.methods import build_method
+
+    ap = argparse.ArgumentParser(prog="capslight-extract", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--images", required=True, help="image folder (group names are paths relative to it)")
+    ap.add_argument("--output", required=True, help="features.h5 to write")
+    ap.add_argument("--method", default="caps", choices=["caps", "sift", "rootsift", "orb"])
+    ap.add_argument("--ckpt", default=None, help="capslight checkpoint (method caps)")
+    ap.add_argument("--detector", default="sift", help="keypoint detector for caps (sift, orb, harris, ...)")
+    ap.add_argument("--max-keypoints", type=int, default=2048)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--pairs", default=None, help="hloc pairs list (name0 name1 per line)")
+    ap.add_argument("--matches", default=None, help="matches.h5 to write (with --pairs)")
+    ap.add_argument("--ratio", type=float, default=None, help="ratio test (default: none, mutual NN only)")
+    ap.add_argument("--pair-separator", default="/", choices=["/", "_"],
+                    help="hloc pair naming: '/' (current hloc) or '_' (names_to_pair_old)")
+    a = ap.parse_args(argv)
+    method = build_method(a.method, max_keypoints=a.max_keypoints, detector=a.detector, ckpt=a.ckpt,
+                          device=a.device)
+    out = export(a.images, a.output, method, pairs_path=a.pairs, matches_path=a.matches,
+                 match_kwargs={"ratio": a.ratio}, separator=a.pair_separator)
+    print(out)
+
+
+if __name__ == "__main__":
+    main()

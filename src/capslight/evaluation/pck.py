@@ -1,0 +1,72 @@
+"""Dense matching on HPatches-layout sequences: percentage of correct keypoints (PCK), CAPS Sec. 4.1 / Fig. 4.
+
+Query points on a regular grid of image 1 (every ``query_step`` pixels) whose ground-truth position ``H x``
+lies inside image k; each is matched to its nearest neighbour (not mutual) among the dense descriptors of
+image k, taken at every pixel of a stride-``dense_stride`` grid; it is correct at t when the matched position is
+within t pixels (``<=``) of ``H x``. PCK at t is averaged over pairs. CAPS describes both grids with its dense
+maps; the SIFT baseline is dense SIFT (fixed-size upright descriptors at the same grids).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from tqdm import tqdm
+
+from capslight.evaluation.hpatches import list_sequences, load_sequence, split_of, warp_points
+from capslight.evaluation.keypoints import grid_points, read_image
+from capslight.evaluation.matching import mutual_nn_match
+
+__all__ = ["pck_for_pair", "evaluate_pck"]
+
+
+def pck_for_pair(pred_xy: np.ndarray, gt_xy: np.ndarray, thresholds) -> np.ndarray:
+    """Fraction ``(T,)`` of predictions within each threshold of the ground truth (``<=``); 0 for no queries."""
+    thresholds = np.asarray(thresholds, np.float64)
+    if len(gt_xy) == 0:
+        return np.zeros(len(thresholds))
+    err = np.linalg.norm(np.asarray(pred_xy, np.float64) - gt_xy, axis=1)
+    return (err[:, None] <= thresholds[None]).mean(0)
+
+
+def _inside(xy: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
+    h, w = hw
+    return np.isfinite(xy).all(1) & (xy[:, 0] >= -0.5) & (xy[:, 0] <= w - 0.5) & (xy[:, 1] >= -0.5) & (
+        xy[:, 1] <= h - 0.5)
+
+
+def evaluate_pck(root, method, *, thresholds=tuple(range(1, 11)), query_step: int = 16, dense_stride: int = 4,
+                 progress: bool = True, max_sequences: int | None = None) -> dict:
+    """Mean PCK of ``method`` over the pairs (1, k) of the sequences under ``root``.
+
+    Returns ``thresholds``, ``pck`` {split: [T]}, ``num_queries`` (mean per pair), ``num_pairs``, ``per_pair``.
+    """
+    seqs = [load_sequence(p) for p in list_sequences(root)][:max_sequences]
+    per_pair = []
+    for seq in tqdm(seqs, desc=f"pck/{method.name}", disable=not progress):
+        img1 = read_image(seq.image_paths[0])
+        q = grid_points(img1.shape[:2], query_step)
+        dq = method.describe(img1, q)
+        for k in range(2, 7):
+            imgk = read_image(seq.image_paths[k - 1])
+            gt = warp_points(q, seq.homographies[k])
+            ok = _inside(gt, imgk.shape[:2])
+            xy_k, d_k = method.dense(imgk, dense_stride)
+            if ok.any():
+                nn = mutual_nn_match(dq[ok], d_k, mutual=False).indices
+                pred = np.full((int(ok.sum()), 2), np.inf)
+                pred[nn[:, 0]] = xy_k[nn[:, 1]]
+                acc = pck_for_pair(pred, gt[ok], thresholds)
+            else:
+                acc = np.zeros(len(thresholds))
+            per_pair.append({"sequence": seq.name, "k": k, "split": split_of(seq.name),
+                             "num_queries": int(ok.sum()), "pck": acc.tolist()})
+    out = {"thresholds": [float(t) for t in thresholds], "pck": {}, "num_pairs": {}, "query_step": query_step,
+           "dense_stride": dense_stride}
+    groups = {"overall": per_pair} | {s: [p for p in per_pair if p["split"] == s] for s in ("i", "v", "other")}
+    for g, sel in groups.items():
+        if sel:
+            out["pck"][g] = np.mean([p["pck"] for p in sel], axis=0).tolist()
+            out["num_pairs"][g] = len(sel)
+    out["num_queries"] = float(np.mean([p["num_queries"] for p in per_pair])) if per_pair else 0.0
+    out["per_pair"] = per_pair
+    return out

@@ -1,0 +1,169 @@
+"""Structure-from-motion with our features through pycolmap (the ETH local-features benchmark's columns).
+
+Pipeline: features of every image -> a COLMAP database (``pycolmap.import_images`` makes cameras/frames; one
+SIMPLE_RADIAL camera per image, as for internet photos), our keypoints (shifted by +0.5 px: COLMAP's origin is
+the top-left *corner*), mutual-NN matches of all pairs (no ratio test, as in the paper's Tab. 3),
+``pycolmap.verify_matches`` (geometric verification), ``pycolmap.incremental_mapping``. Reported for the largest
+model: registered images, 3D points, observations, mean track length, mean reprojection error. Given a
+ground-truth COLMAP model, the reconstruction is Sim(3)-aligned to it by camera centres
+(``pycolmap.align_reconstruction_to_locations``, RANSAC), refined with ``pycolmap.estimate_sim3d`` on centres
+plus points along the viewing directions, and camera rotation / centre errors are reported.
+"""
+
+from __future__ import annotations
+
+import itertools
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from capslight.evaluation.keypoints import read_image
+
+__all__ = ["list_images", "run_sfm", "reconstruction_stats", "compare_to_gt", "IMAGE_EXTS"]
+
+IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".ppm", ".bmp", ".tif", ".tiff")
+
+
+def list_images(image_dir: str | Path) -> list[str]:
+    """Relative paths (posix) of the images under ``image_dir``, sorted."""
+    image_dir = Path(image_dir)
+    if not image_dir.is_dir():
+        raise ValueError(f"image folder not found: {image_dir}")
+    names = sorted(p.relative_to(image_dir).as_posix() for p in image_dir.rglob("*")
+                   if p.suffix.lower() in IMAGE_EXTS and p.is_file())
+    if len(names) < 2:
+        raise ValueError(f"SfM needs at least 2 images in {image_dir}; found {len(names)}")
+    return names
+
+
+def reconstruction_stats(rec) -> dict:
+    """ETH benchmark columns of a ``pycolmap.Reconstruction``."""
+    return {
+        "registered_images": int(rec.num_reg_images()),
+        "points3D": int(rec.num_points3D()),
+        "observations": int(rec.compute_num_observations()),
+        "mean_track_length": float(rec.compute_mean_track_length()),
+        "mean_reprojection_error": float(rec.compute_mean_reprojection_error()),
+    }
+
+
+def compare_to_gt(rec, gt_path: str | Path, max_center_error: float = 0.1) -> dict:
+    """Sim(3)-align ``rec`` to the ground-truth model by camera centres, then per-image errors.
+
+    Returns mean/median rotation error (degrees) and centre error (units of the ground truth) over the images
+    registered in both, or ``{"aligned": False}`` when no alignment was found. The reconstruction is modified.
+    """
+    import pycolmap
+
+    from capslight.evaluation.pose import rotation_error_deg
+
+    gt = pycolmap.Reconstruction(str(gt_path))
+    gt_by_name = {im.name: im for im in gt.images.values()}
+    names, locs = [], []
+    for im in rec.images.values():
+        if im.has_pose and im.name in gt_by_name:
+            names.append(im.name)
+            locs.append(gt_by_name[im.name].projection_center())
+    if len(names) < 3:
+        return {"aligned": False, "common_images": len(names)}
+    ropts = pycolmap.RANSACOptions()
+    # the inlier threshold is in the ground truth's units; scale it by the scene's extent
+    extent = float(np.linalg.norm(np.ptp(np.array(locs), axis=0)))
+    ropts.max_error = max_center_error * max(extent, 1e-9)
+    sim = pycolmap.align_reconstruction_to_locations(rec, names, np.array(locs, np.float64), 3, ropts)
+    if sim is None:
+        return {"aligned": False, "common_images": len(names)}
+    rec.transform(sim)
+    # Centres alone leave the rotation about a (near-)collinear camera path free (a facade strip of views):
+    # refine with points one scene extent along each viewing direction, which pins the orientation too.
+    src = [rec.find_image_with_name(n) for n in names]
+    tgt = [gt_by_name[n] for n in names]
+    pts_src = np.concatenate([[i.projection_center() for i in src],
+                              [i.projection_center() + extent * i.viewing_direction() for i in src]])
+    pts_tgt = np.concatenate([[i.projection_center() for i in tgt],
+                              [i.projection_center() + extent * i.viewing_direction() for i in tgt]])
+    refine = pycolmap.estimate_sim3d(pts_src, pts_tgt)
+    if refine is not None:
+        rec.transform(refine)
+        sim = refine * sim
+    err_R, err_c = [], []
+    for name in names:
+        im, g = rec.find_image_with_name(name), gt_by_name[name]
+        err_R.append(rotation_error_deg(g.cam_from_world().rotation.matrix(), im.cam_from_world().rotation.matrix()))
+        err_c.append(float(np.linalg.norm(im.projection_center() - g.projection_center())))
+    return {"aligned": True, "common_images": len(names), "scale": float(sim.scale),
+            "rotation_error_deg_mean": float(np.mean(err_R)), "rotation_error_deg_median": float(np.median(err_R)),
+            "center_error_mean": float(np.mean(err_c)), "center_error_median": float(np.median(err_c))}
+
+
+def run_sfm(image_dir: str | Path, method, *, work_dir: str | Path | None = None, match_kwargs=None, cache=None,
+            gt_model: str | Path | None = None, min_num_matches: int = 15, progress: bool = True,
+            num_threads: int = 2, camera_model: str = "SIMPLE_RADIAL") -> dict:
+    """Reconstruct ``image_dir`` with ``method``'s features; returns the stats dict (see the module docstring).
+
+    ``work_dir`` keeps ``database.db`` and ``sparse/`` (default: a temporary folder, removed afterwards).
+    """
+    import pycolmap
+
+    from capslight.evaluation.cache import NullCache
+    from capslight.evaluation.matching import mutual_nn_match
+
+    image_dir = Path(image_dir)
+    names = list_images(image_dir)
+    cache = cache or NullCache()
+    match_kwargs = dict(match_kwargs or {})
+    tmp = None
+    if work_dir is None:
+        tmp = tempfile.mkdtemp(prefix="capslight_sfm_")
+        work_dir = tmp
+    work_dir = Path(work_dir)
+    work_dir.mkdir(parents=True, exist_ok=True)
+    db_path = work_dir / "database.db"
+    if db_path.exists():
+        db_path.unlink()
+    try:
+        feats = {n: cache.features(n, lambda n=n: method.extract(read_image(image_dir / n)))
+                 for n in tqdm(names, desc=f"sfm/{method.name} features", disable=not progress)}
+        opts = pycolmap.ImageReaderOptions()
+        opts.camera_model = camera_model
+        pycolmap.Database.open(db_path).close()  # creates the schema; import_images needs an existing file
+        pycolmap.import_images(db_path, image_dir, pycolmap.CameraMode.PER_IMAGE, names, opts)
+        pairs = list(itertools.combinations(names, 2))
+        with pycolmap.Database.open(db_path) as db:
+            ids = {im.name: im.image_id for im in db.read_all_images()}
+            missing = [n for n in names if n not in ids]
+            if missing:
+                raise ValueError(f"pycolmap could not import {missing} from {image_dir}")
+            for n in names:
+                db.write_keypoints(ids[n], np.ascontiguousarray(feats[n]["keypoints"] + 0.5, np.float32))
+            for a, b in tqdm(pairs, desc=f"sfm/{method.name} matching", disable=not progress):
+                m = cache.matches(f"{a}__{b}", lambda a=a, b=b: mutual_nn_match(
+                    feats[a]["descriptors"], feats[b]["descriptors"], **match_kwargs).indices)
+                db.write_matches(ids[a], ids[b], np.ascontiguousarray(m, np.uint32).reshape(-1, 2))
+        pairs_path = work_dir / "pairs.txt"
+        pairs_path.write_text("".join(f"{a} {b}\n" for a, b in pairs))
+        pycolmap.verify_matches(db_path, pairs_path, pycolmap.TwoViewGeometryOptions())
+        mopts = pycolmap.IncrementalPipelineOptions()
+        mopts.num_threads = num_threads
+        mopts.min_num_matches = min_num_matches
+        sparse = work_dir / "sparse"
+        if sparse.exists():
+            shutil.rmtree(sparse)
+        sparse.mkdir()
+        recs = pycolmap.incremental_mapping(db_path, image_dir, sparse, mopts)
+        out: dict = {"num_images": len(names), "num_models": len(recs)}
+        if not recs:
+            out.update(registered_images=0, points3D=0, observations=0, mean_track_length=0.0,
+                       mean_reprojection_error=float("nan"))
+            return out
+        rec = max(recs.values(), key=lambda r: r.num_reg_images())
+        out.update(reconstruction_stats(rec))
+        if gt_model is not None:
+            out["gt"] = compare_to_gt(rec, gt_model)
+        return out
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
