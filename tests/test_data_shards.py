@@ -161,3 +161,9 @@ def test_resize_crop_keeps_projection():
 def test_normalize_matches_imagenet_stats():
     x = torch.tensor(IMAGENET_MEAN)[:, None, None].expand(3, 4, 4) + torch.tensor(IMAGENET_STD)[:, None, None]
     torch.testing.assert_close(normalize(x), torch.ones(3, 4, 4))
+
+
+@pytest.mark.parametrize("deg", [1e-5, 0.01, 20.0, 90.0, 179.0, 180.0])
+def test_rotation_angle_is_accurate_everywhere(deg):
+    R = _rot([0.3, -1.0, 0.2], deg)
+    assert rotation_angle_deg(R) == pytest.approx(deg, rel=1e-7, abs=1e-9)

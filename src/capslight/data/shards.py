@@ -43,9 +43,14 @@ class ShardError(ValueError):
 
 
 def rotation_angle_deg(R: np.ndarray) -> float:
-    """Angle in degrees of a rotation matrix ``(3, 3)`` (clipped so rounding never gives NaN)."""
-    c = (np.trace(np.asarray(R, np.float64)[:3, :3]) - 1.0) / 2.0
-    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+    """Angle in degrees of a rotation matrix ``(3, 3)``.
+
+    ``atan2(|axis vector|, trace - 1)`` rather than ``arccos((trace - 1) / 2)``: the arccos loses half the digits
+    near 0 degrees (an angle of 1e-4 rad would come out as ~1e-3 from rounding) and needs clipping.
+    """
+    R = np.asarray(R, np.float64)[:3, :3]
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    return float(np.degrees(np.arctan2(np.linalg.norm(v), np.trace(R) - 1.0)))
 
 
 def decode_image(data: bytes | np.ndarray) -> np.ndarray | None:
