@@ -1,0 +1,216 @@
+"""``capslight-data SUBCOMMAND key=value ...``: build, convert, check and summarise shards.
+
+Subcommands and their keys (defaults in brackets):
+
+* ``synth out=DIR [pairs=2000 seed=0 height=240 width=320 pairs_per_shard=250 keypoints=1024 workers=2
+  photometric=true val_pairs=200 test_pairs=200]``
+* ``megadepth root=DIR out=DIR [max_size=None max_rotation_deg=80 keypoints=1024 pairs_per_shard=1000
+  scenes=None pixel_offset=0.5]`` (``scenes`` comma-separated)
+* ``colmap model=DIR images=DIR out=DIR [scene=None min_shared=50 max_pairs=None max_size=None keypoints=1024
+  pixel_offset=0.5]``
+* ``pairs pairs=FILE images=DIR out=DIR [scene=None max_size=None keypoints=1024]``
+* ``check path=GLOB [decode=true]`` — exits 1 naming every bad shard and key
+* ``info path=GLOB``
+
+An unknown key, a missing required key or a malformed value exits with status 2 and a message naming the key.
+"""
+
+from __future__ import annotations
+
+import glob
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+__all__ = ["main", "SPECS"]
+
+_REQ = object()  # marks a required key
+
+
+def _bool(v: str) -> bool:
+    if v.lower() in ("1", "true", "yes", "on"):
+        return True
+    if v.lower() in ("0", "false", "no", "off"):
+        return False
+    raise ValueError(f"not a boolean: {v!r}")
+
+
+def _opt(t: Callable[[str], Any]) -> Callable[[str], Any]:
+    return lambda v: None if v.lower() in ("none", "null", "") else t(v)
+
+
+SPECS: dict[str, dict[str, tuple[Callable[[str], Any], Any]]] = {
+    "synth": {"out": (str, _REQ), "pairs": (int, 2000), "seed": (int, 0), "height": (int, 240),
+              "width": (int, 320), "pairs_per_shard": (int, 250), "keypoints": (int, 1024), "workers": (int, 2),
+              "photometric": (_bool, True), "val_pairs": (_opt(int), None), "test_pairs": (_opt(int), None)},
+    "megadepth": {"root": (str, _REQ), "out": (str, _REQ), "max_size": (_opt(int), None),
+                  "max_rotation_deg": (_opt(float), 80.0), "keypoints": (int, 1024),
+                  "pairs_per_shard": (int, 1000), "scenes": (_opt(str), None), "pixel_offset": (float, 0.5)},
+    "colmap": {"model": (str, _REQ), "images": (str, _REQ), "out": (str, _REQ), "scene": (_opt(str), None),
+               "min_shared": (int, 50), "max_pairs": (_opt(int), None), "max_size": (_opt(int), None),
+               "max_rotation_deg": (_opt(float), None), "keypoints": (int, 1024), "pixel_offset": (float, 0.5)},
+    "pairs": {"pairs": (str, _REQ), "images": (str, _REQ), "out": (str, _REQ), "scene": (_opt(str), None),
+              "max_size": (_opt(int), None), "keypoints": (int, 1024)},
+    "check": {"path": (str, _REQ), "decode": (_bool, True)},
+    "info": {"path": (str, _REQ)},
+}
+
+
+class UsageError(ValueError):
+    pass
+
+
+def parse_args(argv: list[str]) -> tuple[str, dict[str, Any]]:
+    """``["synth", "out=d", "pairs=8"]`` -> ``("synth", {...all keys with defaults...})``."""
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        raise UsageError(__doc__ or "")
+    cmd, rest = argv[0], argv[1:]
+    if cmd not in SPECS:
+        raise UsageError(f"unknown subcommand {cmd!r}; one of {', '.join(SPECS)}")
+    spec = SPECS[cmd]
+    vals: dict[str, Any] = {}
+    for a in rest:
+        if "=" not in a:
+            raise UsageError(f"{cmd}: argument {a!r} is not key=value")
+        k, v = a.split("=", 1)
+        if k not in spec:
+            raise UsageError(f"{cmd}: unknown key {k!r} (known: {', '.join(spec)})")
+        try:
+            vals[k] = spec[k][0](v)
+        except ValueError as e:
+            raise UsageError(f"{cmd}: bad value for {k}: {e}") from None
+    for k, (_, default) in spec.items():
+        if k not in vals:
+            if default is _REQ:
+                raise UsageError(f"{cmd}: missing required key {k}=...")
+            vals[k] = default
+    return cmd, vals
+
+
+def _paths(pattern: str) -> list[Path]:
+    p = Path(pattern)
+    if p.is_dir():
+        return sorted(p.rglob("*.h5"))
+    found = sorted(Path(m) for m in glob.glob(pattern, recursive=True) if not m.endswith(".tmp"))
+    if not found:
+        raise UsageError(f"path={pattern}: no shard matches")
+    return found
+
+
+def _check(a: dict) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from capslight.data.check import check_shard
+
+    con = Console()
+    bad: dict[Path, list[tuple[str, str]]] = {}
+    for p in _paths(a["path"]):
+        probs = check_shard(p, decode=a["decode"])
+        table = Table(title=str(p), show_lines=False)
+        table.add_column("key")
+        table.add_column("status")
+        if probs:
+            bad[p] = probs
+            for k, msg in probs:
+                table.add_row(k, f"[red]{msg}[/red]")
+        else:
+            table.add_row("all", "[green]ok[/green]")
+        con.print(table)
+    if bad:
+        for p, probs in bad.items():
+            for k, msg in probs:
+                print(f"BAD {p} [{k}] {msg}", file=sys.stderr)
+        print(f"{len(bad)} bad shard(s)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _info(a: dict) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from capslight.data.check import shard_info
+
+    rows = [shard_info(p) for p in _paths(a["path"])]
+    table = Table(title="capslight shards")
+    cols = ["shard", "pairs", "images", "scenes", "rotation_deg_median", "rotation_deg_max", "overlap_median",
+            "source", "megabytes"]
+    for c in cols:
+        table.add_column(c)
+    for r in rows:
+        table.add_row(*[f"{r[c]:.1f}" if isinstance(r[c], float) else str(r[c]) for c in cols])
+    table.add_row("TOTAL", str(sum(r["pairs"] for r in rows)), str(sum(r["images"] for r in rows)),
+                  str(sum(r["scenes"] for r in rows)), "", "", "", "", f"{sum(r['megabytes'] for r in rows):.1f}")
+    Console().print(table)
+    return 0
+
+
+def run(cmd: str, a: dict) -> int:
+    if cmd == "synth":
+        from capslight.data.synth import build_synth_dataset
+
+        small = max(a["pairs"] // 10, 8)
+        splits = {"train": a["pairs"], "val": a["val_pairs"] or small, "test": a["test_pairs"] or small}
+        s = build_synth_dataset(a["out"], seed=a["seed"], image_size=(a["height"], a["width"]), splits=splits,
+                                pairs_per_shard=a["pairs_per_shard"], num_keypoints=a["keypoints"],
+                                photometric=a["photometric"], workers=a["workers"])
+        for split, v in s["splits"].items():
+            rd = v["rotation_deg"]
+            print(f"{split:5s}: {v['pairs']:5d} pairs, {v['images']:5d} images, {v['shards']} shard(s), rotation "
+                  f"{rd['min']:.1f}/{rd['median']:.1f}/{rd['max']:.1f} deg (min/median/max), photos "
+                  f"{', '.join(v['photos'])}")
+        print(f"built in {s['seconds']} s ({s['shards_skipped']} shard(s) kept from an earlier run) -> {a['out']}")
+        return 0
+    if cmd == "megadepth":
+        from capslight.data.converters import convert_megadepth
+
+        s = convert_megadepth(a["root"], a["out"], max_size=a["max_size"], max_rotation_deg=a["max_rotation_deg"],
+                              num_keypoints=a["keypoints"], pairs_per_shard=a["pairs_per_shard"],
+                              scenes=a["scenes"].split(",") if a["scenes"] else None, pixel_offset=a["pixel_offset"])
+        print(f"{s['scenes']} scene(s), {s['pairs']} pairs in {len(s['shards'])} shard(s); dropped "
+              f"{s['dropped_rotation']} (rotation) and {s['dropped_missing']} (unknown image)")
+        return 0
+    if cmd == "colmap":
+        from capslight.data.converters import convert_colmap
+
+        s = convert_colmap(a["model"], a["images"], a["out"], scene=a["scene"], min_shared=a["min_shared"],
+                           max_pairs=a["max_pairs"], max_size=a["max_size"], max_rotation_deg=a["max_rotation_deg"],
+                           num_keypoints=a["keypoints"], pixel_offset=a["pixel_offset"])
+        print(f"{s['images']} posed images, {s['pairs']} pairs in {len(s['shards'])} shard(s)")
+        return 0
+    if cmd == "pairs":
+        from capslight.data.converters import convert_pairs_file
+
+        s = convert_pairs_file(a["pairs"], a["images"], a["out"], scene=a["scene"], max_size=a["max_size"],
+                               num_keypoints=a["keypoints"])
+        print(f"{s['pairs']} pairs, {s['images']} images ({s['inconsistent']} pose-inconsistent pair(s)) in "
+              f"{len(s['shards'])} shard(s)")
+        return 0
+    if cmd == "check":
+        return _check(a)
+    if cmd == "info":
+        return _info(a)
+    raise UsageError(cmd)  # pragma: no cover
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        cmd, a = parse_args(argv)
+    except UsageError as e:
+        print(f"capslight-data: {e}", file=sys.stderr)
+        return 2
+    try:
+        return run(cmd, a)
+    except UsageError as e:
+        print(f"capslight-data {cmd}: {e}", file=sys.stderr)
+        return 2
+    except ValueError as e:
+        print(f"capslight-data {cmd}: error: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,96 @@
+"""``capslight-data``: key=value parsing, synth, check (good, truncated, corrupt shards), info."""
+
+from __future__ import annotations
+
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+
+from capslight.data.check import check_shard
+from capslight.data.cli import main
+
+
+def test_unknown_and_missing_keys_fail_naming_the_key(capsys, tmp_path):
+    assert main(["synth", f"out={tmp_path}", "pairz=3"]) == 2
+    assert "unknown key 'pairz'" in capsys.readouterr().err
+    assert main(["synth"]) == 2
+    assert "missing required key out" in capsys.readouterr().err
+    assert main(["synth", f"out={tmp_path}", "pairs=many"]) == 2
+    assert "bad value for pairs" in capsys.readouterr().err
+    assert main(["nosuch"]) == 2
+
+
+def test_synth_info_check_via_cli(tmp_path, capsys):
+    out = tmp_path / "ds"
+    assert main(["synth", f"out={out}", "pairs=4", "val_pairs=3", "test_pairs=3", "workers=1", "keypoints=128"]) == 0
+    text = capsys.readouterr().out
+    assert "train:     4 pairs" in text and (out / ".complete").is_file()
+    assert main(["info", f"path={out}"]) == 0
+    assert "TOTAL" in capsys.readouterr().out
+    assert main(["check", f"path={out}/*/*.h5"]) == 0
+
+
+def _bad_copies(src, folder):
+    folder.mkdir()
+    trunc = folder / "truncated.h5"
+    data = src.read_bytes()
+    trunc.write_bytes(data[: len(data) // 2])
+    corrupt = folder / "corrupt.h5"
+    shutil.copy(src, corrupt)
+    with h5py.File(corrupt, "a") as f:
+        del f["encoded/000001"]
+        f["encoded"].create_dataset("000001", data=np.frombuffer(b"\x89PNG not really", np.uint8))
+        T = f["images/T_w2c"][()]
+        T[2, 1, 3] = np.nan
+        f["images/T_w2c"][...] = T
+    missing = folder / "missing.h5"
+    shutil.copy(src, missing)
+    with h5py.File(missing, "a") as f:
+        del f["images/K"]
+    old = folder / "old.h5"
+    shutil.copy(src, old)
+    with h5py.File(old, "a") as f:
+        f.attrs["format_version"] = 0
+    return trunc, corrupt, missing, old
+
+
+def test_check_reports_each_bad_shard_and_key(tiny_synth, tmp_path, capsys):
+    src = next((tiny_synth / "val").glob("*.h5"))
+    trunc, corrupt, missing, old = _bad_copies(src, tmp_path / "bad")
+    shutil.copy(src, tmp_path / "bad" / "good.h5")
+    assert check_shard(tmp_path / "bad" / "good.h5") == []
+    assert [k for k, _ in check_shard(trunc)] == ["file"]
+    assert set(k for k, _ in check_shard(corrupt)) == {"encoded/000001", "images/T_w2c[2]"}
+    assert [k for k, _ in check_shard(missing)] == ["images/K"]
+    assert [k for k, _ in check_shard(old)] == ["attrs/format_version"]
+    assert main(["check", f"path={tmp_path / 'bad'}/*.h5"]) == 1
+    err = capsys.readouterr().err
+    for p, key in ((trunc, "file"), (corrupt, "encoded/000001"), (corrupt, "images/T_w2c[2]"),
+                   (missing, "images/K"), (old, "attrs/format_version")):
+        assert f"BAD {p} [{key}]" in err
+    assert "good.h5" not in err and "4 bad shard(s)" in err
+
+
+def test_check_flags_degenerate_baseline(tmp_path):
+    from capslight.data.shards import ShardWriter
+
+    img = np.zeros((16, 16, 3), np.uint8)
+    T = np.eye(4)
+    with ShardWriter(tmp_path / "rot.h5") as w:
+        a = w.add_image(img, np.diag([10.0, 10.0, 1.0]), T, name="a", scene="s")
+        T2 = T.copy()
+        T2[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+        b = w.add_image(img, np.diag([10.0, 10.0, 1.0]), T2, name="b", scene="s")
+        w.add_pair(a, b)
+    assert [k for k, _ in check_shard(tmp_path / "rot.h5")] == ["pairs[0]"]
+
+
+@pytest.mark.parametrize("cmd", ["megadepth", "colmap", "pairs"])
+def test_converters_fail_cleanly_on_missing_input(tmp_path, capsys, cmd):
+    args = {"megadepth": [f"root={tmp_path}/none", f"out={tmp_path}/o"],
+            "colmap": [f"model={tmp_path}/none", f"images={tmp_path}", f"out={tmp_path}/o"],
+            "pairs": [f"pairs={tmp_path}/none.txt", f"images={tmp_path}", f"out={tmp_path}/o"]}[cmd]
+    assert main([cmd, *args]) == 1
+    assert "none" in capsys.readouterr().err
