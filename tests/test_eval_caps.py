@@ -1,0 +1,194 @@
+"""CAPS end to end with a randomly initialised tiny CAPSNet: extract, checkpoint loading, benchmarks, CLI, export."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from capslight import CAPS, match_pair
+from capslight.evaluation.hpatches import evaluate_hpatches
+from capslight.evaluation.methods import CapsMethod, SiftMethod
+from capslight.models.caps_net import CAPSNet
+
+MODEL_CFG = {"backbone": {"name": "resnet18", "weights": None, "coarse_dim": 32, "fine_dim": 32},
+             "matching": {"similarity": "correlation", "temperature": 0.1, "window_frac": 0.125,
+                          "window_center": "argmax"}, "coarse_to_fine": True, "channels_last": False}
+
+
+def _texture(h, w, seed=0):
+    rng = np.random.default_rng(seed)
+    img = np.zeros((h, w, 3), np.float32)
+    for s in (4, 16, 64):  # multi-scale noise: SIFT finds blobs at several scales
+        n = rng.random((h // s + 2, w // s + 2, 3)).astype(np.float32)
+        img += cv2.resize(n, (w + 2 * s, h + 2 * s), interpolation=cv2.INTER_CUBIC)[s : s + h, s : s + w]
+    img = (img - img.min()) / (img.max() - img.min())
+    return (img * 255).astype(np.uint8)
+
+
+@pytest.fixture(scope="module")
+def tiny_hpatches(tmp_path_factory):
+    """Two HPatches-layout sequences (i_ and v_) of 120x160 textures with known homographies."""
+    root = tmp_path_factory.mktemp("hp")
+    base = _texture(120, 160)
+    for name in ("i_tex", "v_tex"):
+        d = root / name
+        d.mkdir()
+        cv2.imwrite(str(d / "1.ppm"), base[..., ::-1])
+        for k in range(2, 7):
+            if name.startswith("i_"):
+                H = np.eye(3)
+                img = np.clip(base.astype(np.float32) * (1 - 0.08 * k) + 5 * k, 0, 255).astype(np.uint8)
+            else:
+                a = np.radians(3 * k)
+                H = np.array([[np.cos(a), -np.sin(a), 4.0 * k], [np.sin(a), np.cos(a), -2.0 * k], [0, 0, 1]])
+                img = cv2.warpPerspective(base, H, (160, 120), flags=cv2.INTER_LINEAR)
+            cv2.imwrite(str(d / f"{k}.ppm"), img[..., ::-1])
+            np.savetxt(d / f"H_1_{k}", H)
+    return root
+
+
+@pytest.fixture(scope="module")
+def tiny_net():
+    torch.manual_seed(0)
+    return CAPSNet.from_config(MODEL_CFG).eval()
+
+
+def test_extract_shapes_norms_and_batching(tiny_net):
+    caps = CAPS(tiny_net, device="cpu")
+    im0, im1 = _texture(100, 130, 1), _texture(64, 96, 2)  # sizes not multiples of 16: the net pads
+    f = caps.extract(im0, keypoints="sift", max_keypoints=50, return_dense=True)
+    assert f["keypoints"].shape[1] == 2 and 0 < len(f["keypoints"]) <= 50
+    assert f["descriptors"].shape == (len(f["keypoints"]), 64)
+    np.testing.assert_allclose(np.linalg.norm(f["descriptors"], axis=1), 1.0, atol=1e-5)
+    assert set(f["dense"]) == {"coarse", "fine"}
+    # batched over a list (two sizes) == one by one; given keypoints are kept in order
+    kp = [np.array([[0, 0], [129, 99], [10.5, 20.25]], np.float32), np.array([[5, 5]], np.float32)]
+    both = caps.extract([im0, im1], keypoints=kp)
+    for b, im, k in zip(both, (im0, im1), kp):
+        single = caps.extract(im, keypoints=k)
+        np.testing.assert_array_equal(b["keypoints"], k)
+        np.testing.assert_allclose(b["descriptors"], single["descriptors"], atol=1e-5)
+    # the float tensor input path agrees with uint8 input
+    t = torch.from_numpy(im0).permute(2, 0, 1).float() / 255
+    np.testing.assert_allclose(caps.extract(t, keypoints=kp[0])["descriptors"], both[0]["descriptors"], atol=1e-5)
+    dense = caps.extract(im1)  # no keypoints: the stride-4 grid
+    assert len(dense["keypoints"]) == (64 // 4) * (96 // 4)
+    m = match_pair(f, f)
+    assert len(m["matches"]) > 0 and m["mkpts0"].shape == m["mkpts1"].shape
+    with pytest.raises(ValueError, match="uint8"):
+        caps.extract(im0.astype(np.float32))
+    with pytest.raises(ValueError, match="outside"):
+        caps.extract(im0, keypoints=np.array([[500.0, 0.0]], np.float32))
+
+
+def test_from_checkpoint_weights_only(tmp_path, tiny_net):
+    ckpt = {"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
+            "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}
+    torch.save(ckpt, tmp_path / "m.ckpt")
+    caps = CAPS.from_checkpoint(tmp_path / "m.ckpt", device="cpu")
+    im = _texture(64, 80, 3)
+    kp = np.array([[10, 10], [40, 30]], np.float32)
+    np.testing.assert_allclose(caps.extract(im, keypoints=kp)["descriptors"],
+                               CAPS(tiny_net, device="cpu").extract(im, keypoints=kp)["descriptors"], atol=1e-6)
+    torch.save({"state_dict": {}}, tmp_path / "bad.ckpt")
+    with pytest.raises(ValueError, match="bad.ckpt"):
+        CAPS.from_checkpoint(tmp_path / "bad.ckpt")
+
+
+def test_caps_and_sift_through_the_same_hpatches_path(tiny_hpatches, tiny_net, tmp_path):
+    from capslight.evaluation.cache import PredictionCache
+
+    caps = CapsMethod(CAPS(tiny_net, device="cpu"), max_keypoints=200)
+    with PredictionCache(tmp_path / "c.h5", "x") as cache:
+        r = evaluate_hpatches(tiny_hpatches, caps, cache=cache, progress=False)
+        r2 = evaluate_hpatches(tiny_hpatches, caps, cache=cache, progress=False)
+        assert cache.hits == 12 + 10  # 12 images and 10 pairs came from the cache the second time
+    assert r["mma"] == r2["mma"]
+    s = evaluate_hpatches(tiny_hpatches, SiftMethod(max_keypoints=200), progress=False)
+    assert set(r["mma"]) == set(s["mma"]) == {"overall", "i", "v"}
+    assert r["num_pairs"]["overall"] == 10
+    # SIFT on a photometric change with the identity homography and a mild rotation is near perfect
+    assert s["mma"]["i"][2] > 0.9 and s["mma"]["v"][2] > 0.6
+    assert all(0 <= v <= 1 for v in r["mma"]["overall"])
+
+
+def test_cli_runs_all_methods_and_rejects_misspelt_keys(tiny_hpatches, tiny_net, tmp_path):
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    from capslight.evaluation.cli import CONF_DIR, run_eval
+
+    ckpt = {"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
+            "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}
+    torch.save(ckpt, tmp_path / "m.ckpt")
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=[
+            "benchmark=homography", f"benchmark.root={tiny_hpatches}", "methods=[sift,rootsift,orb,caps]",
+            f"ckpt={tmp_path / 'm.ckpt'}", f"cache.dir={tmp_path / 'cache'}", "progress=false",
+            "method.max_keypoints=300"])
+        with pytest.raises(Exception, match="benchmark.rooot|rooot"):
+            compose("eval", overrides=["benchmark.rooot=x"])
+    with open_dict(cfg):
+        cfg.output_dir = str(tmp_path / "out")
+    res = run_eval(cfg)
+    assert list(res) == ["sift", "rootsift", "orb", "caps"]
+    table = (tmp_path / "out" / "results.md").read_text()
+    for name in res:
+        assert f"| {name} | overall |" in table
+    data = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert data["results"]["sift"]["accuracy"]["i"][0] == 1.0  # identity H, photometric change only
+    assert (tmp_path / "out" / "matches_caps_i_tex.png").is_file()
+
+
+def test_pck_dense(tiny_hpatches, tiny_net):
+    from capslight.evaluation.pck import evaluate_pck
+
+    s = evaluate_pck(tiny_hpatches, SiftMethod(), query_step=24, dense_stride=8, progress=False)
+    c = evaluate_pck(tiny_hpatches, CapsMethod(CAPS(tiny_net, device="cpu")), query_step=24, dense_stride=8,
+                     progress=False)
+    for r in (s, c):
+        assert r["num_pairs"]["overall"] == 10 and np.all(np.diff(r["pck"]["overall"]) >= 0)
+    # dense SIFT on the identity-homography illumination pairs: most grid points land on their own cell
+    assert s["pck"]["i"][2] > 0.5
+
+
+def test_shards_eval_caps_vs_sift(tiny_synth, tiny_net):
+    from capslight.evaluation.shards_eval import evaluate_shards, format_markdown, sift_describer
+
+    shards = sorted((tiny_synth / "test").glob("*.h5"))
+    res = evaluate_shards(shards, {"caps": CAPS(tiny_net, device="cpu").describer(), "sift": sift_describer()},
+                          max_pairs=3, num_keypoints=256, progress=False)
+    assert res["num_pairs"] == 3
+    for name in ("caps", "sift"):
+        assert len(res["methods"][name]["mma"]) == 3 and f"{name}/mma@3" in res["flat"]
+    # SIFT matches on a synthetic pose pair with exact depth are mostly right within 5 px
+    assert res["methods"]["sift"]["mma"][2] > 0.3
+    md = format_markdown(res)
+    assert "| caps |" in md and "| sift |" in md
+
+
+def test_export_cli_writes_hloc_files(tiny_hpatches, tmp_path):
+    from capslight.evaluation.export import main
+
+    seq = tiny_hpatches / "v_tex"
+    (tmp_path / "pairs.txt").write_text("1.ppm 2.ppm\n1.ppm 3.ppm\n")
+    main(["--images", str(seq), "--output", str(tmp_path / "f.h5"), "--method", "sift", "--pairs",
+          str(tmp_path / "pairs.txt"), "--matches", str(tmp_path / "m.h5"), "--max-keypoints", "100"])
+    with h5py.File(tmp_path / "f.h5") as f, h5py.File(tmp_path / "m.h5") as m:
+        assert set(f) == {"1.ppm", "2.ppm", "3.ppm"}
+        n0 = f["1.ppm/keypoints"].shape[0]
+        assert f["1.ppm/descriptors"].shape == (128, n0) and f["1.ppm/image_size"][()].tolist() == [160, 120]
+        m0 = m["1.ppm/2.ppm/matches0"][()]
+        assert m0.shape == (n0,) and (m0 >= -1).all() and (m0 < f["2.ppm/keypoints"].shape[0]).all()
+        # exported matches are geometrically right for most keypoints
+        H = np.loadtxt(seq / "H_1_2")
+        k0, k1 = f["1.ppm/keypoints"][()], f["2.ppm/keypoints"][()]
+        ok = m0 >= 0
+        p = np.c_[k0[ok], np.ones(ok.sum())] @ H.T
+        err = np.linalg.norm(p[:, :2] / p[:, 2:] - k1[m0[ok]], axis=1)
+        assert (err < 3).mean() > 0.6

@@ -1,0 +1,273 @@
+"""Evaluation protocols with hand-computed values, matching vs brute force / OpenCV, bad input, cache, hloc export."""
+
+from __future__ import annotations
+
+import cv2
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from capslight.evaluation.cache import PredictionCache
+from capslight.evaluation.export import names_to_pair, read_image_pairs, write_features, write_matches
+from capslight.evaluation.homography import corner_error, estimate_homography, image_corners
+from capslight.evaluation.hpatches import load_sequence, match_accuracy, read_homography, summarize_mma, warp_points
+from capslight.evaluation.keypoints import orb_describe, read_image
+from capslight.evaluation.matching import mutual_nn_match
+from capslight.evaluation.pck import pck_for_pair
+from capslight.evaluation.pose import (
+    difficulty_of,
+    estimate_relative_pose,
+    pose_auc,
+    rotation_error_deg,
+    translation_error_deg,
+)
+from capslight.evaluation.shards_eval import warp_with_depth
+
+
+def _rot(axis, deg):
+    axis = np.asarray(axis, np.float64) / np.linalg.norm(axis)
+    return cv2.Rodrigues(axis * np.radians(deg))[0]
+
+
+# ------------------------------------------------------------------------------------------------ matching
+def test_mutual_nn_matches_brute_force_loop_and_chunking():
+    g = torch.Generator().manual_seed(0)
+    d0, d1 = torch.randn(300, 16, generator=g), torch.randn(250, 16, generator=g)
+    m = mutual_nn_match(d0, d1, chunk_size=64)
+    D = torch.cdist(d0.double(), d1.double())
+    expected = [(i, int(D[i].argmin())) for i in range(300) if int(D[:, int(D[i].argmin())].argmin()) == i]
+    assert [tuple(r) for r in m.indices.tolist()] == expected
+    np.testing.assert_allclose(m.distances, [float(D[i, j]) for i, j in expected], rtol=1e-4)
+    m_full = mutual_nn_match(d0, d1, chunk_size=10_000)
+    np.testing.assert_array_equal(m.indices, m_full.indices)
+
+
+def test_ratio_test_and_distance_threshold_by_hand():
+    d0 = np.array([[0.0, 0.0], [10.0, 0.0]], np.float32)
+    d1 = np.array([[1.0, 0.0], [3.0, 0.0], [10.0, 2.0]], np.float32)
+    # NN of d0[0]: d1[0] at 1 (second 3 -> ratio 1/3); NN of d0[1]: d1[2] at 2 (second 7 -> ratio 2/7)
+    m = mutual_nn_match(d0, d1)
+    assert m.indices.tolist() == [[0, 0], [1, 2]]
+    np.testing.assert_allclose(m.ratios, [1 / 3, 2 / 7], rtol=1e-5)
+    assert mutual_nn_match(d0, d1, ratio=0.3).indices.tolist() == [[1, 2]]
+    assert mutual_nn_match(d0, d1, max_distance=1.5).indices.tolist() == [[0, 0]]
+    # score filter removes keypoint 0 of image 1 before matching: d0[0] then goes to d1[1] (mutual)
+    m = mutual_nn_match(d0, d1, scores0=[1, 1], scores1=[0.1, 1, 1], min_score=0.5)
+    assert m.indices.tolist() == [[0, 1], [1, 2]]
+
+
+def test_hamming_matches_opencv_bruteforce():
+    rng = np.random.default_rng(0)
+    d0 = rng.integers(0, 256, (200, 32), dtype=np.uint8)
+    d1 = np.concatenate([d0[:100] ^ (rng.random((100, 32)) < 0.02).astype(np.uint8), rng.integers(0, 256, (50, 32),
+                                                                                                      dtype=np.uint8)])
+    m = mutual_nn_match(d0, d1, chunk_size=37)
+    bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True).match(d0, d1)
+    ref = {(x.queryIdx, x.trainIdx): x.distance for x in bf}
+    got = {tuple(r): d for r, d in zip(m.indices.tolist(), m.distances.tolist())}
+    # identical except possibly where distances tie
+    common = set(got) & set(ref)
+    assert len(common) >= 0.95 * len(ref)
+    for k in common:
+        assert got[k] == ref[k]
+
+
+def test_matching_rejects_bad_input():
+    with pytest.raises(ValueError, match="dimensions differ"):
+        mutual_nn_match(np.zeros((3, 4)), np.zeros((3, 5)))
+    with pytest.raises(ValueError, match="non-finite"):
+        mutual_nn_match(np.full((3, 4), np.nan), np.zeros((3, 4)))
+    assert len(mutual_nn_match(np.zeros((0, 4)), np.zeros((3, 4)))) == 0
+
+
+def test_orb_describe_keeps_every_point_in_order():
+    img = (np.random.default_rng(0).random((80, 100, 3)) * 255).astype(np.uint8)
+    xy = np.array([[0, 0], [99, 79], [50, 40], [5, 70]], np.float32)
+    d = orb_describe(img, xy)
+    assert d.shape == (4, 32) and d.dtype == np.uint8
+    np.testing.assert_array_equal(orb_describe(img, xy[[2]]), d[[2]])
+
+
+# ------------------------------------------------------------------------------------------------ MMA / PCK
+def test_mma_counting_by_hand():
+    H = np.array([[1, 0, 10], [0, 1, -5], [0, 0, 1]], np.float64)  # translation (10, -5)
+    k0 = np.array([[0, 0], [10, 10], [20, 20], [30, 30]], np.float64)
+    k1 = np.array([[10, -5], [21, 5], [30, 18], [50, 50]], np.float64)
+    m = np.array([[0, 0], [1, 1], [2, 2], [3, 3]])
+    # errors: 0, 1, 3, ~36.4
+    acc = match_accuracy(k0, k1, m, H, [1, 2, 3, 10])
+    np.testing.assert_allclose(acc, [0.5, 0.5, 0.75, 0.75])
+    assert match_accuracy(k0, k1, np.zeros((0, 2), int), H, [1, 2]).tolist() == [0, 0]
+    s = summarize_mma([{"split": "i", "accuracy": [1.0], "num_matches": 4},
+                       {"split": "v", "accuracy": [0.0], "num_matches": 0},
+                       {"split": "v", "accuracy": [0.5], "num_matches": 2}], [1.0], [10, 20])
+    assert s["mma"]["overall"] == [0.5] and s["mma"]["v"] == [0.25] and s["mma"]["i"] == [1.0]
+    assert s["num_matches"]["overall"] == 2.0 and s["num_features"] == 15.0
+
+
+def test_warp_points_projective():
+    H = np.array([[2, 0, 0], [0, 2, 0], [0, 0.01, 1]], np.float64)
+    np.testing.assert_allclose(warp_points([[10, 100]], H), [[10.0, 100.0]])  # w = 2 -> (20, 200) / 2
+
+
+def test_pck_by_hand():
+    gt = np.array([[0, 0], [0, 0], [0, 0]], np.float64)
+    pred = np.array([[0, 0.5], [2, 0], [np.inf, 0]])
+    np.testing.assert_allclose(pck_for_pair(pred, gt, [1, 2, 5]), [1 / 3, 2 / 3, 2 / 3])
+
+
+# ------------------------------------------------------------------------------------------------ homography
+def test_corner_error_by_hand():
+    Hgt = np.eye(3)
+    Hest = np.array([[1, 0, 3], [0, 1, 4], [0, 0, 1]], np.float64)  # every corner off by 5
+    assert corner_error(Hest, Hgt, (100, 200)) == pytest.approx(5.0)
+    Hs = np.diag([2.0, 1.0, 1.0])  # x doubles: corners x = 0, 199 -> errors 0, 199, 0, 199
+    assert corner_error(Hs, Hgt, (100, 200)) == pytest.approx(99.5)
+    assert corner_error(None, Hgt, (100, 200)) == float("inf")
+    assert image_corners((100, 200)).tolist() == [[0, 0], [199, 0], [0, 99], [199, 99]]
+
+
+@pytest.mark.parametrize("backend", ["opencv", "poselib"])
+def test_homography_estimation_recovers_exact_h(backend):
+    rng = np.random.default_rng(0)
+    H = np.array([[0.9, 0.1, 20], [-0.05, 1.1, 5], [1e-4, 2e-4, 1]])
+    x0 = rng.uniform(0, 300, (200, 2))
+    x1 = warp_points(x0, H)
+    x1[:40] += rng.uniform(-50, 50, (40, 2))  # 20 % outliers
+    Hest, inl = estimate_homography(x0, x1, backend=backend, threshold_px=1.0)
+    assert corner_error(Hest, H, (300, 300)) < 1e-3
+    assert inl[40:].all() and inl[:40].sum() < 5
+
+
+# ------------------------------------------------------------------------------------------------ pose
+def test_angular_errors_by_hand():
+    assert rotation_error_deg(np.eye(3), _rot([0, 0, 1], 30)) == pytest.approx(30.0)
+    assert rotation_error_deg(_rot([1, 1, 0], 10), _rot([1, 1, 0], 25)) == pytest.approx(15.0)
+    assert translation_error_deg([1, 0, 0], [1, 1, 0]) == pytest.approx(45.0)
+    # the sign of t is unobservable from E: -t is as good as t
+    assert translation_error_deg([1, 0, 0], [-1, 0, 0]) == pytest.approx(0.0)
+    assert translation_error_deg([1, 0, 0], [-1, 0, 0], fold_sign=False) == pytest.approx(180.0)
+    assert difficulty_of(10) == "easy" and difficulty_of(15) == "moderate" and difficulty_of(60) == "hard"
+    assert difficulty_of(61) == "other"
+
+
+def test_pose_auc_by_hand():
+    # errors 0, 5 out of 2 pairs: recall 0 -> 1/2 at e=0 (jump), 1 at 5. AUC@10 = (0.5*5 + 0.25*5... ) by trapezoid:
+    # points (0,0),(0,0.5),(5,1),(10,1): area = 0 + (0.5+1)/2*5 + 1*5 = 8.75 -> 0.875
+    assert pose_auc([0.0, 5.0], [10.0]) == [pytest.approx(0.875)]
+    # one failure (inf) of two, other error 0: recall 0.5 from 0 on -> 0.5
+    assert pose_auc([0.0, np.inf], [5.0]) == [pytest.approx(0.5)]
+    # a single error of 2.5 at threshold 5: (0,0),(2.5,1),(5,1) -> 1.25 + 2.5 = 3.75 / 5
+    assert pose_auc([2.5], [5.0]) == [pytest.approx(0.75)]
+    with pytest.raises(ValueError, match="NaN"):
+        pose_auc([np.nan])
+
+
+@pytest.mark.parametrize("backend", ["opencv", "poselib"])
+def test_exact_matches_give_pose_auc_100(backend):
+    rng = np.random.default_rng(1)
+    K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
+    errs = []
+    for k in range(4):
+        R = _rot(rng.normal(size=3), 5 + 10 * k)
+        t = rng.normal(size=3)
+        X = np.concatenate([rng.uniform(-2, 2, (300, 2)), rng.uniform(4, 8, (300, 1))], 1)
+        x0 = X @ K.T
+        x0 = x0[:, :2] / x0[:, 2:]
+        X1 = X @ R.T + t
+        x1 = X1 @ K.T
+        x1 = x1[:, :2] / x1[:, 2:]
+        Rest, test, inl = estimate_relative_pose(x0, x1, K, K, backend=backend, image_sizes=((480, 640),) * 2)
+        errs.append(max(rotation_error_deg(R, Rest), translation_error_deg(t, test)))
+    auc = pose_auc(errs, (5.0, 10.0, 20.0))
+    assert [100 * a for a in auc] == pytest.approx([100.0] * 3, abs=0.05)
+
+
+def test_warp_with_depth_by_hand():
+    K = np.array([[100.0, 0, 50], [0, 100, 50], [0, 0, 1]])
+    depth0 = np.full((100, 100), 2.0, np.float32)
+    depth0[0, 0] = 0  # unknown depth
+    T = np.eye(4)
+    T[0, 3] = 0.2  # camera 1 sees points shifted by +0.2 m in x: +10 px at depth 2
+    xy0 = np.array([[50, 50], [0, 0], [95, 50]], np.float64)
+    gt, valid = warp_with_depth(xy0, depth0, K, K, T, (100, 100))
+    np.testing.assert_allclose(gt[0], [60, 50])
+    assert valid.tolist() == [True, False, False]  # no depth; projects to x = 105, outside
+
+
+# ------------------------------------------------------------------------------------------------ bad input
+def test_missing_h_file_is_named(tmp_path):
+    seq = tmp_path / "v_test"
+    seq.mkdir()
+    img = np.zeros((20, 20, 3), np.uint8)
+    for i in range(1, 7):
+        cv2.imwrite(str(seq / f"{i}.ppm"), img)
+    for k in range(2, 6):
+        np.savetxt(seq / f"H_1_{k}", np.eye(3))
+    with pytest.raises(ValueError, match="H_1_6"):
+        load_sequence(seq)
+    (seq / "H_1_6").write_text("1 0 0\n0 1 0 0\n0 0 1\n")
+    with pytest.raises(ValueError, match=r"H_1_6:2: expected 3 values"):
+        read_homography(seq / "H_1_6")
+
+
+def test_unreadable_image_is_named(tmp_path):
+    p = tmp_path / "broken.jpg"
+    p.write_bytes(b"not a jpeg")
+    with pytest.raises(ValueError, match="broken.jpg"):
+        read_image(p)
+    with pytest.raises(ValueError, match="not found"):
+        read_image(tmp_path / "missing.png")
+
+
+def test_pairs_line_with_wrong_field_count_is_named(tmp_path):
+    from capslight.evaluation.pose import samples_from_folder
+
+    scene = tmp_path / "scene"
+    (scene / "images").mkdir(parents=True)
+    (scene / "pairs_with_gt.txt").write_text("a.jpg b.jpg 0 0 1 2 3\n")
+    with pytest.raises(ValueError, match=r"pairs_with_gt.txt:1: expected 38 fields"):
+        samples_from_folder(scene)
+    p = tmp_path / "pairs.txt"
+    p.write_text("a.jpg b.jpg\nc.jpg\n")
+    with pytest.raises(ValueError, match=r"pairs.txt:2: expected 2 fields"):
+        read_image_pairs(p)
+
+
+# ------------------------------------------------------------------------------------------------ cache, export
+def test_prediction_cache_reuses_and_invalidates(tmp_path):
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return {"keypoints": np.ones((3, 2), np.float32)}
+
+    with PredictionCache(tmp_path / "c.h5", "fp1") as c:
+        c.features("seq/1", compute)
+        out = c.features("seq/1", compute)
+        assert c.hits == 1
+    np.testing.assert_array_equal(out["keypoints"], np.ones((3, 2)))
+    with PredictionCache(tmp_path / "c.h5", "fp1") as c:
+        c.features("seq/1", compute)
+    assert len(calls) == 1
+    with PredictionCache(tmp_path / "c.h5", "fp2") as c:  # config changed: recomputed
+        c.features("seq/1", compute)
+    assert len(calls) == 2
+
+
+def test_hloc_layout(tmp_path):
+    assert names_to_pair("a/b.jpg", "c.jpg") == "a-b.jpg/c.jpg"
+    assert names_to_pair("a/b.jpg", "c.jpg", "_") == "a-b.jpg_c.jpg"
+    feats = {"keypoints": np.array([[1, 2], [3, 4], [5, 6]], np.float32), "descriptors": np.eye(3, 8, dtype=np.float32),
+             "scores": np.ones(3, np.float32), "image_hw": np.array([40, 60])}
+    write_features(tmp_path / "f.h5", "dir/x.jpg", feats)
+    key = write_matches(tmp_path / "m.h5", "dir/x.jpg", "y.jpg", np.array([[0, 2], [2, 0]]), np.array([0.9, 0.5]), 3)
+    with h5py.File(tmp_path / "f.h5") as f:
+        g = f["dir/x.jpg"]
+        assert g["descriptors"].shape == (8, 3) and g["keypoints"].shape == (3, 2)
+        assert g["image_size"][()].tolist() == [60, 40]
+    with h5py.File(tmp_path / "m.h5") as f:
+        assert key == "dir-x.jpg/y.jpg"
+        assert f[key]["matches0"][()].tolist() == [2, -1, 0]
+        np.testing.assert_allclose(f[key]["matching_scores0"][()], [0.9, 0, 0.5])
