@@ -41,28 +41,26 @@ def test_same_batches_with_and_without_workers():
     assert _batches(d0) == _batches(d2)
 
 
-def test_resume_mid_epoch_continues_with_the_same_batches():
+def test_resume_mid_pass_continues_with_the_same_batches():
     ds = _Echo(12)
     full = ResumableDataLoader(ds, sampler=EpochSeededSampler(12, seed=5), batch_size=3)
-    ref = _batches(full)
+    ref = _batches(full) + _batches(full)  # two passes, the second in pass 1's order
+    assert ref[:4] != ref[4:] and all(decode_index(k, 12)[0] == 1 for b in ref[4:] for k in b)
     part = ResumableDataLoader(ds, sampler=EpochSeededSampler(12, seed=5), batch_size=3)
     it = iter(part)
-    first = [next(it).tolist(), next(it).tolist()]
+    first = [next(it).tolist() for _ in range(3)]
     state = part.state_dict()
-    assert state == {"epoch": 0, "batches": 2}
+    assert state == {"batches": 3}
     resumed = ResumableDataLoader(ds, sampler=EpochSeededSampler(12, seed=5), batch_size=3)
     resumed.load_state_dict(state)
-    assert first + _batches(resumed) == ref
-    # After a finished epoch the next starts at its beginning, in the next epoch's order.
-    s = resumed.sampler
-    s.set_epoch(1)
-    nxt = _batches(resumed)
-    assert len(nxt) == 4 and all(decode_index(k, 12)[0] == 1 for b in nxt for k in b)
+    # Whatever epoch number Lightning passes, the stream continues where it stopped.
+    resumed.sampler.set_epoch(7)
+    assert first + _batches(resumed) + _batches(resumed) == ref
 
 
 def test_progress_fn_overrides_prefetch_position():
     dl = ResumableDataLoader(_Echo(8), sampler=EpochSeededSampler(8, seed=0), batch_size=2)
     it = iter(dl)
     next(it), next(it), next(it)  # a pre-fetching consumer ran one batch ahead
-    dl.progress_fn = lambda: (0, 2)
-    assert dl.state_dict() == {"epoch": 0, "batches": 2}
+    dl.progress_fn = lambda: 2
+    assert dl.state_dict() == {"batches": 2}

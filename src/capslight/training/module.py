@@ -55,8 +55,7 @@ class CAPSModule(L.LightningModule):
         for dl in loaders if isinstance(loaders, list | tuple) else [loaders]:
             if hasattr(dl, "progress_fn"):
                 tr = self.trainer
-                dl.progress_fn = lambda tr=tr: (tr.current_epoch,
-                                                tr.fit_loop.epoch_loop.batch_progress.current.processed)
+                dl.progress_fn = lambda tr=tr: tr.fit_loop.epoch_loop.batch_progress.total.processed
 
     def training_step(self, batch: dict[str, Any], batch_idx: int):
         out = self(batch)

@@ -67,37 +67,39 @@ def decode_index(k: int, n: int) -> tuple[int, int]:
 
 
 class ResumableDataLoader(DataLoader):
-    """A ``DataLoader`` over an :class:`EpochSeededSampler` that checkpoints how many batches it has served."""
+    """A ``DataLoader`` that serves one continuous stream of batches, pass after pass, and checkpoints its position.
+
+    The position is the number of batches trained on so far (over all passes): pass ``p = pos // len`` in the
+    order of ``(seed, p)``, from batch ``pos % len`` on. Lightning's own epoch counter is not used for the order:
+    a run stopped by ``max_steps`` or a signal mid-pass is counted by Lightning as a finished epoch, and resuming
+    from Lightning's count would skip the rest of the pass.
+    """
 
     def __init__(self, dataset, *, sampler: EpochSeededSampler, batch_size: int, **kwargs: Any):
         super().__init__(dataset, sampler=sampler, batch_size=batch_size, drop_last=True, **kwargs)
-        self._served = 0
-        self._served_epoch = 0
-        # Lightning's fetcher pre-fetches a batch, so "batches yielded" runs ahead of "batches trained on". The
-        # LightningModule sets this to report the trainer's own count (epoch, batches processed) at save time.
+        self._pos = 0  # batches handed out over all passes
+        # Lightning's fetcher pre-fetches a batch, so "batches handed out" runs ahead of "batches trained on". The
+        # LightningModule sets this to report the trainer's own count of processed batches at save time.
         self.progress_fn = None
 
     def __iter__(self):
         sampler: EpochSeededSampler = self.sampler  # type: ignore[assignment]
-        if self._served_epoch != sampler.epoch:
-            self._served, self._served_epoch = 0, sampler.epoch
-        sampler.start = self._served * self.batch_size
+        n = len(self)
+        if n == 0:
+            return
+        epoch, b = divmod(self._pos, n)
+        sampler.set_epoch(epoch)
+        sampler.start = b * self.batch_size
         for batch in super().__iter__():
-            self._served += 1
+            self._pos += 1
             yield batch
-        self._served = 0
-        self._served_epoch = sampler.epoch + 1
 
     def __len__(self) -> int:
         return len(self.sampler) // self.batch_size  # type: ignore[arg-type]
 
     def state_dict(self) -> dict[str, int]:
-        if self.progress_fn is not None:
-            epoch, batches = self.progress_fn()
-            return {"epoch": int(epoch), "batches": int(batches)}
-        return {"epoch": self._served_epoch, "batches": self._served}
+        pos = int(self.progress_fn()) if self.progress_fn is not None else self._pos
+        return {"batches": pos}
 
     def load_state_dict(self, state: dict[str, int]) -> None:
-        self._served_epoch = int(state["epoch"])
-        self._served = int(state["batches"])
-        self.sampler.set_epoch(self._served_epoch)  # type: ignore[attr-defined]
+        self._pos = int(state["batches"])
