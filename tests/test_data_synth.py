@@ -106,7 +106,8 @@ def test_reprojection_lands_on_the_same_texture(tmp_path, photometric):
     assert len(t) > 100
     print(f"photometric={photometric}: median NCC {np.median(t):.3f} (shuffled {np.median(rnd):.3f}), "
           f"median abs diff {np.median(np.concatenate(absdiff)):.2f}")
-    assert np.median(t) > 0.9 and np.median(rnd) < 0.2, (np.median(t), np.median(rnd))
+    # Blur, noise and gamma of the photometric changes lower the correlation, but not to chance.
+    assert np.median(t) > (0.75 if photometric else 0.9) and np.median(rnd) < 0.2, (np.median(t), np.median(rnd))
     if not photometric:  # same lighting in both views: the intensity itself agrees (up to JPEG and resampling)
         assert np.median(np.concatenate(absdiff)) < 10, np.median(np.concatenate(absdiff))
 

@@ -2,8 +2,8 @@
 
 Subcommands and their keys (defaults in brackets):
 
-* ``synth out=DIR [pairs=2000 seed=0 height=240 width=320 pairs_per_shard=250 keypoints=1024 workers=2
-  photometric=true val_pairs=200 test_pairs=200]``
+* ``synth out=DIR [pairs=1000 seed=0 height=240 width=320 pairs_per_shard=250 keypoints=1024 workers=2
+  photometric=true val_pairs=pairs/10 test_pairs=pairs/10]``
 * ``megadepth root=DIR out=DIR [max_size=None max_rotation_deg=80 keypoints=1024 pairs_per_shard=1000
   scenes=None pixel_offset=0.5]`` (``scenes`` comma-separated)
 * ``colmap model=DIR images=DIR out=DIR [scene=None min_shared=50 max_pairs=None max_size=None keypoints=1024
@@ -41,7 +41,7 @@ def _opt(t: Callable[[str], Any]) -> Callable[[str], Any]:
 
 
 SPECS: dict[str, dict[str, tuple[Callable[[str], Any], Any]]] = {
-    "synth": {"out": (str, _REQ), "pairs": (int, 2000), "seed": (int, 0), "height": (int, 240),
+    "synth": {"out": (str, _REQ), "pairs": (int, 1000), "seed": (int, 0), "height": (int, 240),
               "width": (int, 320), "pairs_per_shard": (int, 250), "keypoints": (int, 1024), "workers": (int, 2),
               "photometric": (_bool, True), "val_pairs": (_opt(int), None), "test_pairs": (_opt(int), None)},
     "megadepth": {"root": (str, _REQ), "out": (str, _REQ), "max_size": (_opt(int), None),

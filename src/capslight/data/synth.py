@@ -18,6 +18,7 @@ from __future__ import annotations
 import itertools
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -49,7 +50,7 @@ SPLIT_PHOTOS: dict[str, tuple[str, ...]] = {
     "test": ("chelsea.png", "coins.png", "hubble_deep_field.jpg", "moon.png"),
 }
 _SPLIT_ID = {"train": 0, "val": 1, "test": 2}
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 
 
 @lru_cache(maxsize=32)
@@ -346,13 +347,17 @@ def build_synth_shard(
     seed: int,
     shard_index: int,
     image_size: tuple[int, int] = (240, 320),
-    views_per_scene: int = 5,
+    views_per_scene: int = 6,
     max_rotation_deg: float = 60.0,
     min_overlap: float = 0.2,
     num_keypoints: int = 1024,
     photometric: bool = True,
+    on_pair: Callable[[], None] | None = None,
 ) -> dict:
-    """Render scenes until ``num_pairs`` pairs are collected and write them to one shard. Returns stats."""
+    """Render scenes until ``num_pairs`` pairs are collected and write them to one shard. Returns stats.
+
+    ``on_pair`` is called after each pair is written (progress reporting).
+    """
     if split not in SPLIT_PHOTOS:
         raise ValueError(f"split must be one of {tuple(SPLIT_PHOTOS)}; got {split!r}")
     photos = SPLIT_PHOTOS[split]
@@ -408,13 +413,15 @@ def build_synth_shard(
                     i, j = j, i
                 wr.add_pair(index[i], index[j], rotation_deg=rot, overlap=ov)
                 rots.append(rot)
+                if on_pair is not None:
+                    on_pair()
         n_images = wr.num_images
     return {"pairs": len(rots), "images": n_images, "scenes": n_scenes, "rotation_deg": rots}
 
 
 def build_synth_dataset(
     out: str | Path,
-    pairs: int = 2000,
+    pairs: int = 1000,
     seed: int = 0,
     image_size: tuple[int, int] = (240, 320),
     splits: dict[str, int] | tuple[str, ...] | None = None,
@@ -469,14 +476,24 @@ def build_synth_dataset(
     bar = tqdm(total=sum(j[2] for j in todo), unit="pair", desc=f"synth -> {out}", disable=not progress)
     if workers > 1 and len(todo) > 1:
         import multiprocessing as mp
+        import queue
 
-        with mp.get_context("spawn").Pool(min(workers, len(todo))) as pool:
-            for st in pool.imap_unordered(_run_job, todo):
-                bar.update(st["pairs"])
+        ctx = mp.get_context("spawn")
+        with ctx.Manager() as manager, ctx.Pool(min(workers, len(todo))) as pool:
+            q = manager.Queue()
+            results = [pool.apply_async(_run_job, (job, q)) for job in todo]
+            while not all(r.ready() for r in results):
+                try:
+                    bar.update(q.get(timeout=0.5))
+                except queue.Empty:
+                    pass
+            for r in results:
+                r.get()  # re-raise a worker's exception here
+            while not q.empty():
+                bar.update(q.get())
     else:
         for job in todo:
-            st = _run_job(job)
-            bar.update(st["pairs"])
+            _run_job(job, None, lambda: bar.update(1))
     bar.close()
     summary = _summarise(out, splits)
     summary.update(seed=seed, image_size=[h, w], seconds=round(time.perf_counter() - t0, 1),
@@ -485,9 +502,12 @@ def build_synth_dataset(
     return summary
 
 
-def _run_job(job) -> dict:
+def _run_job(job, q=None, on_pair=None) -> dict:
     path, split, quota, seed, k, hw, nkp, photometric = job
-    return build_synth_shard(path, split, quota, seed, k, image_size=hw, num_keypoints=nkp, photometric=photometric)
+    if q is not None:
+        on_pair = lambda: q.put(1)  # noqa: E731 - progress from a pool worker
+    return build_synth_shard(path, split, quota, seed, k, image_size=hw, num_keypoints=nkp, photometric=photometric,
+                             on_pair=on_pair)
 
 
 def _shard_matches(job) -> bool:
