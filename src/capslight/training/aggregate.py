@@ -51,14 +51,14 @@ def aggregate(sweep_dir: str | Path) -> Path | None:
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault((r["supervision"], r["ablation"]), []).append(r)
-    shown = [k for k in metric_keys if any(t in k for t in ("mma@1px", "mma@3px", "mma@5px", "pose_auc@10", "pose"))]
+    shown = [k for k in metric_keys if k.split("/", 1)[1] in ("mma@1", "mma@3", "mma@5", "auc@10")]
     shown = shown or metric_keys
-    lines = ["| supervision | ablation | seeds | " + " | ".join(shown) + " |",
+    lines = ["| supervision | ablation | seeds | " + " | ".join(f"{k} [%]" for k in shown) + " |",
              "|---|---|---|" + "---|" * len(shown)]
     for (sup, abl), rs in sorted(groups.items()):
         cells = []
         for k in shown:
-            vals = [float(r[k]) for r in rs if r.get(k) not in (None, "")]
+            vals = [100 * float(r[k]) for r in rs if r.get(k) not in (None, "")]  # fractions -> %
             if not vals:
                 cells.append("-")
             elif len(vals) == 1:
@@ -86,8 +86,8 @@ def _plot(groups: dict[tuple[str, str], list[dict[str, Any]]], path: Path) -> No
         pts = {}
         for r in rs:
             for k, v in r.items():
-                if k.startswith(prefix + "/mma@") and k.endswith("px") and v not in (None, ""):
-                    pts.setdefault(float(k[len(prefix) + 5 : -2]), []).append(float(v))
+                if k.startswith(prefix + "/mma@") and v not in (None, ""):
+                    pts.setdefault(float(k[len(prefix) + 5 :]), []).append(100 * float(v))
         xs = sorted(pts)
         return xs, [statistics.mean(pts[x]) for x in xs]
 

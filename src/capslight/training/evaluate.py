@@ -22,20 +22,9 @@ def _load_best_into(module, ckpt_path: str | None) -> None:
     module.load_state_dict(state)
 
 
-def flatten(res: dict[str, Any]) -> dict[str, float]:
-    """``{"caps/mma@3px": ..., "sift/pose_auc@10": ...}`` from the per-method summary dicts."""
-    flat: dict[str, float] = {}
-    for method, summary in res.get("methods", {}).items():
-        for k, v in summary.items():
-            if isinstance(v, int | float):
-                flat[f"{method}/{k}"] = float(v)
-    return flat
-
-
 def evaluate_after_training(cfg: DictConfig, module, ckpt_path: str | None, run_dir: Path) -> dict[str, Any]:
     from capslight.evaluation.api import CAPS
-    from capslight.evaluation.methods import build_method
-    from capslight.evaluation.shards_eval import evaluate_shards, format_table
+    from capslight.evaluation.shards_eval import evaluate_shards, format_markdown, sift_describer
 
     shards = sorted(glob.glob(cfg.data.test_shards))
     if not shards:
@@ -47,13 +36,16 @@ def evaluate_after_training(cfg: DictConfig, module, ckpt_path: str | None, run_
     caps = CAPS(net.to(device), device=device)
     e = cfg.evaluation
     methods = {
-        "caps": build_method("caps", caps=caps, max_keypoints=e.num_keypoints),
-        "sift": build_method("sift", max_keypoints=e.num_keypoints),
+        "caps": lambda image, kpts: caps.extract(image, keypoints=kpts)["descriptors"],
+        "sift": sift_describer(),
     }
+    # MMA at 1..10 px for the curves; the table shows evaluation.thresholds.
     res = evaluate_shards(shards, methods, max_pairs=e.max_pairs, num_keypoints=e.num_keypoints,
-                          thresholds=tuple(range(1, 11)))
-    res["flat"] = flatten(res)
-    table = format_table(res, thresholds=tuple(e.thresholds))
+                          thresholds=sorted(set(range(1, 11)) | {float(t) for t in e.thresholds}))
+    shown = {**res, "thresholds": [float(t) for t in e.thresholds],
+             "methods": {m: {**r, "mma": [r["mma"][res["thresholds"].index(float(t))] for t in e.thresholds]}
+                         for m, r in res["methods"].items()}}
+    table = format_markdown(shown)
     header = (f"# {cfg.experiment_name}: CAPS ({cfg.model.backbone.name}, supervision={cfg.supervision.name}, "
               f"ablation={cfg.ablation.name}, {int(module.global_step)} steps) vs SIFT at the same SIFT keypoints\n\n"
               f"Test split: {len(shards)} shard(s) matching `{cfg.data.test_shards}`.\n\n")

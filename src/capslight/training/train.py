@@ -184,7 +184,7 @@ def _hydra_main(cfg: DictConfig) -> float | None:
     results = train(cfg)
     ev = results.get("evaluation", {}).get("flat", {})
     # The value a Hydra sweeper would optimise: CAPS MMA@3px on the test split when evaluated.
-    return ev.get("caps/mma@3px")
+    return ev.get("caps/mma@3")
 
 
 def main() -> None:
