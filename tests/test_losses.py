@@ -247,3 +247,19 @@ def test_bad_input_raises_value_error_naming_the_argument():
         build_loss(SupervisionConfig(name="contrastive"))
     with pytest.raises(ValueError, match="w_cycle"):
         build_loss(SupervisionConfig(w_cycle=-1.0))
+
+
+def test_loss_inside_bf16_autocast_is_computed_in_float32():
+    gen = torch.Generator().manual_seed(6)
+    batch, x1 = _scene(b=1, n=8)
+    feats = {"coarse": F.normalize(torch.randn(1, 8, 15, 20, generator=gen), dim=1),
+             "fine": F.normalize(torch.randn(1, 8, 60, 80, generator=gen), dim=1)}
+    out = _outputs(batch, x1 + 3.0)
+    out.update(feats0=feats, feats1={k: v.flip(-1) for k, v in feats.items()})
+    loss = build_loss(SupervisionConfig(name="triplet", w_triplet=1.0))
+    ref = loss(out, batch)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        got = loss(out, batch)
+    for k in ("triplet", "epipolar_px_f", "total"):
+        assert got[k].dtype == torch.float32
+        torch.testing.assert_close(got[k], ref[k], msg=k)

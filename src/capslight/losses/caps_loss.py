@@ -135,6 +135,11 @@ class CAPSLoss(nn.Module):
     # ----------------------------------------------------------------------------------------------- forward
     def forward(self, outputs: dict[str, Any], batch: dict[str, Any]) -> dict[str, torch.Tensor]:
         self._check(outputs, batch)
+        # Distances and the triplet's correlations in float32 even inside a bf16 autocast region.
+        with torch.autocast(device_type=batch["F"].device.type, enabled=False):
+            return self._forward(outputs, batch)
+
+    def _forward(self, outputs: dict[str, Any], batch: dict[str, Any]) -> dict[str, torch.Tensor]:
         qmask = batch["query_mask"]
         query0 = sanitize(batch["query0"], qmask)
         Fm = batch["F"]
