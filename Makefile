@@ -24,7 +24,7 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP) ## Create .venv and install capslight with its dev tools (idempotent)
 
-$(DATA)/.complete: $(STAMP)
+$(DATA)/.complete: | $(STAMP)
 	$(VENV)/bin/capslight-data synth out=$(DATA)
 
 data: $(DATA)/.complete ## Build the embedded default dataset (synthetic pose pairs) if absent
