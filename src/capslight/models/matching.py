@@ -19,7 +19,8 @@ Two versions:
 
 Numerics: the scores may come out of a bf16 matmul under autocast; the softmax, expectation and variance
 always run in (at least) float32 with autocast disabled, so that pixel coordinates up to thousands keep
-sub-pixel precision. The variance is computed in two passes (``E||x - mean||^2``) to avoid cancellation.
+sub-pixel precision. The variance is computed on centred coordinates (whole map) or in two passes (window)
+to limit cancellation.
 """
 
 from __future__ import annotations
@@ -117,12 +118,18 @@ def softmax_expectation(scores: torch.Tensor, coords: torch.Tensor, temperature:
         prob = torch.softmax(s, dim=-1)
         c = coords.to(dtype)
         if c.ndim == 2:
-            mean = prob @ c  # (B, N, 2); autocast is off, so this matmul stays in float32
-            diff = c[None, None] - mean[..., None, :]
+            # Shared candidates (a whole map): matmuls instead of a (B, N, K, 2) tensor. Coordinates are
+            # centred on their centroid first, so E|x|^2 - |E x|^2 cancels on values <= (W/2)^2, not W^2.
+            c0 = c.mean(0)
+            cc = c - c0
+            mean_c = prob @ cc  # (B, N, 2); autocast is off, so this matmul stays in float32
+            var = (prob @ cc.pow(2).sum(-1)[:, None]).squeeze(-1) - mean_c.pow(2).sum(-1)
+            var = var.clamp_min(0.0)
+            mean = mean_c + c0
         else:
+            # Per-query candidates (a window): two passes, (B, N, n*n, 2) is small.
             mean = (prob[..., None] * c).sum(-2)
-            diff = c - mean[..., None, :]
-        var = (prob * diff.pow(2).sum(-1)).sum(-1)
+            var = (prob * (c - mean[..., None, :]).pow(2).sum(-1)).sum(-1)
     return prob, mean, var
 
 
