@@ -1,0 +1,138 @@
+"""The benchmark suite: a smoke run of the minimal preset (every row present), its reference matcher, its memory
+meter and its option parsing. No assertion on any time: only that the numbers exist."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+import torch
+
+from capslight import bench
+from capslight.models.matching import match_window
+
+
+def _number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v >= 0
+
+
+@pytest.fixture(scope="module")
+def minimal_result(tmp_path_factory):
+    """``python -m capslight.bench preset=minimal`` on CPU, with the subprocess memory meter and a rendered shard."""
+    out = tmp_path_factory.mktemp("bench")
+    rc = bench.main(["preset=minimal", "device=cpu", "threads=1", f"out={out}",
+                     f"data_root={out / 'no_shards_here'}"])
+    return rc, out
+
+
+def test_minimal_bench_has_every_row(minimal_result):
+    rc, out = minimal_result
+    result = json.loads((out / "cpu-minimal.json").read_text())
+    assert result["errors"] == {} and rc == 0
+    m = result["machine"]
+    for key in ("cpu", "cpu_count", "torch_threads", "torch", "device", "device_name"):
+        assert m[key] not in (None, ""), key
+    assert result["memory_method"] == "VmHWM-reset"
+    cfg = result["config"]
+    rows = result["rows"]
+
+    def section(name):
+        return [r for r in rows if r["section"] == name]
+
+    train = section("train")
+    grid = {(r["backbone"], r["H"], r["W"], r["batch"]) for r in train}
+    assert grid == {(b, hw[0], hw[1], n) for b in cfg["backbones"] for hw in cfg["sizes"] for n in cfg["batches"]}
+    for r in train:
+        for part in ("step", "backbone", "matching"):
+            assert _number(r[f"{part}_s"]) and _number(r[f"{part}_cpu_s"]) and _number(r[f"{part}_mem_mb"]), part
+        assert _number(r["matching_frac"]) and r["finite_params"] is True
+
+    prec = section("precision")
+    assert {(r["precision"], r["channels_last"]) for r in prec} == {(p, c) for p in ("fp32", "bf16")
+                                                                   for c in (False, True)}
+    assert all(_number(r["backbone_fwd_bwd_s"]) and _number(r["dense_fwd_s"]) for r in prec)
+
+    q = section("queries")
+    assert {(r["impl"], r["queries"]) for r in q} == {(i, n) for i in ("capslight", "naive_window")
+                                                      for n in cfg["query_scaling"]}
+    assert all(_number(r["matching_mem_mb"]) and _number(r["matching_s"]) for r in q)
+
+    (ex,) = section("extract")
+    assert ex["keypoints"] == cfg["num_keypoints"]
+    for key in ("sift_s", "dense_fwd_s", "describe_s", "fwd_describe_s", "extract_over_fwd", "api_given_kp_s",
+                "api_sift_s", "images_per_s"):
+        assert _number(ex[key]), key
+
+    (mnn,) = section("mnn")
+    assert mnn["n0"] == mnn["n1"] == cfg["mnn_size"] and _number(mnn["mnn_s"])
+
+    loader = section("loader")
+    assert sorted(r["workers"] for r in loader) == sorted(cfg["loader_workers"]) == [0, 2]
+    assert all(_number(r["pairs_per_s"]) and r["pairs_per_s"] > 0 for r in loader)
+
+    names = {t["target"] for t in result["targets"]}
+    assert any("20%" in n for n in names) and any("1.1x" in n for n in names) and any("linear" in n for n in names)
+    assert all(isinstance(t["met"], bool) for t in result["targets"])
+
+    md = (out / "cpu-minimal.md").read_text()
+    for sec in bench.SECTIONS:
+        assert f"## {sec}" in md
+    assert m["cpu"] in md and "## targets" in md
+
+
+def test_naive_reference_window_matches_the_real_one():
+    """The memory comparison's "straightforward" matcher computes the same values and gradients as match_window."""
+    g = torch.Generator().manual_seed(0)
+    b, n_q, c, h, w, stride, n = 2, 7, 8, 12, 10, 4, 4
+    desc = torch.nn.functional.normalize(torch.randn(b, n_q, c, generator=g, dtype=torch.float64), dim=-1)
+    fmap = torch.nn.functional.normalize(torch.randn(b, c, h, w, generator=g, dtype=torch.float64), dim=1)
+    center = torch.rand(b, n_q, 2, generator=g, dtype=torch.float64) * torch.tensor([w * stride, h * stride])
+    outs = []
+    for fn in (match_window, bench.naive_match_window):
+        d, f = desc.clone().requires_grad_(), fmap.clone().requires_grad_()
+        r = fn(d, f, center, n, stride, 0.1)
+        (r.xy.sum() + r.std.sum()).backward()
+        outs.append((r, d.grad, f.grad))
+    (r0, gd0, gf0), (r1, gd1, gf1) = outs
+    for key in ("xy", "var", "peak_xy", "peak_prob"):
+        torch.testing.assert_close(getattr(r1, key), getattr(r0, key), atol=1e-9, rtol=1e-9)
+    torch.testing.assert_close(gd1, gd0, atol=1e-9, rtol=1e-9)
+    torch.testing.assert_close(gf1, gf0, atol=1e-9, rtol=1e-9)
+
+
+def test_peak_memory_meter_sees_torch_allocations():
+    """A 64 MiB tensor allocated and freed inside the region is what the CPU meter reports (tracemalloc would not)."""
+    with bench._PeakMemory("cpu") as mem:
+        x = torch.ones(16 * 2**20)  # 64 MiB of float32, touched
+        del x
+    assert mem.method in ("VmHWM-reset", "ru_maxrss-delta")
+    if mem.method == "VmHWM-reset":
+        assert 60 <= mem.peak_mb <= 80
+
+
+def test_synthetic_batch_follows_the_contract():
+    from capslight.geometry import epipolar_lines, fundamental_from_pose
+
+    b = bench.synthetic_batch(3, (64, 96), 20)
+    assert b["image0"].shape == (3, 3, 64, 96) and b["query0"].shape == (3, 20, 2)
+    assert b["query_mask"].dtype == torch.bool and b["F"].shape == (3, 3, 3)
+    torch.testing.assert_close(b["F"], fundamental_from_pose(b["K0"], b["K1"], b["T_0to1"]))
+    assert torch.isfinite(epipolar_lines(b["F"], b["query0"])).all()
+    assert len(b["pair_id"]) == 3
+
+
+def test_options():
+    c = bench.resolve_config(["--quick", "device=cpu"])
+    assert c.preset == "quick" and c.backbones == ["resnet18"] and c.sizes == [[240, 320]] and c.batches == [2]
+    assert c.num_queries == 500 and c.precision == "bf16"
+    f = bench.resolve_config(["preset=full", "device=cpu", "backbones=[resnet50]"])
+    assert f.backbones == ["resnet50"] and f.batches == [2, 6] and [480, 640] in f.sizes
+    with pytest.raises(ValueError, match="no_such_key"):
+        bench.resolve_config(["no_such_key=1"])
+    with pytest.raises(ValueError, match="sections"):
+        bench.resolve_config(["sections=[train,bogus]", "device=cpu"])
+    with pytest.raises(ValueError, match="preset"):
+        bench.resolve_config(["preset=huge", "device=cpu"])
+    with pytest.raises(ValueError, match="multiples of 16"):
+        bench.resolve_config(["sizes=[[100,100]]", "device=cpu"])

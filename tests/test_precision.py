@@ -1,0 +1,120 @@
+"""bf16 autocast + channels_last (the CPU default) gives the same predictions as fp32 NCHW, within stated tolerances.
+
+A tiny setting (ResNet-18, 160x128 real photographs, 128 queries, fixed seed) run once in fp32 with the NCHW
+backbone and once under ``torch.autocast(bfloat16)`` with the channels-last backbone, same weights.
+
+Tolerances, chosen from measurement (seeds 0-3, train and eval mode, this file's setting; worst case in brackets):
+
+* unit descriptors (dense maps and ``describe`` at the queries): ``1 - cos <= 3e-3`` [7e-4] and every component
+  within 0.03 [0.010]. bf16 keeps 8 mantissa bits (relative rounding 2^-9 = 0.2% per operation); the maps are
+  normalised in float32, so the error is what ~20 bf16 layers accumulate, not a rounding of the norm.
+* coarse expectation ``xy1_c`` and its cycle ``xy0_c_cycle``: within 2 px [0.77 px], 1/8 of a coarse cell; its std
+  within 2% [0.5%]. The expectation over the whole map is continuous in the scores, so it moves little.
+* fine window: the window is placed at the coarse *argmax*, which is discontinuous; a random network's coarse
+  distribution is flat (std ~ 55 px), so near-ties flip for some queries [agreement 88%-98%]: at least 80% of the
+  window centres must agree, and where they do the fine expectation ``xy1_f`` must agree within 0.5 px [0.14 px],
+  1/8 of a fine cell. A query whose window moved is not a precision error but a different (equally valid) argmax.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from skimage import data as skdata
+
+from capslight.data.transforms import IMAGENET_MEAN, IMAGENET_STD
+from capslight.models import CAPSNet
+
+H, W, N = 128, 160, 128
+TOL_DESC_COS = 3e-3
+TOL_DESC_ABS = 0.03
+TOL_COARSE_PX = 2.0
+TOL_STD_REL = 0.02
+MIN_CENTER_AGREEMENT = 0.8
+TOL_FINE_PX = 0.5
+
+
+def _prep(u8: np.ndarray) -> torch.Tensor:
+    x = torch.from_numpy(u8).permute(2, 0, 1).float() / 255
+    return (x - torch.tensor(IMAGENET_MEAN)[:, None, None]) / torch.tensor(IMAGENET_STD)[:, None, None]
+
+
+@pytest.fixture(scope="module")
+def pair():
+    """Two overlapping crops of a real photograph (a shift of 30 x 20 px before resizing) and uniform queries."""
+    img = skdata.astronaut()
+    a = cv2.resize(img[0:400, 0:500], (W, H), interpolation=cv2.INTER_AREA)
+    b = cv2.resize(img[20:420, 30:530], (W, H), interpolation=cv2.INTER_AREA)
+    g = torch.Generator().manual_seed(0)
+    q = torch.rand(1, N, 2, generator=g) * torch.tensor([W - 1.0, H - 1.0])
+    return _prep(a)[None], _prep(b)[None], q
+
+
+def _run(mode: str, seed: int, pair):
+    x0, x1, q = pair
+    torch.manual_seed(seed)
+    ref = CAPSNet("resnet18", channels_last=False)
+    low = CAPSNet("resnet18", channels_last=True)
+    low.load_state_dict(ref.state_dict())
+    getattr(ref, mode)()
+    getattr(low, mode)()
+    with torch.no_grad():
+        o32 = ref(x0, x1, q)
+        d32 = ref.describe(o32["feats0"], q, (H, W))
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            o16 = low(x0, x1, q)
+            d16 = low.describe(o16["feats0"], q, (H, W))
+    return o32, o16, d32, d16
+
+
+@pytest.mark.parametrize("mode", ["train", "eval"])
+def test_bf16_matches_fp32(mode, pair):
+    o32, o16, d32, d16 = _run(mode, seed=0, pair=pair)
+    # The bf16 run really ran in bf16: the backbone's raw output dtype under autocast.
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+        assert CAPSNet("resnet18", channels_last=True).net(pair[0])["fine"].dtype == torch.bfloat16
+
+    for view in ("feats0", "feats1"):
+        for level in ("coarse", "fine"):
+            a, b = o32[view][level], o16[view][level]
+            assert a.dtype == b.dtype == torch.float32  # normalised in float32 in both runs
+            cos = (a * b).sum(1)
+            assert float((1 - cos).max()) <= TOL_DESC_COS, (view, level)
+            assert float((a - b).abs().max()) <= TOL_DESC_ABS, (view, level)
+    assert float((1 - (d32 * d16).sum(-1)).max()) <= TOL_DESC_COS
+    assert torch.allclose(d16.norm(dim=-1), torch.ones(1, N), atol=1e-4)
+
+    for key in ("xy1_c", "xy0_c_cycle"):
+        err = (o32[key] - o16[key]).norm(dim=-1)
+        assert float(err.max()) <= TOL_COARSE_PX, (key, float(err.max()))
+    rel = (o32["std1_c"] - o16["std1_c"]).abs() / o32["std1_c"]
+    assert float(rel.max()) <= TOL_STD_REL
+
+    agree = (o32["center1_f"] == o16["center1_f"]).all(-1)
+    assert float(agree.float().mean()) >= MIN_CENTER_AGREEMENT
+    fine_err = (o32["xy1_f"] - o16["xy1_f"]).norm(dim=-1)[agree]
+    assert float(fine_err.max()) <= TOL_FINE_PX, float(fine_err.max())
+    std_rel = ((o32["std1_f"] - o16["std1_f"]).abs() / o32["std1_f"])[agree]
+    assert float(std_rel.max()) <= 5 * TOL_STD_REL  # a 4x4-cell window: fewer cells, larger relative changes
+    for out in (o32, o16):
+        for key in ("xy1_c", "xy1_f", "std1_c", "std1_f", "xy0_f_cycle"):
+            assert torch.isfinite(out[key]).all(), key
+
+
+def test_bf16_channels_last_on_by_default_on_cpu():
+    """The CPU trainer config uses bf16-mixed and the model config channels_last (the README measures why)."""
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    from capslight.config import ModelConfig, TrainerConfig
+
+    conf = Path(__file__).resolve().parents[1] / "conf"
+
+    assert ModelConfig().channels_last is True
+    assert TrainerConfig().precision == "bf16-mixed"
+    cpu = OmegaConf.load(conf / "trainer" / "cpu.yaml")
+    assert cpu.precision == "bf16-mixed"
+    assert OmegaConf.load(conf / "model" / "caps.yaml").channels_last is True
