@@ -138,10 +138,15 @@ def test_local_weights_file_is_loaded(tmp_path):
 def test_bad_weights_raise_clear_errors(tmp_path):
     with pytest.raises(ValueError, match="no such file"):
         _net(weights=str(tmp_path / "missing.pth"))
-    path = tmp_path / "r50.pth"
-    torch.save(torchvision.models.resnet50().state_dict(), path)
+    state = torchvision.models.resnet18().state_dict()
+    state["layer2.0.conv1.weight"] = torch.zeros(128, 64, 1, 1)  # e.g. a resnet50-style bottleneck
+    torch.save(state, tmp_path / "wrong_shape.pth")
     with pytest.raises(ValueError, match="shape mismatch"):
-        _net(weights=str(path))
+        _net(weights=str(tmp_path / "wrong_shape.pth"))
+    del state["layer3.1.bn2.running_mean"]
+    torch.save(state, tmp_path / "missing_key.pth")
+    with pytest.raises(ValueError, match="missing key"):
+        _net(weights=str(tmp_path / "missing_key.pth"))
 
 
 def test_imagenet_offline_error_says_how_to_pass_a_file(monkeypatch):
