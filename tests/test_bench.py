@@ -54,7 +54,7 @@ def test_minimal_bench_has_every_row(minimal_result):
     assert all(_number(r["backbone_fwd_bwd_s"]) and _number(r["dense_fwd_s"]) for r in prec)
 
     q = section("queries")
-    assert {(r["impl"], r["queries"]) for r in q} == {(i, n) for i in ("capslight", "naive_window")
+    assert {(r["impl"], r["queries"]) for r in q} == {(i, n) for i in ("capslight", "naive_window", "lowmem_window")
                                                       for n in cfg["query_scaling"]}
     assert all(_number(r["matching_mem_mb"]) and _number(r["matching_s"]) for r in q)
 
@@ -81,15 +81,22 @@ def test_minimal_bench_has_every_row(minimal_result):
     assert m["cpu"] in md and "## targets" in md
 
 
-def test_naive_reference_window_matches_the_real_one():
-    """The memory comparison's "straightforward" matcher computes the same values and gradients as match_window."""
+@pytest.mark.parametrize("impl", ["naive", "lowmem"])
+def test_reference_windows_match_the_real_one(impl):
+    """The memory comparison's "straightforward" matcher and the proposed low-memory one compute the same values
+    and gradients as match_window (the low-memory one with chunks of 3 cells, so several chunks run)."""
+    if impl == "naive":
+        alt = bench.naive_match_window
+    else:
+        def alt(*a):
+            return bench.lowmem_match_window(*a, chunk_elems=3 * 2 * 7 * 8)
     g = torch.Generator().manual_seed(0)
     b, n_q, c, h, w, stride, n = 2, 7, 8, 12, 10, 4, 4
     desc = torch.nn.functional.normalize(torch.randn(b, n_q, c, generator=g, dtype=torch.float64), dim=-1)
     fmap = torch.nn.functional.normalize(torch.randn(b, c, h, w, generator=g, dtype=torch.float64), dim=1)
     center = torch.rand(b, n_q, 2, generator=g, dtype=torch.float64) * torch.tensor([w * stride, h * stride])
     outs = []
-    for fn in (match_window, bench.naive_match_window):
+    for fn in (match_window, alt):
         d, f = desc.clone().requires_grad_(), fmap.clone().requires_grad_()
         r = fn(d, f, center, n, stride, 0.1)
         (r.xy.sum() + r.std.sum()).backward()
@@ -99,6 +106,15 @@ def test_naive_reference_window_matches_the_real_one():
         torch.testing.assert_close(getattr(r1, key), getattr(r0, key), atol=1e-9, rtol=1e-9)
     torch.testing.assert_close(gd1, gd0, atol=1e-9, rtol=1e-9)
     torch.testing.assert_close(gf1, gf0, atol=1e-9, rtol=1e-9)
+
+
+def test_lowmem_window_correlation_gradcheck():
+    g = torch.Generator().manual_seed(1)
+    desc = torch.randn(2, 5, 4, generator=g, dtype=torch.float64, requires_grad=True)
+    fmap = torch.randn(2, 4, 3, 5, generator=g, dtype=torch.float64, requires_grad=True)
+    idx = torch.randint(0, 15, (2, 5, 6), generator=g)  # repeated cells exercise the index_add accumulation
+    assert torch.autograd.gradcheck(lambda d, f: bench._WindowCorrelation.apply(d, f, idx, 2 * 5 * 4 * 4),
+                                    (desc, fmap))
 
 
 def test_peak_memory_meter_sees_torch_allocations():
