@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from tqdm import tqdm
 
-from capslight.evaluation.hpatches import list_sequences, load_sequence, split_of, warp_points
+from capslight.evaluation.hpatches import group_by_split, list_sequences, load_sequence, split_of, warp_points
 from capslight.evaluation.keypoints import read_image
 
 __all__ = ["image_corners", "corner_error", "estimate_homography", "evaluate_homography", "RANSAC_BACKENDS"]
@@ -103,12 +103,7 @@ def evaluate_homography(root, method, *, epsilons=(1.0, 3.0, 5.0), backend: str 
 
 def summarize_homography(per_pair: list[dict], epsilons) -> dict:
     out = {"epsilons": [float(e) for e in epsilons], "accuracy": {}, "num_pairs": {}, "mean_corner_error": {}}
-    groups = {"overall": per_pair}
-    for s in ("i", "v", "other"):
-        sel = [p for p in per_pair if p["split"] == s]
-        if sel:
-            groups[s] = sel
-    for g, sel in groups.items():
+    for g, sel in group_by_split(per_pair).items():
         errs = np.array([p["corner_error"] for p in sel], np.float64)
         out["accuracy"][g] = [float((errs <= e).mean()) if len(errs) else 0.0 for e in epsilons]
         out["num_pairs"][g] = len(sel)

@@ -147,15 +147,20 @@ def evaluate_hpatches(root, method, *, thresholds=tuple(range(1, 11)), match_kwa
     return summarize_mma(per_pair, thresholds, nfeat)
 
 
-def summarize_mma(per_pair: list[dict], thresholds, num_features: list[int]) -> dict:
-    """Average per-pair accuracies by split (see :func:`evaluate_hpatches`)."""
-    out = {"thresholds": [float(t) for t in thresholds], "mma": {}, "num_matches": {}, "num_pairs": {}}
+def group_by_split(per_pair: list[dict]) -> dict[str, list[dict]]:
+    """``{"overall": all, "i": ..., "v": ..., "other": ...}`` (splits with no pair are left out)."""
     groups = {"overall": per_pair}
     for s in ("i", "v", "other"):
         sel = [p for p in per_pair if p["split"] == s]
         if sel:
             groups[s] = sel
-    for g, sel in groups.items():
+    return groups
+
+
+def summarize_mma(per_pair: list[dict], thresholds, num_features: list[int]) -> dict:
+    """Average per-pair accuracies by split (see :func:`evaluate_hpatches`)."""
+    out = {"thresholds": [float(t) for t in thresholds], "mma": {}, "num_matches": {}, "num_pairs": {}}
+    for g, sel in group_by_split(per_pair).items():
         out["mma"][g] = np.mean([p["accuracy"] for p in sel], axis=0).tolist() if sel else []
         out["num_matches"][g] = float(np.mean([p["num_matches"] for p in sel])) if sel else 0.0
         out["num_pairs"][g] = len(sel)
