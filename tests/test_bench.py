@@ -54,8 +54,8 @@ def test_minimal_bench_has_every_row(minimal_result):
     assert all(_number(r["backbone_fwd_bwd_s"]) and _number(r["dense_fwd_s"]) for r in prec)
 
     q = section("queries")
-    assert {(r["impl"], r["queries"]) for r in q} == {(i, n) for i in ("capslight", "naive_window", "lowmem_window")
-                                                      for n in cfg["query_scaling"]}
+    impls = ("capslight", "dense_window", "naive_window", "lowmem_window")
+    assert {(r["impl"], r["queries"]) for r in q} == {(i, n) for i in impls for n in cfg["query_scaling"]}
     assert all(_number(r["matching_mem_mb"]) and _number(r["matching_s"]) for r in q)
 
     (ex,) = section("extract")

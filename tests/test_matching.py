@@ -7,14 +7,19 @@ import torch
 import torch.nn.functional as F
 
 from capslight.geometry import feature_to_image, sample_at_pixels
+from capslight.models import matching as matching_mod
 from capslight.models.matching import (
+    WINDOW_DENSE_MAX_ELEMS,
     Matcher,
+    WindowCorrelation,
     cell_centers,
     match_full,
     match_window,
+    resolve_window_impl,
     similarity_scores,
     softmax_expectation,
     window_cells,
+    window_correlation,
     window_origin,
     window_size,
 )
@@ -206,3 +211,116 @@ def test_bad_inputs_raise_value_error_naming_the_argument():
         match_window(torch.randn(3, 5, 8), fmap, torch.zeros(3, 4, 2), n=2, stride=4)
     with pytest.raises(ValueError, match="window_frac"):
         window_size((60, 80), 0.0)
+
+
+# ------------------------------------------------------------------------ low-memory fine window (window_impl)
+def _window_problem(b=2, n_q=7, c=8, h=12, w=10, stride=4, seed=0):
+    gen = torch.Generator().manual_seed(seed)
+    desc = _unit(torch.randn(b, n_q, c, generator=gen, dtype=torch.float64), -1)
+    fmap = _unit(torch.randn(b, c, h, w, generator=gen, dtype=torch.float64), 1)
+    # centres anywhere, also off the map, so that windows are shifted inside and overlap
+    center = torch.rand(b, n_q, 2, generator=gen, dtype=torch.float64) * torch.tensor([w * stride + 20.0,
+                                                                                         h * stride + 20.0]) - 10
+    return desc, fmap, center
+
+
+@pytest.mark.parametrize("similarity", ["correlation", "neg_distance"])
+def test_lowmem_window_equals_dense_values_and_gradients(similarity):
+    desc, fmap, center = _window_problem()
+    outs = {}
+    for impl, chunk in (("dense", 2**22), ("lowmem", 3 * 2 * 7 * 8), ("lowmem", 1)):  # several chunks; one cell each
+        d, f = desc.clone().requires_grad_(), fmap.clone().requires_grad_()
+        r = match_window(d, f, center, 4, 4, 0.1, similarity, impl=impl, chunk_elems=chunk)
+        (r.xy.pow(2).sum() + r.std.sum()).backward()
+        outs[(impl, chunk)] = (r, d.grad, f.grad)
+    r0, gd0, gf0 = outs[("dense", 2**22)]
+    assert gd0.abs().sum() > 0 and gf0.abs().sum() > 0
+    for key in [k for k in outs if k[0] == "lowmem"]:
+        r1, gd1, gf1 = outs[key]
+        for name in ("xy", "var", "std", "peak_xy", "peak_prob"):
+            torch.testing.assert_close(getattr(r1, name), getattr(r0, name), atol=1e-10, rtol=1e-10)
+        torch.testing.assert_close(gd1, gd0, atol=1e-10, rtol=1e-10)
+        torch.testing.assert_close(gf1, gf0, atol=1e-10, rtol=1e-10)
+
+
+@pytest.mark.parametrize("similarity", ["correlation", "neg_distance"])
+def test_gradcheck_lowmem_window_matching(similarity):
+    f0, f1, q = _tiny_problem()
+    centers = torch.tensor([[9.5, 9.5], [13.5, 5.5], [1.5, 21.5], [25.5, 1.5]], dtype=torch.float64)[None]
+
+    def fn(a, b):
+        d = _unit(sample_at_pixels(a, q, (24, 28)), -1)
+        m = match_window(d, _unit(b, 1), centers, n=3, stride=4, temperature=0.5, similarity=similarity,
+                         impl="lowmem", chunk_elems=4 * 3 * 2)  # chunks of 2 of the 9 cells
+        return m.xy, m.std
+
+    assert torch.autograd.gradcheck(fn, (f0, f1), eps=1e-6, atol=1e-5)
+
+
+def test_gradcheck_window_correlation_with_repeated_cells():
+    gen = torch.Generator().manual_seed(1)
+    desc = torch.randn(2, 5, 4, generator=gen, dtype=torch.float64, requires_grad=True)
+    fmap = torch.randn(2, 4, 3, 5, generator=gen, dtype=torch.float64, requires_grad=True)
+    idx = torch.randint(0, 15, (2, 5, 6), generator=gen)  # repeated cells exercise the index_add accumulation
+    want = torch.einsum("bnc,bcnk->bnk", desc, fmap.flatten(2)[:, :, None, :].expand(-1, -1, 5, -1)
+                        .gather(-1, idx[:, None].expand(-1, 4, -1, -1)))
+    torch.testing.assert_close(window_correlation(desc, fmap, idx, 2 * 5 * 4 * 4), want)
+    assert torch.autograd.gradcheck(lambda d, f: WindowCorrelation.apply(d, f, idx, 2 * 5 * 4 * 4), (desc, fmap))
+
+
+def test_auto_picks_dense_for_small_and_lowmem_for_large_problems(monkeypatch):
+    # the intended sizes: fine maps of 320x240 (60x80) and 640x480 (120x160) images, default threshold
+    assert resolve_window_impl("auto", 2, 500, (60, 80)) == "dense"  # 4.8M: the bench's quick training step
+    assert resolve_window_impl("auto", 2, 1000, (60, 80)) == "lowmem"
+    assert resolve_window_impl("auto", 4, 500, (60, 80)) == "lowmem"  # data=synth
+    assert resolve_window_impl("auto", 6, 500, (120, 160)) == "lowmem"  # data=megadepth (57.6M)
+    assert resolve_window_impl("auto", 1, 1000, (60, 80)) == "dense"  # the threshold counts pairs x queries
+    assert resolve_window_impl("dense", 6, 500, (120, 160)) == "dense"
+    assert resolve_window_impl("lowmem", 1, 1, (2, 2)) == "lowmem"
+    assert resolve_window_impl("auto", 2, 10, (5, 5), dense_max_elems=500) == "dense"  # == threshold: dense
+    assert resolve_window_impl("auto", 2, 10, (5, 6), dense_max_elems=500) == "lowmem"
+    # and match_window / Matcher really take the path resolve_window_impl names
+    calls = []
+    real = matching_mod._window_scores_lowmem
+    monkeypatch.setattr(matching_mod, "_window_scores_lowmem", lambda *a: calls.append(1) or real(*a))
+    desc, fmap, center = _window_problem(b=2, n_q=7, h=12, w=10)  # B * N * h * w = 1680
+    for max_elems, want in ((1680, 0), (1679, 1)):
+        calls.clear()
+        Matcher(temperature=0.1, window_dense_max_elems=max_elems).window(desc, fmap, center, 4, 4)
+        assert len(calls) == want, max_elems
+    assert WINDOW_DENSE_MAX_ELEMS > 0
+
+
+def test_lowmem_window_under_bf16_autocast_is_float32():
+    gen = torch.Generator().manual_seed(6)
+    desc = _unit(torch.randn(2, 50, 32, generator=gen), -1)
+    fmap = _unit(torch.randn(2, 32, 15, 20, generator=gen), 1)
+    centers = torch.rand(2, 50, 2, generator=gen) * torch.tensor([79.0, 59.0])
+    ref = match_window(desc, fmap, centers, 4, 4, 0.1, impl="dense")
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        m = match_window(desc, fmap, centers, 4, 4, 0.1, impl="lowmem")
+    assert m.xy.dtype == torch.float32 and m.var.dtype == torch.float32
+    torch.testing.assert_close(m.xy, ref.xy, atol=1e-4, rtol=1e-5)  # the window correlation stays float32
+
+
+def test_window_impl_is_validated_and_reaches_the_network():
+    from omegaconf import OmegaConf
+
+    from capslight.config import TrainConfig, validate
+    from capslight.models.caps_net import CAPSNet
+
+    with pytest.raises(ValueError, match="window_impl"):
+        Matcher(window_impl="sparse")
+    with pytest.raises(ValueError, match="window_impl"):
+        match_window(torch.randn(1, 2, 3), torch.randn(1, 3, 4, 4), torch.zeros(1, 2, 2), 2, 4, impl="sparse")
+    with pytest.raises(ValueError, match="window_dense_max_elems"):
+        Matcher(window_dense_max_elems=-1)
+    cfg = OmegaConf.structured(TrainConfig)
+    validate(cfg)
+    cfg.model.matching.window_impl = "sparse"
+    with pytest.raises(ValueError, match=r"model\.matching\.window_impl"):
+        validate(cfg)
+    net = CAPSNet.from_config({"backbone": {"name": "resnet18", "coarse_dim": 8, "fine_dim": 8},
+                               "matching": {"window_impl": "lowmem", "window_dense_max_elems": 123}})
+    assert net.matcher.window_impl == "lowmem" and net.matcher.window_dense_max_elems == 123
+    assert CAPSNet.from_config(OmegaConf.structured(TrainConfig).model).matcher.window_impl == "auto"

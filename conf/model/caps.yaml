@@ -8,3 +8,5 @@ matching:
   temperature: 0.1  # descriptors are unit vectors: correlation in [-1, 1] / 0.1
   window_frac: 0.125
   window_center: argmax
+  window_impl: auto  # dense | lowmem | auto (dense while B * N * h * w <= window_dense_max_elems)
+  window_dense_max_elems: 5000000

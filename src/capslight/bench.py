@@ -8,9 +8,11 @@ the machine it ran on. Sections (``sections=[train,precision,queries,extract,mnn
   matching layer + loss (``CAPSNet.forward`` on precomputed feature maps + ``build_loss``, forward + backward);
 * ``precision`` - fp32 / bf16 autocast x NCHW / channels_last on the backbone (forward + backward, and the dense
   forward alone);
-* ``queries`` - matching + loss at several query counts, for the real fine-window matcher and for a
-  straightforward reference that samples every window cell's descriptor (``(B, N, n*n, C)``, see
-  :func:`naive_match_window`); shows how memory scales with the number of queries;
+* ``queries`` - matching + loss at several query counts, for the real fine-window matcher with its default
+  ``window_impl`` (``capslight``: ``auto``), forced onto each of its two paths (``dense_window``,
+  ``lowmem_window``, see :func:`capslight.models.matching.match_window`) and for a straightforward reference that
+  samples every window cell's descriptor (``(B, N, n*n, C)``, see :func:`naive_match_window`); shows how memory
+  scales with the number of queries;
 * ``extract`` - one image at ``extract_size`` with ``num_keypoints`` SIFT keypoints: SIFT detection, the dense
   forward, descriptors at the keypoints, and ``CAPS.extract`` end to end (images/s);
 * ``mnn`` - ``mutual_nn_match`` of ``mnn_size x mnn_size`` descriptors;
@@ -53,7 +55,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import torch
+from capslight.models.matching import WindowCorrelation as _WindowCorrelation  # noqa: F401 (tests use it)
+from capslight.models.matching import match_window
 
 __all__ = [
     "BenchConfig",
@@ -376,73 +379,11 @@ def naive_match_window(desc0, fmap1, center_xy, n: int, stride: int, temperature
     return MatchResult(xy=mean, var=var, std=torch.sqrt(var.clamp_min(1e-12)), peak_xy=peak, peak_prob=pmax)
 
 
-def _window_rows(fmap: torch.Tensor, gidx: torch.Tensor) -> torch.Tensor:
-    """Rows ``(len(gidx), C)`` of the ``(B*h*w, C)`` cell table of ``fmap (B, C, h, w)``."""
-    return fmap.index_select(0, gidx)
-
-
-class _WindowCorrelation(torch.autograd.Function):
-    """``scores[b, n, k] = desc[b, n] . fmap[b, :, idx[b, n, k]]`` without a ``(B, N, K, C)`` tensor in the graph.
-
-    Forward and backward loop over chunks of the ``K`` window *cells* (never over queries); the graph keeps only
-    ``desc``, the map and the indices, so memory is ``O(B N K)`` for the scores plus one chunk of temporaries.
-    """
-
-    @staticmethod
-    def forward(ctx, desc, fmap, idx, chunk_elems: int):
-        b, n, c = desc.shape
-        hw = fmap.shape[-2] * fmap.shape[-1]
-        table = fmap.flatten(2).transpose(1, 2).reshape(b * hw, c)  # one copy of the map, independent of N
-        gidx = idx + torch.arange(b, device=idx.device)[:, None, None] * hw  # (B, N, K) rows of the table
-        k_total = idx.shape[-1]
-        kc = max(1, min(k_total, chunk_elems // max(1, b * n * c)))
-        out = desc.new_empty(b, n, k_total)
-        for s in range(0, k_total, kc):
-            rows = _window_rows(table, gidx[..., s:s + kc].reshape(-1)).view(b, n, -1, c)
-            out[..., s:s + kc] = torch.einsum("bnc,bnkc->bnk", desc, rows)
-        ctx.save_for_backward(desc, table, gidx)
-        ctx.shape, ctx.kc = fmap.shape, kc
-        return out
-
-    @staticmethod
-    def backward(ctx, grad):
-        desc, table, gidx = ctx.saved_tensors
-        b, n, c = desc.shape
-        bb, cc, h, w = ctx.shape
-        grad_desc = torch.zeros_like(desc)
-        grad_table = torch.zeros_like(table)
-        for s in range(0, gidx.shape[-1], ctx.kc):
-            g = grad[..., s:s + ctx.kc]
-            sel = gidx[..., s:s + ctx.kc].reshape(-1)
-            rows = _window_rows(table, sel).view(b, n, -1, c)
-            grad_desc += torch.einsum("bnk,bnkc->bnc", g, rows)
-            grad_table.index_add_(0, sel, (g[..., None] * desc[:, :, None, :]).reshape(-1, c))
-        grad_fmap = grad_table.view(bb, h * w, cc).transpose(1, 2).reshape(bb, cc, h, w)
-        return grad_desc, grad_fmap, None, None
-
-
 def lowmem_match_window(desc0, fmap1, center_xy, n: int, stride: int, temperature: float = 1.0,
                         similarity: str = "correlation", chunk_elems: int = 2**22):
-    """The proposed fine-window matcher: scores of the ``n x n`` window cells only (:class:`_WindowCorrelation`).
-
-    Same window placement and outputs as :func:`capslight.models.matching.match_window` (correlation only).
-    Measured by the ``queries`` section as the ``lowmem_window`` implementation; a candidate for the model code.
-    """
-    from capslight.models.matching import MatchResult, softmax_expectation, window_cells, window_origin
-
-    if similarity != "correlation":
-        raise ValueError(f"lowmem_match_window supports similarity='correlation' only; got {similarity!r}")
-    h, w = fmap1.shape[-2:]
-    origin = window_origin(center_xy, n, (h, w), stride)
-    idx, coords = window_cells(origin, n, w, stride)
-    dt = torch.promote_types(desc0.dtype, fmap1.dtype)
-    with torch.autocast(device_type=desc0.device.type, enabled=False):
-        scores = _WindowCorrelation.apply(desc0.to(dt), fmap1.to(dt), idx, chunk_elems)
-    prob, mean, var = softmax_expectation(scores, coords, temperature)
-    with torch.no_grad():
-        pmax, imax = prob.max(-1)
-        peak = coords.gather(-2, imax[..., None, None].expand(*imax.shape, 1, 2)).squeeze(-2).to(mean.dtype)
-    return MatchResult(xy=mean, var=var, std=torch.sqrt(var.clamp_min(1e-12)), peak_xy=peak, peak_prob=pmax)
+    """:func:`capslight.models.matching.match_window` forced onto its low-memory path (``impl="lowmem"``)."""
+    return match_window(desc0, fmap1, center_xy, n, stride, temperature, similarity, impl="lowmem",
+                        chunk_elems=chunk_elems)
 
 
 # ---------------------------------------------------------------------------------------------------- workers
@@ -470,7 +411,7 @@ def _build_loss():
 
 
 def _worker_train(spec: dict[str, Any]) -> dict[str, Any]:
-    """One of the three ``train`` measurements: ``part`` = step | backbone | matching | matching_naive."""
+    """One ``train`` measurement: ``part`` = step | backbone | matching | matching_{naive,dense,lowmem}."""
     import torch
 
     dev, prec, part = spec["device"], spec["precision"], spec["part"]
@@ -502,7 +443,7 @@ def _worker_train(spec: dict[str, Any]) -> dict[str, Any]:
                 feats = net.features(both)
             keys = sorted(feats)
             torch.autograd.backward([feats[k] for k in keys], [grads[k] for k in keys])
-    elif part in ("matching", "matching_naive", "matching_lowmem"):
+    elif part in ("matching", "matching_naive", "matching_dense", "matching_lowmem"):
         # The real CAPSNet.forward, with the backbone replaced by precomputed unit maps (leaves of the graph):
         # what is timed is the matching layer and the loss, forward and backward, down to the feature maps.
         b = batch["image0"].shape[0]
@@ -517,10 +458,11 @@ def _worker_train(spec: dict[str, Any]) -> dict[str, Any]:
             return {k: v[:b] for k, v in f.items()}, {k: v[b:] for k, v in f.items()}
 
         net._pair_features = precomputed  # instance attribute shadows the method
-        alt = {"matching_naive": naive_match_window, "matching_lowmem": lowmem_match_window}.get(part)
-        if alt is not None:
+        if part == "matching_naive":
             m = net.matcher
-            net.matcher.window = lambda d, f, c, n, s: alt(d, f, c, n, s, m.temperature, m.similarity)
+            net.matcher.window = lambda d, f, c, n, s: naive_match_window(d, f, c, n, s, m.temperature, m.similarity)
+        elif part in ("matching_dense", "matching_lowmem"):
+            net.matcher.window_impl = part.removeprefix("matching_")  # "matching": the configured default (auto)
 
         def fn():
             for v in leaves.values():
@@ -657,7 +599,8 @@ def section_precision(cfg: BenchConfig, log: Callable[[str], None]) -> list[dict
 def section_queries(cfg: BenchConfig, log: Callable[[str], None]) -> list[dict[str, Any]]:
     rows = []
     hw, bs = cfg.sizes[0], cfg.batches[0]
-    impls = (("capslight", "matching"), ("naive_window", "matching_naive"), ("lowmem_window", "matching_lowmem"))
+    impls = (("capslight", "matching"), ("dense_window", "matching_dense"), ("lowmem_window", "matching_lowmem"),
+             ("naive_window", "matching_naive"))
     runs = [(impl, nq) for impl, _ in impls for nq in cfg.query_scaling]
     specs = [_spec(cfg, part=part, backbone=cfg.backbones[0], hw=hw, batch=bs, queries=nq)
              for _, part in impls for nq in cfg.query_scaling]
@@ -821,11 +764,6 @@ def evaluate_targets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         out.append({"target": "matching + loss memory linear in the number of queries",
                     "value": f"{m0:.1f} MiB @ {n0} -> {m1:.1f} MiB @ {n1} (growth / query growth = {ratio:.2f})",
                     "met": bool(ratio <= 1.25)})
-    low = sorted((r["queries"], r["matching_mem_mb"]) for r in q if r["impl"] == "lowmem_window")
-    if low and naive:
-        out.append({"target": f"(proposed lowmem_window) {low[-1][0]}-query step fits where a {naive[0][0]}-query "
-                              "straightforward step did",
-                    "value": f"{low[-1][1]:.1f} MiB vs {naive[0][1]:.1f} MiB", "met": bool(low[-1][1] <= naive[0][1])})
     if ours and naive:
         n_big, m_big = ours[-1]
         n_small, m_small = naive[0]

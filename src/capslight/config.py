@@ -38,6 +38,12 @@ class MatchingConfig:
     temperature: float = 0.1
     window_frac: float = 0.125  # fine window side as a fraction of the fine map's side (the paper: 1/8)
     window_center: str = "argmax"  # argmax (the paper) | expectation of the coarse distribution
+    # Fine-window scores: dense (whole-map correlation, then gather: fastest, memory O(B N h w)) | lowmem (window
+    # cells only: memory O(B N n^2), slower per query) | auto: dense while B * N * h * w <= window_dense_max_elems.
+    # 5M (measured, README "Performance"): dense for a 500-query batch of 2 at 320x240 (4.8M: 49 vs 40 MiB, a
+    # little faster), lowmem beyond (2000 queries: 214 MiB dense vs 69 MiB lowmem, same time).
+    window_impl: str = "auto"
+    window_dense_max_elems: int = 5_000_000
 
 
 @dataclass
@@ -207,6 +213,11 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
                       "cannot be larger than the fine map)")
     if c.model.matching.temperature <= 0:
         errors.append(f"model.matching.temperature={c.model.matching.temperature} must be > 0")
+    if c.model.matching.window_impl not in ("auto", "dense", "lowmem"):
+        errors.append(f"model.matching.window_impl={c.model.matching.window_impl!r} is not auto|dense|lowmem")
+    if c.model.matching.window_dense_max_elems < 0:
+        errors.append(f"model.matching.window_dense_max_elems={c.model.matching.window_dense_max_elems} must be "
+                      ">= 0")
     if c.supervision.name not in SUPERVISIONS:
         errors.append(f"supervision.name={c.supervision.name!r} is not one of {SUPERVISIONS}")
     if c.ablation.name not in ABLATIONS:

@@ -32,7 +32,7 @@ from torch import nn
 
 from capslight.geometry import check_points_inside, sample_at_pixels
 from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE, ResUNet, covered_hw
-from capslight.models.matching import Matcher, MatchResult, window_size
+from capslight.models.matching import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResult, window_size
 
 __all__ = ["CAPSNet"]
 
@@ -56,6 +56,8 @@ class CAPSNet(nn.Module):
         similarity, temperature: of the matching layer (see :mod:`capslight.models.matching`).
         window_frac: fine window side as a fraction of the fine map's shorter side.
         window_center: ``argmax`` (the paper) | ``expectation`` of the coarse distribution.
+        window_impl, window_dense_max_elems: how the fine window's scores are computed (``auto`` | ``dense`` |
+            ``lowmem``, see :func:`~capslight.models.matching.match_window`).
         coarse_to_fine: False: single-scale ablation (only the fine map, searched over the whole image).
         channels_last: channels-last memory format for the backbone.
     """
@@ -63,7 +65,8 @@ class CAPSNet(nn.Module):
     def __init__(self, backbone: str = "resnet18", weights: str | None = None, coarse_dim: int = 128,
                  fine_dim: int = 128, similarity: str = "correlation", temperature: float = 0.1,
                  window_frac: float = 0.125, window_center: str = "argmax", coarse_to_fine: bool = True,
-                 channels_last: bool = False):
+                 channels_last: bool = False, window_impl: str = "auto",
+                 window_dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS):
         super().__init__()
         if window_center not in ("argmax", "expectation"):
             raise ValueError(f"model.matching.window_center={window_center!r} is not argmax|expectation")
@@ -71,7 +74,7 @@ class CAPSNet(nn.Module):
             raise ValueError(f"model.matching.window_frac={window_frac} must be in (0, 1]")
         self.net = ResUNet(backbone, weights, coarse_dim, fine_dim, with_coarse=coarse_to_fine,
                            channels_last=channels_last)
-        self.matcher = Matcher(similarity, temperature)
+        self.matcher = Matcher(similarity, temperature, window_impl, window_dense_max_elems)
         self.window_frac = float(window_frac)
         self.window_center = window_center
         self.coarse_to_fine = bool(coarse_to_fine)
@@ -88,6 +91,8 @@ class CAPSNet(nn.Module):
             window_center=_get(m, "window_center", "argmax"),
             coarse_to_fine=bool(_get(cfg, "coarse_to_fine", True)),
             channels_last=bool(_get(cfg, "channels_last", False)),
+            window_impl=_get(m, "window_impl", "auto"),
+            window_dense_max_elems=int(_get(m, "window_dense_max_elems", WINDOW_DENSE_MAX_ELEMS)),
         )
 
     @property

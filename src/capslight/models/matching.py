@@ -12,10 +12,16 @@ Two versions:
   ablation);
 * :func:`match_window` - over an ``n x n`` window of cells of the fine map (Sec. 3.3). The window lies on the
   map's integer grid: it is the block of cells whose centre is nearest the requested centre, shifted to lie
-  inside the map. Each query is correlated with the *whole* map in one batched matmul ``(B, N, C) x (B, C,
-  h*w)`` and the window's cells are then gathered from those scores: cheaper than sampling ``n*n``
-  C-dimensional features per query (a ``(B, N, n*n, C)`` tensor), and memory stays linear in the number of
-  queries.
+  inside the map. Two implementations of the window's scores, same values and gradients:
+
+  - ``dense``: each query is correlated with the *whole* map in one batched matmul ``(B, N, C) x (B, C, h*w)``
+    and the window's cells are gathered from those scores. Fast (one large matmul, bf16 under autocast), but
+    the ``(B, N, h*w)`` scores and their dense gradient are ``h*w / (n*n)`` times more than the window needs
+    (75x at 320x240, 300x at 640x480);
+  - ``lowmem``: :class:`WindowCorrelation`, a custom autograd function that gathers only the window cells'
+    descriptors, in chunks of cells, and saves only its inputs: the graph holds ``(B, N, n*n)`` scores, and the
+    temporaries are one chunk. Slower per query (gathers and scatter-adds instead of one matmul);
+  - ``auto`` (the default) takes ``dense`` while ``B * N * h * w <= dense_max_elems`` and ``lowmem`` above.
 
 Numerics: the scores may come out of a bf16 matmul under autocast; the softmax, expectation and variance
 always run in (at least) float32 with autocast disabled, so that pixel coordinates up to thousands keep
@@ -28,6 +34,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from capslight.geometry import feature_to_image, image_to_feature
@@ -42,11 +49,24 @@ __all__ = [
     "window_origin",
     "window_cells",
     "match_full",
+    "WINDOW_IMPLS",
+    "WINDOW_DENSE_MAX_ELEMS",
+    "WindowCorrelation",
+    "window_correlation",
+    "resolve_window_impl",
     "match_window",
     "Matcher",
 ]
 
 SIMILARITIES = ("correlation", "neg_distance")
+WINDOW_IMPLS = ("auto", "dense", "lowmem")
+# ``auto``: dense window scores up to this many elements of the whole-map scores ``B * N * h * w``, the low-memory
+# path above. Measured (matching + loss forward + backward, ResNet-18 maps, bf16 autocast, 1 CPU thread, batch 2 at
+# 320x240, a 60x80 fine map; README "Performance"): at 500 queries (4.8M) dense 49 MiB / 0.13-0.17 s, lowmem
+# 40 MiB / 0.17 s; at 1000 (9.6M) dense 104 MiB, lowmem 50 MiB; at 2000 (19.2M) dense 214 MiB / 0.59-0.64 s,
+# lowmem 69 MiB / 0.62-0.63 s. Dense only pays off on small steps, where its peak is within 10 MiB of lowmem's;
+# 5M keeps it for the bench's 500-query batch of 2 and switches for anything larger (data=synth is 9.6M).
+WINDOW_DENSE_MAX_ELEMS = 5_000_000
 
 
 @dataclass
@@ -197,41 +217,156 @@ def match_full(desc0: torch.Tensor, fmap1: torch.Tensor, stride: int, temperatur
     return _result(prob, mean, var, coords)
 
 
+class WindowCorrelation(torch.autograd.Function):
+    """``scores[b, q, k] = desc[b, q] . fmap[b, :, idx[b, q, k]]`` without a ``(B, N, K, C)`` tensor in the graph.
+
+    Inputs: ``desc (B, N, C)``, ``fmap (B, C, h, w)``, ``idx (B, N, K)`` flat cell indices (long), ``chunk_elems``
+    (elements of one chunk's gathered descriptors ``(B, N, k, C)``). Forward and backward loop over chunks of the
+    ``K`` window *cells* (never over queries); the backward recomputes what it needs from the saved inputs (the
+    descriptors' gradient as an ``embedding_bag`` weighted by the scores' gradient). Memory: ``O(B N K)`` for
+    the scores plus one chunk of temporaries, and one ``(B*h*w, C)`` copy of the map.
+    """
+
+    @staticmethod
+    def forward(ctx, desc, fmap, idx, chunk_elems: int):
+        b, n, c = desc.shape
+        hw = fmap.shape[-2] * fmap.shape[-1]
+        table = fmap.flatten(2).transpose(1, 2).reshape(b * hw, c)  # (B*h*w, C): one copy of the map
+        gidx = idx + torch.arange(b, device=idx.device)[:, None, None] * hw  # (B, N, K) rows of the table
+        k_total = idx.shape[-1]
+        kc = max(1, min(k_total, chunk_elems // max(1, b * n * c)))
+        out = desc.new_empty(b, n, k_total)
+        d_row = desc[..., None, :]  # (B, N, 1, C): (1, C) x (C, k) per query is the faster batched product
+        for s in range(0, k_total, kc):
+            rows = table.index_select(0, gidx[..., s:s + kc].reshape(-1)).view(b, n, -1, c)
+            out[..., s:s + kc] = torch.matmul(d_row, rows.transpose(-1, -2)).squeeze(-2)
+        ctx.save_for_backward(desc, table, gidx)
+        ctx.map_shape, ctx.kc = fmap.shape, kc
+        return out
+
+    @staticmethod
+    def backward(ctx, grad):
+        desc, table, gidx = ctx.saved_tensors
+        b, n, c = desc.shape
+        bb, cc, h, w = ctx.map_shape
+        grad = grad.to(desc.dtype).contiguous()
+        k_total = gidx.shape[-1]
+        grad_desc = grad_fmap = None
+        if ctx.needs_input_grad[0]:
+            # grad_desc[q] = sum_k grad[q, k] * table[gidx[q, k]]: a weighted bag of rows, which embedding_bag
+            # computes fused (no gathered rows in memory; ~15x faster than gather + batched product).
+            grad_desc = F.embedding_bag(gidx.reshape(-1, k_total), table, mode="sum",
+                                        per_sample_weights=grad.reshape(-1, k_total)).view(b, n, c)
+        if ctx.needs_input_grad[1]:
+            grad_table = torch.zeros_like(table)
+            for s in range(0, k_total, ctx.kc):
+                g = grad[..., s:s + ctx.kc]  # (B, N, k)
+                grad_table.index_add_(0, gidx[..., s:s + ctx.kc].reshape(-1),
+                                      (g[..., None] * desc[:, :, None, :]).reshape(-1, c))
+            grad_fmap = grad_table.view(bb, h * w, cc).transpose(1, 2).reshape(bb, cc, h, w)
+        return grad_desc, grad_fmap, None, None
+
+
+def window_correlation(desc: torch.Tensor, fmap: torch.Tensor, idx: torch.Tensor,
+                       chunk_elems: int = 2**22) -> torch.Tensor:
+    """Correlations ``(B, N, K)`` of ``desc (B, N, C)`` with the cells ``idx (B, N, K)`` of ``fmap (B, C, h, w)``.
+
+    Low-memory (:class:`WindowCorrelation`); runs in ``promote(desc, fmap)`` with autocast off (a gather and a
+    small dot product per cell: bf16 would save no matmul time and lose precision).
+    """
+    _check_desc_map(desc, fmap)
+    if idx.shape[:2] != desc.shape[:2] or idx.ndim != 3:
+        raise ValueError(f"idx must be (B, N, K) with (B, N) = {tuple(desc.shape[:2])}; got {tuple(idx.shape)}")
+    if chunk_elems < 1:
+        raise ValueError(f"chunk_elems={chunk_elems} must be >= 1")
+    dt = torch.promote_types(desc.dtype, fmap.dtype)
+    with torch.autocast(device_type=desc.device.type, enabled=False):
+        return WindowCorrelation.apply(desc.to(dt), fmap.to(dt), idx, int(chunk_elems))
+
+
+def _window_scores_lowmem(desc: torch.Tensor, fmap: torch.Tensor, idx: torch.Tensor, similarity: str,
+                          chunk_elems: int) -> torch.Tensor:
+    corr = window_correlation(desc, fmap, idx, chunk_elems)
+    if similarity == "correlation":
+        return corr
+    # -||d - m|| = -sqrt(|d|^2 + |m|^2 - 2 d.m) as in similarity_scores; |m|^2 is gathered from a (B, h*w) map.
+    b, n, k = idx.shape
+    with torch.autocast(device_type=desc.device.type, enabled=False):
+        sq_map = fmap.to(corr.dtype).pow(2).sum(1).flatten(1).gather(1, idx.reshape(b, n * k)).view(b, n, k)
+        sq = desc.to(corr.dtype).pow(2).sum(-1, keepdim=True) + sq_map
+        return -torch.sqrt((sq - 2 * corr).clamp_min(1e-12))
+
+
+def resolve_window_impl(impl: str, batch: int, num_queries: int, map_hw: tuple[int, int],
+                        dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS) -> str:
+    """``dense`` or ``lowmem``: ``auto`` is ``dense`` while ``batch * num_queries * h * w <= dense_max_elems``."""
+    if impl not in WINDOW_IMPLS:
+        raise ValueError(f"window_impl={impl!r} is not one of {WINDOW_IMPLS}")
+    if impl != "auto":
+        return impl
+    return "dense" if batch * num_queries * map_hw[0] * map_hw[1] <= dense_max_elems else "lowmem"
+
+
 def match_window(desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: torch.Tensor, n: int, stride: int,
-                 temperature: float = 1.0, similarity: str = "correlation") -> MatchResult:
+                 temperature: float = 1.0, similarity: str = "correlation", impl: str = "auto",
+                 dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS, chunk_elems: int = 2**22) -> MatchResult:
     """Match ``desc0 (B, N, C)`` in the ``n x n`` window of ``fmap1 (B, C, h, w)`` around ``center_xy``.
 
-    ``center_xy`` (pixels) only places the window; no gradient flows through it.
+    ``center_xy`` (pixels) only places the window; no gradient flows through it. ``impl``: ``dense`` (whole-map
+    scores, then gather; memory ``O(B N h w)``), ``lowmem`` (window scores only, :class:`WindowCorrelation`;
+    memory ``O(B N n^2)`` plus ``chunk_elems`` of temporaries) or ``auto`` (``dense`` while ``B * N * h * w <=
+    dense_max_elems``). Both give the same values and gradients (up to rounding; the dense matmul runs in bf16
+    under autocast, the low-memory correlation in float32).
     """
     if center_xy.shape != (*desc0.shape[:2], 2):
         raise ValueError(f"center_xy must be (B, N, 2) = {(*desc0.shape[:2], 2)}; "
                          f"got {tuple(center_xy.shape)}")
+    _check_desc_map(desc0, fmap1)
+    if similarity not in SIMILARITIES:
+        raise ValueError(f"similarity={similarity!r} is not one of {SIMILARITIES}")
     h, w = fmap1.shape[-2:]
+    path = resolve_window_impl(impl, desc0.shape[0], desc0.shape[1], (h, w), dense_max_elems)
     origin = window_origin(center_xy, n, (h, w), stride)
     idx, coords = window_cells(origin, n, w, stride)
-    scores = similarity_scores(desc0, fmap1, similarity).gather(-1, idx)  # (B, N, n*n)
+    if path == "dense":
+        scores = similarity_scores(desc0, fmap1, similarity).gather(-1, idx)  # (B, N, n*n)
+    else:
+        scores = _window_scores_lowmem(desc0, fmap1, idx, similarity, chunk_elems)
     prob, mean, var = softmax_expectation(scores, coords, temperature)
     return _result(prob, mean, var, coords)
 
 
 class Matcher(nn.Module):
-    """Thin module holding the matching hyper-parameters (no learnable parameters)."""
+    """Thin module holding the matching hyper-parameters (no learnable parameters).
 
-    def __init__(self, similarity: str = "correlation", temperature: float = 1.0):
+    ``window_impl`` / ``window_dense_max_elems``: how :meth:`window` computes the window's scores (see
+    :func:`match_window`).
+    """
+
+    def __init__(self, similarity: str = "correlation", temperature: float = 1.0, window_impl: str = "auto",
+                 window_dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS):
         super().__init__()
         if similarity not in SIMILARITIES:
             raise ValueError(f"model.matching.similarity={similarity!r} is not one of {SIMILARITIES}")
         if temperature <= 0:
             raise ValueError(f"model.matching.temperature={temperature} must be > 0")
+        if window_impl not in WINDOW_IMPLS:
+            raise ValueError(f"model.matching.window_impl={window_impl!r} is not one of {WINDOW_IMPLS}")
+        if window_dense_max_elems < 0:
+            raise ValueError(f"model.matching.window_dense_max_elems={window_dense_max_elems} must be >= 0")
         self.similarity = similarity
         self.temperature = float(temperature)
+        self.window_impl = window_impl
+        self.window_dense_max_elems = int(window_dense_max_elems)
 
     def full(self, desc0: torch.Tensor, fmap1: torch.Tensor, stride: int) -> MatchResult:
         return match_full(desc0, fmap1, stride, self.temperature, self.similarity)
 
     def window(self, desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: torch.Tensor, n: int,
                stride: int) -> MatchResult:
-        return match_window(desc0, fmap1, center_xy, n, stride, self.temperature, self.similarity)
+        return match_window(desc0, fmap1, center_xy, n, stride, self.temperature, self.similarity,
+                            self.window_impl, self.window_dense_max_elems)
 
     def extra_repr(self) -> str:
-        return f"similarity={self.similarity}, temperature={self.temperature}"
+        return (f"similarity={self.similarity}, temperature={self.temperature}, window_impl={self.window_impl}, "
+                f"window_dense_max_elems={self.window_dense_max_elems}")
