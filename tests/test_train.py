@@ -172,7 +172,8 @@ def test_wandb_offline_run_has_the_logged_keys(tmp_path, tiny_synth):
     assert res["global_step"] == 3
     runs = list((tmp_path / "wandb").glob("offline-run-*"))
     assert len(runs) == 1, list(tmp_path.rglob("*"))
-    run = read_offline_run(runs[0])
+    run = read_offline_run(runs[0], wait_s=60)
+    assert run["finished"], "the offline run has no exit record"
     keys = {k for row in run["history"] for k in row}
     for key in ("train/total", "train/fine/epipolar", "train/coarse/epipolar", "train/coarse/cycle",
                 "train/std_f", "train/mask_fraction", "train/epipolar_px_f", "val/epipolar_px", "figures/train/_type"):

@@ -46,14 +46,29 @@ def _records(path: Path):
             raise ValueError(f"{path}: corrupt record at byte {pos}")
 
 
-def read_offline_run(run_dir: str | Path) -> dict[str, Any]:
-    """``{"history": [ {key: value} ... ], "config": {...}, "summary": {...}}`` of an offline run directory."""
+def read_offline_run(run_dir: str | Path, wait_s: float = 0.0) -> dict[str, Any]:
+    """``{"history": [ {key: value} ... ], "config": {...}, "summary": {...}, "finished": bool}`` of an offline run.
+
+    ``wandb.finish()`` can return before W&B's writer process has flushed the file; ``wait_s`` re-reads it until
+    the run's exit record is there (or the time is up).
+    """
+    import time
+
+    deadline = time.monotonic() + wait_s
+    while True:
+        run = _read_once(Path(run_dir))
+        if run["finished"] or time.monotonic() >= deadline:
+            return run
+        time.sleep(0.5)
+
+
+def _read_once(run_dir: Path) -> dict[str, Any]:
     from wandb.proto import wandb_internal_pb2 as pb
 
-    run_dir = Path(run_dir)
     files = sorted(run_dir.glob("run-*.wandb"))
     if not files:
         raise FileNotFoundError(f"no run-*.wandb in {run_dir}")
+    finished = False
     history: list[dict[str, Any]] = []
     config: dict[str, Any] = {}
     summary: dict[str, Any] = {}
@@ -77,7 +92,9 @@ def read_offline_run(run_dir: str | Path) -> dict[str, Any]:
             config.update({key(i): val(i) for i in rec.config.update})
         elif kind == "summary":
             summary.update({key(i): val(i) for i in rec.summary.update})
-    return {"history": history, "config": config, "summary": summary}
+        elif kind == "exit":
+            finished = True
+    return {"history": history, "config": config, "summary": summary, "finished": finished}
 
 
 def logged_keys(run_dir: str | Path) -> set[str]:
