@@ -46,3 +46,16 @@ def tiny_synth(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("tiny_synth")
     build_synth_dataset(out, seed=0, splits={"train": 8, "val": 8, "test": 8}, progress=False)
     return out
+
+
+def break_shard(path: Path, image: int, garbage: bytes, nan_pose_at: tuple[int, int, int]) -> None:
+    """Corrupt a shard in place: undecodable bytes for ``image``, a NaN in ``images/T_w2c[nan_pose_at]``."""
+    import h5py
+    import numpy as np
+
+    with h5py.File(path, "a") as f:
+        del f[f"encoded/{image:06d}"]
+        f["encoded"].create_dataset(f"{image:06d}", data=np.frombuffer(garbage, np.uint8))
+        T = f["images/T_w2c"][()]
+        T[nan_pose_at] = np.nan
+        f["images/T_w2c"][...] = T

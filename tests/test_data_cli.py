@@ -10,6 +10,7 @@ import pytest
 
 from capslight.data.check import check_shard
 from capslight.data.cli import main
+from tests.conftest import break_shard
 
 
 def test_unknown_and_missing_keys_fail_naming_the_key(capsys, tmp_path):
@@ -39,12 +40,7 @@ def _bad_copies(src, folder):
     trunc.write_bytes(data[: len(data) // 2])
     corrupt = folder / "corrupt.h5"
     shutil.copy(src, corrupt)
-    with h5py.File(corrupt, "a") as f:
-        del f["encoded/000001"]
-        f["encoded"].create_dataset("000001", data=np.frombuffer(b"\x89PNG not really", np.uint8))
-        T = f["images/T_w2c"][()]
-        T[2, 1, 3] = np.nan
-        f["images/T_w2c"][...] = T
+    break_shard(corrupt, image=1, garbage=b"\x89PNG not really", nan_pose_at=(2, 1, 3))
     missing = folder / "missing.h5"
     shutil.copy(src, missing)
     with h5py.File(missing, "a") as f:

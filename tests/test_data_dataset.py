@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import shutil
 
-import h5py
 import numpy as np
 import pytest
 import torch
@@ -23,6 +22,7 @@ from capslight.data.dataset import (
 from capslight.data.shards import ShardReader
 from capslight.data.transforms import color_jitter
 from capslight.geometry import epipolar_lines, fundamental_from_pose
+from tests.conftest import break_shard
 
 CONTRACT_KEYS = {"image0", "image1", "K0", "K1", "T_0to1", "F", "query0", "query_mask", "gt1", "gt_mask", "has_gt",
                  "scene", "pair_id"}
@@ -164,12 +164,7 @@ def _corrupt_copy(src_root, dst):
     bad = dst / "bad.h5"
     shutil.copy(src, good)
     shutil.copy(src, bad)
-    with h5py.File(bad, "a") as f:
-        del f["encoded/000000"]
-        f["encoded"].create_dataset("000000", data=np.frombuffer(b"\xff\xd8\xff garbage", np.uint8))
-        T = f["images/T_w2c"][()]
-        T[1, 0, 0] = np.nan
-        f["images/T_w2c"][...] = T
+    break_shard(bad, image=0, garbage=b"\xff\xd8\xff garbage", nan_pose_at=(1, 0, 0))
     return good, bad
 
 
