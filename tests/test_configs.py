@@ -91,3 +91,13 @@ def test_misspelt_override_fails_naming_it(override, needle):
 def test_bad_values_fail_validation(override, needle):
     with pytest.raises(ValueError, match=needle.replace(".", r"\.")):
         validate(_compose([override]))
+
+
+def test_cluster_launcher_composes():
+    """`hydra/launcher=submitit_slurm` (hydra-submitit-launcher) is installed and composes with our hydra config."""
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="train", overrides=["hydra/launcher=submitit_slurm", "paths.output_dir=/tmp/x"],
+                      return_hydra_config=True)
+    assert cfg.hydra.launcher._target_.endswith("SlurmLauncher")
+    subdir = OmegaConf.to_container(cfg.hydra.sweep, resolve=False)["subdir"]
+    assert subdir == "${hydra.job.num}_${supervision.name}_${ablation.name}_s${seed}"
