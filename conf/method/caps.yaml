@@ -2,3 +2,4 @@
 name: caps
 detector: sift
 max_keypoints: 2048
+superpoint_weights: null  # detector=superpoint ('SuperPoint + CAPS'): a local SuperPoint state-dict file

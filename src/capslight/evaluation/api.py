@@ -77,12 +77,15 @@ class CAPS:
         net: a ``CAPSNet`` (``features(image)``, ``describe(feats, xy, image_hw)``).
         device: ``"cpu"``, ``"cuda"``, ... (default: CUDA when available).
         max_keypoints: the detector's default keypoint budget.
+        superpoint_weights: a local SuperPoint state-dict file, for ``keypoints="superpoint"``.
     """
 
-    def __init__(self, net: torch.nn.Module, device: str | torch.device | None = None, max_keypoints: int = 2048):
+    def __init__(self, net: torch.nn.Module, device: str | torch.device | None = None, max_keypoints: int = 2048,
+                 superpoint_weights: str | None = None):
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         self.net = net.to(self.device).eval()
         self.max_keypoints = max_keypoints
+        self.superpoint_weights = superpoint_weights
         self.model_cfg: dict[str, Any] | None = None
 
     @classmethod
@@ -92,14 +95,14 @@ class CAPS:
         caps.model_cfg = model_cfg
         return caps
 
-    def _keypoints(self, u8: np.ndarray | None, hw: tuple[int, int], keypoints, max_keypoints):
+    def _keypoints(self, u8: np.ndarray | None, hw: tuple[int, int], keypoints, max_keypoints, sp_weights=None):
         if keypoints is None:
             # no detector: the dense fine grid (centres of the stride-4 cells)
             return grid_points(hw, 4), None
         if isinstance(keypoints, str):
             if keypoints not in DETECTORS:
                 raise ValueError(f"keypoints={keypoints!r}: not a detector name {DETECTORS}")
-            return detect_keypoints(u8, keypoints, max_keypoints)
+            return detect_keypoints(u8, keypoints, max_keypoints, weights=sp_weights or self.superpoint_weights)
         xy = np.asarray(keypoints.detach().cpu() if isinstance(keypoints, torch.Tensor) else keypoints,
                         np.float32)
         if xy.ndim != 2 or xy.shape[1] != 2:
@@ -108,7 +111,7 @@ class CAPS:
 
     @torch.no_grad()
     def extract(self, image, keypoints=None, *, max_keypoints: int | None = None, return_dense: bool = False,
-                chunk: int = 8192):
+                chunk: int = 8192, superpoint_weights: str | None = None):
         """Descriptors of one image or a list of images.
 
         Args:
@@ -116,6 +119,8 @@ class CAPS:
                 one forward pass when all share a size). Any size: the network pads internally.
             keypoints: ``None`` (the dense stride-4 grid), a detector name (``"sift"``, ``"orb"``, ...), or an
                 ``(N, 2)`` array of pixel coordinates; for a list of images, one entry per image.
+            superpoint_weights: SuperPoint weights file for ``keypoints="superpoint"`` (default: the one given at
+                construction).
             return_dense: also return the dense maps ``{"coarse": (Cc, h, w), "fine": (Cf, h', w')}``.
 
         Returns:
@@ -141,7 +146,7 @@ class CAPS:
             batch = torch.stack([inputs[i][0] for i in idx]).to(self.device)
             feats = self.net.features(batch)
             for b, i in enumerate(idx):
-                xy, scores = self._keypoints(inputs[i][1], hw, kp_list[i], max_kp)
+                xy, scores = self._keypoints(inputs[i][1], hw, kp_list[i], max_kp, superpoint_weights)
                 fb = {k: v[b : b + 1] for k, v in feats.items()}
                 desc = []
                 for s in range(0, len(xy), chunk):

@@ -36,7 +36,8 @@ def _build(cfg, name: str):
 
     mk = cfg.benchmark.max_keypoints or cfg.method.max_keypoints
     det = cfg.method.detector if name == "caps" or cfg.method.name == name else name.replace("rootsift", "sift")
-    return build_method(name, max_keypoints=mk, detector=det, ckpt=cfg.ckpt, device=cfg.method.device)
+    return build_method(name, max_keypoints=mk, detector=det, ckpt=cfg.ckpt, device=cfg.method.device,
+                        superpoint_weights=cfg.method.get("superpoint_weights"))
 
 
 def _cache(cfg, method, bench_key: dict):

@@ -38,7 +38,8 @@ class BenchmarkConfig:
 @dataclass
 class MethodConfig:
     name: str = "sift"  # caps | sift | rootsift | orb
-    detector: str = "sift"  # keypoints for caps (sift | orb | harris | gftt | hessian | dog | grid)
+    detector: str = "sift"  # keypoints for caps (sift | orb | harris | gftt | hessian | dog | grid | superpoint)
+    superpoint_weights: str | None = None  # local SuperPoint state-dict file for detector=superpoint
     max_keypoints: int = 2048
     ratio: float | None = None  # ratio test (null: mutual NN only, the paper's protocols)
     max_distance: float | None = None
@@ -89,6 +90,8 @@ def validate(cfg) -> None:
             errors.append(f"method {name!r} is not one of {METHODS}")
         if name == "caps" and not cfg.ckpt:
             errors.append("method caps needs ckpt=<path to a capslight checkpoint>")
+    if m.detector == "superpoint" and not m.superpoint_weights:
+        errors.append("method.detector=superpoint needs method.superpoint_weights=<path to a SuperPoint state dict>")
     if b.ransac not in ("opencv", "poselib"):
         errors.append(f"benchmark.ransac={b.ransac!r} is not opencv|poselib")
     if b.ransac_threshold_px <= 0:

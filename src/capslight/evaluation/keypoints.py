@@ -4,8 +4,9 @@ All coordinates follow ``capslight.geometry``: pixel centres at integer coordina
 keypoint convention, so OpenCV keypoints are used as they are.
 
 Detectors: ``sift`` and ``orb`` (OpenCV), ``harris``, ``gftt`` (Shi-Tomasi) and ``hessian`` / ``dog``
-(kornia response maps + non-maximum suppression), ``grid`` (a regular grid). SuperPoint needs a weights file
-that cannot be downloaded here: asking for it raises a ``ValueError`` saying ``needs weights=<path>``.
+(kornia response maps + non-maximum suppression), ``grid`` (a regular grid), ``superpoint``
+(:mod:`capslight.evaluation.superpoint`) from a local weights file: nothing can be downloaded here, so without
+``weights=<path>`` it raises a ``ValueError`` saying ``needs weights=<path>``.
 """
 
 from __future__ import annotations
@@ -121,7 +122,7 @@ def detect_keypoints(
     grid_step: float = 8.0,
     weights: str | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Detect keypoints in ``image (H, W, 3)`` uint8 RGB.
+    """Detect keypoints in ``image (H, W, 3)`` uint8 RGB; ``weights``: the SuperPoint state-dict file.
 
     Returns:
         ``(N, 2)`` float32 pixel coordinates and ``(N,)`` float32 scores, strongest first, ``N <= max_keypoints``.
@@ -139,9 +140,11 @@ def detect_keypoints(
         if weights is None or not Path(weights).is_file():
             raise ValueError(
                 "detector 'superpoint' needs weights=<path> to a SuperPoint state dict (none can be downloaded "
-                f"here); got weights={weights!r}"
+                f"here; method.superpoint_weights=PATH in the eval config); got weights={weights!r}"
             )
-        raise ValueError("detector 'superpoint' is not implemented yet in capslight (weights were given)")
+        from capslight.evaluation.superpoint import superpoint_keypoints
+
+        return superpoint_keypoints(image, weights, max_keypoints)
     import kornia.feature as KF
 
     gray = torch.from_numpy(to_gray(image)).float()[None, None] / 255.0

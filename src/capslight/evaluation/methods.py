@@ -69,6 +69,7 @@ class SiftMethod:
     dense_size: float = 12.0
     name: str = field(default="")
     binary: bool = False
+    superpoint_weights: str | None = None  # weights file of detector "superpoint"
 
     def __post_init__(self):
         self.name = self.name or ("rootsift" if self.root else "sift")
@@ -85,7 +86,7 @@ class SiftMethod:
             desc = rootsift(desc) if self.root else desc / (np.linalg.norm(desc, axis=1, keepdims=True) + 1e-7)
             xy = np.array([k.pt for k in kps], np.float32)
             return _feats(image, xy, desc, np.array([k.response for k in kps], np.float32))
-        xy, scores = detect_keypoints(image, self.detector, self.max_keypoints)
+        xy, scores = detect_keypoints(image, self.detector, self.max_keypoints, weights=self.superpoint_weights)
         return _feats(image, xy, self.describe(image, xy), scores)
 
     def describe(self, image: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
@@ -98,7 +99,8 @@ class SiftMethod:
 
     def config(self) -> dict[str, Any]:
         return {"name": self.name, "max_keypoints": self.max_keypoints, "root": self.root,
-                "detector": self.detector, "dense_size": self.dense_size}
+                "detector": self.detector, "dense_size": self.dense_size, **_sp_config(self.detector,
+                                                                                         self.superpoint_weights)}
 
 
 @dataclass
@@ -138,15 +140,16 @@ class CapsMethod:
     binary = False
 
     def __init__(self, caps, detector: str = "sift", max_keypoints: int | None = 2048, name: str = "caps",
-                 ckpt: str | None = None):
+                 ckpt: str | None = None, superpoint_weights: str | None = None):
         self.caps = caps
         self.detector = detector
+        self.superpoint_weights = superpoint_weights
         self.max_keypoints = max_keypoints
         self.name = name
         self.ckpt = ckpt
 
     def extract(self, image: np.ndarray) -> dict[str, np.ndarray]:
-        xy, scores = detect_keypoints(image, self.detector, self.max_keypoints)
+        xy, scores = detect_keypoints(image, self.detector, self.max_keypoints, weights=self.superpoint_weights)
         return _feats(image, xy, self.describe(image, xy), scores)
 
     def describe(self, image: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
@@ -159,7 +162,16 @@ class CapsMethod:
 
     def config(self) -> dict[str, Any]:
         return {"name": self.name, "detector": self.detector, "max_keypoints": self.max_keypoints,
-                "ckpt": file_fingerprint(self.ckpt) if self.ckpt else None}
+                "ckpt": file_fingerprint(self.ckpt) if self.ckpt else None,
+                **_sp_config(self.detector, self.superpoint_weights)}
+
+
+def _sp_config(detector: str, weights: str | None) -> dict[str, Any]:
+    # Only SuperPoint keypoints depend on the weights file: other detectors keep their cache keys unchanged.
+    if detector != "superpoint":
+        return {}
+    # a missing file is reported by the detector itself, with the SuperPoint wording
+    return {"superpoint_weights": file_fingerprint(weights) if weights and Path(weights).is_file() else weights}
 
 
 def _feats(image: np.ndarray, xy: np.ndarray, desc: np.ndarray, scores: np.ndarray) -> dict[str, np.ndarray]:
@@ -173,12 +185,14 @@ def _empty(image: np.ndarray, dim: int, dtype) -> dict[str, np.ndarray]:
 
 
 def build_method(name: str, *, max_keypoints: int | None = 2048, detector: str = "sift", ckpt: str | None = None,
-                 device: str = "cpu", caps=None) -> FeatureMethod:
-    """Build a method by name: ``sift``, ``rootsift``, ``orb`` or ``caps`` (needs ``ckpt`` or a ``caps`` object)."""
+                 device: str = "cpu", caps=None, superpoint_weights: str | None = None) -> FeatureMethod:
+    """Build a method by name: ``sift``, ``rootsift``, ``orb`` or ``caps`` (needs ``ckpt`` or a ``caps`` object).
+    ``superpoint_weights``: the local weights file of ``detector="superpoint"``."""
+    sp = superpoint_weights
     if name == "sift":
-        return SiftMethod(max_keypoints=max_keypoints, detector=detector)
+        return SiftMethod(max_keypoints=max_keypoints, detector=detector, superpoint_weights=sp)
     if name == "rootsift":
-        return SiftMethod(max_keypoints=max_keypoints, root=True, detector=detector)
+        return SiftMethod(max_keypoints=max_keypoints, root=True, detector=detector, superpoint_weights=sp)
     if name == "orb":
         return OrbMethod(max_keypoints=max_keypoints)
     if name == "caps":
@@ -188,5 +202,5 @@ def build_method(name: str, *, max_keypoints: int | None = 2048, detector: str =
             from capslight.evaluation.api import CAPS
 
             caps = CAPS.from_checkpoint(ckpt, device=device)
-        return CapsMethod(caps, detector=detector, max_keypoints=max_keypoints, ckpt=ckpt)
+        return CapsMethod(caps, detector=detector, max_keypoints=max_keypoints, ckpt=ckpt, superpoint_weights=sp)
     raise ValueError(f"method {name!r} is not one of sift|rootsift|orb|caps")
