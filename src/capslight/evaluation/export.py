@@ -122,6 +122,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--ckpt", default=None, help="capslight checkpoint (method caps)")
     ap.add_argument("--detector", default="sift", help="keypoint detector for caps (sift, orb, harris, ...)")
     ap.add_argument("--max-keypoints", type=int, default=2048)
+    ap.add_argument("--superpoint-weights", default=None, help="local SuperPoint weights file (--detector superpoint)")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--pairs", default=None, help="hloc pairs list (name0 name1 per line)")
     ap.add_argument("--matches", default=None, help="matches.h5 to write (with --pairs)")
@@ -130,7 +131,7 @@ def main(argv: list[str] | None = None) -> None:
                     help="hloc pair naming: '/' (current hloc) or '_' (names_to_pair_old)")
     a = ap.parse_args(argv)
     method = build_method(a.method, max_keypoints=a.max_keypoints, detector=a.detector, ckpt=a.ckpt,
-                          device=a.device)
+                          device=a.device, superpoint_weights=a.superpoint_weights)
     out = export(a.images, a.output, method, pairs_path=a.pairs, matches_path=a.matches,
                  match_kwargs={"ratio": a.ratio}, separator=a.pair_separator)
     print(out)
