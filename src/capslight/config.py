@@ -192,6 +192,13 @@ class TrainConfig:
     train: bool = True
 
 
+def cfg_get(cfg: Any, key: str, default: Any = None) -> Any:
+    """``key`` of a config given as a dataclass, a DictConfig or a plain dict, with a default for optional fields."""
+    if isinstance(cfg, dict):
+        return cfg.get(key, default)
+    return getattr(cfg, key, default)
+
+
 def register_configs() -> None:
     """Register the schema with Hydra's ConfigStore (idempotent)."""
     cs = ConfigStore.instance()
@@ -252,5 +259,5 @@ def to_yaml(cfg: DictConfig) -> str:
 __all__ = [
     "BackboneConfig", "MatchingConfig", "ModelConfig", "SupervisionConfig", "AblationConfig", "DataConfig",
     "ColorJitterConfig", "OptimConfig", "TrainerConfig", "LoggerConfig", "CallbacksConfig", "PathsConfig",
-    "EvalAfterTrainConfig", "TrainConfig", "register_configs", "validate", "MISSING",
+    "EvalAfterTrainConfig", "TrainConfig", "cfg_get", "register_configs", "validate", "MISSING",
 ]

@@ -10,14 +10,9 @@ from torch.utils.data import DataLoader
 
 from capslight.data.dataset import PosePairDataset
 from capslight.training.resumable import EpochSeededSampler, ResumableDataLoader
+from capslight.config import cfg_get
 
 __all__ = ["PosePairDataModule", "worker_init"]
-
-
-def _get(cfg: Any, key: str, default: Any = None) -> Any:
-    if isinstance(cfg, dict):
-        return cfg.get(key, default)
-    return getattr(cfg, key, default)
 
 
 def worker_init(_worker_id: int) -> None:
@@ -46,21 +41,21 @@ class PosePairDataModule(L.LightningDataModule):
     def _dataset(self, split: str) -> PosePairDataset:
         c = self.cfg
         train = split == "train"
-        shards = _get(c, f"{split}_shards")
+        shards = cfg_get(c, f"{split}_shards")
         if shards is None:
             raise ValueError(f"data.{split}_shards is not set")
         return PosePairDataset(
             shards if isinstance(shards, str) else list(shards),
-            image_size=list(_get(c, "image_size", (240, 320))),
-            num_queries=int(_get(c, "num_queries", 500)),
-            sift_fraction=float(_get(c, "sift_fraction", 0.9)),
-            augment=train and bool(_get(c, "augment", True)),
-            jitter=_get(c, "color_jitter"),
+            image_size=list(cfg_get(c, "image_size", (240, 320))),
+            num_queries=int(cfg_get(c, "num_queries", 500)),
+            sift_fraction=float(cfg_get(c, "sift_fraction", 0.9)),
+            augment=train and bool(cfg_get(c, "augment", True)),
+            jitter=cfg_get(c, "color_jitter"),
             seed=self.seed + {"train": 0, "val": 1, "test": 2}[split],
-            max_rotation_deg=_get(c, "max_rotation_deg"),
-            max_pairs=None if train else _get(c, "max_val_pairs"),
-            depth_rel_tol=float(_get(c, "depth_rel_tol", 0.05)),
-            max_bad_fraction=float(_get(c, "max_bad_fraction", 0.01)),
+            max_rotation_deg=cfg_get(c, "max_rotation_deg"),
+            max_pairs=None if train else cfg_get(c, "max_val_pairs"),
+            depth_rel_tol=float(cfg_get(c, "depth_rel_tol", 0.05)),
+            max_bad_fraction=float(cfg_get(c, "max_bad_fraction", 0.01)),
         )
 
     def setup(self, stage: str | None = None) -> None:
@@ -72,8 +67,8 @@ class PosePairDataModule(L.LightningDataModule):
             self.test_set = self._dataset("test")
 
     def _loader(self, ds: PosePairDataset, train: bool) -> DataLoader:
-        workers = int(_get(self.cfg, "num_workers", 0))
-        bs = int(_get(self.cfg, "batch_size", 4))
+        workers = int(cfg_get(self.cfg, "num_workers", 0))
+        bs = int(cfg_get(self.cfg, "batch_size", 4))
         kw = dict(num_workers=workers, worker_init_fn=worker_init if workers > 0 else None,
                   persistent_workers=False, pin_memory=False)
         if train:

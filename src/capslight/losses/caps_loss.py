@@ -30,6 +30,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from capslight.config import cfg_get
 from capslight.geometry import check_points_inside
 from capslight.losses.common import finite_rows, masked_mean, safe_norm, sanitize
 from capslight.losses.epipolar import epipolar_distance, pose_level_terms
@@ -47,10 +48,6 @@ SUPERVISION_TERMS = {
 }
 _SUFFIX = {"coarse": "c", "fine": "f"}
 _STRIDES = {"coarse": COARSE_STRIDE, "fine": FINE_STRIDE}
-
-
-def _get(cfg: Any, key: str, default: Any) -> Any:
-    return cfg.get(key, default) if isinstance(cfg, dict) else getattr(cfg, key, default)
 
 
 class CAPSLoss(nn.Module):
@@ -86,7 +83,7 @@ class CAPSLoss(nn.Module):
     def from_config(cls, cfg: Any) -> CAPSLoss:
         """From ``cfg.supervision`` (dataclass, DictConfig or dict)."""
         params = inspect.signature(cls.__init__).parameters
-        return cls(**{k: _get(cfg, k, p.default) for k, p in params.items() if k != "self"})
+        return cls(**{k: cfg_get(cfg, k, p.default) for k, p in params.items() if k != "self"})
 
     def extra_repr(self) -> str:
         return f"name={self.name}, terms={self.terms}, weights={self.w}, reweight={self.reweight}"

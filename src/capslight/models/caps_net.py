@@ -30,6 +30,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from capslight.config import cfg_get
 from capslight.geometry import check_points_inside, sample_at_pixels
 from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE, ResUNet, covered_hw
 from capslight.models.matching import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResult, window_size
@@ -37,13 +38,6 @@ from capslight.models.matching import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResu
 __all__ = ["CAPSNet"]
 
 _STRIDES = {"coarse": COARSE_STRIDE, "fine": FINE_STRIDE}
-
-
-def _get(cfg: Any, key: str, default: Any) -> Any:
-    """Read ``key`` from a dataclass / DictConfig / dict config, with a default for optional fields."""
-    if isinstance(cfg, dict):
-        return cfg.get(key, default)
-    return getattr(cfg, key, default)
 
 
 class CAPSNet(nn.Module):
@@ -82,17 +76,17 @@ class CAPSNet(nn.Module):
     @classmethod
     def from_config(cls, cfg: Any) -> CAPSNet:
         """Build from ``cfg.model`` (a :class:`~capslight.config.ModelConfig`, a DictConfig or a dict)."""
-        bb, m = _get(cfg, "backbone", {}), _get(cfg, "matching", {})
+        bb, m = cfg_get(cfg, "backbone", {}), cfg_get(cfg, "matching", {})
         return cls(
-            backbone=_get(bb, "name", "resnet18"), weights=_get(bb, "weights", None),
-            coarse_dim=int(_get(bb, "coarse_dim", 128)), fine_dim=int(_get(bb, "fine_dim", 128)),
-            similarity=_get(m, "similarity", "correlation"), temperature=float(_get(m, "temperature", 0.1)),
-            window_frac=float(_get(m, "window_frac", 0.125)),
-            window_center=_get(m, "window_center", "argmax"),
-            coarse_to_fine=bool(_get(cfg, "coarse_to_fine", True)),
-            channels_last=bool(_get(cfg, "channels_last", False)),
-            window_impl=_get(m, "window_impl", "auto"),
-            window_dense_max_elems=int(_get(m, "window_dense_max_elems", WINDOW_DENSE_MAX_ELEMS)),
+            backbone=cfg_get(bb, "name", "resnet18"), weights=cfg_get(bb, "weights", None),
+            coarse_dim=int(cfg_get(bb, "coarse_dim", 128)), fine_dim=int(cfg_get(bb, "fine_dim", 128)),
+            similarity=cfg_get(m, "similarity", "correlation"), temperature=float(cfg_get(m, "temperature", 0.1)),
+            window_frac=float(cfg_get(m, "window_frac", 0.125)),
+            window_center=cfg_get(m, "window_center", "argmax"),
+            coarse_to_fine=bool(cfg_get(cfg, "coarse_to_fine", True)),
+            channels_last=bool(cfg_get(cfg, "channels_last", False)),
+            window_impl=cfg_get(m, "window_impl", "auto"),
+            window_dense_max_elems=int(cfg_get(m, "window_dense_max_elems", WINDOW_DENSE_MAX_ELEMS)),
         )
 
     @property
