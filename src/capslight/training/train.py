@@ -99,7 +99,6 @@ def _make_callbacks(cfg: DictConfig, run_dir: Path):
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Train (and, unless disabled, evaluate) one configuration. Returns the metrics; writes ``results.json``."""
     import lightning as L
-    import torch
 
     from capslight.data.datamodule import PosePairDataModule
     from capslight.training.module import CAPSModule
@@ -109,8 +108,6 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     output_dir.mkdir(parents=True, exist_ok=True)
     ckpt, run_dir = _resolve_ckpt(cfg, output_dir)
     L.seed_everything(cfg.seed, workers=True)
-    if torch.get_num_threads() > (os.cpu_count() or 1):
-        torch.set_num_threads(os.cpu_count() or 1)
 
     datamodule = PosePairDataModule(cfg.data, seed=cfg.seed)
     module = CAPSModule(cfg)
