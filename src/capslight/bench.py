@@ -627,14 +627,14 @@ def section_extract(cfg: BenchConfig, log: Callable[[str], None]) -> list[dict[s
     import numpy as np
     import torch
 
-    from capslight.data.transforms import IMAGENET_MEAN, IMAGENET_STD
+    from capslight.data.transforms import normalize
     from capslight.evaluation.keypoints import detect_keypoints
 
     hw = tuple(cfg.extract_size)
     img = _photo(hw)
     net = _build_net(_spec(cfg, backbone=cfg.backbones[0])).eval()
     x = torch.from_numpy(img).permute(2, 0, 1).float().div(255)
-    x = ((x - torch.tensor(IMAGENET_MEAN)[:, None, None]) / torch.tensor(IMAGENET_STD)[:, None, None])[None]
+    x = normalize(x)[None]
     x = x.to(cfg.device)
     it, wu, dev, prec = cfg.iters, cfg.warmup, cfg.device, cfg.precision
     det = detect_keypoints(img, "sift", cfg.num_keypoints)
