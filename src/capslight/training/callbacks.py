@@ -18,7 +18,9 @@ class SignalCheckpoint(L.Callback):
 
     The handler only sets a flag; the checkpoint is written at the next batch boundary, where the training state
     is consistent (a checkpoint written from inside a signal handler could catch an optimizer step half done).
-    A second signal while waiting restores the previous handler's behaviour (exit at once).
+    A second signal while waiting restores the previous handler's behaviour (exit at once). The handler is in
+    place from the start of ``fit`` (so a signal during set-up or the sanity check is not fatal either: the run
+    stops after its first training batch) until the end of ``fit``.
     """
 
     def __init__(self, ckpt_dir: str | Path):
@@ -35,7 +37,7 @@ class SignalCheckpoint(L.Callback):
         self.received = signum
         log.warning("received %s: saving a checkpoint at the end of this batch", signal.Signals(signum).name)
 
-    def on_train_start(self, trainer, pl_module) -> None:
+    def on_fit_start(self, trainer, pl_module) -> None:
         import threading
 
         if threading.current_thread() is not threading.main_thread():
@@ -55,7 +57,7 @@ class SignalCheckpoint(L.Callback):
               f"(step {trainer.global_step}); resume with ckpt_path={path}", flush=True)
         trainer.should_stop = True
 
-    def on_train_end(self, trainer, pl_module) -> None:
+    def teardown(self, trainer, pl_module, stage: str) -> None:
         for s, h in self._previous.items():
             signal.signal(s, h)
         self._previous.clear()
