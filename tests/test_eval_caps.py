@@ -86,6 +86,20 @@ def test_extract_shapes_norms_and_batching(tiny_net):
         caps.extract(im0, keypoints=np.array([[500.0, 0.0]], np.float32))
 
 
+def test_extract_levels(tiny_net):
+    im = _texture(64, 96, 3)
+    kp = np.array([[1, 2], [50.5, 30.25], [95, 63]], np.float32)
+    both = CAPS(tiny_net, device="cpu").extract(im, keypoints=kp)["descriptors"]
+    fine_caps = CAPS(tiny_net, device="cpu", levels=("fine",))
+    fine = fine_caps.extract(im, keypoints=kp)["descriptors"]
+    coarse = fine_caps.extract(im, keypoints=kp, levels=["coarse"])["descriptors"]  # the call overrides
+    assert fine.shape == (3, 32) and coarse.shape == (3, 32)
+    np.testing.assert_allclose(np.concatenate([coarse, fine], 1) / np.sqrt(2), both, atol=1e-6)
+    assert fine_caps.extract(im, keypoints=np.zeros((0, 2), np.float32))["descriptors"].shape == (0, 32)
+    with pytest.raises(ValueError, match="levels="):
+        CAPS(tiny_net, device="cpu", levels=("coarse", "fnie"))
+
+
 def test_from_checkpoint_weights_only(tmp_path, tiny_net):
     ckpt = {"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
             "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}
@@ -143,6 +157,35 @@ def test_cli_runs_all_methods_and_rejects_misspelt_keys(tiny_hpatches, tiny_net,
     data = json.loads((tmp_path / "out" / "results.json").read_text())
     assert data["results"]["sift"]["accuracy"]["i"][0] == 1.0  # identity H, photometric change only
     assert (tmp_path / "out" / "matches_caps_i_tex.png").is_file()
+
+
+def test_cli_method_levels_run_and_get_their_own_cache(tiny_hpatches, tiny_net, tmp_path):
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    from capslight.evaluation.cli import CONF_DIR, run_eval
+
+    ckpt = {"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
+            "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}
+    torch.save(ckpt, tmp_path / "m.ckpt")
+    results = {}
+    for levels in ("[coarse,fine]", "[fine]"):
+        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+            cfg = compose("eval", overrides=[
+                "benchmark=hpatches", f"benchmark.root={tiny_hpatches}", "method=caps", f"method.levels={levels}",
+                f"ckpt={tmp_path / 'm.ckpt'}", f"cache.dir={tmp_path / 'cache'}", "progress=false", "plots=false",
+                "method.max_keypoints=200"])
+        with open_dict(cfg):
+            cfg.output_dir = str(tmp_path / levels.strip("[]").replace(",", "_"))
+        results[levels] = run_eval(cfg)["caps"]
+    # two cache files (the level choice is part of the key), and the fine-only run is not the cached default
+    assert len(list((tmp_path / "cache" / "hpatches").glob("caps-*.h5"))) == 2
+    assert results["[fine]"]["num_matches"] != results["[coarse,fine]"]["num_matches"]
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        bad = compose("eval", overrides=[f"benchmark.root={tiny_hpatches}", "method=caps", "method.levels=[fnie]",
+                                         f"ckpt={tmp_path / 'm.ckpt'}"])
+    with pytest.raises(ValueError, match="method.levels"):
+        run_eval(bad)
 
 
 def test_pck_dense(tiny_hpatches, tiny_net):

@@ -113,6 +113,25 @@ def test_describe_is_unit_norm_concatenation_of_the_levels():
         net.describe(f, torch.tensor([[[96.0, 0.0]]]).expand(2, 1, 2), (64, 96))
 
 
+def test_describe_levels_pick_one_unit_level():
+    net = _net().eval()
+    f = net.features(torch.randn(2, 3, 64, 96))
+    xy = torch.tensor([[[3.0, 7.5], [40.25, 20.0]]]).expand(2, 2, 2)
+    both = net.describe(f, xy, (64, 96))
+    coarse = net.describe(f, xy, (64, 96), levels=("coarse",))
+    fine = net.describe(f, xy, (64, 96), levels=["fine"])
+    assert coarse.shape == (2, 2, 16) and fine.shape == (2, 2, 8)
+    torch.testing.assert_close(coarse.norm(dim=-1), torch.ones(2, 2))
+    # the concatenation is exactly the two unit levels over sqrt(2), in the order coarse, fine
+    torch.testing.assert_close(both, torch.cat([coarse, fine], -1) / math.sqrt(2))
+    torch.testing.assert_close(net.describe(f, xy, (64, 96), levels=("fine", "coarse")), both)
+    for bad in ((), ("middle",)):
+        with pytest.raises(ValueError, match="levels="):
+            net.describe(f, xy, (64, 96), levels=bad)
+    with pytest.raises(ValueError, match="no \\['coarse'\\]"):
+        net.describe({"fine": f["fine"]}, xy, (64, 96), levels=("coarse",))
+
+
 def test_channels_last_gives_the_same_maps():
     torch.manual_seed(0)
     a = _net(channels_last=False).eval()

@@ -74,6 +74,17 @@ def test_fast_dev_run(tmp_path, tiny_synth, override):
     assert (tmp_path / "results.json").is_file()
 
 
+def test_evaluation_per_level_adds_coarse_and_fine_rows(tmp_path, tiny_synth):
+    res = _train(tmp_path, tiny_synth, ["trainer.max_steps=1", "trainer.val_check_interval=1",
+                                        "evaluation.per_level=true"])
+    table = (tmp_path / "results.md").read_text()
+    for row in ("| caps |", "| caps[coarse] |", "| caps[fine] |", "| sift |"):
+        assert row in table, table
+    ev = json.loads((tmp_path / "evaluation.json").read_text())
+    assert set(ev["methods"]) == {"caps", "caps[coarse]", "caps[fine]", "sift"}
+    assert res["global_step"] == 1
+
+
 def _weights(ckpt):
     return torch.load(ckpt, map_location="cpu", weights_only=True)["state_dict"]
 

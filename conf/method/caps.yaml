@@ -3,3 +3,4 @@ name: caps
 detector: sift
 max_keypoints: 2048
 superpoint_weights: null  # detector=superpoint ('SuperPoint + CAPS'): a local SuperPoint state-dict file
+levels: [coarse, fine]  # descriptor levels: the paper's coarse || fine; [coarse] or [fine] to see each alone

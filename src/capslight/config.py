@@ -171,6 +171,8 @@ class EvalAfterTrainConfig:
     max_pairs: int | None = None
     num_keypoints: int = 1024
     thresholds: list[float] = field(default_factory=lambda: [1.0, 3.0, 5.0])
+    # also rows for the coarse-only and fine-only descriptors (caps[coarse], caps[fine]): what each level adds
+    per_level: bool = False
 
 
 @dataclass

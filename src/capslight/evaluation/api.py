@@ -78,14 +78,21 @@ class CAPS:
         device: ``"cpu"``, ``"cuda"``, ... (default: CUDA when available).
         max_keypoints: the detector's default keypoint budget.
         superpoint_weights: a local SuperPoint state-dict file, for ``keypoints="superpoint"``.
+        levels: which levels make the descriptor: ``None`` (coarse and fine, the paper's), ``("coarse",)`` or
+            ``("fine",)``.
     """
 
     def __init__(self, net: torch.nn.Module, device: str | torch.device | None = None, max_keypoints: int = 2048,
-                 superpoint_weights: str | None = None):
+                 superpoint_weights: str | None = None, levels: tuple[str, ...] | list[str] | None = None):
+        from capslight.models.caps_net import DESCRIPTOR_LEVELS
+
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         self.net = net.to(self.device).eval()
         self.max_keypoints = max_keypoints
         self.superpoint_weights = superpoint_weights
+        if levels is not None and (not levels or any(k not in DESCRIPTOR_LEVELS for k in levels)):
+            raise ValueError(f"levels={list(levels)}: each must be one of {DESCRIPTOR_LEVELS}, at least one")
+        self.levels = tuple(levels) if levels is not None else None
         self.model_cfg: dict[str, Any] | None = None
 
     @classmethod
@@ -111,7 +118,8 @@ class CAPS:
 
     @torch.no_grad()
     def extract(self, image, keypoints=None, *, max_keypoints: int | None = None, return_dense: bool = False,
-                chunk: int = 8192, superpoint_weights: str | None = None):
+                chunk: int = 8192, superpoint_weights: str | None = None,
+                levels: tuple[str, ...] | list[str] | None = None):
         """Descriptors of one image or a list of images.
 
         Args:
@@ -122,6 +130,7 @@ class CAPS:
             superpoint_weights: SuperPoint weights file for ``keypoints="superpoint"`` (default: the one given at
                 construction).
             return_dense: also return the dense maps ``{"coarse": (Cc, h, w), "fine": (Cf, h', w')}``.
+            levels: overrides the constructor's ``levels`` for this call.
 
         Returns:
             A dict (or a list of dicts): ``keypoints (N, 2)`` f32 pixels of the input image, ``descriptors
@@ -137,6 +146,7 @@ class CAPS:
             kp_list = [keypoints] * len(images)
         inputs = [_to_input(im) for im in images]
         max_kp = max_keypoints or self.max_keypoints
+        levels = self.levels if levels is None else tuple(levels)
         # group same-size images into one forward pass
         by_size: dict[tuple[int, int], list[int]] = {}
         for i, (t, _) in enumerate(inputs):
@@ -151,8 +161,8 @@ class CAPS:
                 desc = []
                 for s in range(0, len(xy), chunk):
                     pts = torch.from_numpy(np.ascontiguousarray(xy[s : s + chunk])).to(self.device)[None]
-                    desc.append(self.net.describe(fb, pts, hw)[0].float().cpu())
-                d = torch.cat(desc).numpy() if desc else np.zeros((0, self._dim(fb)), np.float32)
+                    desc.append(self.net.describe(fb, pts, hw, levels)[0].float().cpu())
+                d = torch.cat(desc).numpy() if desc else np.zeros((0, self._dim(fb, levels)), np.float32)
                 out = {"keypoints": xy.astype(np.float32), "descriptors": d.astype(np.float32),
                        "scores": (np.ones(len(xy), np.float32) if scores is None else scores.astype(np.float32)),
                        "image_hw": np.array(hw, np.int64)}
@@ -162,8 +172,8 @@ class CAPS:
         results = [outs[i] for i in range(len(images))]
         return results if batched else results[0]
 
-    def _dim(self, feats: dict[str, torch.Tensor]) -> int:
-        return int(sum(v.shape[1] for v in feats.values()))
+    def _dim(self, feats: dict[str, torch.Tensor], levels: tuple[str, ...] | None = None) -> int:
+        return int(sum(v.shape[1] for k, v in feats.items() if levels is None or k in levels))
 
     def describer(self):
         """A ``describe(image_uint8_rgb, keypoints (N, 2) f32) -> (N, D) f32`` callable (for ``evaluate_shards``)."""

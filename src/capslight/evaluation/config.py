@@ -40,6 +40,8 @@ class MethodConfig:
     name: str = "sift"  # caps | sift | rootsift | orb
     detector: str = "sift"  # keypoints for caps (sift | orb | harris | gftt | hessian | dog | grid | superpoint)
     superpoint_weights: str | None = None  # local SuperPoint state-dict file for detector=superpoint
+    # caps: the levels of the descriptor, [coarse, fine] (the paper's concatenation), [coarse] or [fine]
+    levels: list[str] = field(default_factory=lambda: ["coarse", "fine"])
     max_keypoints: int = 2048
     ratio: float | None = None  # ratio test (null: mutual NN only, the paper's protocols)
     max_distance: float | None = None
@@ -90,6 +92,9 @@ def validate(cfg) -> None:
             errors.append(f"method {name!r} is not one of {METHODS}")
         if name == "caps" and not cfg.ckpt:
             errors.append("method caps needs ckpt=<path to a capslight checkpoint>")
+    levels = list(m.get("levels") or [])
+    if not levels or any(k not in ("coarse", "fine") for k in levels) or len(set(levels)) != len(levels):
+        errors.append(f"method.levels={levels} must be a non-empty subset of [coarse, fine]")
     if m.detector == "superpoint" and not m.superpoint_weights:
         errors.append("method.detector=superpoint needs method.superpoint_weights=<path to a SuperPoint state dict>")
     if b.ransac not in ("opencv", "poselib"):

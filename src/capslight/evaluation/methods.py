@@ -140,8 +140,10 @@ class CapsMethod:
     binary = False
 
     def __init__(self, caps, detector: str = "sift", max_keypoints: int | None = 2048, name: str = "caps",
-                 ckpt: str | None = None, superpoint_weights: str | None = None):
+                 ckpt: str | None = None, superpoint_weights: str | None = None,
+                 levels: tuple[str, ...] | list[str] | None = None):
         self.caps = caps
+        self.levels = tuple(levels) if levels is not None else None  # None: coarse + fine (the paper's)
         self.detector = detector
         self.superpoint_weights = superpoint_weights
         self.max_keypoints = max_keypoints
@@ -153,7 +155,7 @@ class CapsMethod:
         return _feats(image, xy, self.describe(image, xy), scores)
 
     def describe(self, image: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
-        out = self.caps.extract(image, keypoints=np.asarray(keypoints, np.float32))
+        out = self.caps.extract(image, keypoints=np.asarray(keypoints, np.float32), levels=self.levels)
         return out["descriptors"]
 
     def dense(self, image: np.ndarray, stride: int) -> tuple[np.ndarray, np.ndarray]:
@@ -163,6 +165,8 @@ class CapsMethod:
     def config(self) -> dict[str, Any]:
         return {"name": self.name, "detector": self.detector, "max_keypoints": self.max_keypoints,
                 "ckpt": file_fingerprint(self.ckpt) if self.ckpt else None,
+                # only a non-default choice enters the cache key, so caches of the paper's descriptor stay valid
+                **({"levels": list(self.levels)} if self.levels not in (None, ("coarse", "fine")) else {}),
                 **_sp_config(self.detector, self.superpoint_weights)}
 
 
@@ -185,9 +189,11 @@ def _empty(image: np.ndarray, dim: int, dtype) -> dict[str, np.ndarray]:
 
 
 def build_method(name: str, *, max_keypoints: int | None = 2048, detector: str = "sift", ckpt: str | None = None,
-                 device: str = "cpu", caps=None, superpoint_weights: str | None = None) -> FeatureMethod:
+                 device: str = "cpu", caps=None, superpoint_weights: str | None = None,
+                 levels: tuple[str, ...] | list[str] | None = None) -> FeatureMethod:
     """Build a method by name: ``sift``, ``rootsift``, ``orb`` or ``caps`` (needs ``ckpt`` or a ``caps`` object).
-    ``superpoint_weights``: the local weights file of ``detector="superpoint"``."""
+    ``superpoint_weights``: the local weights file of ``detector="superpoint"``; ``levels``: CAPS descriptor levels
+    (``None``: coarse and fine)."""
     sp = superpoint_weights
     if name == "sift":
         return SiftMethod(max_keypoints=max_keypoints, detector=detector, superpoint_weights=sp)
@@ -202,5 +208,6 @@ def build_method(name: str, *, max_keypoints: int | None = 2048, detector: str =
             from capslight.evaluation.api import CAPS
 
             caps = CAPS.from_checkpoint(ckpt, device=device)
-        return CapsMethod(caps, detector=detector, max_keypoints=max_keypoints, ckpt=ckpt, superpoint_weights=sp)
+        return CapsMethod(caps, detector=detector, max_keypoints=max_keypoints, ckpt=ckpt, superpoint_weights=sp,
+                          levels=levels)
     raise ValueError(f"method {name!r} is not one of sift|rootsift|orb|caps")

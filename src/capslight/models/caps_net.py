@@ -35,9 +35,10 @@ from capslight.geometry import check_points_inside, sample_at_pixels
 from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE, ResUNet, covered_hw
 from capslight.models.matching import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResult, window_size
 
-__all__ = ["CAPSNet"]
+__all__ = ["CAPSNet", "DESCRIPTOR_LEVELS"]
 
 _STRIDES = {"coarse": COARSE_STRIDE, "fine": FINE_STRIDE}
+DESCRIPTOR_LEVELS = ("coarse", "fine")  # the order of the concatenated test-time descriptor
 
 
 class CAPSNet(nn.Module):
@@ -110,15 +111,23 @@ class CAPSNet(nn.Module):
         d = sample_at_pixels(fmap, xy, covered_hw(fmap, _STRIDES[level]))
         return F.normalize(d, dim=-1)
 
-    def describe(self, feats: dict[str, torch.Tensor], xy: torch.Tensor,
-                 image_hw: tuple[int, int]) -> torch.Tensor:
+    def describe(self, feats: dict[str, torch.Tensor], xy: torch.Tensor, image_hw: tuple[int, int],
+                 levels: tuple[str, ...] | list[str] | None = None) -> torch.Tensor:
         """Hierarchical descriptors ``(B, N, Cc + Cf)`` at pixel coords ``xy (B, N, 2)`` of an image.
 
         Coarse and fine descriptors are sampled bilinearly, each L2-normalised, concatenated and divided by
-        sqrt(2), so the result has unit norm (only the unit fine descriptor without the coarse level).
+        sqrt(2), so the result has unit norm (the paper's test-time descriptor). ``levels`` picks a subset
+        (``("coarse",)`` or ``("fine",)``: one unit descriptor of that level), e.g. to see what each level adds.
         """
         check_points_inside("xy", xy, image_hw)
-        parts = [self._sample(feats[k], xy, k) for k in ("coarse", "fine") if k in feats]
+        wanted = DESCRIPTOR_LEVELS if levels is None else tuple(levels)
+        bad = [k for k in wanted if k not in DESCRIPTOR_LEVELS]
+        if bad or not wanted:
+            raise ValueError(f"levels={list(wanted)}: each must be one of {DESCRIPTOR_LEVELS}, at least one")
+        missing = [k for k in wanted if k not in feats]
+        if levels is not None and missing:
+            raise ValueError(f"levels={list(wanted)} but feats has no {missing} (keys {list(feats)})")
+        parts = [self._sample(feats[k], xy, k) for k in DESCRIPTOR_LEVELS if k in wanted and k in feats]
         if not parts:
             raise ValueError(f"feats has neither 'coarse' nor 'fine' (keys {list(feats)})")
         return torch.cat(parts, -1) / math.sqrt(len(parts))

@@ -39,6 +39,10 @@ def evaluate_after_training(cfg: DictConfig, module, ckpt_path: str | None, run_
         "caps": lambda image, kpts: caps.extract(image, keypoints=kpts)["descriptors"],
         "sift": sift_describer(),
     }
+    if e.per_level and net.coarse_to_fine:  # single-level nets (no_c2f) have only the fine descriptor
+        for level in ("coarse", "fine"):
+            methods[f"caps[{level}]"] = (lambda lv: lambda image, kpts: caps.extract(
+                image, keypoints=kpts, levels=(lv,))["descriptors"])(level)
     # MMA at 1..10 px for the curves; the table shows evaluation.thresholds.
     res = evaluate_shards(shards, methods, max_pairs=e.max_pairs, num_keypoints=e.num_keypoints,
                           thresholds=sorted(set(range(1, 11)) | {float(t) for t in e.thresholds}))

@@ -1,0 +1,4 @@
+- ablation=none
+- supervision=pose
+- experiment=ablate
+- data.root=data/synth

@@ -1,0 +1,4 @@
+- ablation=none
+- supervision=gt_l2
+- experiment=ablate
+- data.root=data/synth
