@@ -74,9 +74,8 @@ def test_fast_dev_run(tmp_path, tiny_synth, override):
     assert (tmp_path / "results.json").is_file()
 
 
-def test_evaluation_per_level_adds_coarse_and_fine_rows(tmp_path, tiny_synth):
-    res = _train(tmp_path, tiny_synth, ["trainer.max_steps=1", "trainer.val_check_interval=1",
-                                        "evaluation.per_level=true"])
+def test_evaluation_has_coarse_and_fine_rows_by_default(tmp_path, tiny_synth):
+    res = _train(tmp_path, tiny_synth, ["trainer.max_steps=1", "trainer.val_check_interval=1"])
     table = (tmp_path / "results.md").read_text()
     for row in ("| caps |", "| caps[coarse] |", "| caps[fine] |", "| sift |"):
         assert row in table, table

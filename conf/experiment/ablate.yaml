@@ -9,3 +9,5 @@ hydra:
     params:
       ablation: none,no_c2f,no_cycle,no_reweight
       supervision: pose,gt_l2
+evaluation:
+  per_level: false  # one CAPS row per variant keeps the sweep table readable

@@ -172,7 +172,8 @@ class EvalAfterTrainConfig:
     num_keypoints: int = 1024
     thresholds: list[float] = field(default_factory=lambda: [1.0, 3.0, 5.0])
     # also rows for the coarse-only and fine-only descriptors (caps[coarse], caps[fine]): what each level adds
-    per_level: bool = False
+    # (on by default: on a short CPU run the two levels are far from equally trained)
+    per_level: bool = True
 
 
 @dataclass
