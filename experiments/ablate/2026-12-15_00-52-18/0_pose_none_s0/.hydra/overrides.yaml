@@ -1,4 +1,0 @@
-- ablation=none
-- supervision=pose
-- experiment=ablate
-- data.root=data/synth

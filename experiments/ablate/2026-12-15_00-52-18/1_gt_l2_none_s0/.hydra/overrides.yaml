@@ -1,4 +1,0 @@
-- ablation=none
-- supervision=gt_l2
-- experiment=ablate
-- data.root=data/synth
