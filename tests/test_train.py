@@ -132,7 +132,8 @@ def test_nonfinite_loss_never_reaches_the_weights(tmp_path, tiny_synth, monkeypa
     def patched_init(self, cfg):
         real_init(self, cfg)
         self.loss_fn = NanLoss(self.loss_fn)
-        made.append((self, {k: v.detach().clone() for k, v in self.net.named_parameters()}))
+        made.append((self, {k: v.detach().clone() for k, v in
+                            [*self.net.named_parameters(), *self.net.named_buffers()]}))
 
     monkeypatch.setattr(module_mod.CAPSModule, "__init__", patched_init)
     with pytest.raises(module_mod.NonFiniteLossError, match="3 consecutive non-finite") as e:
@@ -141,7 +142,8 @@ def test_nonfinite_loss_never_reaches_the_weights(tmp_path, tiny_synth, monkeypa
     assert ".h5:" in str(e.value)  # names the pairs of the offending batch
     module, before = made[0]
     assert module.nonfinite_total == 3
-    after = dict(module.net.named_parameters())
+    after = {**dict(module.net.named_parameters()), **dict(module.net.named_buffers())}
+    assert any("running_var" in k for k in before)  # BatchNorm statistics are checked too
     for k, v in before.items():
         assert torch.equal(v, after[k]), k
 

@@ -57,13 +57,24 @@ class CAPSModule(L.LightningModule):
                 tr = self.trainer
                 dl.progress_fn = lambda tr=tr: tr.fit_loop.epoch_loop.batch_progress.total.processed
 
+    def _norm_buffers(self) -> list[torch.Tensor]:
+        """The running statistics of every BatchNorm layer (updated by the forward pass, not by the optimizer)."""
+        return [b for m in self.net.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)
+                for b in (m.running_mean, m.running_var, m.num_batches_tracked) if b is not None]
+
     def training_step(self, batch: dict[str, Any], batch_idx: int):
+        # A forward that gives a non-finite loss may also have put inf/NaN into BatchNorm's running statistics,
+        # which would poison every later evaluation: keep a copy (a few thousand numbers) to put back.
+        norm_state = [b.detach().clone() for b in self._norm_buffers()]
         out = self(batch)
         losses = self.loss_fn(out, batch)
         total = losses["total"]
         bs = batch["image0"].shape[0]
         if not torch.isfinite(total):
             # Never let a non-finite loss reach the weights: returning None skips the optimizer step.
+            with torch.no_grad():
+                for b, saved in zip(self._norm_buffers(), norm_state, strict=True):
+                    b.copy_(saved)
             self.nonfinite_total += 1
             self._nonfinite_run.append(",".join(batch.get("pair_id", [f"batch {batch_idx}"])))
             self.log("train/nonfinite_steps", float(self.nonfinite_total), batch_size=bs)
