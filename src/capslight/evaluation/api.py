@@ -84,15 +84,13 @@ class CAPS:
 
     def __init__(self, net: torch.nn.Module, device: str | torch.device | None = None, max_keypoints: int = 2048,
                  superpoint_weights: str | None = None, levels: tuple[str, ...] | list[str] | None = None):
-        from capslight.models.caps_net import DESCRIPTOR_LEVELS
+        from capslight.models.caps_net import descriptor_levels
 
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         self.net = net.to(self.device).eval()
         self.max_keypoints = max_keypoints
         self.superpoint_weights = superpoint_weights
-        if levels is not None and (not levels or any(k not in DESCRIPTOR_LEVELS for k in levels)):
-            raise ValueError(f"levels={list(levels)}: each must be one of {DESCRIPTOR_LEVELS}, at least one")
-        self.levels = tuple(levels) if levels is not None else None
+        self.levels = None if levels is None else descriptor_levels(levels)
         self.model_cfg: dict[str, Any] | None = None
 
     @classmethod

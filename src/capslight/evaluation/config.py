@@ -92,9 +92,12 @@ def validate(cfg) -> None:
             errors.append(f"method {name!r} is not one of {METHODS}")
         if name == "caps" and not cfg.ckpt:
             errors.append("method caps needs ckpt=<path to a capslight checkpoint>")
-    levels = list(m.get("levels") or [])
-    if not levels or any(k not in ("coarse", "fine") for k in levels) or len(set(levels)) != len(levels):
-        errors.append(f"method.levels={levels} must be a non-empty subset of [coarse, fine]")
+    from capslight.models.caps_net import descriptor_levels
+
+    try:
+        descriptor_levels(list(m.get("levels") or []))
+    except ValueError as e:
+        errors.append(f"method.{e}")
     if m.detector == "superpoint" and not m.superpoint_weights:
         errors.append("method.detector=superpoint needs method.superpoint_weights=<path to a SuperPoint state dict>")
     if b.ransac not in ("opencv", "poselib"):

@@ -143,7 +143,9 @@ class CapsMethod:
                  ckpt: str | None = None, superpoint_weights: str | None = None,
                  levels: tuple[str, ...] | list[str] | None = None):
         self.caps = caps
-        self.levels = tuple(levels) if levels is not None else None  # None: coarse + fine (the paper's)
+        from capslight.models.caps_net import descriptor_levels
+
+        self.levels = descriptor_levels(levels)  # None: coarse + fine (the paper's)
         self.detector = detector
         self.superpoint_weights = superpoint_weights
         self.max_keypoints = max_keypoints
@@ -166,7 +168,7 @@ class CapsMethod:
         return {"name": self.name, "detector": self.detector, "max_keypoints": self.max_keypoints,
                 "ckpt": file_fingerprint(self.ckpt) if self.ckpt else None,
                 # only a non-default choice enters the cache key, so caches of the paper's descriptor stay valid
-                **({"levels": list(self.levels)} if self.levels not in (None, ("coarse", "fine")) else {}),
+                **({"levels": list(self.levels)} if self.levels != ("coarse", "fine") else {}),
                 **_sp_config(self.detector, self.superpoint_weights)}
 
 

@@ -35,10 +35,20 @@ from capslight.geometry import check_points_inside, sample_at_pixels
 from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE, ResUNet, covered_hw
 from capslight.models.matching import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResult, window_size
 
-__all__ = ["CAPSNet", "DESCRIPTOR_LEVELS"]
+__all__ = ["CAPSNet", "DESCRIPTOR_LEVELS", "descriptor_levels"]
 
 _STRIDES = {"coarse": COARSE_STRIDE, "fine": FINE_STRIDE}
 DESCRIPTOR_LEVELS = ("coarse", "fine")  # the order of the concatenated test-time descriptor
+
+
+def descriptor_levels(levels: tuple[str, ...] | list[str] | None) -> tuple[str, ...]:
+    """``levels`` checked and put in descriptor order (``None``: both); ``ValueError`` naming a bad choice."""
+    if levels is None:
+        return DESCRIPTOR_LEVELS
+    bad = [k for k in levels if k not in DESCRIPTOR_LEVELS]
+    if bad or not levels or len(set(levels)) != len(levels):
+        raise ValueError(f"levels={list(levels)}: a non-empty subset of {list(DESCRIPTOR_LEVELS)}, each once")
+    return tuple(k for k in DESCRIPTOR_LEVELS if k in levels)
 
 
 class CAPSNet(nn.Module):
@@ -120,14 +130,11 @@ class CAPSNet(nn.Module):
         (``("coarse",)`` or ``("fine",)``: one unit descriptor of that level), e.g. to see what each level adds.
         """
         check_points_inside("xy", xy, image_hw)
-        wanted = DESCRIPTOR_LEVELS if levels is None else tuple(levels)
-        bad = [k for k in wanted if k not in DESCRIPTOR_LEVELS]
-        if bad or not wanted:
-            raise ValueError(f"levels={list(wanted)}: each must be one of {DESCRIPTOR_LEVELS}, at least one")
+        wanted = descriptor_levels(levels)
         missing = [k for k in wanted if k not in feats]
         if levels is not None and missing:
             raise ValueError(f"levels={list(wanted)} but feats has no {missing} (keys {list(feats)})")
-        parts = [self._sample(feats[k], xy, k) for k in DESCRIPTOR_LEVELS if k in wanted and k in feats]
+        parts = [self._sample(feats[k], xy, k) for k in wanted if k in feats]
         if not parts:
             raise ValueError(f"feats has neither 'coarse' nor 'fine' (keys {list(feats)})")
         return torch.cat(parts, -1) / math.sqrt(len(parts))
