@@ -15,6 +15,7 @@ import torch
 
 from capslight.evaluation.keypoints import DETECTORS, detect_keypoints, grid_points
 from capslight.evaluation.matching import Matches, mutual_nn_match
+from capslight.models.caps_net import descriptor_levels
 
 __all__ = ["CAPS", "match_pair", "load_checkpoint_net"]
 
@@ -84,8 +85,6 @@ class CAPS:
 
     def __init__(self, net: torch.nn.Module, device: str | torch.device | None = None, max_keypoints: int = 2048,
                  superpoint_weights: str | None = None, levels: tuple[str, ...] | list[str] | None = None):
-        from capslight.models.caps_net import descriptor_levels
-
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         self.net = net.to(self.device).eval()
         self.max_keypoints = max_keypoints
@@ -144,7 +143,7 @@ class CAPS:
             kp_list = [keypoints] * len(images)
         inputs = [_to_input(im) for im in images]
         max_kp = max_keypoints or self.max_keypoints
-        levels = self.levels if levels is None else tuple(levels)
+        levels = self.levels if levels is None else descriptor_levels(levels)
         # group same-size images into one forward pass
         by_size: dict[tuple[int, int], list[int]] = {}
         for i, (t, _) in enumerate(inputs):

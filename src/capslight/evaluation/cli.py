@@ -38,7 +38,7 @@ def _build(cfg, name: str):
     det = cfg.method.detector if name == "caps" or cfg.method.name == name else name.replace("rootsift", "sift")
     return build_method(name, max_keypoints=mk, detector=det, ckpt=cfg.ckpt, device=cfg.method.device,
                         superpoint_weights=cfg.method.get("superpoint_weights"),
-                        levels=list(cfg.method.get("levels") or ["coarse", "fine"]))
+                        levels=cfg.method.get("levels"))
 
 
 def _cache(cfg, method, bench_key: dict):

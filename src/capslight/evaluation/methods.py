@@ -27,6 +27,7 @@ from capslight.evaluation.keypoints import (
     sift_describe,
     to_gray,
 )
+from capslight.models.caps_net import DESCRIPTOR_LEVELS, descriptor_levels
 
 __all__ = ["FeatureMethod", "SiftMethod", "OrbMethod", "CapsMethod", "build_method", "file_fingerprint"]
 
@@ -143,8 +144,6 @@ class CapsMethod:
                  ckpt: str | None = None, superpoint_weights: str | None = None,
                  levels: tuple[str, ...] | list[str] | None = None):
         self.caps = caps
-        from capslight.models.caps_net import descriptor_levels
-
         self.levels = descriptor_levels(levels)  # None: coarse + fine (the paper's)
         self.detector = detector
         self.superpoint_weights = superpoint_weights
@@ -168,7 +167,7 @@ class CapsMethod:
         return {"name": self.name, "detector": self.detector, "max_keypoints": self.max_keypoints,
                 "ckpt": file_fingerprint(self.ckpt) if self.ckpt else None,
                 # only a non-default choice enters the cache key, so caches of the paper's descriptor stay valid
-                **({"levels": list(self.levels)} if self.levels != ("coarse", "fine") else {}),
+                **({"levels": list(self.levels)} if self.levels != DESCRIPTOR_LEVELS else {}),
                 **_sp_config(self.detector, self.superpoint_weights)}
 
 
