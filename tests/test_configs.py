@@ -7,7 +7,7 @@ from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 
-from capslight.config import ABLATIONS, SUPERVISIONS, TrainConfig, register_configs, validate
+from capslight.config import TrainConfig, register_configs, validate
 from tests.conftest import CONF_DIR
 
 register_configs()
@@ -40,20 +40,86 @@ def test_every_value_of_every_group_composes(group):
         validate(cfg)
 
 
+def _terms(cfg) -> dict:
+    return {k: v for k, v in OmegaConf.to_container(cfg.supervision.terms).items() if v is not None}
+
+
 def test_config_values_reach_the_schema():
     cfg = _compose(["supervision=gt_l2", "ablation=no_c2f", "model/backbone=resnet50"])
-    assert cfg.supervision.name == "gt_l2" and cfg.supervision.w_gt == 1.0 and cfg.supervision.w_epipolar == 0.0
+    assert cfg.supervision.name == "gt_l2" and _terms(cfg) == {"gt_l2": 1.0}  # no epipolar term merged in
     assert cfg.ablation.name == "no_c2f" and cfg.model.coarse_to_fine is False
     assert cfg.model.backbone.name == "resnet50"
+    cfg = _compose([])
+    assert _terms(cfg) == {"epipolar": 1.0, "cycle": 0.1}
     cfg = _compose(["ablation=no_cycle"])
-    assert cfg.supervision.w_cycle == 0.0 and cfg.supervision.w_epipolar == 1.0
+    assert list(cfg.ablation.drop_terms) == ["cycle"] and _terms(cfg) == {"epipolar": 1.0, "cycle": 0.1}
     cfg = _compose(["supervision=gt_l2", "ablation=no_reweight"])
     assert cfg.supervision.reweight is False and cfg.supervision.name == "gt_l2"
+    # adding a term to a supervision really adds it (it used to be a weight of a term the name did not compute)
+    cfg = _compose(["supervision.terms.gt_l2=1.0"])
+    assert _terms(cfg) == {"epipolar": 1.0, "cycle": 0.1, "gt_l2": 1.0}
 
 
-def test_lists_match_config_files():
-    assert set(_group_values("supervision")) == set(SUPERVISIONS)
-    assert set(_group_values("ablation")) == set(ABLATIONS)
+def test_the_supervision_recipes_train_what_they_say():
+    from capslight.losses import build_loss
+
+    want = {"pose": {"epipolar": 1.0, "cycle": 0.1}, "gt_l2": {"gt_l2": 1.0}, "triplet": {"triplet": 1.0},
+            "pose_gt": {"epipolar": 1.0, "cycle": 0.1, "gt_l2": 1.0}}
+    assert set(_group_values("supervision")) == set(want)
+    for name, terms in want.items():
+        cfg = _compose([f"supervision={name}"])
+        assert build_loss(cfg.supervision).terms == terms, name
+    cfg = _compose(["ablation=no_cycle"])
+    assert build_loss(cfg.supervision, drop_terms=cfg.ablation.drop_terms).terms == {"epipolar": 1.0}
+
+
+@pytest.mark.parametrize(
+    "overrides, needle",
+    [
+        (["supervision=gt_l2", "ablation=no_cycle"], r"ablation\.drop_terms: ablation 'no_cycle' removes the 'cycle' "
+                                                     r"term, which supervision 'gt_l2' does not have"),
+        (["supervision=triplet", "ablation=no_cycle"], r"ablation\.drop_terms.*'triplet' does not have"),
+        (["ablation.drop_terms=[cylce]"], r"ablation\.drop_terms: 'cylce' is not a loss term"),
+        (["supervision.terms.cycle=-0.1"], r"supervision\.terms\.cycle=-0\.1"),
+        (["supervision.terms.epipolar=null", "ablation=no_cycle"], r"supervision\.terms: .* no loss term left"),
+    ],
+)
+def test_an_ablation_of_an_absent_term_and_bad_terms_fail_validation(overrides, needle):
+    with pytest.raises(ValueError, match=needle):
+        validate(_compose(overrides))
+
+
+def test_misspelt_term_fails_at_compose_time_naming_it():
+    with pytest.raises(ConfigCompositionException) as e:
+        _compose(["supervision.terms.cylce=0.1"])
+    assert "cylce" in str(e.value) + str(e.value.__cause__)
+
+
+def test_ablate_sweep_excludes_the_no_op_job():
+    """The sweep's jobs as Hydra's sweeper makes them: 4 ablations x 2 supervisions minus gt_l2/no_cycle, and
+    every job that is left passes validate()."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    from hydra_plugins.capslight_sweeper.filtered_sweeper import FilteredSweeper
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="train", overrides=["experiment=ablate", "paths.output_dir=/tmp/x"],
+                      return_hydra_config=True)
+    sw = cfg.hydra.sweeper
+    assert sw._target_.endswith("FilteredSweeper")
+    sweeper = FilteredSweeper(max_batch_size=None, params=dict(sw.params), exclude=list(sw.exclude))
+    overrides = OverridesParser.create().parse_overrides([f"{k}={v}" for k, v in sw.params.items()])
+    (jobs,) = sweeper.split_arguments(overrides, None)
+    combos = {tuple(sorted(j)) for j in jobs}
+    assert len(jobs) == len(combos) == 7
+    assert ("ablation=no_cycle", "supervision=gt_l2") not in combos
+    assert ("ablation=no_cycle", "supervision=pose") in combos
+    for job in jobs:
+        validate(_compose(["experiment=ablate", *job]))
+    # an exclusion that matches nothing is an error, not a silent no-op
+    bad = FilteredSweeper(max_batch_size=None, params=dict(sw.params), exclude=[{"supervision": "gt_12"}])
+    with pytest.raises(Exception, match="match no job"):
+        bad.split_arguments(overrides, None)
 
 
 def test_paper_experiment():
@@ -67,7 +133,7 @@ def test_paper_experiment():
     "override, needle",
     [
         ("model.backbone.nmae=resnet18", "nmae"),
-        ("supervision.w_cylce=0.2", "w_cylce"),
+        ("supervision.w_cycle=0.2", "w_cycle"),
         ("data.batch_size=four", "batch_size"),
         ("supervision=pos", "pos"),
     ],
@@ -85,7 +151,6 @@ def test_misspelt_override_fails_naming_it(override, needle):
         ("optim.lr=-1e-4", "optim.lr"),
         ("model.matching.window_frac=1.5", "window_frac"),
         ("data.image_size=[250,320]", "data.image_size"),
-        ("supervision.name=unknown", "supervision.name"),
     ],
 )
 def test_bad_values_fail_validation(override, needle):

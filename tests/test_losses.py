@@ -9,9 +9,9 @@ import torch
 import torch.nn.functional as F
 from kornia.geometry.conversions import axis_angle_to_rotation_matrix
 
-from capslight.config import SupervisionConfig
+from capslight.config import TERM_NAMES, SupervisionConfig, TermsConfig
 from capslight.geometry import epipolar_lines, fundamental_from_pose
-from capslight.losses import CAPSLoss, build_loss, triplet_level_term
+from capslight.losses import TERMS, CAPSLoss, build_loss, epipolar_distance, pose_level_terms, triplet_level_term
 
 H, W = 240, 320
 
@@ -53,9 +53,70 @@ def _outputs(batch, xy1, cycle_offset=None, std=None, coarse=True):
     return out
 
 
+POSE_GT = {"epipolar": 1.0, "cycle": 0.1, "gt_l2": 1.0}
+
+
+def test_term_registry_matches_the_typed_config():
+    # the names of supervision.terms are the schema's fields (a misspelt term fails at compose time) and each
+    # one is a registered term
+    assert tuple(TERMS) == TERM_NAMES
+    assert CAPSLoss().terms == {"epipolar": 1.0, "cycle": 0.1}  # the paper's default
+    assert build_loss(SupervisionConfig()).terms == {"epipolar": 1.0, "cycle": 0.1}
+    assert build_loss(SupervisionConfig(terms=TermsConfig(gt_l2=2.0))).terms == {"gt_l2": 2.0}
+
+
+def _random_pose_inputs(b=3, n=50):
+    batch, x1 = _scene(b=b, n=n, seed=11)
+    gen = torch.Generator().manual_seed(12)
+    out = _outputs(batch, x1 + 6 * torch.randn(x1.shape, generator=gen), torch.randn(x1.shape, generator=gen),
+                   torch.rand(b, n, generator=gen) + 0.1)
+    out["xy1_c"] = x1 + 20 * torch.randn(x1.shape, generator=gen)  # some windows fail the coarse mask
+    out["center1_f"] = out["xy1_c"].clone()
+    return batch, out
+
+
+def test_default_pose_loss_is_the_papers_sum_bit_for_bit():
+    """total = sum_l (1.0 * epipolar_l + 0.1 * cycle_l), with the fine level's coarse mask, computed here from the
+    level functions: exactly (not approximately) what the term registry sums, so the weighted-terms design kept
+    the numbers of the hand-written pose loss it replaced (checked against the old code's values too)."""
+    batch, out = _random_pose_inputs()
+    res = build_loss(SupervisionConfig())(out, batch)
+    q, Fm, qm = batch["query0"], batch["F"], batch["query_mask"]
+    d_c = epipolar_distance(out["center1_f"], Fm, q)
+    fine_mask = qm & (d_c <= 32.0)
+    want = torch.zeros(())
+    for lvl, s, m in (("coarse", "c", qm), ("fine", "f", fine_mask)):
+        t = pose_level_terms(out[f"xy1_{s}"], out[f"std1_{s}"], out[f"xy0_{s}_cycle"], q, Fm, m, True)
+        assert torch.equal(res[f"{lvl}/epipolar"], t["epipolar"]) and torch.equal(res[f"{lvl}/cycle"], t["cycle"])
+        want = want + 1.0 * (1.0 * t["epipolar"] + 0.1 * t["cycle"])
+    assert torch.equal(res["total"], want)
+    assert 0 < fine_mask.float().mean() < 1 and torch.equal(res["mask_fraction"], fine_mask.float().mean())
+    assert {"coarse/gt_l2", "gt_l2", "triplet"}.isdisjoint(res)
+
+
+def test_a_dropped_term_is_not_computed_and_the_rest_is_unchanged():
+    batch, out = _random_pose_inputs()
+    full = build_loss(SupervisionConfig())(out, batch)
+    no_cycle = build_loss(SupervisionConfig(), drop_terms=["cycle"])(out, batch)
+    assert not any(k.endswith("cycle") for k in no_cycle)
+    for k in ("coarse/epipolar", "fine/epipolar", "mask_fraction"):
+        assert torch.equal(no_cycle[k], full[k]), k
+    torch.testing.assert_close(no_cycle["total"], full["coarse/epipolar"] + full["fine/epipolar"])
+
+
+def test_terms_add_up_with_their_weights():
+    batch, out = _random_pose_inputs()
+    res = build_loss(SupervisionConfig(terms={"epipolar": 2.0, "gt_l2": 0.5}, coarse_weight=0.25))(out, batch)
+    want = sum(w_l * (2.0 * res[f"{lvl}/epipolar"] + 0.5 * res[f"{lvl}/gt_l2"])
+               for lvl, w_l in (("coarse", 0.25), ("fine", 1.0)))
+    torch.testing.assert_close(res["total"], want)
+    torch.testing.assert_close(res["gt_l2"], 0.25 * res["coarse/gt_l2"] + res["fine/gt_l2"])
+    assert "fine/cycle" not in res
+
+
 def test_zero_loss_at_the_true_matches():
     batch, x1 = _scene()
-    res = build_loss(SupervisionConfig(name="pose_gt", w_gt=1.0))(_outputs(batch, x1), batch)
+    res = build_loss(SupervisionConfig(name="pose_gt", terms=POSE_GT))(_outputs(batch, x1), batch)
     for k in ("coarse/epipolar", "fine/epipolar", "coarse/gt_l2", "fine/gt_l2", "epipolar_px_f"):
         assert res[k] < 2e-3, k
     assert res["fine/cycle"] < 1e-5 and res["total"] < 1e-2
@@ -71,7 +132,7 @@ def test_analytic_epipolar_cycle_and_reweighting():
     uni = CAPSLoss(reweight=False, coarse_mask_px=None)(out, batch)
     torch.testing.assert_close(uni["fine/epipolar"], torch.tensor(4.0), rtol=1e-4, atol=1e-4)
     torch.testing.assert_close(uni["fine/cycle"], torch.tensor(4.0), rtol=1e-4, atol=1e-4)
-    rw = CAPSLoss(reweight=True, coarse_mask_px=None, w_cycle=0.1)(out, batch)
+    rw = CAPSLoss({"epipolar": 1.0, "cycle": 0.1}, reweight=True, coarse_mask_px=None)(out, batch)
     w = (1 / std) / (1 / std).sum()
     torch.testing.assert_close(rw["fine/epipolar"], (w * offsets).sum(), rtol=1e-4, atol=1e-4)
     torch.testing.assert_close(rw["fine/cycle"], (w * torch.tensor([5.0, 1.0, 0.0, 10.0])).sum(), rtol=1e-4,
@@ -87,7 +148,7 @@ def test_weights_are_detached_and_gradient_points_to_the_line():
     xy1 = (x1 + 5.0 * nrm).requires_grad_(True)
     std = torch.tensor([[1.0, 2.0, 3.0]], requires_grad=True)
     out = _outputs(batch, xy1, std=std, coarse=False)
-    CAPSLoss(w_cycle=0.0)(out, batch)["total"].backward()
+    CAPSLoss({"epipolar": 1.0, "cycle": 0.0})(out, batch)["total"].backward()
     assert std.grad is None or std.grad.abs().max() == 0
     w = (1 / std.detach()) / (1 / std.detach()).sum()
     torch.testing.assert_close(xy1.grad, w[..., None] * nrm, rtol=1e-4, atol=1e-5)
@@ -113,7 +174,7 @@ def test_batch_equals_loop():
     xy1 = x1 + 4 * torch.randn(x1.shape, generator=gen)
     out = _outputs(batch, xy1, torch.randn(x1.shape, generator=gen), torch.rand(3, 10, generator=gen) + 0.1)
     out["center1_f"] = out["center1_f"] + 40 * torch.randn(x1.shape, generator=gen)  # some fail the coarse mask
-    loss = build_loss(SupervisionConfig(name="pose_gt", w_gt=1.0))
+    loss = build_loss(SupervisionConfig(name="pose_gt", terms=POSE_GT))
     full = loss(out, batch)
 
     def pick(d, b):
@@ -169,7 +230,7 @@ def test_gt_l2_is_the_distance_to_the_true_match_where_known():
     batch["gt_mask"][0, 0] = False
     batch["gt1"][0, 0] = 1e6  # unknown gt: ignored
     batch["has_gt"][1] = False  # a pair without gt contributes nothing
-    res = build_loss(SupervisionConfig(name="gt_l2", w_epipolar=0, w_cycle=0, w_gt=2.0, coarse_mask_px=None))(
+    res = build_loss(SupervisionConfig(name="gt_l2", terms={"gt_l2": 2.0}, coarse_mask_px=None))(
         out, batch)
     assert set(res) >= {"coarse/gt_l2", "fine/gt_l2", "total"} and "fine/epipolar" not in res
     torch.testing.assert_close(res["fine/gt_l2"], torch.tensor(5.0))
@@ -178,7 +239,7 @@ def test_gt_l2_is_the_distance_to_the_true_match_where_known():
 
 def test_no_c2f_outputs_skip_the_coarse_terms():
     batch, x1 = _scene()
-    res = build_loss(SupervisionConfig(name="pose_gt", w_gt=1.0))(_outputs(batch, x1 + 1.0, coarse=False), batch)
+    res = build_loss(SupervisionConfig(name="pose_gt", terms=POSE_GT))(_outputs(batch, x1 + 1.0, coarse=False), batch)
     assert not any(k.startswith("coarse/") for k in res) and "std_c" not in res
     assert {"fine/epipolar", "fine/cycle", "fine/gt_l2", "mask_fraction", "std_f", "epipolar_px_f"} <= set(res)
     torch.testing.assert_close(res["mask_fraction"], torch.tensor(1.0))
@@ -218,7 +279,7 @@ def test_triplet_supervision_uses_both_levels_and_backpropagates():
     feats1 = {k: F.normalize(torch.randn(v.shape, generator=gen), dim=1) for k, v in feats0.items()}
     out = _outputs(batch, x1)
     out.update(feats0=feats0, feats1=feats1)
-    res = build_loss(SupervisionConfig(name="triplet", w_triplet=1.0, fine_weight=0.5))(out, batch)
+    res = build_loss(SupervisionConfig(name="triplet", terms={"triplet": 1.0}, fine_weight=0.5))(out, batch)
     torch.testing.assert_close(res["triplet"], res["coarse/triplet"] + 0.5 * res["fine/triplet"])
     assert res["coarse/triplet"] > 0 and res["fine/triplet"] > 0
     res["total"].backward()
@@ -241,12 +302,14 @@ def test_bad_input_raises_value_error_naming_the_argument():
     with pytest.raises(ValueError, match="query_mask"):
         loss(_outputs(batch, x1), dict(batch, query_mask=torch.ones(2, 5)))
     with pytest.raises(ValueError, match="gt1"):
-        build_loss(SupervisionConfig(name="gt_l2"))(_outputs(batch, x1), {k: batch[k] for k in ("F", "query0",
-                                                                                                  "query_mask")})
-    with pytest.raises(ValueError, match="supervision.name"):
-        build_loss(SupervisionConfig(name="contrastive"))
-    with pytest.raises(ValueError, match="w_cycle"):
-        build_loss(SupervisionConfig(w_cycle=-1.0))
+        build_loss(SupervisionConfig(name="gt_l2", terms={"gt_l2": 1.0}))(
+            _outputs(batch, x1), {k: batch[k] for k in ("F", "query0", "query_mask")})
+    with pytest.raises(ValueError, match=r"supervision\.terms\.contrastive: unknown loss term"):
+        build_loss(SupervisionConfig(terms={"epipolar": 1.0, "contrastive": 1.0}))
+    with pytest.raises(ValueError, match=r"supervision\.terms\.cycle=-1"):
+        build_loss(SupervisionConfig(terms={"epipolar": 1.0, "cycle": -1.0}))
+    with pytest.raises(ValueError, match="no loss term"):
+        build_loss(SupervisionConfig(terms={"cycle": 0.1}), drop_terms=["cycle"])
 
 
 def test_loss_inside_bf16_autocast_is_computed_in_float32():
@@ -256,7 +319,7 @@ def test_loss_inside_bf16_autocast_is_computed_in_float32():
              "fine": F.normalize(torch.randn(1, 8, 60, 80, generator=gen), dim=1)}
     out = _outputs(batch, x1 + 3.0)
     out.update(feats0=feats, feats1={k: v.flip(-1) for k, v in feats.items()})
-    loss = build_loss(SupervisionConfig(name="triplet", w_triplet=1.0))
+    loss = build_loss(SupervisionConfig(name="triplet", terms={"triplet": 1.0}))
     ref = loss(out, batch)
     with torch.autocast("cpu", dtype=torch.bfloat16):
         got = loss(out, batch)

@@ -1,6 +1,6 @@
 # @package _global_
-# "Ours w/o cycle": epipolar loss only.
+# "Ours w/o cycle": epipolar loss only. Refused (capslight.config.validate) with a supervision that has no cycle
+# term, where it would train the unablated model.
 ablation:
   name: no_cycle
-supervision:
-  w_cycle: 0.0
+  drop_terms: [cycle]

@@ -1,7 +1,7 @@
 # Camera-pose supervision (the paper): epipolar loss + 0.1 x cycle consistency, 1/sigma re-weighting, both levels.
+# `name` is a label; `terms` (weights of capslight.losses.terms) alone decide the loss.
 name: pose
-w_epipolar: 1.0
-w_cycle: 0.1
-w_gt: 0.0
-w_triplet: 0.0
+terms:
+  epipolar: 1.0
+  cycle: 0.1
 reweight: true

@@ -1,9 +1,7 @@
 # "Triplet loss" baseline (Sec. 4.3): UCN-style hardest-negative triplet loss on the same descriptors.
 name: triplet
-w_epipolar: 0.0
-w_cycle: 0.0
-w_gt: 0.0
-w_triplet: 1.0
+terms:
+  triplet: 1.0
 reweight: false
 triplet_margin: 1.0
 triplet_neg_radius_px: 16.0

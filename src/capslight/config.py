@@ -9,15 +9,13 @@ before any data is read.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING, DictConfig, OmegaConf
+from omegaconf import MISSING, DictConfig
 
 BACKBONES = ("resnet18", "resnet34", "resnet50")
-SUPERVISIONS = ("pose", "gt_l2", "triplet", "pose_gt")
-ABLATIONS = ("none", "from_scratch", "no_c2f", "no_cycle", "no_reweight")
 
 
 @dataclass
@@ -44,6 +42,11 @@ class MatchingConfig:
     # little faster), lowmem beyond (2000 queries: 214 MiB dense vs 69 MiB lowmem, same time).
     window_impl: str = "auto"
     window_dense_max_elems: int = 5_000_000
+    # Switches toward the authors' implementation (docs/reference-differences.md); defaults are capslight's.
+    normalize: bool = True  # L2-normalise descriptors before matching (reference: false, with temperature 1)
+    std_mode: str = "total_px"  # total_px: sqrt(var_x + var_y) px | reference: sqrt(var_x) + sqrt(var_y), normalised
+    cycle: str = "capslight"  # capslight | reference: coarse cycle from the coarse peak, fine cycle window on the query
+    window: str = "grid"  # grid: n x n cells (n even) | reference: int(f h) x int(f w) bilinear samples, zero padding
 
 
 @dataclass
@@ -52,15 +55,32 @@ class ModelConfig:
     matching: MatchingConfig = field(default_factory=MatchingConfig)
     coarse_to_fine: bool = True  # false: single-scale (ablation no_c2f): the fine map searched over the whole image
     channels_last: bool = True  # memory format of the backbone (about 3x faster with bf16 on CPU)
+    decoder: str = "light"  # light | reference (conv+bias+BN+ELU, up-sample then 3x3 conv, BN+ELU heads)
+    pair_batchnorm: str = "joint"  # joint: one backbone pass over both images | separate: one pass per image
+    test_fine_search: str = "window"  # test-time fine NN: window (around the coarse NN) | full (whole fine map)
+
+
+@dataclass
+class TermsConfig:
+    """Weights of the loss terms (``capslight.losses.terms``); null: the term is absent (not computed).
+
+    One field per registered term (a test checks the two agree), so a misspelt term fails at compose time.
+    """
+
+    epipolar: float | None = None  # distance to the epipolar line (Sec. 3.1)
+    cycle: float | None = None  # cycle consistency (Sec. 3.1; the paper's lambda = 0.1)
+    gt_l2: float | None = None  # L2 to the ground-truth correspondence ("Ours supervised")
+    triplet: float | None = None  # UCN-style triplet loss (the "Triplet loss" baseline)
+
+
+TERM_NAMES = tuple(f.name for f in fields(TermsConfig))
 
 
 @dataclass
 class SupervisionConfig:
-    name: str = "pose"  # pose | gt_l2 | triplet | pose_gt
-    w_epipolar: float = 1.0
-    w_cycle: float = 0.1  # lambda of Eq. 3
-    w_gt: float = 0.0  # L2 to the ground-truth correspondence (gt_l2, pose_gt)
-    w_triplet: float = 0.0  # UCN-style triplet loss (triplet)
+    # A label only (run names, tables, sweep folders): the terms below alone decide what is trained.
+    name: str = "pose"
+    terms: TermsConfig = field(default_factory=lambda: TermsConfig(epipolar=1.0, cycle=0.1))  # the paper
     reweight: bool = True  # 1/sigma weights, normalised to sum 1, detached (Eq. 5)
     coarse_weight: float = 1.0  # the loss applies at both levels
     fine_weight: float = 1.0
@@ -76,7 +96,10 @@ class SupervisionConfig:
 
 @dataclass
 class AblationConfig:
-    name: str = "none"  # none | from_scratch | no_c2f | no_cycle | no_reweight (Sec. 4.3)
+    name: str = "none"  # a label (Sec. 4.3: none | from_scratch | no_c2f | no_cycle | no_reweight)
+    # Terms of the supervision this ablation removes. Each must be one the supervision has: removing an absent
+    # term would train the unablated model under the ablation's name, so validate() refuses it.
+    drop_terms: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -179,7 +202,9 @@ class EvalAfterTrainConfig:
 @dataclass
 class TrainConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
-    supervision: SupervisionConfig = field(default_factory=SupervisionConfig)
+    # No terms in the schema: conf/supervision/*.yaml gives them (a default here would be merged with, not
+    # replaced by, the group's terms: `supervision=gt_l2` would keep the epipolar term).
+    supervision: SupervisionConfig = field(default_factory=lambda: SupervisionConfig(terms=TermsConfig()))
     ablation: AblationConfig = field(default_factory=AblationConfig)
     data: DataConfig = field(default_factory=DataConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
@@ -192,6 +217,9 @@ class TrainConfig:
     experiment_name: str = "default"
     seed: int = 0
     ckpt_path: str | None = None  # null | last (resume this run's last.ckpt) | a path
+    # A checkpoint whose network weights start this run (fine-tuning, experiment=finetune): weights only, a fresh
+    # optimizer and schedule (training/init_from.py). Ignored when ckpt_path resumes a run (that restores all).
+    init_from: str | None = None
     train: bool = True
 
 
@@ -228,10 +256,8 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
     if c.model.matching.window_dense_max_elems < 0:
         errors.append(f"model.matching.window_dense_max_elems={c.model.matching.window_dense_max_elems} must be "
                       ">= 0")
-    if c.supervision.name not in SUPERVISIONS:
-        errors.append(f"supervision.name={c.supervision.name!r} is not one of {SUPERVISIONS}")
-    if c.ablation.name not in ABLATIONS:
-        errors.append(f"ablation.name={c.ablation.name!r} is not one of {ABLATIONS}")
+    errors += _supervision_errors(c.supervision, c.ablation)
+    errors += _reference_switch_errors(c)
     if c.optim.lr <= 0:
         errors.append(f"optim.lr={c.optim.lr} must be > 0")
     if c.optim.lr_step <= 0 or not 0 < c.optim.lr_gamma <= 1:
@@ -255,12 +281,50 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
         raise ValueError("invalid config:\n  " + "\n  ".join(errors))
 
 
-def to_yaml(cfg: DictConfig) -> str:
-    return OmegaConf.to_yaml(cfg, resolve=True)
+def _supervision_errors(sup: Any, ablation: Any) -> list[str]:
+    """The terms: weights finite and >= 0, at least one left after the ablation, and every term the ablation
+    drops present in the supervision (else the ablation is a no-op under its name)."""
+    terms = {k: cfg_get(sup.terms, k) for k in TERM_NAMES}
+    have = [k for k, v in terms.items() if v is not None]
+    errors = [f"supervision.terms.{k}={v} must be a finite weight >= 0" for k, v in terms.items()
+              if v is not None and not 0 <= v < float("inf")]
+    drop = list(cfg_get(ablation, "drop_terms", None) or [])
+    for k in drop:
+        if k not in TERM_NAMES:
+            errors.append(f"ablation.drop_terms: {k!r} is not a loss term (one of {TERM_NAMES})")
+        elif k not in have:
+            errors.append(f"ablation.drop_terms: ablation {ablation.name!r} removes the {k!r} term, which "
+                          f"supervision {sup.name!r} does not have (its terms: {', '.join(have) or 'none'}): it "
+                          "would train the unablated model")
+    if not [k for k in have if k not in drop]:
+        errors.append(f"supervision.terms: supervision {sup.name!r} has no loss term left (terms: {have}, "
+                      f"ablation.drop_terms: {drop})")
+    return errors
+
+
+def _reference_switch_errors(c: Any) -> list[str]:
+    """The model's reference-fidelity switches (docs/reference-differences.md)."""
+    errors = []
+    choices = {"model.matching.std_mode": (c.model.matching.std_mode, ("total_px", "reference")),
+               "model.matching.cycle": (c.model.matching.cycle, ("capslight", "reference")),
+               "model.matching.window": (c.model.matching.window, ("grid", "reference")),
+               "model.decoder": (c.model.decoder, ("light", "reference")),
+               "model.pair_batchnorm": (c.model.pair_batchnorm, ("joint", "separate")),
+               "model.test_fine_search": (c.model.test_fine_search, ("window", "full"))}
+    for key, (value, allowed) in choices.items():
+        if value not in allowed:
+            errors.append(f"{key}={value!r} is not one of {'|'.join(allowed)}")
+    if c.model.matching.window == "reference":
+        fh, fw = c.data.image_size[0] // 4, c.data.image_size[1] // 4
+        f = c.model.matching.window_frac
+        if min(int(f * fh), int(f * fw)) < 2:
+            errors.append(f"model.matching.window=reference: window_frac={f} gives {int(f * fh)}x{int(f * fw)} "
+                          f"samples on the {fh}x{fw} fine map of data.image_size; at least 2 per side")
+    return errors
 
 
 __all__ = [
-    "BackboneConfig", "MatchingConfig", "ModelConfig", "SupervisionConfig", "AblationConfig", "DataConfig",
-    "ColorJitterConfig", "OptimConfig", "TrainerConfig", "LoggerConfig", "CallbacksConfig", "PathsConfig",
-    "EvalAfterTrainConfig", "TrainConfig", "cfg_get", "register_configs", "validate", "MISSING",
+    "BackboneConfig", "MatchingConfig", "ModelConfig", "TermsConfig", "SupervisionConfig", "AblationConfig",
+    "DataConfig", "ColorJitterConfig", "OptimConfig", "TrainerConfig", "LoggerConfig", "CallbacksConfig", "PathsConfig",
+    "EvalAfterTrainConfig", "TrainConfig", "cfg_get", "register_configs", "validate", "MISSING", "TERM_NAMES",
 ]

@@ -1,102 +1,123 @@
-"""The training objective: the terms of one supervision (``SupervisionConfig.name``) combined over both levels.
+"""The training objective: ``supervision.terms`` (weights of registered terms, :mod:`capslight.losses.terms`)
+summed over both levels.
 
-==========  ================================================  ==============================================
-name        terms                                             ``total``
-==========  ================================================  ==============================================
-pose        epipolar, cycle (the paper)                       ``sum_l w_l (w_epipolar ep_l + w_cycle cy_l)``
-gt_l2       L2 to ``gt1``                                     ``sum_l w_l w_gt gt_l``
-triplet     UCN-style triplet (per level)                     ``w_triplet sum_l w_l tri_l``
-pose_gt     epipolar, cycle and L2 to ``gt1`` where known     the sum of the above
-==========  ================================================  ==============================================
+    total = sum_l w_l * sum_t weight_t * term_t(l)        (w_l: coarse_weight, fine_weight)
 
-``w_l`` are ``coarse_weight`` and ``fine_weight``; without coarse outputs (``no_c2f``) only the fine level.
+The supervision's ``name`` (``pose``, ``gt_l2``, ...) is a label only; what is trained is decided by the terms and
+their weights alone. The conf/supervision files are the named recipes: ``pose`` = {epipolar: 1, cycle: 0.1} (the
+paper), ``gt_l2`` = {gt_l2: 1}, ``triplet`` = {triplet: 1}, ``pose_gt`` = pose + gt_l2. Without coarse outputs
+(``no_c2f``) only the fine level.
 
 Masks. A query enters a level's loss when ``batch["query_mask"]`` is True and its predictions are finite; GT
-terms also need ``gt_mask`` (and ``has_gt`` of the pair). **Coarse mask for the fine level**: when the fine
-window's centre (``center1_f``, the coarse peak or expectation that placed the window) is farther than
-``coarse_mask_px`` from the epipolar line (pose terms) or from ``gt1`` (GT terms), the window can hardly contain
-the match, so the fine loss of that query would only teach noise: it is dropped from the fine terms (kept in the
-coarse ones). ``mask_fraction`` is the fraction of ``query_mask`` queries that enter the fine pose (or GT) loss.
+terms also need ``gt_mask`` (and ``has_gt`` of the pair). The fine level of the pose and GT terms also drops the
+queries whose fine window is off (``coarse_mask_px``, see :mod:`capslight.losses.terms`). ``mask_fraction`` is the
+fraction of ``query_mask`` queries that enter the fine loss of the first term with such a mask (pose before GT).
 
-Diagnostics (detached, plain means over the valid queries): ``std_c``, ``std_f`` (pixels), ``epipolar_px_f``
-(fine predictions' distance to the epipolar lines, pixels).
+Outputs: ``total``; ``<level>/<term>`` (each unweighted); ``<term>`` = ``sum_l w_l <level>/<term>``; diagnostics
+(detached, plain means over the valid queries): ``std_c``, ``std_f`` (pixels), ``epipolar_px_f`` (fine
+predictions' distance to the epipolar lines, pixels), ``mask_fraction``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import torch
+from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
 from capslight.config import cfg_get
 from capslight.geometry import check_points_inside
-from capslight.losses.common import finite_rows, masked_mean, safe_norm, sanitize
-from capslight.losses.epipolar import epipolar_distance, pose_level_terms
-from capslight.losses.gt_l2 import gt_l2_level_term
-from capslight.losses.triplet import triplet_level_term
-from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE
+from capslight.losses.common import finite_rows, masked_mean, sanitize
+from capslight.losses.epipolar import epipolar_distance
+from capslight.losses.terms import TERMS, LossContext
 
-__all__ = ["CAPSLoss", "SUPERVISION_TERMS"]
+__all__ = ["CAPSLoss", "DEFAULT_TERMS", "term_weights"]
 
-SUPERVISION_TERMS = {
-    "pose": ("epipolar", "cycle"),
-    "gt_l2": ("gt",),
-    "triplet": ("triplet",),
-    "pose_gt": ("epipolar", "cycle", "gt"),
-}
-_SUFFIX = {"coarse": "c", "fine": "f"}
-_STRIDES = {"coarse": COARSE_STRIDE, "fine": FINE_STRIDE}
+DEFAULT_TERMS = {"epipolar": 1.0, "cycle": 0.1}  # the paper's pose supervision (lambda = 0.1, Eq. 3)
+
+
+def term_weights(terms: Any, drop_terms: Iterable[str] = ()) -> dict[str, float]:
+    """``{term: weight}`` of ``supervision.terms`` (a TermsConfig, DictConfig or dict; None = absent), in registry
+    order, without ``drop_terms`` (an ablation's). Raises ``ValueError`` naming the key for an unknown term, a
+    negative or non-finite weight, or nothing left to train."""
+    if dataclasses.is_dataclass(terms):
+        terms = dataclasses.asdict(terms)
+    elif isinstance(terms, DictConfig):
+        terms = OmegaConf.to_container(terms, resolve=True)
+    if not isinstance(terms, Mapping):
+        raise ValueError(f"supervision.terms must be a mapping term -> weight; got {terms!r}")
+    unknown = [k for k in terms if k not in TERMS]
+    if unknown:
+        raise ValueError(f"supervision.terms.{unknown[0]}: unknown loss term (known: {', '.join(TERMS)})")
+    drop = list(drop_terms)
+    for k in drop:
+        if k not in TERMS:
+            raise ValueError(f"ablation.drop_terms: unknown loss term {k!r} (known: {', '.join(TERMS)})")
+    out: dict[str, float] = {}
+    for k in TERMS:  # registry order: the same sum whatever the order in the config
+        v = terms.get(k)
+        if v is None or k in drop:
+            continue
+        if not float(v) >= 0 or float(v) == float("inf"):
+            raise ValueError(f"supervision.terms.{k}={v} must be a finite weight >= 0")
+        out[k] = float(v)
+    if not out:
+        raise ValueError(f"supervision.terms={dict(terms)} minus ablation.drop_terms={drop} leaves no loss term")
+    return out
 
 
 class CAPSLoss(nn.Module):
     """``loss(outputs, batch) -> dict`` of scalar tensors (``total`` plus every term and diagnostic).
 
     Args:
-        name: ``pose`` | ``gt_l2`` | ``triplet`` | ``pose_gt``.
+        terms: ``{term: weight}`` (None = absent), the keys registered in :mod:`capslight.losses.terms`.
+        name: a label (logs, repr); it selects nothing.
+        drop_terms: terms removed by an ablation (each must be one of ``terms``; checked by
+            :func:`capslight.config.validate`).
         The rest: the fields of :class:`capslight.config.SupervisionConfig`.
     """
 
-    def __init__(self, name: str = "pose", w_epipolar: float = 1.0, w_cycle: float = 0.1, w_gt: float = 0.0,
-                 w_triplet: float = 0.0, reweight: bool = True, coarse_weight: float = 1.0,
+    def __init__(self, terms: Any = None, name: str = "pose", reweight: bool = True, coarse_weight: float = 1.0,
                  fine_weight: float = 1.0, coarse_mask_px: float | None = 32.0, triplet_margin: float = 1.0,
-                 triplet_neg_radius_px: float = 16.0, triplet_num_neg: int = 1):
+                 triplet_neg_radius_px: float = 16.0, triplet_num_neg: int = 1, drop_terms: Iterable[str] = ()):
         super().__init__()
-        if name not in SUPERVISION_TERMS:
-            raise ValueError(f"supervision.name={name!r} is not one of {tuple(SUPERVISION_TERMS)}")
-        weights = {"w_epipolar": w_epipolar, "w_cycle": w_cycle, "w_gt": w_gt, "w_triplet": w_triplet,
-                   "coarse_weight": coarse_weight, "fine_weight": fine_weight}
-        for k, v in weights.items():
+        self.terms = term_weights(DEFAULT_TERMS if terms is None else terms, drop_terms)
+        for k, v in {"coarse_weight": coarse_weight, "fine_weight": fine_weight}.items():
             if not v >= 0:
                 raise ValueError(f"supervision.{k}={v} must be >= 0")
         if coarse_mask_px is not None and not coarse_mask_px > 0:
             raise ValueError(f"supervision.coarse_mask_px={coarse_mask_px} must be > 0 or null")
-        self.name, self.terms = name, SUPERVISION_TERMS[name]
-        self.w = {k: float(v) for k, v in weights.items()}
+        self.name = name
+        self.level_weights = {"coarse": float(coarse_weight), "fine": float(fine_weight)}
         self.reweight = bool(reweight)
         self.coarse_mask_px = None if coarse_mask_px is None else float(coarse_mask_px)
         self.triplet_args = {"margin": float(triplet_margin), "neg_radius_px": float(triplet_neg_radius_px),
                              "num_neg": int(triplet_num_neg)}
+        self.needs_gt = any(TERMS[t].needs_gt for t in self.terms)
 
     @classmethod
-    def from_config(cls, cfg: Any) -> CAPSLoss:
-        """From ``cfg.supervision`` (dataclass, DictConfig or dict)."""
+    def from_config(cls, cfg: Any, drop_terms: Iterable[str] = ()) -> CAPSLoss:
+        """From ``cfg.supervision`` (dataclass, DictConfig or dict) and an ablation's ``drop_terms``."""
         params = inspect.signature(cls.__init__).parameters
-        return cls(**{k: cfg_get(cfg, k, p.default) for k, p in params.items() if k != "self"})
+        kw = {k: cfg_get(cfg, k, p.default) for k, p in params.items() if k not in ("self", "drop_terms")}
+        return cls(**kw, drop_terms=drop_terms)
 
     def extra_repr(self) -> str:
-        return f"name={self.name}, terms={self.terms}, weights={self.w}, reweight={self.reweight}"
+        return f"name={self.name}, terms={self.terms}, levels={self.level_weights}, reweight={self.reweight}"
 
     # ------------------------------------------------------------------------------------------------ checks
     def _check(self, outputs: dict[str, Any], batch: dict[str, Any]) -> None:
         for key in ("F", "query0", "query_mask"):
             if key not in batch:
                 raise ValueError(f"batch has no {key!r} (keys: {sorted(batch)})")
-        if "gt" in self.terms or "triplet" in self.terms:
+        if self.needs_gt:
             for key in ("gt1", "gt_mask"):
                 if key not in batch:
-                    raise ValueError(f"supervision {self.name!r} needs batch[{key!r}]")
+                    raise ValueError(f"supervision terms {list(self.terms)} need batch[{key!r}]")
         for key in ("xy1_f", "std1_f", "xy0_f_cycle"):
             if key not in outputs:
                 raise ValueError(f"outputs has no {key!r} (keys: {sorted(outputs)})")
@@ -119,7 +140,7 @@ class CAPSLoss(nn.Module):
         for key in ("std1_f", "std1_c"):
             if key in outputs and tuple(outputs[key].shape) != (b, n):
                 raise ValueError(f"outputs[{key!r}] is {tuple(outputs[key].shape)}, expected {(b, n)}")
-        if "gt1" in batch and ("gt" in self.terms or "triplet" in self.terms):
+        if "gt1" in batch and self.needs_gt:
             if tuple(batch["gt1"].shape) != (b, n, 2) or tuple(batch["gt_mask"].shape) != (b, n):
                 raise ValueError(f"batch['gt1'] {tuple(batch['gt1'].shape)} / batch['gt_mask'] "
                                  f"{tuple(batch['gt_mask'].shape)} do not match batch['query0'] {tuple(q.shape)}")
@@ -137,65 +158,25 @@ class CAPSLoss(nn.Module):
             return self._forward(outputs, batch)
 
     def _forward(self, outputs: dict[str, Any], batch: dict[str, Any]) -> dict[str, torch.Tensor]:
-        qmask = batch["query_mask"]
-        query0 = sanitize(batch["query0"], qmask)
-        Fm = batch["F"]
-        levels = ("coarse", "fine") if "xy1_c" in outputs else ("fine",)
-        lw = {"coarse": self.w["coarse_weight"], "fine": self.w["fine_weight"]}
-        gt_mask = None
-        if "gt1" in batch and "gt_mask" in batch:
-            gt_mask = qmask & batch["gt_mask"].bool()
-            if "has_gt" in batch:
-                gt_mask = gt_mask & batch["has_gt"].bool()[:, None]
-        center = outputs.get("center1_f", outputs.get("xy1_c"))
-        use_cmask = "coarse" in levels and self.coarse_mask_px is not None and center is not None
-        c_ok = finite_rows(center) if use_cmask else None
-
+        ctx = LossContext(outputs, batch, self.reweight, self.coarse_mask_px, self.triplet_args)
+        qmask, query0 = ctx.qmask, ctx.query0
         res: dict[str, torch.Tensor] = {}
         total = query0.new_zeros(())
-        fine_masks: list[torch.Tensor] = []
-
-        if "epipolar" in self.terms or "cycle" in self.terms:
-            pose_fine = qmask
-            if use_cmask:
-                d_c = epipolar_distance(sanitize(center.detach(), c_ok), Fm, query0)
-                pose_fine = qmask & c_ok & (d_c <= self.coarse_mask_px)
-            fine_masks.append(pose_fine)
-            for lvl in levels:
-                s = _SUFFIX[lvl]
-                t = pose_level_terms(outputs[f"xy1_{s}"], outputs[f"std1_{s}"], outputs.get(f"xy0_{s}_cycle"),
-                                     query0, Fm, pose_fine if lvl == "fine" else qmask, self.reweight)
-                res[f"{lvl}/epipolar"], res[f"{lvl}/cycle"] = t["epipolar"], t["cycle"]
-                total = total + lw[lvl] * (self.w["w_epipolar"] * t["epipolar"] + self.w["w_cycle"] * t["cycle"])
-
-        if "gt" in self.terms:
-            gt1 = sanitize(batch["gt1"], gt_mask)
-            gt_fine = gt_mask
-            if use_cmask:
-                d_c = safe_norm(sanitize(center.detach(), c_ok).float() - gt1.float())
-                gt_fine = gt_mask & c_ok & (d_c <= self.coarse_mask_px)
-            if "epipolar" not in self.terms:
-                fine_masks.append(gt_fine)
-            for lvl in levels:
-                s = _SUFFIX[lvl]
-                val, _ = gt_l2_level_term(outputs[f"xy1_{s}"], outputs[f"std1_{s}"], gt1,
-                                          gt_fine if lvl == "fine" else gt_mask, self.reweight)
-                res[f"{lvl}/gt_l2"] = val
-                total = total + lw[lvl] * self.w["w_gt"] * val
-
-        if "triplet" in self.terms:
-            gt1 = sanitize(batch["gt1"], gt_mask)
-            trip = query0.new_zeros(())
-            for lvl in levels:
-                val = triplet_level_term(outputs["feats0"][lvl], outputs["feats1"][lvl], query0, gt1, gt_mask,
-                                         _STRIDES[lvl], **self.triplet_args)
-                res[f"{lvl}/triplet"] = val
-                trip = trip + lw[lvl] * val
-            res["triplet"] = trip
-            total = total + self.w["w_triplet"] * trip
+        for lvl in ctx.levels:
+            # per level: sum_t weight_t term_t, then times the level weight (the order keeps the paper's pose loss
+            # bit-identical to the former hand-written sum)
+            level_sum = None
+            for name, weight in self.terms.items():
+                val = TERMS[name].fn(ctx, lvl)
+                res[f"{lvl}/{name}"] = val
+                res[name] = res[name] + self.level_weights[lvl] * val if name in res else \
+                    self.level_weights[lvl] * val
+                level_sum = weight * val if level_sum is None else level_sum + weight * val
+            total = total + self.level_weights[lvl] * level_sum
 
         # Diagnostics: detached, plain means over the valid queries.
         with torch.no_grad():
+            Fm = ctx.F
             ok_f = qmask & finite_rows(outputs["xy1_f"])
             d_f = epipolar_distance(sanitize(outputs["xy1_f"].detach(), ok_f), Fm, query0)
             res["epipolar_px_f"] = masked_mean(d_f, ok_f)
@@ -203,7 +184,8 @@ class CAPSLoss(nn.Module):
             if "std1_c" in outputs:
                 res["std_c"] = masked_mean(outputs["std1_c"], qmask & finite_rows(outputs["std1_c"]))
             n_valid = qmask.sum().clamp_min(1).float()
-            fm = fine_masks[0] if fine_masks else qmask
+            kinds = [TERMS[t].fine_mask for t in self.terms if TERMS[t].fine_mask is not None]
+            fm = ctx.fine_mask("pose" if "pose" in kinds else kinds[0]) if kinds else qmask
             res["mask_fraction"] = (fm & qmask).sum().float() / n_valid
         res["total"] = total
         return res

@@ -40,7 +40,7 @@ class CAPSModule(L.LightningModule):
         c = OmegaConf.create(cfg)
         self.c = c
         self.net = CAPSNet.from_config(c.model)
-        self.loss_fn = build_loss(c.supervision)
+        self.loss_fn = build_loss(c.supervision, drop_terms=c.get("ablation", {}).get("drop_terms") or ())
         self.nonfinite_total = 0
         self._nonfinite_run: list[str] = []
         self.max_consecutive_nonfinite = int(c.callbacks.max_consecutive_nonfinite)
