@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch.utils.data import Dataset
 
-from capslight.training.resumable import EpochSeededSampler, ResumableDataLoader, decode_index
+from capslight.data.sampler import EpochSeededSampler, ResumableDataLoader, decode_index
 
 
 class _Echo(Dataset):

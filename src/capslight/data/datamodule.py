@@ -8,9 +8,9 @@ import lightning as L
 import torch
 from torch.utils.data import DataLoader
 
-from capslight.data.dataset import PosePairDataset
-from capslight.training.resumable import EpochSeededSampler, ResumableDataLoader
 from capslight.config import cfg_get
+from capslight.data.dataset import PosePairDataset
+from capslight.data.sampler import EpochSeededSampler, ResumableDataLoader
 
 __all__ = ["PosePairDataModule", "worker_init"]
 
