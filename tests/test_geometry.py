@@ -131,3 +131,130 @@ def test_check_points_inside_names_the_argument():
         check_points_inside("query0", torch.tensor([[[320.0, 0.0]]]), (240, 320))
     with pytest.raises(ValueError, match="xy"):
         check_points_inside("xy", torch.tensor([[[float("nan"), 0.0]]]), (240, 320))
+
+
+# -- depth warp (the one warp of training ground truth, the shards evaluation and the synth overlap) ----------------
+def test_relative_pose_numpy_and_torch_compose():
+    import numpy as np
+
+    from capslight.geometry import relative_pose
+
+    gen = torch.Generator().manual_seed(4)
+    _, T0 = _random_pose(3, gen)
+    _, T1 = _random_pose(3, gen)
+    T01 = relative_pose(T0, T1)
+    torch.testing.assert_close(T01 @ T0, T1)  # X1 = T_0to1 X0 with X0 = T0 Xw
+    np.testing.assert_allclose(relative_pose(T0.numpy(), T1.numpy()), T01.numpy(), atol=1e-12)
+    assert isinstance(relative_pose(T0[0].numpy(), T1[0].numpy()), np.ndarray)
+
+
+def test_sample_depth_bilinear_weights_by_hand():
+    """A non-constant 2x2 map: swapping the x/y weights or two neighbours gives 2.125 instead of 2.375."""
+    import numpy as np
+
+    from capslight.geometry import sample_depth
+
+    depth = np.array([[1.0, 2.0], [3.0, 5.0]])
+    xy = np.array([[0.25, 0.5], [0.0, 0.0], [1.0, 0.0], [0.5, 0.75]])
+    # (0.25, 0.5): 1*.75*.5 + 2*.25*.5 + 3*.75*.5 + 5*.25*.5; (0.5, 0.75): 1*.125 + 2*.125 + 3*.375 + 5*.375.
+    expected = [2.375, 1.0, 2.0, 3.375]
+    np.testing.assert_allclose(sample_depth(depth, xy, "bilinear", edge_rel_tol=10.0), expected, atol=1e-12)
+    # With the default edge tolerance the four disagree (a depth edge): unknown rather than a blend.
+    np.testing.assert_array_equal(sample_depth(depth, xy[:1]), [0.0])
+    # Nearest: the pixel whose centre is nearest; outside the map or NaN input: 0.
+    np.testing.assert_array_equal(sample_depth(depth, np.array([[0.4, 0.6], [2.0, 0.0], [np.nan, 0.0]]),
+                                               "nearest"), [3.0, 0.0, 0.0])
+
+
+def _ramp_scene():
+    import numpy as np
+
+    h, w, f, b = 40, 60, 50.0, 0.4
+    K = np.array([[f, 0, 29.5], [0, f, 19.5], [0, 0, 1]])
+    ys, xs = np.mgrid[0:h, 0:w]
+    depth = (4.0 + 0.02 * xs + 0.05 * ys).astype(np.float64)  # bilinear interpolation of it is exact
+    T = np.eye(4)
+    T[0, 3] = -b  # camera 1 is b to the right of camera 0
+    return h, w, f, b, K, depth, T
+
+
+def test_warp_depth_analytic_with_non_constant_depth():
+    """Sideways shift b over a depth ramp Z(x, y): the match is (x - f b / Z(x, y), y), Z at the sub-pixel point."""
+    import numpy as np
+
+    from capslight.geometry import warp_depth
+
+    h, w, f, b, K, depth, T = _ramp_scene()
+    xy = np.array([[30.3, 20.7], [10.25, 5.5], [1.0, 3.0], [55.6, 30.1], [12.9, 38.2]])
+    Z = 4.0 + 0.02 * xy[:, 0] + 0.05 * xy[:, 1]
+    x1, ok = warp_depth(xy, depth, K, K, T, rel_tol=0.05, image1_hw=(h, w))
+    expected = np.stack([xy[:, 0] - f * b / Z, xy[:, 1]], 1)
+    assert ok.tolist() == [True, True, False, True, True]  # x = 1 - ~4.9 leaves image 1
+    np.testing.assert_allclose(x1[ok], expected[ok], atol=1e-9)
+    assert np.isnan(x1[~ok]).all()
+
+
+def test_warp_depth_occlusion_tolerance_reference_by_hand():
+    """z1 = 1 and depth1 = 1.08 there: |d1 - z1| = 0.08 > 0.075 * z1 (occluded) but <= 0.075 * d1 = 0.081."""
+    import numpy as np
+
+    from capslight.geometry import warp_depth
+
+    K = np.array([[10.0, 0, 4.5], [0, 10.0, 4.5], [0, 0, 1]])
+    d0 = np.ones((10, 10))
+    d1 = np.full((10, 10), 1.08)
+    xy = np.array([[4.5, 4.5]])
+    _, warped = warp_depth(xy, d0, K, K, np.eye(4), d1, rel_tol=0.075)
+    _, observed = warp_depth(xy, d0, K, K, np.eye(4), d1, rel_tol=0.075, tol_relative_to="observed")
+    _, loose = warp_depth(xy, d0, K, K, np.eye(4), d1, rel_tol=0.1)
+    assert (warped.tolist(), observed.tolist(), loose.tolist()) == ([False], [True], [True])
+    # Behind camera 1 (a half turn about y): never valid.
+    T = np.diag([-1.0, 1.0, -1.0, 1.0])
+    assert not warp_depth(xy, d0, K, K, T, rel_tol=0.1, image1_hw=(10, 10))[1].any()
+
+
+def test_warp_depth_batch_equals_loop_and_kornia():
+    """(B, N, 2) in one call equals B calls; the projection equals kornia's unproject / transform / project."""
+    import numpy as np
+    from kornia.geometry.camera.perspective import project_points, unproject_points
+    from kornia.geometry.linalg import transform_points
+
+    from capslight.geometry import sample_depth, warp_depth
+
+    gen = torch.Generator().manual_seed(7)
+    B, N, h, w = 3, 200, 48, 64
+    K, T = _random_pose(B, gen)
+    K[:, 0, 2], K[:, 1, 2] = (w - 1) / 2, (h - 1) / 2
+    K[:, 0, 0] = K[:, 1, 1] = 60.0
+    T[:, :3, 3] *= 0.2
+    rng = np.random.default_rng(0)
+    d0 = rng.uniform(4.0, 4.1, (B, h, w))
+    d1 = rng.uniform(2.0, 8.0, (B, h, w))
+    xy = rng.uniform(-0.5, [w - 0.5, h - 0.5], (B, N, 2))
+    Kn, Tn = K.numpy(), T.numpy()
+    x1, ok = warp_depth(xy, d0, Kn, Kn, Tn, d1, rel_tol=0.5)
+    for i in range(B):
+        xi, oi = warp_depth(xy[i], d0[i], Kn[i], Kn[i], Tn[i], d1[i], rel_tol=0.5)
+        np.testing.assert_array_equal(oi, ok[i])
+        np.testing.assert_allclose(xi, x1[i], rtol=0, atol=1e-9, equal_nan=True)
+    assert 0 < ok.sum() < ok.size  # some inside and visible, some not
+    z0 = torch.from_numpy(sample_depth(d0, xy, "bilinear", 0.5))
+    X0 = unproject_points(torch.from_numpy(xy), z0[..., None], K[:, None])
+    ref = project_points(transform_points(T, X0), K[:, None]).numpy()
+    np.testing.assert_allclose(x1[ok], ref[ok], atol=1e-8)
+
+
+def test_warp_depth_rejects_bad_arguments():
+    import numpy as np
+
+    from capslight.geometry import warp_depth
+
+    K, d = np.eye(3), np.ones((4, 4))
+    with pytest.raises(ValueError, match="depth1 or image1_hw"):
+        warp_depth(np.zeros((2, 2)), d, K, K, np.eye(4), rel_tol=0.1)
+    with pytest.raises(ValueError, match="T_0to1 must be"):
+        warp_depth(np.zeros((2, 2)), d, K, K, np.eye(3), rel_tol=0.1, image1_hw=(4, 4))
+    with pytest.raises(ValueError, match="interpolation"):
+        warp_depth(np.zeros((2, 2)), d, K, K, np.eye(4), rel_tol=0.1, image1_hw=(4, 4), interpolation="cubic")
+    with pytest.raises(ValueError, match="tol_relative_to"):
+        warp_depth(np.zeros((2, 2)), d, K, K, np.eye(4), rel_tol=0.1, image1_hw=(4, 4), tol_relative_to="x")

@@ -15,10 +15,16 @@ Conventions (tested in ``tests/test_geometry.py``):
 * ``K`` maps camera coordinates to pixels in this convention; ``T_0to1`` maps camera-0 coordinates to camera-1
   coordinates (``X1 = R X0 + t``); ``F`` maps a point of image 0 to its epipolar line in image 1
   (``x1^T F x0 = 0``).
+* Depth is z along the optical axis of its camera (not the ray length), 0 where unknown. :func:`warp_depth` is the
+  one place that moves points between views with depth (training ground truth, the shards evaluation, the synth
+  overlap); each caller passes its own tolerance and depth lookup explicitly.
 """
 
 from __future__ import annotations
 
+from typing import TypeVar
+
+import numpy as np
 import torch
 import torch.nn.functional as F_nn
 from kornia.geometry.conversions import convert_points_to_homogeneous
@@ -37,8 +43,12 @@ __all__ = [
     "epipolar_lines",
     "point_line_distance",
     "relative_pose",
+    "sample_depth",
+    "warp_depth",
     "check_points_inside",
 ]
+
+_Pose = TypeVar("_Pose", torch.Tensor, np.ndarray)
 
 
 def pixel_to_normalized(xy: torch.Tensor, size_hw: tuple[int, int]) -> torch.Tensor:
@@ -90,9 +100,154 @@ def sample_at_pixels(fmap: torch.Tensor, xy: torch.Tensor, image_hw: tuple[int, 
     return out.squeeze(3).transpose(1, 2)
 
 
-def relative_pose(T_w2c0: torch.Tensor, T_w2c1: torch.Tensor) -> torch.Tensor:
-    """``T_0to1 = T_w2c1 @ inv(T_w2c0)`` for world-to-camera poses ``(..., 4, 4)``."""
+def relative_pose(T_w2c0: _Pose, T_w2c1: _Pose) -> _Pose:
+    """``T_0to1 = T_w2c1 @ inv(T_w2c0)`` for world-to-camera poses ``(..., 4, 4)`` (torch tensors or numpy arrays).
+
+    ``T_0to1`` maps camera-0 coordinates to camera-1 coordinates; the result has the type of the inputs.
+    """
+    if isinstance(T_w2c0, np.ndarray) or isinstance(T_w2c1, np.ndarray):
+        return np.asarray(T_w2c1) @ np.linalg.inv(np.asarray(T_w2c0))
     return T_w2c1 @ torch.linalg.inv(T_w2c0)
+
+
+def _lookup_depth(depth: np.ndarray, b: np.ndarray, xy: np.ndarray, interpolation: str,
+                  edge_rel_tol: float) -> np.ndarray:
+    """Depth ``(M,)`` of maps ``depth (B, H, W)`` at points ``xy (M, 2)`` of maps ``b (M,)``; 0 outside/unknown."""
+    _, h, w = depth.shape
+    x, y = xy[:, 0], xy[:, 1]
+    out = np.zeros(len(xy), np.float64)
+    if interpolation == "nearest":
+        xi, yi = np.round(x).astype(np.int64), np.round(y).astype(np.int64)
+        inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+        out[inside] = depth[b[inside], yi[inside], xi[inside]]
+    else:
+        x0 = np.floor(x).astype(np.int64)
+        y0 = np.floor(y).astype(np.int64)
+        inside = (x0 >= 0) & (y0 >= 0) & (x0 + 1 < w) & (y0 + 1 < h)
+        # Points in the outermost half pixel have no four neighbours: they use their nearest pixel.
+        edge = ~inside & (x > -0.5) & (y > -0.5) & (x < w - 0.5) & (y < h - 0.5)
+        if inside.any():
+            bi, xi, yi = b[inside], x0[inside], y0[inside]
+            fx, fy = x[inside] - xi, y[inside] - yi
+            d = np.stack([depth[bi, yi, xi], depth[bi, yi, xi + 1], depth[bi, yi + 1, xi],
+                          depth[bi, yi + 1, xi + 1]], -1).astype(np.float64)
+            # Interpolating across a depth edge would invent a surface between fore- and background.
+            ok = (d.min(-1) > 0) & (d.max(-1) <= d.min(-1) * (1 + edge_rel_tol))
+            val = (d[:, 0] * (1 - fx) * (1 - fy) + d[:, 1] * fx * (1 - fy) + d[:, 2] * (1 - fx) * fy
+                   + d[:, 3] * fx * fy)
+            out[inside] = np.where(ok, val, 0.0)
+        if edge.any():
+            xi = np.clip(np.round(x[edge]).astype(np.int64), 0, w - 1)
+            yi = np.clip(np.round(y[edge]).astype(np.int64), 0, h - 1)
+            out[edge] = depth[b[edge], yi, xi]
+    out[~np.isfinite(out)] = 0.0
+    return out
+
+
+def _check_interpolation(interpolation: str) -> None:
+    if interpolation not in ("bilinear", "nearest"):
+        raise ValueError(f"interpolation must be 'bilinear' or 'nearest'; got {interpolation!r}")
+
+
+def sample_depth(depth: np.ndarray, xy: np.ndarray, interpolation: str = "bilinear",
+                 edge_rel_tol: float = 0.05) -> np.ndarray:
+    """Depth at sub-pixel points, 0 where unknown, outside the map or (bilinear) across a depth edge.
+
+    Args:
+        depth: ``(H, W)`` or ``(B, H, W)`` depth maps (0 = unknown).
+        xy: ``(N, 2)`` or ``(B, N, 2)`` pixel coordinates (origin at the centre of the top-left pixel).
+        interpolation: ``"bilinear"``: the four neighbours weighted by ``(1 - fx)(1 - fy)``, ``fx (1 - fy)``,
+            ``(1 - fx) fy``, ``fx fy``, and 0 when one is unknown or they disagree by more than ``edge_rel_tol``
+            (relative to the nearest); points in the outer half pixel take their nearest pixel.
+            ``"nearest"``: the pixel whose centre is nearest.
+        edge_rel_tol: the depth-edge tolerance of the bilinear lookup.
+
+    Returns:
+        float64 ``(N,)`` or ``(B, N)``.
+    """
+    _check_interpolation(interpolation)
+    depth = np.asarray(depth)
+    xy = np.asarray(xy, np.float64)
+    if depth.ndim not in (2, 3) or xy.ndim != depth.ndim or xy.shape[-1] != 2 or (
+            depth.ndim == 3 and depth.shape[0] != xy.shape[0]):
+        raise ValueError(f"depth must be (H, W) with xy (N, 2), or (B, H, W) with xy (B, N, 2); got depth "
+                         f"{depth.shape}, xy {xy.shape}")
+    d3 = depth if depth.ndim == 3 else depth[None]
+    p3 = xy if xy.ndim == 3 else xy[None]
+    bidx = np.repeat(np.arange(d3.shape[0]), p3.shape[1])
+    out = np.zeros(bidx.shape, np.float64)
+    flat = p3.reshape(-1, 2)
+    fin = np.isfinite(flat).all(1)
+    out[fin] = _lookup_depth(d3, bidx[fin], flat[fin], interpolation, edge_rel_tol)
+    return out.reshape(xy.shape[:-1])
+
+
+def warp_depth(
+    xy0: np.ndarray,
+    depth0: np.ndarray,
+    K0: np.ndarray,
+    K1: np.ndarray,
+    T_0to1: np.ndarray,
+    depth1: np.ndarray | None = None,
+    *,
+    rel_tol: float,
+    image1_hw: tuple[int, int] | None = None,
+    interpolation: str = "bilinear",
+    tol_relative_to: str = "warped",
+    min_depth: float = 1e-9,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Move points of image 0 into image 1 with depth: ``x1 ~ K1 (R z0 K0^-1 [x0, 1] + t)``.
+
+    Args:
+        xy0: ``(N, 2)`` or ``(B, N, 2)`` pixel coordinates in image 0.
+        depth0: ``(H0, W0)`` or ``(B, H0, W0)`` depth of image 0, read at ``xy0`` with :func:`sample_depth`
+            (``interpolation``, edge tolerance ``rel_tol``).
+        K0, K1: ``(3, 3)`` or ``(B, 3, 3)`` intrinsics. T_0to1: ``(4, 4)`` or ``(B, 4, 4)`` (:func:`relative_pose`).
+        depth1: optional ``(H1, W1)`` or ``(B, H1, W1)`` depth of image 1 for the occlusion test; its size is
+            image 1's size (``image1_hw`` is needed without it).
+        rel_tol: the occlusion tolerance: a point is occluded in view 1 unless ``|d1 - z1| <= rel_tol * ref`` where
+            ``z1`` is its depth in camera 1, ``d1`` depth1 at its projection and ``ref = z1``
+            (``tol_relative_to="warped"``) or ``ref = d1`` (``"observed"``). Also the bilinear edge tolerance.
+        min_depth: points with ``z1 <= min_depth`` are behind (or on) camera 1.
+
+    Returns:
+        ``(xy1, valid)``: float64 ``(N, 2)`` / ``(B, N, 2)`` positions in image 1 (NaN where not valid) and bool
+        ``(N,)`` / ``(B, N)``: depth0 known, in front of camera 1, inside ``[-0.5, W1-0.5] x [-0.5, H1-0.5]`` and,
+        with ``depth1``, not occluded.
+    """
+    _check_interpolation(interpolation)
+    if tol_relative_to not in ("warped", "observed"):
+        raise ValueError(f"tol_relative_to must be 'warped' or 'observed'; got {tol_relative_to!r}")
+    xy0 = np.asarray(xy0, np.float64)
+    batched = xy0.ndim == 3
+    K0, K1, T = (np.asarray(a, np.float64) for a in (K0, K1, T_0to1))
+    for name, a, shape in (("K0", K0, (3, 3)), ("K1", K1, (3, 3)), ("T_0to1", T, (4, 4))):
+        if a.shape[-2:] != shape or a.ndim != xy0.ndim or (
+                batched and a.shape[0] != xy0.shape[0]):
+            raise ValueError(f"{name} must be {'(B, ' if batched else '('}{shape[0]}, {shape[1]}) for xy0 "
+                             f"{xy0.shape}; got {a.shape}")
+    if depth1 is None and image1_hw is None:
+        raise ValueError("warp_depth needs depth1 or image1_hw (the size of image 1)")
+    z0 = sample_depth(depth0, xy0, interpolation, rel_tol)
+    hom = np.concatenate([xy0, np.ones((*xy0.shape[:-1], 1))], -1)
+    X0 = hom @ np.swapaxes(np.linalg.inv(K0), -1, -2) * z0[..., None]
+    X1 = X0 @ np.swapaxes(T[..., :3, :3], -1, -2) + T[..., None, :3, 3] if batched else \
+        X0 @ T[:3, :3].T + T[:3, 3]
+    z1 = X1[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x1 = X1 @ np.swapaxes(K1, -1, -2)
+        x1 = x1[..., :2] / x1[..., 2:3]
+    h, w = (np.asarray(depth1).shape[-2:] if depth1 is not None else image1_hw)
+    valid = (z0 > 0) & (z1 > min_depth) & np.isfinite(x1).all(-1)
+    valid &= (x1[..., 0] >= -0.5) & (x1[..., 0] <= w - 0.5) & (x1[..., 1] >= -0.5) & (x1[..., 1] <= h - 0.5)
+    if depth1 is not None:
+        d1 = np.zeros(valid.shape)
+        if valid.any():
+            d1[valid] = sample_depth(depth1, np.where(valid[..., None], x1, np.nan), interpolation,
+                                     rel_tol)[valid]
+        ref = np.abs(z1) if tol_relative_to == "warped" else np.maximum(d1, 1e-9)
+        valid &= (d1 > 0) & (np.abs(d1 - z1) <= rel_tol * ref)
+    return np.where(valid[..., None], x1, np.nan), valid
 
 
 def fundamental_from_pose(K0: torch.Tensor, K1: torch.Tensor, T_0to1: torch.Tensor) -> torch.Tensor:

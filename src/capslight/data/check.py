@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from capslight.data.shards import FORMAT_NAME, FORMAT_VERSION, ShardError, ShardReader
+from capslight.geometry import relative_pose
 
 __all__ = ["check_shard", "shard_info"]
 
@@ -87,7 +88,7 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
                 continue
             if not (np.isfinite(T[a]).all() and np.isfinite(T[b]).all()):
                 continue  # already reported per image
-            T01 = T[b] @ np.linalg.inv(T[a])
+            T01 = relative_pose(T[a], T[b])
             C = [np.linalg.norm(-T[x, :3, :3].T @ T[x, :3, 3]) for x in (a, b)]
             scale = max(1.0, float(np.mean(C)))
             if np.linalg.norm(T01[:3, 3]) < 1e-6 * scale:

@@ -20,10 +20,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from capslight.data.keypoints import detect_sift
+from capslight.keypoints.sift import detect_sift
 from capslight.data.pairs_file import read_pairs_file
 from capslight.data.shards import ShardReader, ShardWriter, decode_image, encode_image, rotation_angle_deg
 from capslight.data.transforms import scale_intrinsics
+from capslight.geometry import relative_pose
 
 __all__ = [
     "ImageRecord",
@@ -351,7 +352,7 @@ def _chain_poses(records) -> tuple[dict[str, np.ndarray], list[int]]:
                     q.append(b)
     bad = []
     for i, r in enumerate(records):
-        T = poses[r.name1] @ np.linalg.inv(poses[r.name0])
+        T = relative_pose(poses[r.name0], poses[r.name1])
         dR = rotation_angle_deg(T[:3, :3] @ r.T_0to1[:3, :3].T)
         dt = np.linalg.norm(T[:3, 3] - r.T_0to1[:3, 3]) / max(1e-9, np.linalg.norm(r.T_0to1[:3, 3]))
         if dR > 1e-3 or dt > 1e-4:

@@ -22,10 +22,10 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from capslight.data.keypoints import detect_sift
+from capslight.keypoints.sift import detect_sift
 from capslight.data.shards import ShardError, ShardReader
 from capslight.data.transforms import color_jitter, normalize_np, resize_crop, transform_points
-from capslight.geometry import epipolar_lines, fundamental_from_pose
+from capslight.geometry import epipolar_lines, fundamental_from_pose, relative_pose, warp_depth
 
 __all__ = [
     "resolve_shards",
@@ -80,32 +80,6 @@ def lines_cross_image(lines: torch.Tensor, size_hw: tuple[int, int]) -> torch.Te
     return crosses & (lines[..., :2].norm(dim=-1) > 1e-12 * lines.norm(dim=-1).clamp_min(1e-30))
 
 
-def _bilinear_depth(depth: np.ndarray, xy: np.ndarray, rel_tol: float) -> np.ndarray:
-    """Depth at sub-pixel points ``(M, 2)``; 0 where a neighbour is unknown or the four disagree (a depth edge)."""
-    h, w = depth.shape
-    x, y = xy[:, 0], xy[:, 1]
-    x0 = np.floor(x).astype(np.int64)
-    y0 = np.floor(y).astype(np.int64)
-    inside = (x0 >= 0) & (y0 >= 0) & (x0 + 1 < w) & (y0 + 1 < h)
-    # Points in the outermost half pixel use their nearest pixel.
-    edge = ~inside & (x > -0.5) & (y > -0.5) & (x < w - 0.5) & (y < h - 0.5)
-    out = np.zeros(len(xy), np.float64)
-    if inside.any():
-        xi, yi = x0[inside], y0[inside]
-        fx, fy = x[inside] - xi, y[inside] - yi
-        d = np.stack([depth[yi, xi], depth[yi, xi + 1], depth[yi + 1, xi], depth[yi + 1, xi + 1]], -1).astype(
-            np.float64)
-        ok = (d.min(-1) > 0) & (d.max(-1) <= d.min(-1) * (1 + rel_tol))
-        val = (d[:, 0] * (1 - fx) * (1 - fy) + d[:, 1] * fx * (1 - fy) + d[:, 2] * (1 - fx) * fy
-               + d[:, 3] * fx * fy)
-        out[inside] = np.where(ok, val, 0.0)
-    if edge.any():
-        xi = np.clip(np.round(x[edge]).astype(np.int64), 0, w - 1)
-        yi = np.clip(np.round(y[edge]).astype(np.int64), 0, h - 1)
-        out[edge] = depth[yi, xi]
-    return out
-
-
 def gt_from_depth(
     xy0: np.ndarray,
     depth0: np.ndarray,
@@ -115,26 +89,14 @@ def gt_from_depth(
     T_0to1: np.ndarray,
     rel_tol: float = 0.05,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Ground-truth matches ``(M, 2)`` in image 1 and validity ``(M,)`` of points ``xy0 (M, 2)`` of image 0.
+    """Ground-truth matches ``(M, 2)`` in image 1 (0 where not valid) and validity ``(M,)`` of ``xy0 (M, 2)``.
 
-    Unprojects with ``depth0``, transforms by ``T_0to1``, projects with ``K1``; valid where the depth is known,
-    the projection is in front of camera 1 and inside image 1, and ``depth1`` there agrees with the transformed
-    depth to ``rel_tol`` (otherwise the point is occluded in view 1).
+    :func:`capslight.geometry.warp_depth` with the training settings: bilinear depth (only where the four
+    neighbours agree to ``rel_tol``), occlusion when depth1 disagrees with the warped depth by more than
+    ``rel_tol * z1`` (``data.depth_rel_tol``, 0.05 by default).
     """
-    z0 = _bilinear_depth(depth0, xy0.astype(np.float64), rel_tol)
-    X0 = np.concatenate([xy0, np.ones((len(xy0), 1))], 1) @ np.linalg.inv(K0).T * z0[:, None]
-    X1 = X0 @ T_0to1[:3, :3].T + T_0to1[:3, 3]
-    z1 = X1[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x1 = X1 @ K1.T
-        x1 = x1[:, :2] / x1[:, 2:3]
-    h, w = depth1.shape
-    valid = (z0 > 0) & (z1 > 1e-9) & np.isfinite(x1).all(1)
-    valid &= (x1[:, 0] >= -0.5) & (x1[:, 0] <= w - 0.5) & (x1[:, 1] >= -0.5) & (x1[:, 1] <= h - 0.5)
-    d1 = np.zeros(len(xy0))
-    if valid.any():
-        d1[valid] = _bilinear_depth(depth1, x1[valid], rel_tol)
-    valid &= (d1 > 0) & (np.abs(d1 - z1) <= rel_tol * np.abs(z1))
+    x1, valid = warp_depth(xy0, depth0, K0, K1, T_0to1, depth1, rel_tol=rel_tol, interpolation="bilinear",
+                           tol_relative_to="warped")
     return np.where(valid[:, None], x1, 0.0).astype(np.float32), valid
 
 
@@ -303,7 +265,7 @@ class PosePairDataset(Dataset):
                 kp = transform_points(kp, params)
             views.append((img2, K2, d2, kp, cam["T_w2c"]))
         (im0, K0, d0, kp0, T0), (im1, K1, d1, _, T1) = views
-        T_0to1 = T1 @ np.linalg.inv(T0)
+        T_0to1 = relative_pose(T0, T1)
         if not np.isfinite(T_0to1).all():
             raise ShardError(r.path, f"images/T_w2c[{pair['image0']}]", "singular pose")
         Ft = fundamental_from_pose(torch.from_numpy(K0)[None], torch.from_numpy(K1)[None],

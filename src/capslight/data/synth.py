@@ -26,8 +26,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from capslight.data.keypoints import detect_sift
+from capslight.keypoints.sift import detect_sift
 from capslight.data.shards import ShardReader, ShardWriter, rotation_angle_deg
+from capslight.geometry import relative_pose, warp_depth
 
 __all__ = [
     "SPLIT_PHOTOS",
@@ -317,26 +318,19 @@ def _photometric(rng: np.random.Generator, image: np.ndarray) -> np.ndarray:
 
 
 def pair_overlap(depth0, K0, T0, depth1, K1, T1, stride: int = 4, rel_tol: float = 0.02) -> float:
-    """Fraction of depth-valid pixels of view 0 (on a ``stride`` grid) that are visible in view 1."""
+    """Fraction of depth-valid pixels of view 0 (on a ``stride`` grid) that are visible in view 1.
+
+    :func:`capslight.geometry.warp_depth` with nearest-pixel depth and the occlusion tolerance ``rel_tol``
+    (0.02: the synthetic depth is exact, so only what is really hidden counts as occluded).
+    """
     h, w = depth0.shape
     ys, xs = np.mgrid[0:h:stride, 0:w:stride]
-    z0 = depth0[ys, xs]
-    ok = z0 > 0
+    ok = depth0[ys, xs] > 0
     if not ok.any():
         return 0.0
-    pts = np.stack([xs[ok], ys[ok], np.ones(ok.sum())], -1) * z0[ok][:, None]
-    X0 = pts @ np.linalg.inv(K0).T
-    T01 = T1 @ np.linalg.inv(T0)
-    X1 = X0 @ T01[:3, :3].T + T01[:3, 3]
-    z1 = X1[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x1 = X1 @ K1.T
-        x1 = x1[:, :2] / x1[:, 2:3]
-    xi, yi = np.round(x1[:, 0]), np.round(x1[:, 1])
-    inside = (z1 > 0) & (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-    d1 = np.zeros_like(z1)
-    d1[inside] = depth1[yi[inside].astype(int), xi[inside].astype(int)]
-    vis = inside & (d1 > 0) & (np.abs(d1 - z1) < rel_tol * np.maximum(z1, 1e-9))
+    xy = np.stack([xs[ok], ys[ok]], -1).astype(np.float64)
+    _, vis = warp_depth(xy, depth0, K0, K1, relative_pose(T0, T1), depth1, rel_tol=rel_tol,
+                        interpolation="nearest", tol_relative_to="warped")
     return float(vis.mean())
 
 
