@@ -1,5 +1,5 @@
 # Primary config of `capslight-eval`: `capslight-eval benchmark=hpatches benchmark.root=PATH method=sift`.
-# The schema (capslight.evaluation.config.EvalConfig) comes first so that every group is typed.
+# The schema (capslight.benchmarks.config.EvalConfig) comes first so that every group is typed.
 defaults:
   - eval_schema
   - benchmark: hpatches

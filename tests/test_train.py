@@ -83,17 +83,16 @@ def test_evaluation_has_coarse_and_fine_rows_by_default(tmp_path, tiny_synth):
     assert set(ev["methods"]) == {"caps", "caps[coarse]", "caps[fine]", "sift"}
     assert res["global_step"] == 1
     # the rows come from slicing one forward's descriptor: they equal extracting each level on its own
-    from capslight.evaluation.api import CAPS
-    from capslight.evaluation.shards_eval import evaluate_shards
+    from capslight.benchmarks.shards import evaluate_shards
+    from capslight.features.caps import CAPS
+    from capslight.features.caps_method import CapsMethod
 
     (ckpt,) = (tmp_path / "checkpoints").glob("best-*.ckpt")
     caps = CAPS.from_checkpoint(ckpt, device="cpu")
 
-    def one_level(level):
-        return lambda image, kpts: caps.extract(image, keypoints=kpts, levels=(level,))["descriptors"]
-
     direct = evaluate_shards(sorted((tiny_synth / "test").glob("*.h5")),
-                             {f"caps[{lv}]": one_level(lv) for lv in ("coarse", "fine")}, max_pairs=2,
+                             {f"caps[{lv}]": CapsMethod(caps=caps, levels=[lv]) for lv in ("coarse", "fine")},
+                             max_pairs=2,
                              num_keypoints=128, thresholds=ev["thresholds"], progress=False)
     for name, r in direct["methods"].items():
         assert r["mma"] == pytest.approx(ev["methods"][name]["mma"]), name

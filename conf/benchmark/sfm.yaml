@@ -1,4 +1,8 @@
 # Exhaustive mutual-NN matching + pycolmap verification and incremental mapping (ETH benchmark columns).
-name: sfm
+defaults:
+  - sfm_schema  # capslight.benchmarks.sfm: the typed fields and their defaults
+  - _self_
+
 min_num_matches: 15
 gt_model: null
+resize: null  # longer image side the methods see (LightGlue-style preprocessing); null: native size

@@ -12,9 +12,9 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 _LAZY = {
-    "CAPS": ("capslight.evaluation.api", "CAPS"),
-    "match_pair": ("capslight.evaluation.api", "match_pair"),
-    "mutual_nn_match": ("capslight.evaluation.matching", "mutual_nn_match"),
+    "CAPS": ("capslight.features.caps", "CAPS"),
+    "match_pair": ("capslight.features.caps", "match_pair"),
+    "mutual_nn_match": ("capslight.features.matching", "mutual_nn_match"),
 }
 
 

@@ -628,7 +628,7 @@ def section_extract(cfg: BenchConfig, log: Callable[[str], None]) -> list[dict[s
     import torch
 
     from capslight.data.transforms import normalize
-    from capslight.evaluation.keypoints import detect_keypoints
+    from capslight.keypoints import detect_keypoints
 
     hw = tuple(cfg.extract_size)
     img = _photo(hw)
@@ -663,7 +663,7 @@ def section_extract(cfg: BenchConfig, log: Callable[[str], None]) -> list[dict[s
         with torch.no_grad(), _autocast(dev, prec):
             return net.describe(feats, xy, hw)
 
-    from capslight.evaluation.api import CAPS
+    from capslight.features.caps import CAPS
 
     caps = CAPS(net, device=dev)
     kp_np = kp[: cfg.num_keypoints]
@@ -696,7 +696,7 @@ def section_mnn(cfg: BenchConfig, log: Callable[[str], None]) -> list[dict[str, 
     import torch
     import torch.nn.functional as F
 
-    from capslight.evaluation.matching import mutual_nn_match
+    from capslight.features.matching import mutual_nn_match
 
     g = torch.Generator().manual_seed(cfg.seed)
     n, dim = cfg.mnn_size, 256  # the hierarchical descriptor: 128 coarse + 128 fine

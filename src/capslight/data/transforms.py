@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-import torch
+
+from capslight.image import IMAGENET_MEAN, IMAGENET_STD, normalize, normalize_np, to_tensor
 
 __all__ = [
     "IMAGENET_MEAN",
@@ -22,22 +23,7 @@ __all__ = [
     "color_jitter",
 ]
 
-IMAGENET_MEAN = (0.485, 0.456, 0.406)
-IMAGENET_STD = (0.229, 0.224, 0.225)
-
-
-def to_tensor(image: np.ndarray) -> torch.Tensor:
-    """uint8 ``(H, W, 3)`` RGB to float32 ``(3, H, W)`` in [0, 1]."""
-    if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-        raise ValueError(f"image must be uint8 (H, W, 3); got {image.dtype} {image.shape}")
-    return torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1).float().div_(255.0)
-
-
-def normalize(image: torch.Tensor) -> torch.Tensor:
-    """ImageNet normalisation of ``(..., 3, H, W)`` in [0, 1]."""
-    mean = image.new_tensor(IMAGENET_MEAN)[:, None, None]
-    std = image.new_tensor(IMAGENET_STD)[:, None, None]
-    return (image - mean) / std
+# The image conversions live in capslight.image (one home); re-exported here for the transforms' users.
 
 
 def scale_intrinsics(K: np.ndarray, sx: float, sy: float) -> np.ndarray:
@@ -148,10 +134,3 @@ def color_jitter(
     for i in rng.permutation(len(ops)):
         image = np.clip(ops[i](image), 0.0, 1.0, dtype=np.float32)
     return image
-
-
-def normalize_np(image: np.ndarray) -> torch.Tensor:
-    """float32 ``(H, W, 3)`` in [0, 1] -> ImageNet-normalised ``(3, H, W)`` tensor."""
-    mean = np.asarray(IMAGENET_MEAN, np.float32)
-    std = np.asarray(IMAGENET_STD, np.float32)
-    return torch.from_numpy(np.ascontiguousarray(((image - mean) / std).transpose(2, 0, 1)))

@@ -9,9 +9,13 @@ import logging
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from omegaconf import DictConfig
+
+from capslight.benchmarks.shards import evaluate_shards, format_markdown
+from capslight.features.caps import CAPS, read_checkpoint
+from capslight.features.caps_method import CapsMethod
+from capslight.features.classical import SiftMethod
 
 log = logging.getLogger(__name__)
 
@@ -19,36 +23,19 @@ log = logging.getLogger(__name__)
 def _load_best_into(module, ckpt_path: str | None) -> None:
     if not ckpt_path or not Path(ckpt_path).is_file():
         return
-    state = torch.load(ckpt_path, map_location="cpu", weights_only=True)["state_dict"]
-    module.load_state_dict(state)
+    module.load_state_dict(read_checkpoint(ckpt_path)["state_dict"])
 
 
-def _caps_describers(caps, per_level: bool) -> dict[str, Any]:
-    """``caps`` (coarse ‖ fine) and, with ``per_level``, ``caps[coarse]`` and ``caps[fine]``.
-
-    The per-level descriptors are the two halves of the concatenated one (each level is unit-norm in it, scaled
-    by 1/sqrt(2); ``CAPSNet.describe``), so each image goes through the network once for all three rows.
-    """
+def _caps_methods(caps, per_level: bool) -> dict[str, Any]:
+    """``caps`` (coarse ‖ fine) and, with ``per_level``, ``caps[coarse]`` and ``caps[fine]``: level views of the
+    one method (slices of its descriptor), so each image goes through the network once for all three rows."""
+    method = CapsMethod(caps=caps)
     if not per_level:  # also single-level nets (no_c2f): only the fine descriptor exists
-        return {"caps": lambda image, kpts: caps.extract(image, keypoints=kpts)["descriptors"]}
-    last: dict[str, Any] = {}
-
-    def both(image, kpts) -> np.ndarray:
-        # The shards evaluation hands every describer the same image and keypoint arrays; holding references to
-        # them keeps their ids from being reused while they key the cache.
-        if last.get("inputs") is None or last["inputs"][0] is not image or last["inputs"][1] is not kpts:
-            last["inputs"], last["desc"] = (image, kpts), caps.extract(image, keypoints=kpts)["descriptors"]
-        return last["desc"]
-
-    cc = caps.net.net.coarse_dim
-    return {"caps": both,
-            "caps[coarse]": lambda image, kpts: both(image, kpts)[:, :cc] * np.float32(np.sqrt(2)),
-            "caps[fine]": lambda image, kpts: both(image, kpts)[:, cc:] * np.float32(np.sqrt(2))}
+        return {"caps": method}
+    return {"caps": method, "caps[coarse]": method.level("coarse"), "caps[fine]": method.level("fine")}
 
 
 def evaluate_after_training(cfg: DictConfig, module, ckpt_path: str | None, run_dir: Path) -> dict[str, Any]:
-    from capslight.evaluation.api import CAPS
-    from capslight.evaluation.shards_eval import evaluate_shards, format_markdown, sift_describer
 
     shards = sorted(glob.glob(cfg.data.test_shards))
     if not shards:
@@ -59,7 +46,7 @@ def evaluate_after_training(cfg: DictConfig, module, ckpt_path: str | None, run_
     device = "cuda" if torch.cuda.is_available() and cfg.trainer.accelerator in ("auto", "gpu", "cuda") else "cpu"
     caps = CAPS(net.to(device), device=device)
     e = cfg.evaluation
-    methods = {**_caps_describers(caps, e.per_level and net.coarse_to_fine), "sift": sift_describer()}
+    methods = {**_caps_methods(caps, e.per_level and net.coarse_to_fine), "sift": SiftMethod()}
     # MMA at 1..10 px for the curves; the table shows evaluation.thresholds.
     res = evaluate_shards(shards, methods, max_pairs=e.max_pairs, num_keypoints=e.num_keypoints,
                           thresholds=sorted(set(range(1, 11)) | {float(t) for t in e.thresholds}))

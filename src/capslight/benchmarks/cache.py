@@ -28,6 +28,12 @@ class NullCache:
     def close(self) -> None:
         pass
 
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
 
 class PredictionCache:
     """Get-or-compute store for per-image features and per-pair match indices.

@@ -11,8 +11,9 @@ import pytest
 import torch
 
 from capslight import CAPS, match_pair
-from capslight.evaluation.hpatches import evaluate_hpatches
-from capslight.evaluation.methods import CapsMethod, SiftMethod
+from capslight.benchmarks.hpatches import evaluate_hpatches
+from capslight.features.caps_method import CapsMethod
+from capslight.features.classical import SiftMethod
 from capslight.models.caps_net import CAPSNet
 
 MODEL_CFG = {"backbone": {"name": "resnet18", "weights": None, "coarse_dim": 32, "fine_dim": 32},
@@ -115,9 +116,9 @@ def test_from_checkpoint_weights_only(tmp_path, tiny_net):
 
 
 def test_caps_and_sift_through_the_same_hpatches_path(tiny_hpatches, tiny_net, tmp_path):
-    from capslight.evaluation.cache import PredictionCache
+    from capslight.benchmarks.cache import PredictionCache
 
-    caps = CapsMethod(CAPS(tiny_net, device="cpu"), max_keypoints=200)
+    caps = CapsMethod(caps=CAPS(tiny_net, device="cpu"), max_keypoints=200)
     with PredictionCache(tmp_path / "c.h5", "x") as cache:
         r = evaluate_hpatches(tiny_hpatches, caps, cache=cache, progress=False)
         r2 = evaluate_hpatches(tiny_hpatches, caps, cache=cache, progress=False)
@@ -135,7 +136,7 @@ def test_cli_runs_all_methods_and_rejects_misspelt_keys(tiny_hpatches, tiny_net,
     from hydra import compose, initialize_config_dir
     from omegaconf import open_dict
 
-    from capslight.evaluation.cli import CONF_DIR, run_eval
+    from capslight.benchmarks.cli import CONF_DIR, run_eval
 
     ckpt = {"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
             "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}
@@ -163,7 +164,7 @@ def test_cli_method_levels_run_and_get_their_own_cache(tiny_hpatches, tiny_net, 
     from hydra import compose, initialize_config_dir
     from omegaconf import open_dict
 
-    from capslight.evaluation.cli import CONF_DIR, run_eval
+    from capslight.benchmarks.cli import CONF_DIR, run_eval
 
     ckpt = {"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
             "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}
@@ -189,10 +190,10 @@ def test_cli_method_levels_run_and_get_their_own_cache(tiny_hpatches, tiny_net, 
 
 
 def test_pck_dense(tiny_hpatches, tiny_net):
-    from capslight.evaluation.pck import evaluate_pck
+    from capslight.benchmarks.pck import evaluate_pck
 
     s = evaluate_pck(tiny_hpatches, SiftMethod(), query_step=24, dense_stride=8, progress=False)
-    c = evaluate_pck(tiny_hpatches, CapsMethod(CAPS(tiny_net, device="cpu")), query_step=24, dense_stride=8,
+    c = evaluate_pck(tiny_hpatches, CapsMethod(caps=CAPS(tiny_net, device="cpu")), query_step=24, dense_stride=8,
                      progress=False)
     for r in (s, c):
         assert r["num_pairs"]["overall"] == 10 and np.all(np.diff(r["pck"]["overall"]) >= 0)
@@ -201,10 +202,10 @@ def test_pck_dense(tiny_hpatches, tiny_net):
 
 
 def test_shards_eval_caps_vs_sift(tiny_synth, tiny_net):
-    from capslight.evaluation.shards_eval import evaluate_shards, format_markdown, sift_describer
+    from capslight.benchmarks.shards import evaluate_shards, format_markdown
 
     shards = sorted((tiny_synth / "test").glob("*.h5"))
-    res = evaluate_shards(shards, {"caps": CAPS(tiny_net, device="cpu").describer(), "sift": sift_describer()},
+    res = evaluate_shards(shards, {"caps": CapsMethod(caps=CAPS(tiny_net, device="cpu")), "sift": SiftMethod()},
                           max_pairs=3, num_keypoints=256, progress=False)
     assert res["num_pairs"] == 3
     for name in ("caps", "sift"):
@@ -216,7 +217,7 @@ def test_shards_eval_caps_vs_sift(tiny_synth, tiny_net):
 
 
 def test_export_cli_writes_hloc_files(tiny_hpatches, tmp_path):
-    from capslight.evaluation.export import main
+    from capslight.features.export import main
 
     seq = tiny_hpatches / "v_tex"
     (tmp_path / "pairs.txt").write_text("1.ppm 2.ppm\n1.ppm 3.ppm\n")

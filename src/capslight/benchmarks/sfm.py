@@ -15,28 +15,19 @@ from __future__ import annotations
 import itertools
 import shutil
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from capslight.evaluation.keypoints import read_image
+from capslight.benchmarks.base import BenchmarkConfig, markdown_table, register_benchmark
+from capslight.benchmarks.cache import NullCache
+from capslight.benchmarks.metrics import rotation_error_deg
+from capslight.features.matching import mutual_nn_match
+from capslight.image import list_images, read_image
 
-__all__ = ["list_images", "run_sfm", "reconstruction_stats", "compare_to_gt", "IMAGE_EXTS"]
-
-IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".ppm", ".bmp", ".tif", ".tiff")
-
-
-def list_images(image_dir: str | Path) -> list[str]:
-    """Relative paths (posix) of the images under ``image_dir``, sorted."""
-    image_dir = Path(image_dir)
-    if not image_dir.is_dir():
-        raise ValueError(f"image folder not found: {image_dir}")
-    names = sorted(p.relative_to(image_dir).as_posix() for p in image_dir.rglob("*")
-                   if p.suffix.lower() in IMAGE_EXTS and p.is_file())
-    if len(names) < 2:
-        raise ValueError(f"SfM needs at least 2 images in {image_dir}; found {len(names)}")
-    return names
+__all__ = ["SfmConfig", "Sfm", "run_sfm", "reconstruction_stats", "compare_to_gt"]
 
 
 def reconstruction_stats(rec) -> dict:
@@ -58,7 +49,6 @@ def compare_to_gt(rec, gt_path: str | Path, max_center_error: float = 0.1) -> di
     """
     import pycolmap
 
-    from capslight.evaluation.pose import rotation_error_deg
 
     gt = pycolmap.Reconstruction(str(gt_path))
     gt_by_name = {im.name: im for im in gt.images.values()}
@@ -108,8 +98,6 @@ def run_sfm(image_dir: str | Path, method, *, work_dir: str | Path | None = None
     """
     import pycolmap
 
-    from capslight.evaluation.cache import NullCache
-    from capslight.evaluation.matching import mutual_nn_match
 
     image_dir = Path(image_dir)
     names = list_images(image_dir)
@@ -167,3 +155,45 @@ def run_sfm(image_dir: str | Path, method, *, work_dir: str | Path | None = None
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+@dataclass
+class SfmConfig(BenchmarkConfig):
+    name: str = "sfm"
+    gt_model: str | None = None  # ground-truth COLMAP model to align to
+    min_num_matches: int = 15  # COLMAP's mapper option
+
+
+@register_benchmark
+class Sfm:
+    """pycolmap reconstruction with each method's features (one result per method)."""
+
+    name = "sfm"
+    Config = SfmConfig
+
+    def run(self, cfg, methods, ctx):
+        root = Path(cfg.root)
+        image_dir = root / "images" if (root / "images").is_dir() else root
+        out = {}
+        for n, m in methods.items():
+            with ctx.cache(cfg, m) as cache:
+                out[n] = run_sfm(image_dir, m, work_dir=Path(ctx.output_dir) / f"sfm_{m.name}",
+                                 match_kwargs=ctx.match_kwargs, cache=cache, gt_model=cfg.gt_model,
+                                 min_num_matches=cfg.min_num_matches, progress=ctx.progress)
+        return out
+
+    def table(self, results):
+        head = ["method", "#registered", "#points3D", "#observations", "track length", "reproj. err (px)",
+                "rot err (deg)", "centre err"]
+        rows = []
+        for name, r in results.items():
+            gt = r.get("gt") or {}
+            rows.append([name, f"{r['registered_images']}/{r['num_images']}", str(r["points3D"]),
+                         str(r["observations"]), f"{r['mean_track_length']:.2f}",
+                         f"{r['mean_reprojection_error']:.2f}",
+                         f"{gt['rotation_error_deg_median']:.2f}" if gt.get("aligned") else "-",
+                         f"{gt['center_error_median']:.3f}" if gt.get("aligned") else "-"])
+        return markdown_table(head, rows)
+
+    def plots(self, cfg, results, methods, ctx):
+        return []

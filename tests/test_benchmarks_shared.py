@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from capslight.evaluation.cache import PredictionCache
-from capslight.evaluation.homography import evaluate_homography
-from capslight.evaluation.hpatches import evaluate_hpatches
-from capslight.evaluation.methods import SiftMethod
+from capslight.benchmarks.cache import PredictionCache
+from capslight.benchmarks.homography import evaluate_homography
+from capslight.benchmarks.hpatches import evaluate_hpatches
+from capslight.features.classical import SiftMethod
 
 pytestmark = pytest.mark.shared_data
 
@@ -32,7 +32,8 @@ def test_sift_mma_and_homography_on_three_sequences(shared_data, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("backend", ["opencv", "poselib"])
 def test_sift_pose_auc_on_strecha(shared_data, backend):
-    from capslight.evaluation.pose import evaluate_pose, pose_samples
+    from capslight.benchmarks.datasets import pose_samples
+    from capslight.benchmarks.pose import evaluate_pose
 
     samples = pose_samples(shared_data / "pose")
     assert len(samples) == 55 + 28
@@ -44,7 +45,7 @@ def test_sift_pose_auc_on_strecha(shared_data, backend):
 
 @pytest.mark.slow
 def test_sift_sfm_sacre_coeur(shared_data):
-    from capslight.evaluation.sfm import run_sfm
+    from capslight.benchmarks.sfm import run_sfm
 
     r = run_sfm(shared_data / "sfm" / "sacre_coeur" / "images", SiftMethod(max_keypoints=2048), progress=False)
     assert r["registered_images"] >= 8

@@ -20,7 +20,8 @@ import h5py
 import numpy as np
 from tqdm import tqdm
 
-from capslight.evaluation.keypoints import read_image
+from capslight.features.matching import mutual_nn_match
+from capslight.image import list_images, read_image
 
 __all__ = ["names_to_pair", "read_image_pairs", "write_features", "write_matches", "export", "main"]
 
@@ -82,9 +83,6 @@ def export(image_dir: str | Path, features_path: str | Path, method, *, names: l
            pairs_path: str | Path | None = None, matches_path: str | Path | None = None, match_kwargs=None,
            separator: str = "/", progress: bool = True) -> dict:
     """Extract ``method``'s features for the images and (with ``pairs_path``) match the listed pairs."""
-    from capslight.evaluation.matching import mutual_nn_match
-    from capslight.evaluation.sfm import list_images
-
     image_dir = Path(image_dir)
     pairs = read_image_pairs(pairs_path) if pairs_path is not None else []
     if names is None:
@@ -113,25 +111,31 @@ def export(image_dir: str | Path, features_path: str | Path, method, *, names: l
 
 
 def main(argv: list[str] | None = None) -> None:
-    from capslight.evaluation.methods import build_method
+    from capslight.features.methods import build_method, method_names
 
     ap = argparse.ArgumentParser(prog="capslight-extract", description=__doc__.split("\n\n")[0])
     ap.add_argument("--images", required=True, help="image folder (group names are paths relative to it)")
     ap.add_argument("--output", required=True, help="features.h5 to write")
-    ap.add_argument("--method", default="caps", choices=["caps", "sift", "rootsift", "orb"])
+    ap.add_argument("--method", default="caps", choices=method_names())
     ap.add_argument("--ckpt", default=None, help="capslight checkpoint (method caps)")
-    ap.add_argument("--detector", default="sift", help="keypoint detector for caps (sift, orb, harris, ...)")
+    ap.add_argument("--detector", default=None,
+                    help="keypoint detector (sift, orb, harris, ...; default: the method's own, sift for caps)")
     ap.add_argument("--max-keypoints", type=int, default=2048)
     ap.add_argument("--superpoint-weights", default=None, help="local SuperPoint weights file (--detector superpoint)")
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--resize", type=int, default=None, help="longer image side before extraction (default: native)")
     ap.add_argument("--pairs", default=None, help="hloc pairs list (name0 name1 per line)")
     ap.add_argument("--matches", default=None, help="matches.h5 to write (with --pairs)")
     ap.add_argument("--ratio", type=float, default=None, help="ratio test (default: none, mutual NN only)")
     ap.add_argument("--pair-separator", default="/", choices=["/", "_"],
                     help="hloc pair naming: '/' (current hloc) or '_' (names_to_pair_old)")
     a = ap.parse_args(argv)
-    method = build_method(a.method, max_keypoints=a.max_keypoints, detector=a.detector, ckpt=a.ckpt,
-                          device=a.device, superpoint_weights=a.superpoint_weights)
+    opts = {"max_keypoints": a.max_keypoints, "detector": a.detector, "ckpt": a.ckpt, "device": a.device,
+            "superpoint_weights": a.superpoint_weights, "resize": a.resize}
+    if a.method != "caps":  # only CAPS has a checkpoint and a device
+        opts = {k: v for k, v in opts.items() if k not in ("ckpt", "device")}
+    opts = {k: v for k, v in opts.items() if v is not None or k == "resize"}
+    method = build_method(a.method, **opts)
     out = export(a.images, a.output, method, pairs_path=a.pairs, matches_path=a.matches,
                  match_kwargs={"ratio": a.ratio}, separator=a.pair_separator)
     print(out)

@@ -7,97 +7,50 @@ of image 1; keypoints whose ground truth is unknown (no depth, projecting behind
 or occluded: depth1 at the projection disagrees by more than ``depth_tolerance``) are excluded from the count.
 Relative pose (OpenCV RANSAC on the matches, threshold 1 px) gives rotation/translation accuracy and AUC.
 
-A *describer* is a callable ``describe(image_uint8_rgb (H, W, 3), keypoints (N, 2) float32) -> (N, D) float32``.
+Methods are :class:`~capslight.features.methods.Method` objects; only their ``describe`` is used.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from capslight.evaluation.keypoints import detect_cv, unique_locations
-from capslight.evaluation.matching import mutual_nn_match
-from capslight.evaluation.pose import estimate_relative_pose, pose_auc, pose_errors
+from capslight.benchmarks.base import BenchmarkConfig, register_benchmark
+from capslight.benchmarks.datasets import shard_paths
+from capslight.benchmarks.estimators import estimate_relative_pose
+from capslight.benchmarks.metrics import pose_auc, pose_errors, warp_with_depth
+from capslight.data.shards import ShardReader
+from capslight.features.matching import mutual_nn_match
+from capslight.features.methods import Method
+from capslight.geometry import relative_pose
+from capslight.keypoints import SiftDetector
 
-__all__ = ["warp_with_depth", "evaluate_shards", "format_markdown", "Describer", "sift_describer"]
-
-Describer = Callable[[np.ndarray, np.ndarray], np.ndarray]
-
-
-def sift_describer(root: bool = False) -> Describer:
-    """The SIFT (or RootSIFT) baseline as a describer."""
-    from capslight.evaluation.keypoints import sift_describe
-
-    return lambda image, kpts: sift_describe(image, kpts, root=root)
+__all__ = ["ShardsConfig", "Shards", "evaluate_shards", "format_markdown"]
 
 
-def _bilinear_valid_depth(depth: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """Depth at ``xy`` by nearest pixel (bilinear would mix foreground and background at edges); 0 outside."""
-    h, w = depth.shape
-    ij = np.round(xy).astype(np.int64)
-    inside = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
-    out = np.zeros(len(xy), np.float64)
-    out[inside] = depth[ij[inside, 1], ij[inside, 0]]
-    out[~np.isfinite(out)] = 0.0
-    return out
-
-
-def warp_with_depth(xy0: np.ndarray, depth0: np.ndarray, K0: np.ndarray, K1: np.ndarray, T_0to1: np.ndarray,
-                    image1_hw: tuple[int, int], depth1: np.ndarray | None = None,
-                    depth_tolerance: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
-    """Ground-truth positions ``(N, 2)`` in image 1 of ``xy0 (N, 2)`` and a validity mask ``(N,)``.
-
-    Valid: depth0 > 0 at the point, in front of camera 1, inside image 1, and (with ``depth1``) the projected
-    depth agrees with depth1 there within ``depth_tolerance`` (relative).
-    """
-    xy0 = np.asarray(xy0, np.float64).reshape(-1, 2)
-    z0 = _bilinear_valid_depth(depth0, xy0)
-    valid = z0 > 0
-    X0 = np.linalg.inv(K0) @ np.concatenate([xy0, np.ones((len(xy0), 1))], 1).T * z0[None]  # (3, N)
-    X1 = T_0to1[:3, :3] @ X0 + T_0to1[:3, 3:4]
-    z1 = X1[2]
-    valid &= z1 > 1e-6
-    with np.errstate(divide="ignore", invalid="ignore"):
-        p = (K1 @ X1)[:2] / z1[None]
-    xy1 = p.T
-    h, w = image1_hw
-    valid &= np.isfinite(xy1).all(1) & (xy1[:, 0] >= -0.5) & (xy1[:, 0] <= w - 0.5) & (xy1[:, 1] >= -0.5) & (
-        xy1[:, 1] <= h - 0.5)
-    if depth1 is not None:
-        d1 = _bilinear_valid_depth(depth1, np.where(valid[:, None], xy1, 0))
-        valid &= (d1 > 0) & (np.abs(d1 - z1) <= depth_tolerance * np.maximum(d1, 1e-9))
-    xy1[~valid] = np.nan
-    return xy1, valid
-
-
-def _sift_keypoints(image: np.ndarray, n: int) -> np.ndarray:
-    kps = unique_locations(detect_cv(image, "sift", None))[:n]
-    return np.array([k.pt for k in kps], np.float32).reshape(-1, 2)
-
-
-def evaluate_shards(shard_paths: Sequence[str | Path], methods: dict[str, Describer], max_pairs: int | None = None,
+def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max_pairs: int | None = None,
                     num_keypoints: int = 1024, thresholds: Sequence[float] = (1.0, 3.0, 5.0), *,
                     pose_threshold_px: float = 1.0, progress: bool = True) -> dict:
-    """Compare describers on shard pairs with depth (see the module docstring).
+    """Compare methods' descriptors on shard pairs with depth (see the module docstring).
 
     Returns ``{"num_pairs", "thresholds", "methods": {name: {"mma": [T], "num_matches", "num_valid_matches",
     "pose": {"acc_R@5", ..., "auc@5", ...}}}, "flat": {"<name>/mma@<t>": ..., ...}}``. Pairs without depth in
     image 0 are skipped (counted in ``skipped_no_depth``).
     """
-    from capslight.data.shards import ShardReader
-
     if not methods:
         raise ValueError("evaluate_shards needs at least one method")
-    if not shard_paths:
+    if not paths:
         raise ValueError("evaluate_shards got no shard paths")
     thresholds = [float(t) for t in thresholds]
+    sift = SiftDetector(num_keypoints, unique=True)  # one keypoint per location: every method describes locations
     acc = {m: {"correct": [], "matches": [], "valid": [], "err_R": [], "err_t": []} for m in methods}
     n_pairs = skipped = 0
     todo = []
-    for sp in shard_paths:
+    for sp in paths:
         r = ShardReader(sp)
         todo += [(r, i) for i in range(len(r))]
     if max_pairs is not None:
@@ -111,15 +64,15 @@ def evaluate_shards(shard_paths: Sequence[str | Path], methods: dict[str, Descri
             continue
         im0, im1 = r.image(j0), r.image(j1)
         c0, c1 = r.camera(j0), r.camera(j1)
-        T = c1["T_w2c"] @ np.linalg.inv(c0["T_w2c"])
-        k0, k1 = _sift_keypoints(im0, num_keypoints), _sift_keypoints(im1, num_keypoints)
+        T = relative_pose(c0["T_w2c"], c1["T_w2c"])
+        k0, k1 = sift.detect(im0)[0], sift.detect(im1)[0]
         gt1, valid = warp_with_depth(k0, depth0, c0["K"], c1["K"], T, im1.shape[:2], r.depth(j1))
         n_pairs += 1
-        for name, describe in methods.items():
-            d0 = np.asarray(describe(im0, k0), np.float32)
-            d1 = np.asarray(describe(im1, k1), np.float32)
+        for name, method in methods.items():
+            d0 = np.asarray(method.describe(im0, k0), np.float32)
+            d1 = np.asarray(method.describe(im1, k1), np.float32)
             if d0.shape[0] != len(k0) or d1.shape[0] != len(k1):
-                raise ValueError(f"describer {name!r} returned {d0.shape[0]}/{d1.shape[0]} descriptors for "
+                raise ValueError(f"method {name!r} returned {d0.shape[0]}/{d1.shape[0]} descriptors for "
                                  f"{len(k0)}/{len(k1)} keypoints")
             m = mutual_nn_match(d0, d1).indices
             ok = valid[m[:, 0]]
@@ -168,3 +121,29 @@ def format_markdown(results: dict) -> str:
     lines.append(f"{results['num_pairs']} pairs, {results['num_keypoints']} SIFT keypoints per image, mutual NN; "
                  f"pose by OpenCV RANSAC on the essential matrix.")
     return "\n".join(lines) + "\n"
+
+
+@dataclass
+class ShardsConfig(BenchmarkConfig):
+    name: str = "shards"
+    thresholds: list[float] = field(default_factory=lambda: [1.0, 3.0, 5.0])  # MMA px
+    num_keypoints: int = 1024  # SIFT keypoints per image
+    max_pairs: int | None = None
+
+
+@register_benchmark
+class Shards:
+    """Every method describes the same SIFT keypoints of shard pairs with depth (one joint result)."""
+
+    name = "shards"
+    Config = ShardsConfig
+
+    def run(self, cfg, methods, ctx):
+        return evaluate_shards(shard_paths(cfg.root), methods, cfg.max_pairs, cfg.num_keypoints, cfg.thresholds,
+                               progress=ctx.progress)
+
+    def table(self, results):
+        return format_markdown(results)
+
+    def plots(self, cfg, results, methods, ctx):
+        return []

@@ -8,21 +8,26 @@ import numpy as np
 import pytest
 import torch
 
-from capslight.evaluation.cache import PredictionCache
-from capslight.evaluation.export import names_to_pair, read_image_pairs, write_features, write_matches
-from capslight.evaluation.homography import corner_error, estimate_homography, image_corners
-from capslight.evaluation.hpatches import load_sequence, match_accuracy, read_homography, summarize_mma, warp_points
-from capslight.evaluation.keypoints import orb_describe, read_image
-from capslight.evaluation.matching import mutual_nn_match
-from capslight.evaluation.pck import pck_for_pair
-from capslight.evaluation.pose import (
+from capslight.benchmarks.cache import PredictionCache
+from capslight.benchmarks.datasets import load_sequence, read_homography, samples_from_folder
+from capslight.benchmarks.estimators import estimate_homography, estimate_relative_pose
+from capslight.benchmarks.hpatches import summarize_mma
+from capslight.benchmarks.metrics import (
+    corner_error,
     difficulty_of,
-    estimate_relative_pose,
+    image_corners,
+    match_accuracy,
+    pck_for_pair,
     pose_auc,
     rotation_error_deg,
     translation_error_deg,
+    warp_points,
+    warp_with_depth,
 )
-from capslight.evaluation.shards_eval import warp_with_depth
+from capslight.features.descriptors import orb_describe
+from capslight.features.export import names_to_pair, read_image_pairs, write_features, write_matches
+from capslight.features.matching import mutual_nn_match
+from capslight.image import read_image
 
 
 def _rot(axis, deg):
@@ -222,8 +227,6 @@ def test_unreadable_image_is_named(tmp_path):
 
 
 def test_pairs_line_with_wrong_field_count_is_named(tmp_path):
-    from capslight.evaluation.pose import samples_from_folder
-
     scene = tmp_path / "scene"
     (scene / "images").mkdir(parents=True)
     (scene / "pairs_with_gt.txt").write_text("a.jpg b.jpg 0 0 1 2 3\n")

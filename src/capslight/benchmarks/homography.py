@@ -9,61 +9,20 @@ Accuracy at epsilon = 1, 3, 5 is the fraction of correct pairs.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 from tqdm import tqdm
 
-from capslight.evaluation.hpatches import group_by_split, list_sequences, load_sequence, split_of, warp_points
-from capslight.evaluation.keypoints import read_image
+from capslight.benchmarks.base import BenchmarkConfig, markdown_table, match_figure, pct, register_benchmark
+from capslight.benchmarks.cache import NullCache
+from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, split_of
+from capslight.benchmarks.estimators import estimate_homography
+from capslight.benchmarks.metrics import corner_error
+from capslight.features.matching import mutual_nn_match
+from capslight.image import read_image
 
-__all__ = ["image_corners", "corner_error", "estimate_homography", "evaluate_homography", "RANSAC_BACKENDS"]
-
-RANSAC_BACKENDS = ("opencv", "poselib")
-
-
-def image_corners(image_hw: tuple[int, int]) -> np.ndarray:
-    """``(4, 2)`` centres of the four corner pixels of an ``(H, W)`` image."""
-    h, w = image_hw
-    return np.array([[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1]], np.float64)
-
-
-def corner_error(H_est: np.ndarray | None, H_gt: np.ndarray, image_hw: tuple[int, int]) -> float:
-    """Mean distance (pixels of image 2) of the four corners of image 1 warped by ``H_est`` and ``H_gt``."""
-    if H_est is None or not np.isfinite(H_est).all():
-        return float("inf")
-    c = image_corners(image_hw)
-    d = np.linalg.norm(warp_points(c, H_est) - warp_points(c, H_gt), axis=1)
-    return float(d.mean()) if np.isfinite(d).all() else float("inf")
-
-
-def estimate_homography(xy0: np.ndarray, xy1: np.ndarray, *, backend: str = "opencv",
-                        threshold_px: float = 3.0, seed: int = 0) -> tuple[np.ndarray | None, np.ndarray]:
-    """Robust homography ``x1 ~ H x0`` from matched points ``(M, 2)``; ``(None, no inliers)`` when impossible.
-
-    ``opencv``: ``cv2.findHomography(RANSAC)``; ``poselib``: LO-RANSAC + refinement. The threshold is the
-    reprojection error in pixels of image 1 (OpenCV's default, 3 px, is what SuperPoint used).
-    """
-    if backend not in RANSAC_BACKENDS:
-        raise ValueError(f"ransac backend={backend!r} is not one of {RANSAC_BACKENDS}")
-    m = len(xy0)
-    if m < 4:
-        return None, np.zeros(m, bool)
-    xy0 = np.asarray(xy0, np.float64)
-    xy1 = np.asarray(xy1, np.float64)
-    if backend == "opencv":
-        import cv2
-
-        cv2.setRNGSeed(seed)
-        H, mask = cv2.findHomography(xy0, xy1, cv2.RANSAC, threshold_px, maxIters=10000, confidence=0.9999)
-        if H is None:
-            return None, np.zeros(m, bool)
-        return H, mask.ravel().astype(bool)
-    import poselib
-
-    H, info = poselib.estimate_homography(xy0, xy1, {"max_reproj_error": threshold_px, "seed": seed}, {})
-    inl = np.asarray(info.get("inliers", np.zeros(m, bool)), bool)
-    if not inl.any():
-        return None, inl
-    return np.asarray(H), inl
+__all__ = ["HomographyConfig", "Homography", "evaluate_homography", "summarize_homography"]
 
 
 def evaluate_homography(root, method, *, epsilons=(1.0, 3.0, 5.0), backend: str = "opencv",
@@ -74,8 +33,6 @@ def evaluate_homography(root, method, *, epsilons=(1.0, 3.0, 5.0), backend: str 
     Returns ``epsilons``, ``accuracy`` {split: [E]} (overall/i/v/other), ``mean_corner_error`` (finite ones),
     ``num_pairs``, ``per_pair``.
     """
-    from capslight.evaluation.cache import NullCache
-    from capslight.evaluation.matching import mutual_nn_match
 
     cache = cache or NullCache()
     match_kwargs = dict(match_kwargs or {})
@@ -111,3 +68,39 @@ def summarize_homography(per_pair: list[dict], epsilons) -> dict:
         out["mean_corner_error"][g] = float(fin.mean()) if len(fin) else float("inf")
     out["per_pair"] = per_pair
     return out
+
+
+@dataclass
+class HomographyConfig(BenchmarkConfig):
+    name: str = "homography"
+    epsilons: list[float] = field(default_factory=lambda: [1.0, 3.0, 5.0])  # corner error px
+    max_keypoints: int | None = 1000  # SuperPoint's protocol
+    ransac: str = "opencv"  # opencv | poselib
+    ransac_threshold_px: float = 3.0  # reprojection error px
+    max_sequences: int | None = None
+
+
+@register_benchmark
+class Homography:
+    """SuperPoint's homography-estimation accuracy (one result per method)."""
+
+    name = "homography"
+    Config = HomographyConfig
+
+    def run(self, cfg, methods, ctx):
+        out = {}
+        for n, m in methods.items():
+            with ctx.cache(cfg, m) as cache:
+                out[n] = evaluate_homography(cfg.root, m, epsilons=cfg.epsilons, backend=cfg.ransac,
+                                             threshold_px=cfg.ransac_threshold_px, match_kwargs=ctx.match_kwargs,
+                                             cache=cache, progress=ctx.progress, max_sequences=cfg.max_sequences)
+        return out
+
+    def table(self, results):
+        eps = next(iter(results.values()))["epsilons"]
+        head = ["method", "split"] + [f"acc@{e:g}px" for e in eps] + ["mean corner err"]
+        return markdown_table(head, [[name, split] + [pct(x) for x in v] + [f"{r['mean_corner_error'][split]:.2f}"]
+                                     for name, r in results.items() for split, v in r["accuracy"].items()])
+
+    def plots(self, cfg, results, methods, ctx):
+        return [match_figure(cfg.root, m, ctx.match_kwargs, ctx.output_dir) for m in methods.values()]

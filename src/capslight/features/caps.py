@@ -13,27 +13,35 @@ from typing import Any
 import numpy as np
 import torch
 
-from capslight.evaluation.keypoints import DETECTORS, detect_keypoints, grid_points
-from capslight.evaluation.matching import Matches, mutual_nn_match
+from capslight.features.matching import Matches, mutual_nn_match
+from capslight.image import normalize, resize_longer_side, scale_points, to_tensor
+from capslight.keypoints import DETECTORS, detect_keypoints, grid_points
 from capslight.models.caps_net import descriptor_levels
 
-__all__ = ["CAPS", "match_pair", "load_checkpoint_net"]
+__all__ = ["CAPS", "match_pair", "load_checkpoint_net", "read_checkpoint"]
+
+
+def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
+    """A capslight Lightning checkpoint as a dict, read with ``weights_only=True`` (no arbitrary pickles);
+    ``ValueError`` naming the file when it is missing or unreadable."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"checkpoint file not found: {path}")
+    try:
+        return torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as e:  # a corrupt file or a pickle that needs arbitrary classes
+        raise ValueError(f"cannot read checkpoint {path} with weights_only=True: {e}") from e
 
 
 def load_checkpoint_net(path: str | Path, map_location: str | torch.device = "cpu"):
-    """Rebuild the ``CAPSNet`` of a capslight Lightning checkpoint, reading it with ``weights_only=True``.
+    """Rebuild the ``CAPSNet`` of a capslight Lightning checkpoint (:func:`read_checkpoint`).
 
     The layout (docs/contracts.md): ``state_dict`` keys ``net.*`` and ``hyper_parameters["cfg"]["model"]``.
     """
     from capslight.models.caps_net import CAPSNet
 
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"checkpoint file not found: {path}")
-    try:
-        ckpt = torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as e:  # a corrupt file or a pickle that needs arbitrary classes
-        raise ValueError(f"cannot read checkpoint {path} with weights_only=True: {e}") from e
+    ckpt = read_checkpoint(path, map_location)
     try:
         model_cfg = ckpt["hyper_parameters"]["cfg"]["model"]
         state = ckpt["state_dict"]
@@ -54,8 +62,6 @@ def _to_input(image: np.ndarray | torch.Tensor) -> tuple[torch.Tensor, np.ndarra
     """One image -> ``(3, H, W)`` ImageNet-normalised float32, plus the uint8 RGB array when one was given.
 
     uint8 ``(H, W, 3)`` RGB numpy, or a float tensor ``(3, H, W)`` in [0, 1] (not yet normalised)."""
-    from capslight.data.transforms import normalize, to_tensor
-
     if isinstance(image, np.ndarray):
         if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
             raise ValueError(f"image must be uint8 (H, W, 3) RGB; got {image.dtype} {image.shape}")
@@ -81,16 +87,22 @@ class CAPS:
         superpoint_weights: a local SuperPoint state-dict file, for ``keypoints="superpoint"``.
         levels: which levels make the descriptor: ``None`` (coarse and fine, the paper's), ``("coarse",)`` or
             ``("fine",)``.
+        resize: preprocessing (LightGlue / glue-factory style): the longer image side in pixels that the network
+            and the detector see (:func:`capslight.image.resize_longer_side`); keypoints go in and come out in the
+            coordinates of the given image. ``None`` (default): the native size.
     """
 
     def __init__(self, net: torch.nn.Module, device: str | torch.device | None = None, max_keypoints: int = 2048,
-                 superpoint_weights: str | None = None, levels: tuple[str, ...] | list[str] | None = None):
+                 superpoint_weights: str | None = None, levels: tuple[str, ...] | list[str] | None = None,
+                 resize: int | None = None):
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         self.net = net.to(self.device).eval()
         self.max_keypoints = max_keypoints
         self.superpoint_weights = superpoint_weights
         self.levels = None if levels is None else descriptor_levels(levels)
         self.model_cfg: dict[str, Any] | None = None
+        self.resize = resize
+        resize_longer_side(np.zeros((1, 1), np.uint8), resize)  # reject a bad size here, not at the first image
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str | torch.device | None = None, **kwargs) -> CAPS:
@@ -107,11 +119,15 @@ class CAPS:
             if keypoints not in DETECTORS:
                 raise ValueError(f"keypoints={keypoints!r}: not a detector name {DETECTORS}")
             return detect_keypoints(u8, keypoints, max_keypoints, weights=sp_weights or self.superpoint_weights)
+        return self._given(keypoints), None
+
+    @staticmethod
+    def _given(keypoints) -> np.ndarray:
         xy = np.asarray(keypoints.detach().cpu() if isinstance(keypoints, torch.Tensor) else keypoints,
                         np.float32)
         if xy.ndim != 2 or xy.shape[1] != 2:
             raise ValueError(f"keypoints must be (N, 2); got shape {xy.shape}")
-        return xy, None
+        return xy
 
     @torch.no_grad()
     def extract(self, image, keypoints=None, *, max_keypoints: int | None = None, return_dense: bool = False,
@@ -142,6 +158,13 @@ class CAPS:
         else:
             kp_list = [keypoints] * len(images)
         inputs = [_to_input(im) for im in images]
+        scales = [(1.0, 1.0)] * len(images)
+        if self.resize is not None:  # resize the uint8 image, keep the keypoints' frame the caller's
+            for i, (_, u8) in enumerate(inputs):
+                small, scales[i] = resize_longer_side(u8, self.resize)
+                inputs[i] = (normalize(to_tensor(small)), small)
+                if kp_list[i] is not None and not isinstance(kp_list[i], str):
+                    kp_list[i] = scale_points(self._given(kp_list[i]), scales[i])
         max_kp = max_keypoints or self.max_keypoints
         levels = self.levels if levels is None else descriptor_levels(levels)
         # group same-size images into one forward pass
@@ -160,9 +183,11 @@ class CAPS:
                     pts = torch.from_numpy(np.ascontiguousarray(xy[s : s + chunk])).to(self.device)[None]
                     desc.append(self.net.describe(fb, pts, hw, levels)[0].float().cpu())
                 d = torch.cat(desc).numpy() if desc else np.zeros((0, self._dim(fb, levels)), np.float32)
-                out = {"keypoints": xy.astype(np.float32), "descriptors": d.astype(np.float32),
+                inv = (1.0 / scales[i][0], 1.0 / scales[i][1])
+                out = {"keypoints": scale_points(xy, inv), "descriptors": d.astype(np.float32),
                        "scores": (np.ones(len(xy), np.float32) if scores is None else scores.astype(np.float32)),
-                       "image_hw": np.array(hw, np.int64)}
+                       "image_hw": np.array(images[i].shape[:2] if isinstance(images[i], np.ndarray)
+                                            else images[i].shape[-2:], np.int64)}
                 if return_dense:
                     out["dense"] = {k: v[0].float().cpu() for k, v in fb.items()}
                 outs[i] = out
@@ -172,14 +197,10 @@ class CAPS:
     def _dim(self, feats: dict[str, torch.Tensor], levels: tuple[str, ...] | None = None) -> int:
         return int(sum(v.shape[1] for k, v in feats.items() if levels is None or k in levels))
 
-    def describer(self):
-        """A ``describe(image_uint8_rgb, keypoints (N, 2) f32) -> (N, D) f32`` callable (for ``evaluate_shards``)."""
-        return lambda image, kpts: self.extract(image, keypoints=np.asarray(kpts, np.float32))["descriptors"]
-
 
 def match_pair(feats0: dict, feats1: dict, **match_kwargs) -> dict[str, np.ndarray]:
     """Mutual-NN match two ``extract`` outputs. Returns ``matches (M, 2)``, ``mkpts0``, ``mkpts1`` ``(M, 2)``,
-    ``distances (M,)``; ``match_kwargs`` go to :func:`~capslight.evaluation.matching.mutual_nn_match`."""
+    ``distances (M,)``; ``match_kwargs`` go to :func:`~capslight.features.matching.mutual_nn_match`."""
     for name, f in (("feats0", feats0), ("feats1", feats1)):
         if not isinstance(f, dict) or "descriptors" not in f or "keypoints" not in f:
             raise ValueError(f"{name} must be a dict with 'keypoints' and 'descriptors' (CAPS.extract output)")

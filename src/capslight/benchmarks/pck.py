@@ -9,23 +9,19 @@ maps; the SIFT baseline is dense SIFT (fixed-size upright descriptors at the sam
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 from tqdm import tqdm
 
-from capslight.evaluation.hpatches import list_sequences, load_sequence, split_of, warp_points
-from capslight.evaluation.keypoints import grid_points, read_image
-from capslight.evaluation.matching import mutual_nn_match
+from capslight.benchmarks.base import BenchmarkConfig, curve_plot, markdown_table, match_figure, pct, register_benchmark
+from capslight.benchmarks.datasets import list_sequences, load_sequence, split_of
+from capslight.benchmarks.metrics import pck_for_pair, warp_points
+from capslight.features.matching import mutual_nn_match
+from capslight.image import read_image
+from capslight.keypoints import grid_points
 
-__all__ = ["pck_for_pair", "evaluate_pck"]
-
-
-def pck_for_pair(pred_xy: np.ndarray, gt_xy: np.ndarray, thresholds) -> np.ndarray:
-    """Fraction ``(T,)`` of predictions within each threshold of the ground truth (``<=``); 0 for no queries."""
-    thresholds = np.asarray(thresholds, np.float64)
-    if len(gt_xy) == 0:
-        return np.zeros(len(thresholds))
-    err = np.linalg.norm(np.asarray(pred_xy, np.float64) - gt_xy, axis=1)
-    return (err[:, None] <= thresholds[None]).mean(0)
+__all__ = ["PckConfig", "Pck", "evaluate_pck"]
 
 
 def _inside(xy: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
@@ -70,3 +66,35 @@ def evaluate_pck(root, method, *, thresholds=tuple(range(1, 11)), query_step: in
     out["num_queries"] = float(np.mean([p["num_queries"] for p in per_pair])) if per_pair else 0.0
     out["per_pair"] = per_pair
     return out
+
+
+@dataclass
+class PckConfig(BenchmarkConfig):
+    name: str = "pck"
+    thresholds: list[float] = field(default_factory=lambda: [float(t) for t in range(1, 11)])  # PCK px
+    query_step: int = 16  # grid step of the query points in image 1
+    dense_stride: int = 4  # stride of the dense descriptors of image k
+    max_sequences: int | None = None
+
+
+@register_benchmark
+class Pck:
+    """Dense PCK on HPatches-layout sequences (one result per method; no cache: dense maps are large)."""
+
+    name = "pck"
+    Config = PckConfig
+
+    def run(self, cfg, methods, ctx):
+        return {n: evaluate_pck(cfg.root, m, thresholds=cfg.thresholds, query_step=cfg.query_step,
+                                dense_stride=cfg.dense_stride, progress=ctx.progress, max_sequences=cfg.max_sequences)
+                for n, m in methods.items()}
+
+    def table(self, results):
+        ths = next(iter(results.values()))["thresholds"]
+        head = ["method", "split"] + [f"PCK@{t:g}" for t in ths]
+        return markdown_table(head, [[name, split] + [pct(x) for x in v]
+                                     for name, r in results.items() for split, v in r["pck"].items()])
+
+    def plots(self, cfg, results, methods, ctx):
+        return [curve_plot(results, "pck", "thresholds", "PCK", ctx.output_dir / "pck_pck.png")] + [
+            match_figure(cfg.root, m, ctx.match_kwargs, ctx.output_dir) for m in methods.values()]

@@ -7,9 +7,10 @@ import pytest
 import torch
 
 from capslight import CAPS
-from capslight.evaluation.keypoints import detect_keypoints, to_gray
-from capslight.evaluation.methods import build_method
-from capslight.evaluation.superpoint import (
+from capslight.features.methods import build_method
+from capslight.image import to_gray
+from capslight.keypoints import detect_keypoints
+from capslight.keypoints.superpoint import (
     SuperPointNet,
     heatmap_keypoints,
     load_superpoint,
@@ -17,7 +18,7 @@ from capslight.evaluation.superpoint import (
     superpoint_keypoints,
 )
 from capslight.models.caps_net import CAPSNet
-from tests.test_eval_caps import MODEL_CFG, _texture
+from tests.test_features_caps import MODEL_CFG, _texture
 
 
 @pytest.fixture(scope="module")
@@ -151,9 +152,11 @@ def test_superpoint_plus_caps_end_to_end(sp_file):
 def test_eval_config_requires_weights_for_superpoint():
     from omegaconf import OmegaConf
 
-    from capslight.evaluation.config import EvalConfig, validate
+    from capslight.benchmarks.config import EvalConfig, validate
+    from capslight.benchmarks.hpatches import HPatchesConfig
 
     cfg = OmegaConf.structured(EvalConfig)
+    cfg.benchmark = OmegaConf.structured(HPatchesConfig)
     cfg.benchmark.root = "/tmp"
     cfg.method.name, cfg.ckpt, cfg.method.detector = "caps", "x.ckpt", "superpoint"
     with pytest.raises(ValueError, match="superpoint_weights"):

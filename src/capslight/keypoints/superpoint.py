@@ -21,6 +21,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from capslight.image import to_gray
+
 __all__ = ["SuperPointNet", "logits_to_heatmap", "heatmap_keypoints", "load_superpoint", "superpoint_keypoints",
            "CELL"]
 
@@ -161,8 +163,6 @@ def superpoint_keypoints(image: np.ndarray, weights: str | Path, max_keypoints: 
     ``N <= max_keypoints``. Images whose sides are not multiples of 8 are zero-padded at the bottom/right and the
     heatmap is cropped back, so every returned point lies inside the image.
     """
-    from capslight.evaluation.keypoints import to_gray
-
     dev = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
     net = load_superpoint(weights, dev)
     gray = to_gray(np.asarray(image))

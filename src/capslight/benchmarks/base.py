@@ -1,0 +1,169 @@
+"""The :class:`Benchmark` protocol, its registry, and what the benchmarks share (run context, cache, tables, plots).
+
+A benchmark is one module: a config dataclass (a subclass of :class:`BenchmarkConfig`, its own fields typed, so a
+misspelt key fails when Hydra composes), and a class with ``name``, ``Config``, ``run``, ``table`` and ``plots``,
+decorated with ``@register_benchmark``; its module is listed in :data:`BENCHMARK_MODULES` and its YAML
+``conf/benchmark/<name>.yaml`` starts from the ``<name>_schema`` the registry stores in Hydra's ConfigStore.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+
+from capslight.benchmarks.cache import NullCache, PredictionCache
+from capslight.features.methods import Method, fingerprint
+
+__all__ = ["Benchmark", "BenchmarkConfig", "RunContext", "register_benchmark", "benchmark_class", "benchmark_names",
+           "BENCHMARK_MODULES", "markdown_table", "pct", "curve_plot", "match_figure"]
+
+# Modules whose import registers benchmarks (a new benchmark file adds its module here).
+BENCHMARK_MODULES = ["capslight.benchmarks.hpatches", "capslight.benchmarks.pck", "capslight.benchmarks.homography",
+                     "capslight.benchmarks.pose", "capslight.benchmarks.sfm", "capslight.benchmarks.shards"]
+_REGISTRY: dict[str, type[Benchmark]] = {}
+
+
+@dataclass
+class BenchmarkConfig:
+    """What every benchmark's config has."""
+
+    name: str = "???"
+    root: str | None = None  # data folder (or shard file / glob for shards)
+    max_keypoints: int | None = None  # overrides method.max_keypoints (homography: 1000, SuperPoint's protocol)
+    resize: int | None = None  # longer image side the methods see (None: native size, the published numbers)
+
+
+@dataclass
+class RunContext:
+    """What a run gives its benchmark: matcher settings, the cache, the output folder, progress bars."""
+
+    match_kwargs: dict[str, Any] = field(default_factory=dict)
+    cache_dir: str | None = None  # None: no cache
+    output_dir: Path = Path(".")
+    progress: bool = True
+
+    def cache(self, cfg: BenchmarkConfig, method: Method):
+        """The HDF5 prediction cache of (benchmark, method), keyed by the method config, the matcher and the
+        data folder; :class:`NullCache` without ``cache_dir``."""
+        if self.cache_dir is None:
+            return NullCache()
+        root = str(Path(cfg.root).resolve())
+        fp = fingerprint({"method": method.config(), "bench": {"match": self.match_kwargs, "root": root}})
+        return PredictionCache(Path(self.cache_dir) / cfg.name / f"{method.name}-{fp}.h5", fingerprint=f"{fp}:{root}")
+
+
+class Benchmark(Protocol):
+    name: ClassVar[str]
+    Config: ClassVar[type[BenchmarkConfig]]
+
+    def run(self, cfg: BenchmarkConfig, methods: dict[str, Method], ctx: RunContext) -> dict:
+        """The results (JSON-able), usually ``{method name: result}``."""
+        ...
+
+    def table(self, results: dict) -> str:
+        """A markdown table, one row (or one per split) per method."""
+        ...
+
+    def plots(self, cfg: BenchmarkConfig, results: dict, methods: dict[str, Method], ctx: RunContext) -> list[Path]:
+        """PNG files written to ``ctx.output_dir``."""
+        ...
+
+
+def register_benchmark(cls):
+    """Class decorator; the class has ``name`` and ``Config``."""
+    if cls.name in _REGISTRY and _REGISTRY[cls.name] is not cls:
+        raise ValueError(f"benchmark {cls.name!r} is registered twice")
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def _load_registry() -> dict[str, type[Benchmark]]:
+    for mod in BENCHMARK_MODULES:
+        importlib.import_module(mod)
+    return _REGISTRY
+
+
+def benchmark_names() -> tuple[str, ...]:
+    return tuple(_load_registry())
+
+
+def benchmark_class(name: str) -> type[Benchmark]:
+    reg = _load_registry()
+    if name not in reg:
+        raise ValueError(f"benchmark.name={name!r} is not one of {tuple(reg)}")
+    return reg[name]
+
+
+# ---------------------------------------------------------------------------------------------- tables, plots
+def pct(v: float | None) -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{100 * v:.1f}"
+
+
+def markdown_table(head: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def curve_plot(results: dict[str, dict], field_: str, thresholds_key: str, label: str, path: Path) -> Path:
+    """One panel per split: ``results[method][field_][split]`` against ``results[method][thresholds_key]``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    splits = list(next(iter(results.values()))[field_])
+    fig, axes = plt.subplots(1, len(splits), figsize=(4 * len(splits), 3.5), squeeze=False)
+    for ax, split in zip(axes[0], splits):
+        for name, r in results.items():
+            if split in r[field_]:
+                ax.plot(r[thresholds_key], r[field_][split], marker="o", ms=3, label=name)
+        ax.set_title(f"{label} ({split})")
+        ax.set_xlabel("threshold [px]")
+        ax.set_ylim(0, 1)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def match_figure(root: str, method: Method, match_kwargs: dict, out_dir: Path) -> Path:
+    """Matches of the first pair of an HPatches-layout root (green: correct at 3 px, red: wrong)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from capslight.benchmarks.datasets import list_sequences, load_sequence
+    from capslight.benchmarks.metrics import warp_points
+    from capslight.features.matching import mutual_nn_match
+    from capslight.image import read_image
+
+    seq = load_sequence(list_sequences(root)[0])
+    im0, im1 = read_image(seq.image_paths[0]), read_image(seq.image_paths[1])
+    f0, f1 = method.extract(im0), method.extract(im1)
+    m = mutual_nn_match(f0["descriptors"], f1["descriptors"], **match_kwargs).indices
+    p0, p1 = f0["keypoints"][m[:, 0]], f1["keypoints"][m[:, 1]]
+    ok = np.linalg.norm(warp_points(p0, seq.homographies[2]) - p1, axis=1) <= 3
+    h = max(im0.shape[0], im1.shape[0])
+    canvas = np.zeros((h, im0.shape[1] + im1.shape[1], 3), np.uint8)
+    canvas[: im0.shape[0], : im0.shape[1]] = im0
+    canvas[: im1.shape[0], im0.shape[1]:] = im1
+    fig, ax = plt.subplots(figsize=(12, 12 * h / canvas.shape[1]))
+    ax.imshow(canvas)
+    sel = np.random.default_rng(0).permutation(len(m))[:300]
+    for i in sel:
+        ax.plot([p0[i, 0], p1[i, 0] + im0.shape[1]], [p0[i, 1], p1[i, 1]], lw=0.5, color="lime" if ok[i] else "red")
+    ax.set_title(f"{method.name}: {seq.name} 1-2, {int(ok.sum())}/{len(m)} correct at 3 px")
+    ax.axis("off")
+    p = out_dir / f"matches_{method.name}_{seq.name}.png"
+    fig.savefig(p, dpi=80, bbox_inches="tight")
+    plt.close(fig)
+    return p

@@ -1,0 +1,103 @@
+"""``capslight-eval benchmark=NAME benchmark.root=PATH method=caps|sift|rootsift|orb [ckpt=...]``.
+
+A plain :func:`run_eval` behind a thin ``@hydra.main``: it builds the methods from the method registry, runs the
+benchmark from the benchmark registry, and writes ``results.json``, ``results.md`` (the benchmark's table) and its
+plots to the output folder, logging to W&B when ``wandb.enabled=true``. Predictions are cached in HDF5 under
+``cache.dir`` (:class:`~capslight.benchmarks.base.RunContext`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import fields
+from pathlib import Path
+
+import hydra
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from capslight.benchmarks.base import RunContext, benchmark_class
+from capslight.benchmarks.config import register_configs, validate
+from capslight.features.methods import build_method, method_class
+
+__all__ = ["run_eval", "build_methods", "main", "CONF_DIR"]
+
+CONF_DIR = Path(os.environ.get("CAPSLIGHT_CONF", Path(__file__).resolve().parents[3] / "conf"))
+register_configs()
+
+
+def build_methods(cfg) -> dict:
+    """``{name: method}`` for ``cfg.methods`` (or ``cfg.method.name``) with the shared ``cfg.method`` settings.
+
+    A method other than ``caps`` and the one ``method.name`` names keeps its own detector (ORB at ORB keypoints)."""
+    m = cfg.method
+    shared = {"max_keypoints": cfg.benchmark.max_keypoints or m.max_keypoints, "ckpt": cfg.ckpt, "device": m.device,
+              "superpoint_weights": m.superpoint_weights, "levels": list(m.levels) if m.levels else None,
+              "resize": cfg.benchmark.resize, "detector": m.detector}
+    out = {}
+    for name in list(cfg.methods or [m.name]):
+        known = {f.name for f in fields(method_class(name).Config)}
+        opts = {k: v for k, v in shared.items() if k in known}
+        if name not in ("caps", m.name):
+            opts.pop("detector", None)
+        out[name] = build_method(name, **opts)
+    return out
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)  # JSON has no inf/nan
+    return x
+
+
+def run_eval(cfg: DictConfig) -> dict:
+    """Run ``cfg.benchmark`` for every method; write results.json / results.md / plots; return the results."""
+    validate(cfg)
+    out_dir = Path(cfg.output_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    bench = benchmark_class(cfg.benchmark.name)()
+    bcfg = OmegaConf.to_object(cfg.benchmark)
+    ctx = RunContext(match_kwargs={"ratio": cfg.method.ratio, "max_distance": cfg.method.max_distance},
+                     cache_dir=cfg.cache.dir if cfg.cache.enabled else None, output_dir=out_dir, progress=cfg.progress)
+    methods = build_methods(cfg)
+    results = bench.run(bcfg, methods, ctx)
+    table = bench.table(results)
+    ransac = f"; ransac={bcfg.ransac} @ {bcfg.ransac_threshold_px} px" if hasattr(bcfg, "ransac") else ""
+    header = (f"# {bcfg.name} on {bcfg.root}\n\nmatcher: mutual NN, ratio={cfg.method.ratio}, "
+              f"max_distance={cfg.method.max_distance}{ransac}\n\n")
+    (out_dir / "results.md").write_text(header + table)
+    payload = {"config": OmegaConf.to_container(cfg, resolve=True), "results": results}
+    (out_dir / "results.json").write_text(json.dumps(_jsonable(payload), indent=1))
+    plots = bench.plots(bcfg, results, methods, ctx) if cfg.plots else []
+    if cfg.wandb.enabled:
+        import wandb
+
+        run = wandb.init(project=cfg.wandb.project, mode=cfg.wandb.mode, dir=str(out_dir),
+                         config=payload["config"], job_type=f"eval-{bcfg.name}")
+        run.log({"results_table": wandb.Table(columns=["markdown"], data=[[table]])}
+                | {p.stem: wandb.Image(str(p)) for p in plots if p is not None})
+        run.finish()
+    print(header + table)
+    print(f"results: {out_dir / 'results.json'}")
+    return results
+
+
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="eval")
+def _hydra_main(cfg: DictConfig) -> None:
+    run_eval(cfg)
+
+
+def main() -> None:
+    _hydra_main()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,98 @@
+"""HPatches-layout sequences and the D2-Net sparse matching protocol (mean matching accuracy, MMA).
+
+Protocol (Dusmanu et al., D2-Net, CVPR 2019, as used by CAPS Sec. 4.1): for every sequence and k = 2..6, all
+keypoints of images 1 and k, mutual nearest-neighbour matches, no ratio test; a match is correct at threshold t
+when the keypoint of image 1 warped by ``H_1_k`` lies within t pixels (``<=``) of its matched keypoint in image k.
+MMA at t is the per-pair fraction of correct matches averaged over pairs (a pair with no match scores 0), reported
+for the ``i_`` (illumination) and ``v_`` (viewpoint) splits, the other sequences, and overall, together with the
+mean number of features per image and of matches per pair.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm import tqdm
+
+from capslight.benchmarks.base import BenchmarkConfig, curve_plot, markdown_table, match_figure, pct, register_benchmark
+from capslight.benchmarks.cache import NullCache
+from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, split_of
+from capslight.benchmarks.metrics import match_accuracy
+from capslight.features.matching import mutual_nn_match
+from capslight.image import read_image
+
+__all__ = ["HPatchesConfig", "HPatches", "evaluate_hpatches", "summarize_mma"]
+
+def evaluate_hpatches(root, method, *, thresholds=tuple(range(1, 11)), match_kwargs=None, cache=None,
+                      progress: bool = True, max_sequences: int | None = None) -> dict:
+    """MMA of ``method`` (a :class:`~capslight.features.methods.Method`) on the sequences under ``root``.
+
+    Returns a dict: ``thresholds``, ``mma`` {split: [T]} for ``overall``, ``i``, ``v``, ``other`` (splits with
+    pairs), ``num_features`` (mean per image), ``num_matches`` (mean per pair), ``num_pairs`` and ``per_pair``.
+    """
+
+    cache = cache or NullCache()
+    match_kwargs = dict(match_kwargs or {})
+    seqs = [load_sequence(p) for p in list_sequences(root)][:max_sequences]
+    per_pair = []
+    nfeat = []
+    for seq in tqdm(seqs, desc=f"hpatches/{method.name}", disable=not progress):
+        feats = [cache.features(f"{seq.name}/{i + 1}", lambda p=p: method.extract(read_image(p)))
+                 for i, p in enumerate(seq.image_paths)]
+        nfeat += [len(f["keypoints"]) for f in feats]
+        for k in range(2, 7):
+            f0, f1 = feats[0], feats[k - 1]
+            m = cache.matches(f"{seq.name}/1_{k}", lambda f0=f0, f1=f1: mutual_nn_match(
+                f0["descriptors"], f1["descriptors"], **match_kwargs).indices)
+            acc = match_accuracy(f0["keypoints"], f1["keypoints"], m, seq.homographies[k], thresholds)
+            per_pair.append({"sequence": seq.name, "k": k, "split": split_of(seq.name),
+                             "num_matches": int(len(m)), "accuracy": acc.tolist()})
+    return summarize_mma(per_pair, thresholds, nfeat)
+
+
+def summarize_mma(per_pair: list[dict], thresholds, num_features: list[int]) -> dict:
+    """Average per-pair accuracies by split (see :func:`evaluate_hpatches`)."""
+    out = {"thresholds": [float(t) for t in thresholds], "mma": {}, "num_matches": {}, "num_pairs": {}}
+    for g, sel in group_by_split(per_pair).items():
+        out["mma"][g] = np.mean([p["accuracy"] for p in sel], axis=0).tolist() if sel else []
+        out["num_matches"][g] = float(np.mean([p["num_matches"] for p in sel])) if sel else 0.0
+        out["num_pairs"][g] = len(sel)
+    out["num_features"] = float(np.mean(num_features)) if num_features else 0.0
+    out["per_pair"] = per_pair
+    return out
+
+
+@dataclass
+class HPatchesConfig(BenchmarkConfig):
+    name: str = "hpatches"
+    thresholds: list[float] = field(default_factory=lambda: [float(t) for t in range(1, 11)])  # MMA px
+    max_sequences: int | None = None
+
+
+@register_benchmark
+class HPatches:
+    """D2-Net's MMA protocol on HPatches-layout sequences (one result per method)."""
+
+    name = "hpatches"
+    Config = HPatchesConfig
+    cached = True
+
+    def run(self, cfg, methods, ctx):
+        out = {}
+        for n, m in methods.items():
+            with ctx.cache(cfg, m) as cache:
+                out[n] = evaluate_hpatches(cfg.root, m, thresholds=cfg.thresholds, match_kwargs=ctx.match_kwargs,
+                                           cache=cache, progress=ctx.progress, max_sequences=cfg.max_sequences)
+        return out
+
+    def table(self, results):
+        ths = next(iter(results.values()))["thresholds"]
+        head = ["method", "split"] + [f"MMA@{t:g}" for t in ths] + ["#features", "#matches"]
+        rows = [[name, split] + [pct(x) for x in v] + [f"{r['num_features']:.0f}", f"{r['num_matches'][split]:.0f}"]
+                for name, r in results.items() for split, v in r["mma"].items()]
+        return markdown_table(head, rows)
+
+    def plots(self, cfg, results, methods, ctx):
+        return [curve_plot(results, "mma", "thresholds", "MMA", ctx.output_dir / "hpatches_mma.png")] + [
+            match_figure(cfg.root, m, ctx.match_kwargs, ctx.output_dir) for m in methods.values()]

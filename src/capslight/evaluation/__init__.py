@@ -1,1 +1,0 @@
-"""capslight.evaluation"""

@@ -1,0 +1,101 @@
+"""The classical baselines as feature methods: SIFT, RootSIFT (OpenCV SIFT keypoints, unit-L2 descriptors) and
+ORB (binary, Hamming matching). At their own detector's keypoints they use OpenCV's keypoints with scale and
+orientation; at any other detector's keypoints the descriptors of :mod:`capslight.features.descriptors`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+
+from capslight.features.descriptors import orb_describe, rootsift, sift_describe
+from capslight.features.methods import FeatureMethod, MethodConfig, register_method
+from capslight.image import to_gray
+from capslight.keypoints import detect_cv
+
+__all__ = ["SiftConfig", "SiftMethod", "RootSiftMethod", "OrbConfig", "OrbMethod"]
+
+
+def _empty(dim: int, dtype) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return np.zeros((0, 2), np.float32), np.zeros((0, dim), dtype), np.zeros(0, np.float32)
+
+
+@dataclass
+class SiftConfig(MethodConfig):
+    root: bool = False  # RootSIFT
+    dense_size: float = 12.0  # keypoint diameter of dense SIFT (the paper's PCK baseline)
+
+
+@register_method("sift")
+class SiftMethod(FeatureMethod):
+    """OpenCV SIFT keypoints + SIFT (``root=False``) or RootSIFT descriptors (unit L2 norm either way)."""
+
+    Config = SiftConfig
+
+    def __init__(self, cfg: SiftConfig | None = None, **options):
+        super().__init__(cfg, **options)
+        self.name = "rootsift" if self.cfg.root else "sift"
+
+    def _extract(self, image):
+        if self.cfg.detector != "sift":
+            return super()._extract(image)
+        kps = detect_cv(image, "sift", self.cfg.max_keypoints)
+        if not kps:
+            return _empty(128, np.float32)
+        kps, desc = cv2.SIFT_create().compute(to_gray(image), kps)
+        desc = desc.astype(np.float32)
+        desc = rootsift(desc) if self.cfg.root else desc / (np.linalg.norm(desc, axis=1, keepdims=True) + 1e-7)
+        return np.array([k.pt for k in kps], np.float32), desc, np.array([k.response for k in kps], np.float32)
+
+    def _describe(self, image, xy):
+        return sift_describe(image, xy, root=self.cfg.root)
+
+    def _dense(self, image, xy):
+        # Dense SIFT (the paper's PCK baseline): fixed-size upright descriptors on a regular grid.
+        return sift_describe(image, xy, root=self.cfg.root, default_size=self.cfg.dense_size, reuse_detected=False)
+
+    def _config(self) -> dict[str, Any]:
+        return {"root": self.cfg.root, "dense_size": self.cfg.dense_size, **super()._config()}
+
+
+@register_method("rootsift")
+class RootSiftMethod(SiftMethod):
+    """:class:`SiftMethod` with ``root=True``."""
+
+    def __init__(self, cfg: SiftConfig | None = None, **options):
+        super().__init__(cfg, **options)
+        self.cfg.root = True
+        self.name = "rootsift"
+
+
+@dataclass
+class OrbConfig(MethodConfig):
+    detector: str = "orb"
+
+
+@register_method("orb")
+class OrbMethod(FeatureMethod):
+    """OpenCV ORB keypoints and binary descriptors (Hamming matching)."""
+
+    Config = OrbConfig
+    binary = True
+
+    def _extract(self, image):
+        if self.cfg.detector != "orb":
+            return super()._extract(image)
+        kps = detect_cv(image, "orb", self.cfg.max_keypoints)
+        if not kps:
+            return _empty(32, np.uint8)
+        kps, desc = cv2.ORB_create().compute(to_gray(image), kps)
+        if desc is None:
+            return _empty(32, np.uint8)
+        return np.array([k.pt for k in kps], np.float32), desc, np.array([k.response for k in kps], np.float32)
+
+    def _describe(self, image, xy):
+        return orb_describe(image, xy)
+
+    def _config(self) -> dict[str, Any]:
+        # ORB at its own keypoints keeps the cache key it always had (name and budget only)
+        return {} if self.cfg.detector == "orb" else super()._config()
