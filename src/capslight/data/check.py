@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from capslight.data.shards import FORMAT_NAME, FORMAT_VERSION, ShardError, ShardReader
+from capslight.data.shards import FORMAT_NAME, SUPPORTED_VERSIONS, ShardError, ShardReader, validate_intrinsics
 from capslight.geometry import relative_pose
 
 __all__ = ["check_shard", "shard_info"]
@@ -19,9 +19,12 @@ _REQUIRED = ("images/name", "images/scene", "images/width", "images/height", "im
 def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
     """Validate one shard; returns ``[(key, problem)]`` (empty when the shard is good).
 
-    Checks: opens as HDF5, format name and version, every required key, image payloads decode to the stored
-    size, K finite with positive focal lengths, poses finite with orthonormal rotations, pairs reference valid
-    images and have a non-degenerate baseline (a pure rotation has no epipolar geometry).
+    Checks: opens as HDF5, format name and version, every required key with one entry per image / pair, a
+    multi-shard build's manifest lists the shard (an interrupted or stale build fails), at least one pair, every
+    stored array reads back (format 2: its fletcher32 checksum holds), image payloads decode to the stored size,
+    K is an intrinsics matrix of an image of that size (:func:`validate_intrinsics`), depth maps have the image's
+    shape, keypoints are ``(M, 2)``, poses are finite with orthonormal rotations, pairs reference valid images and
+    have a non-degenerate baseline (a pure rotation has no epipolar geometry).
     """
     import h5py
 
@@ -36,7 +39,7 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
     except OSError as e:  # pragma: no cover - ShardReader opened it a moment ago
         return [("file", str(e))]
     with f:
-        if f.attrs.get("format") != FORMAT_NAME or int(f.attrs.get("format_version", -1)) != FORMAT_VERSION:
+        if f.attrs.get("format") != FORMAT_NAME or int(f.attrs.get("format_version", -1)) not in SUPPORTED_VERSIONS:
             problems.append(("attrs/format_version", "wrong format"))
         for k in _REQUIRED:
             if k not in f:
@@ -52,7 +55,9 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
             has_k = f["images/has_keypoints"][()]
             p0, p1 = f["pairs/image0"][()], f["pairs/image1"][()]
         except (OSError, RuntimeError, ValueError) as e:
-            return [("images", f"read failed ({e})")]
+            return [("images", f"read failed, corrupt or checksum mismatch ({e})")]
+        if len(p0) == 0:
+            problems.append(("pairs/image0", "the shard has no pairs"))
         for name, arr, shape in (("images/K", K, (n, 3, 3)), ("images/T_w2c", T, (n, 4, 4)),
                                  ("images/width", wh, (n, 2))):
             if arr.shape != shape:
@@ -60,8 +65,9 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
         if problems:
             return problems
         for j in range(n):
-            if not np.isfinite(K[j]).all() or K[j, 0, 0] <= 0 or K[j, 1, 1] <= 0:
-                problems.append((f"images/K[{j}]", "non-finite or non-positive focal length"))
+            bad_k = validate_intrinsics(K[j], int(wh[j, 0]), int(wh[j, 1]))
+            if bad_k:
+                problems.append((f"images/K[{j}]", bad_k))
             R = T[j, :3, :3]
             if not np.isfinite(T[j]).all():
                 problems.append((f"images/T_w2c[{j}]", "non-finite pose"))
@@ -70,6 +76,8 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
             key = f"encoded/{j:06d}"
             if key not in f:
                 problems.append((key, "missing key"))
+            elif not _reads(f, key, problems):
+                pass
             elif decode:
                 try:
                     img = r.image(j)
@@ -78,10 +86,15 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
                                               f"{wh[j, 0]}x{wh[j, 1]}"))
                 except ShardError as e:
                     problems.append((e.key, "not decodable"))
-            if has_d[j] and f"depth/{j:06d}" not in f:
-                problems.append((f"depth/{j:06d}", "missing key"))
-            if has_k[j] and f"keypoints/{j:06d}" not in f:
-                problems.append((f"keypoints/{j:06d}", "missing key"))
+            dk, kk = f"depth/{j:06d}", f"keypoints/{j:06d}"
+            if has_d[j] and dk not in f:
+                problems.append((dk, "missing key"))
+            elif has_d[j] and _reads(f, dk, problems) and f[dk].shape != (wh[j, 1], wh[j, 0]):
+                problems.append((dk, f"depth shape {f[dk].shape} != image shape {(int(wh[j, 1]), int(wh[j, 0]))}"))
+            if has_k[j] and kk not in f:
+                problems.append((kk, "missing key"))
+            elif has_k[j] and _reads(f, kk, problems) and (f[kk].ndim != 2 or f[kk].shape[1] != 2):
+                problems.append((kk, f"keypoints must be (M, 2); got shape {f[kk].shape}"))
         for i, (a, b) in enumerate(zip(p0, p1)):
             if not (0 <= a < n and 0 <= b < n) or a == b:
                 problems.append((f"pairs[{i}]", f"bad image indices ({a}, {b})"))
@@ -95,6 +108,16 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
                 problems.append((f"pairs[{i}]", "degenerate baseline (no translation between the views)"))
     r.close()
     return problems
+
+
+def _reads(f, key: str, problems: list[tuple[str, str]]) -> bool:
+    """Read a whole dataset (format 2 verifies its fletcher32 checksum); record a failure under ``key``."""
+    try:
+        f[key][()]
+        return True
+    except (OSError, RuntimeError, ValueError) as e:
+        problems.append((key, f"read failed, corrupt or checksum mismatch ({e})"))
+        return False
 
 
 def shard_info(path: str | Path) -> dict:

@@ -1,8 +1,11 @@
 """Converters of posed image collections to shards: CAPS-preprocessed MegaDepth, COLMAP models, pairs files.
 
 All converters share one writer (:func:`write_pair_shards`): pairs are split into shards of ``pairs_per_shard``
-pairs, each shard holding only the images its pairs use, written atomically; a shard already present from an
-earlier (interrupted) run is skipped, so rerunning a conversion resumes it.
+pairs, each shard holding only the images its pairs use, written atomically. Each shard carries a fingerprint of
+what went into it (the pairs, every image's bytes as stored, K, pose and depth, the converter's version and
+options): a rerun skips a shard whose fingerprint matches (so an interrupted conversion resumes), rebuilds one whose
+input changed, refuses to overwrite a shard made from another source (naming both), and removes the shards of an
+earlier run of the same source that the new run no longer produces.
 
 Pixel conventions: capslight puts the origin at the centre of the top-left pixel. COLMAP (and so MegaDepth, which
 comes from COLMAP) measures the principal point from the top-left *corner*, so those converters subtract
@@ -11,7 +14,10 @@ comes from COLMAP) measures the principal point from the top-left *corner*, so t
 
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
+import re
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -22,7 +28,17 @@ import numpy as np
 
 from capslight.keypoints.sift import detect_sift
 from capslight.data.pairs_file import read_pairs_file
-from capslight.data.shards import ShardReader, ShardWriter, decode_image, encode_image, rotation_angle_deg
+from capslight.data.shards import (
+    FORMAT_VERSION,
+    ShardError,
+    ShardReader,
+    ShardWriter,
+    decode_image,
+    encode_image,
+    is_capslight_shard,
+    rotation_angle_deg,
+    validate_intrinsics,
+)
 from capslight.data.transforms import scale_intrinsics
 from capslight.geometry import relative_pose
 
@@ -38,6 +54,8 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+CONVERTER_VERSION = 2  # part of every converter shard's fingerprint: bump when a converter's output changes
 
 
 @dataclass
@@ -75,8 +93,16 @@ def load_image_record(
         raise ValueError(f"cannot decode image {path}")
     h, w = img.shape[:2]
     K = np.asarray(K, np.float64)
+    bad_k = validate_intrinsics(K, w, h)
+    if bad_k:
+        raise ValueError(f"image {path}: {bad_k}")
+    if depth is not None and depth.ndim != 2:
+        raise ValueError(f"image {path}: depth must be (H, W); got shape {depth.shape}")
     if depth is not None and depth.shape != (h, w):
-        # MegaDepth depth maps may differ in size from the image: bring them to the image's size.
+        # A depth map at another resolution of the same view is resampled; another aspect ratio is another image.
+        if abs(depth.shape[0] / h - depth.shape[1] / w) > 0.01 * max(depth.shape[0] / h, depth.shape[1] / w):
+            raise ValueError(f"image {path}: depth shape {depth.shape} does not match the image's {h}x{w} "
+                             "(another aspect ratio: not this image's depth)")
         depth = cv2.resize(depth.astype(np.float32), (w, h), interpolation=cv2.INTER_NEAREST)
     is_std = data[:3] == b"\xff\xd8\xff" or data[:8] == b"\x89PNG\r\n\x1a\n"
     if max_size is not None and max(h, w) > max_size:
@@ -92,14 +118,44 @@ def load_image_record(
     return ImageRecord(name=name, scene=scene, data=data, K=K, T_w2c=np.asarray(T_w2c, np.float64), depth=depth)
 
 
-def _shard_done(path: Path, n_pairs: int) -> bool:
-    if not path.is_file():
+def _record_digest(rec: ImageRecord) -> str:
+    """sha256 of everything a shard stores of an image before SIFT (bytes as stored, K, pose, depth)."""
+    h = hashlib.sha256()
+    h.update(json.dumps([rec.name, rec.scene]).encode())
+    h.update(rec.data)
+    h.update(np.ascontiguousarray(rec.K, np.float64).tobytes())
+    h.update(np.ascontiguousarray(rec.T_w2c, np.float64).tobytes())
+    if rec.depth is not None:
+        d = np.ascontiguousarray(rec.depth, np.float32)
+        h.update(repr(d.shape).encode())
+        h.update(d.tobytes())
+    return h.hexdigest()
+
+
+def _existing_shard(path: Path, fingerprint: str, source_id: str | None) -> bool:
+    """``True`` when ``path`` holds this very shard (skip it); ``False`` when it is to be (re)built.
+
+    Refuses (``ValueError``) a file that is not a capslight shard, or a shard made from another source.
+    """
+    if not path.exists():
         return False
+    if not is_capslight_shard(path):
+        raise ValueError(f"{path} exists and is not a capslight shard: not overwriting it (choose another out=)")
     try:
-        r = ShardReader(path)
-        return len(r) == n_pairs
-    except ValueError:
+        r = ShardReader(path, check_build=False)
+        a = r.attrs
+        r.close()
+    except ShardError as e:
+        log.warning("%s: unreadable earlier shard (%s): rebuilding it", path, e)
         return False
+    if a.get("fingerprint") == fingerprint:
+        return True
+    other = a.get("source_id")
+    if source_id is not None and other is not None and str(other) != source_id:
+        raise ValueError(f"{path} was made from {other}, not from {source_id}: two inputs map to the same shard "
+                         "name; pass another out= or scene=")
+    log.info("%s: its input or settings changed since it was written: rebuilding it", path)
+    return False
 
 
 def write_pair_shards(
@@ -111,23 +167,45 @@ def write_pair_shards(
     num_keypoints: int = 1024,
     attrs: dict | None = None,
     progress: bool = True,
+    *,
+    source_id: str | None = None,
+    options: dict | None = None,
 ) -> list[Path]:
     """Write ``out/<name>_<k>.h5`` shards of ``pairs`` = ``(image key 0, image key 1, overlap)``.
 
-    ``load(key)`` returns the :class:`ImageRecord`; it is called once per image per shard. Shards that already
-    exist with the right pair count are skipped. Returns the shard paths.
+    ``load(key)`` returns the :class:`ImageRecord`. Each shard's ``attrs["fingerprint"]`` hashes its pairs, the
+    records of its images, ``num_keypoints``, ``attrs``, ``options`` (the converter's settings) and
+    :data:`CONVERTER_VERSION`; a shard already there with the same fingerprint is skipped (its images are read
+    to fingerprint them, SIFT is not rerun), one with another is rebuilt unless it came from another
+    ``source_id`` (refused with a message naming both). Shards ``<name>_<k>.h5`` of the same source beyond the
+    ones this run writes are removed. Returns the shard paths.
     """
     from tqdm.auto import tqdm
 
     out = Path(out)
     paths = []
+    settings = json.dumps({"converter_version": CONVERTER_VERSION, "format_version": FORMAT_VERSION,
+                           "num_keypoints": int(num_keypoints), "attrs": attrs or {}, "options": options or {}},
+                          sort_keys=True, default=str)
     chunks = [pairs[i : i + pairs_per_shard] for i in range(0, len(pairs), pairs_per_shard)]
     for k, chunk in enumerate(tqdm(chunks, desc=name, unit="shard", disable=not progress or len(chunks) < 2)):
         path = out / f"{name}_{k:03d}.h5"
         paths.append(path)
-        if _shard_done(path, len(chunk)):
+        h = hashlib.sha256(settings.encode())
+        digests: dict[str, str] = {}
+        for a, b, overlap in chunk:
+            for key in (a, b):
+                if key not in digests:
+                    digests[key] = _record_digest(load(key))
+            h.update(json.dumps([digests[a], digests[b], float(overlap)]).encode())
+        fingerprint = h.hexdigest()
+        if _existing_shard(path, fingerprint, source_id):
             continue
-        with ShardWriter(path, attrs=attrs) as w:
+        shard_attrs = {**(attrs or {}), "fingerprint": fingerprint, "converter_version": CONVERTER_VERSION,
+                       "options": json.dumps(options or {}, sort_keys=True, default=str)}
+        if source_id is not None:
+            shard_attrs["source_id"] = source_id
+        with ShardWriter(path, attrs=shard_attrs) as w:
             index: dict[str, int] = {}
             for a, b, overlap in chunk:
                 for key in (a, b):
@@ -138,7 +216,29 @@ def write_pair_shards(
                         index[key] = w.add_image(rec.data, rec.K, rec.T_w2c, name=rec.name, scene=rec.scene,
                                                  depth=rec.depth, keypoints=kp)
                 w.add_pair(index[a], index[b], overlap=overlap)
+    _remove_stale(out, name, len(chunks), source_id)
     return paths
+
+
+def _remove_stale(out: Path, name: str, n_written: int, source_id: str | None) -> None:
+    """Delete ``<name>_<k>.h5`` with ``k >= n_written`` left by an earlier run of the same source.
+
+    Only capslight shards (format attribute) with the same ``source_id`` (or none recorded) are touched.
+    """
+    pat = re.compile(re.escape(name) + r"_(\d{3,})\.h5")
+    for p in sorted(Path(out).glob(f"{name}_*.h5")):
+        m = pat.fullmatch(p.name)
+        if not m or int(m.group(1)) < n_written or not is_capslight_shard(p):
+            continue
+        try:
+            r = ShardReader(p, check_build=False)
+            other = r.attrs.get("source_id")
+            r.close()
+        except ShardError:
+            other = None
+        if source_id is None or other is None or str(other) == source_id:
+            log.info("%s: removing a shard of an earlier run that this run does not produce", p)
+            p.unlink()
 
 
 # -- MegaDepth (CAPS preprocessed layout) ----------------------------------------------------------------------------
@@ -253,8 +353,11 @@ def convert_megadepth(
                                      depth=_megadepth_depth(aligned, name))
 
         if pairs:
-            stats["shards"] += write_pair_shards(out, scene, pairs, load, pairs_per_shard, num_keypoints,
-                                                 attrs={"source": "megadepth", "scene": scene}, progress=progress)
+            stats["shards"] += write_pair_shards(
+                out, scene, pairs, load, pairs_per_shard, num_keypoints,
+                attrs={"source": "megadepth", "scene": scene}, progress=progress,
+                source_id=str(aligned.resolve()),
+                options={"max_size": max_size, "max_rotation_deg": max_rotation_deg, "pixel_offset": pixel_offset})
         stats["scenes"] += 1
         stats["pairs"] += len(pairs)
     return stats
@@ -287,7 +390,7 @@ def convert_colmap(
     if not model.is_dir():
         raise ValueError(f"COLMAP model folder not found: {model}")
     rec = pycolmap.Reconstruction(str(model))
-    scene = scene or model.parent.name or "colmap"
+    scene = scene or model.resolve().parent.name or "colmap"
     cams: dict[int, dict] = {}
     pts: dict[int, set[int]] = {}
     warned = set()
@@ -325,8 +428,11 @@ def convert_colmap(
         c = cams[int(key)]
         return load_image_record(images / c["name"], c["name"], scene, c["K"], c["T_w2c"], max_size)
 
-    shards = write_pair_shards(out, scene, pairs, load, pairs_per_shard, num_keypoints,
-                               attrs={"source": "colmap", "scene": scene}, progress=progress) if pairs else []
+    shards = write_pair_shards(
+        out, scene, pairs, load, pairs_per_shard, num_keypoints, attrs={"source": "colmap", "scene": scene},
+        progress=progress, source_id=str(model.resolve()),
+        options={"min_shared": min_shared, "max_pairs": max_pairs, "max_size": max_size,
+                 "max_rotation_deg": max_rotation_deg, "pixel_offset": pixel_offset}) if pairs else []
     return {"images": len(cams), "pairs": len(pairs), "shards": shards}
 
 
@@ -370,7 +476,10 @@ def convert_pairs_file(
     pairs_per_shard: int = 1000,
     progress: bool = True,
 ) -> dict:
-    """A SuperGlue pairs file + image folder (an evaluation set) -> ``out/<scene>_<k>.h5``.
+    """A SuperGlue pairs file + image folder (an evaluation set) -> ``out/<scene>_<pairs file stem>_<k>.h5``.
+
+    ``scene`` defaults to the name of the folder holding the pairs file (resolved, so a relative path works); the
+    pairs file's stem is part of the shard name, so two pairs files of one folder do not collide.
 
     Absolute poses are chained from the relative ones; a pair inconsistent with the chain (a file whose poses do
     not come from one model) gets its own copy of image 1 posed so that its ``T_0to1`` holds exactly. EXIF
@@ -383,7 +492,7 @@ def convert_pairs_file(
     for i, r in enumerate(recs):
         if r.rot0 or r.rot1:
             raise ValueError(f"{pairs}: pair {i} ({r.name0}, {r.name1}) has an EXIF rotation; only 0 is supported")
-    scene = scene or pairs.parent.name
+    scene = scene or pairs.resolve().parent.name or "pairs"
     Ks: dict[str, np.ndarray] = {}
     for r in recs:
         for n, K in ((r.name0, r.K0), (r.name1, r.K1)):
@@ -402,8 +511,12 @@ def convert_pairs_file(
 
     def load(key: str) -> ImageRecord:
         name, T = keyed[key]
-        return load_image_record(images / name, name, scene, Ks[name], T, max_size)
+        try:
+            return load_image_record(images / name, name, scene, Ks[name], T, max_size)
+        except ValueError as e:
+            raise ValueError(f"{pairs}: {e}") from e
 
-    shards = write_pair_shards(out, scene, out_pairs, load, pairs_per_shard, num_keypoints,
-                               attrs={"source": "pairs_file", "scene": scene}, progress=progress)
+    shards = write_pair_shards(out, f"{scene}_{pairs.stem}", out_pairs, load, pairs_per_shard, num_keypoints,
+                               attrs={"source": "pairs_file", "scene": scene}, progress=progress,
+                               source_id=str(pairs.resolve()), options={"max_size": max_size})
     return {"pairs": len(out_pairs), "images": len(keyed), "inconsistent": len(bad), "shards": shards}

@@ -23,7 +23,7 @@ import torch
 from torch.utils.data import Dataset
 
 from capslight.keypoints.sift import detect_sift
-from capslight.data.shards import ShardError, ShardReader
+from capslight.data.shards import ShardError, ShardReader, validate_intrinsics
 from capslight.data.transforms import color_jitter, normalize_np, resize_crop, transform_points
 from capslight.geometry import epipolar_lines, fundamental_from_pose, relative_pose, warp_depth
 
@@ -40,10 +40,13 @@ _MAX_REPLACEMENTS = 16
 
 
 class BadDataError(RuntimeError):
-    """Too many bad samples; ``shards`` names the shards they came from."""
+    """Too many bad samples; ``shards`` names the shards they came from, ``pair`` (``"<shard>:<pair>"``) and
+    ``key`` the last bad sample and the shard key that was wrong; the error it raised is chained as the cause."""
 
-    def __init__(self, msg: str, shards: Sequence[str]):
+    def __init__(self, msg: str, shards: Sequence[str], key: str | None = None, pair: str | None = None):
         self.shards = list(shards)
+        self.key = key
+        self.pair = pair
         super().__init__(msg)
 
 
@@ -218,6 +221,7 @@ class PosePairDataset(Dataset):
         with self._seen.get_lock():
             self._seen.value += 1
         last: Exception | None = None
+        where = ""
         for attempt in range(_MAX_REPLACEMENTS):
             # The replacement of a bad sample is itself deterministic in (index, attempt).
             j = i if attempt == 0 else int(np.random.default_rng([self.seed, i, attempt]).integers(len(self)))
@@ -225,20 +229,22 @@ class PosePairDataset(Dataset):
                 return self.load(j, epoch)
             except (ShardError, ValueError) as e:
                 last = e
-                s = int(self.index[j, 0])
+                s, p = (int(v) for v in self.index[j])
+                where = f"{self.shard_paths[s].name}:{p}"
                 with self._bad.get_lock():
                     self._bad[s] += 1
-                self._check_bad()
-        raise BadDataError(f"{_MAX_REPLACEMENTS} bad samples in a row around index {i}: {last}",
-                           list(self.bad_shards))
+                self._check_bad(e, where)
+        raise BadDataError(f"{_MAX_REPLACEMENTS} bad samples in a row around index {i}; last: pair {where}: {last}",
+                           list(self.bad_shards), key=getattr(last, "key", None), pair=where) from last
 
-    def _check_bad(self) -> None:
+    def _check_bad(self, last: Exception, where: str) -> None:
         bad = self.bad_samples
         if bad > self.max_bad_fraction * max(self.samples_seen, len(self)):
             shards = self.bad_shards
             raise BadDataError(
                 f"{bad} bad samples (more than data.max_bad_fraction={self.max_bad_fraction} of "
-                f"{max(self.samples_seen, len(self))}); bad shards: {shards}", list(shards))
+                f"{max(self.samples_seen, len(self))}); bad shards: {shards}; last: pair {where}: {last}",
+                list(shards), key=getattr(last, "key", None), pair=where) from last
 
     # -- one sample -------------------------------------------------------------------------------------------------
     def load(self, j: int, epoch: int = 0) -> dict[str, Any]:
@@ -254,8 +260,14 @@ class PosePairDataset(Dataset):
             cam = r.camera(k)
             if not (np.isfinite(cam["K"]).all() and np.isfinite(cam["T_w2c"]).all()):
                 raise ShardError(r.path, f"images/{'K' if not np.isfinite(cam['K']).all() else 'T_w2c'}[{k}]",
-                                 "non-finite camera")
+                                 f"pair {p}: non-finite camera")
+            bad_k = validate_intrinsics(cam["K"], cam["width"], cam["height"])
+            if bad_k:
+                raise ShardError(r.path, f"images/K[{k}]", f"pair {p}: {bad_k}")
             img = r.image(k)
+            if img.shape[:2] != (cam["height"], cam["width"]):
+                raise ShardError(r.path, f"encoded/{k:06d}", f"pair {p}: decoded size {img.shape[1]}x"
+                                 f"{img.shape[0]} != stored {cam['width']}x{cam['height']}")
             depth = r.depth(k)
             kp = r.keypoints(k) if v == "image0" else None
             if v == "image0" and kp is None and self.sift_fraction > 0:

@@ -5,10 +5,19 @@ an interrupted build never leaves a half-written shard under the final name. ``S
 handle lazily in the process that uses it (and re-opens it after a fork), so a reader can be built in the main
 process and pickled into DataLoader workers. Nothing in a shard is a pickle: strings are h5py string datasets,
 arrays are datasets, encoded images are raw ``uint8`` datasets holding the bytes as the source had them.
+
+Format 2 stores every numeric dataset chunked with HDF5's fletcher32 checksum, so a flipped byte in an image, a
+depth map, K or a pose fails the read (a :class:`ShardError` naming the key) instead of being trusted; format-1
+shards (no checksums) are still read. A shard written by a multi-shard build carries ``attrs["manifest"]`` (the
+build's manifest, relative to the shard's folder) and ``attrs["fingerprint"]``: a reader refuses the shard while the
+manifest is missing while the build's ``.building`` marker is there (an interrupted build), or when the manifest
+does not list it with that fingerprint (a leftover of another build). A shard copied out of its build folder (no
+manifest and no marker beside it) stands alone: it was written atomically.
 """
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 from typing import Any
@@ -20,7 +29,14 @@ import numpy as np
 __all__ = [
     "FORMAT_NAME",
     "FORMAT_VERSION",
+    "SUPPORTED_VERSIONS",
+    "MANIFEST_FORMAT",
+    "BUILDING_MARKER",
     "ShardError",
+    "validate_intrinsics",
+    "write_manifest",
+    "check_manifest",
+    "is_capslight_shard",
     "ShardWriter",
     "ShardReader",
     "rotation_angle_deg",
@@ -29,8 +45,13 @@ __all__ = [
 ]
 
 FORMAT_NAME = "capslight-pose-pairs"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: fletcher32 checksums on every numeric dataset; build fingerprint + manifest attributes
+SUPPORTED_VERSIONS = (1, 2)
+MANIFEST_FORMAT = "capslight-build-manifest"
+BUILDING_MARKER = ".building"  # beside a build's manifest while the build runs
 _STR = h5py.string_dtype("utf-8")
+# Every numeric dataset: chunked (HDF5 filters need chunks) with a fletcher32 checksum verified on each read.
+_CHECKED = {"chunks": True, "fletcher32": True}
 
 
 class ShardError(ValueError):
@@ -40,6 +61,84 @@ class ShardError(ValueError):
         self.shard = str(shard)
         self.key = key
         super().__init__(f"{shard}: [{key}] {msg}")
+
+
+def validate_intrinsics(K: np.ndarray, width: int, height: int) -> str | None:
+    """What is wrong with ``K (3, 3)`` for a ``width x height`` image, or ``None`` when it is plausible.
+
+    Refused: non-finite values, a last row other than ``(0, 0, 1)`` or a non-zero ``K[1, 0]`` (not an intrinsics
+    matrix), a focal length <= 0, and a principal point more than one image size away from the image centre (e.g.
+    the K of a 1024x683 image given for an 8x8 one: the image was resized without scaling K).
+    """
+    K = np.asarray(K, np.float64)
+    if K.shape != (3, 3):
+        return f"K must be (3, 3); got shape {K.shape}"
+    if not np.isfinite(K).all():
+        return "K has non-finite values"
+    if int(width) <= 0 or int(height) <= 0:
+        return f"image size {width}x{height} is empty"
+    if np.abs(K[2] - [0.0, 0.0, 1.0]).max() > 1e-9 or abs(K[1, 0]) > 1e-9:
+        return f"K is not an intrinsics matrix (last row {K[2].tolist()}, K[1, 0] = {K[1, 0]})"
+    if K[0, 0] <= 0 or K[1, 1] <= 0:
+        return f"focal length must be > 0; got fx={K[0, 0]}, fy={K[1, 1]}"
+    cx, cy = K[0, 2], K[1, 2]
+    if abs(cx - (width - 1) / 2) > width or abs(cy - (height - 1) / 2) > height:
+        return (f"principal point ({cx:.1f}, {cy:.1f}) is far outside the {width}x{height} image: K does not "
+                "belong to an image of this size (resized without scaling K?)")
+    return None
+
+
+def is_capslight_shard(path: str | Path) -> bool:
+    """Whether ``path`` is an HDF5 file carrying the capslight shard format attribute (any version)."""
+    try:
+        with h5py.File(path, "r") as f:
+            return f.attrs.get("format") == FORMAT_NAME
+    except (OSError, ValueError):
+        return False
+
+
+def write_manifest(path: str | Path, shards: dict[str, str], **extra: Any) -> Path:
+    """Write a build manifest atomically: ``{"format", "shards": {path relative to the manifest: fingerprint}}``.
+
+    Written last by a build: its presence says the build finished; a reader checks every shard against it.
+    """
+    path = Path(path)
+    doc = {"format": MANIFEST_FORMAT, "manifest_version": 1, **extra, "shards": dict(sorted(shards.items()))}
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=2) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def check_manifest(shard: str | Path, attrs: dict[str, Any]) -> None:
+    """Raise :class:`ShardError` unless the build manifest named in ``attrs["manifest"]`` lists this shard.
+
+    Shards without a ``manifest`` attribute (format 1, single-shard writers) pass, and so does a shard whose
+    manifest folder has neither the manifest nor the build's :data:`BUILDING_MARKER` (copied out of its build).
+    """
+    rel = attrs.get("manifest")
+    if not rel:
+        return
+    shard = Path(shard)
+    mpath = (shard.parent / str(rel)).resolve()
+    how = f"rerun the build that made it (e.g. capslight-data synth out={mpath.parent}) to complete it"
+    if not mpath.is_file():
+        if not (mpath.parent / BUILDING_MARKER).exists():
+            return
+        raise ShardError(shard, "attrs/manifest", f"incomplete build: its manifest {mpath} is missing (the build "
+                                                  f"was interrupted or is still running); {how}")
+    try:
+        doc = json.loads(mpath.read_text())
+        listed = doc["shards"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ShardError(shard, "attrs/manifest", f"unreadable manifest {mpath} ({e}); {how}") from e
+    key = os.path.relpath(shard.resolve(), mpath.parent).replace(os.sep, "/")
+    if key not in listed:
+        raise ShardError(shard, "attrs/manifest", f"not part of the build recorded in {mpath} (a leftover of "
+                                                  f"another build); {how}")
+    if listed[key] != attrs.get("fingerprint"):
+        raise ShardError(shard, "attrs/fingerprint", f"differs from the one {mpath} lists for it (a stale shard); "
+                                                     f"{how}")
 
 
 def rotation_angle_deg(R: np.ndarray) -> float:
@@ -176,20 +275,27 @@ class ShardWriter:
         T = np.asarray(T_w2c, np.float64)
         if K.shape != (3, 3) or not np.isfinite(K).all():
             raise ValueError(f"image {name!r}: K must be a finite (3, 3) array; got shape {K.shape}")
+        bad_k = validate_intrinsics(K, w, h)
+        if bad_k:
+            raise ValueError(f"image {name!r}: {bad_k}")
         if T.shape != (4, 4) or not np.isfinite(T).all():
             raise ValueError(f"image {name!r}: T_w2c must be a finite (4, 4) array; got shape {T.shape}")
-        j = self.num_images
-        self._h5["encoded"].create_dataset(_key(j), data=np.frombuffer(data, np.uint8))
         if depth is not None:
             depth = np.asarray(depth)
             if depth.shape != (h, w):
                 raise ValueError(f"image {name!r}: depth shape {depth.shape} != image shape {(h, w)}")
+        if keypoints is not None:
+            kp = np.asarray(keypoints, np.float32)
+            if kp.ndim != 2 or kp.shape[1] != 2 or not np.isfinite(kp).all():
+                raise ValueError(f"image {name!r}: keypoints must be finite (M, 2); got shape {kp.shape}")
+        j = self.num_images
+        self._h5["encoded"].create_dataset(_key(j), data=np.frombuffer(data, np.uint8), **_CHECKED)
+        if depth is not None:
             d16 = np.nan_to_num(depth.astype(np.float32), nan=0.0, posinf=0.0, neginf=0.0).astype(np.float16)
             self._h5["depth"].create_dataset(_key(j), data=d16, compression="gzip", compression_opts=4,
-                                             shuffle=True, chunks=True)
+                                             shuffle=True, **_CHECKED)
         if keypoints is not None:
-            kp = np.asarray(keypoints, np.float32).reshape(-1, 2)
-            self._h5["keypoints"].create_dataset(_key(j), data=kp)
+            self._h5["keypoints"].create_dataset(_key(j), data=kp, **_CHECKED)
         self._img["name"].append(name)
         self._img["scene"].append(self._scene_index(scene))
         self._img["width"].append(w)
@@ -231,21 +337,21 @@ class ShardWriter:
         n = self.num_images
         g = h["images"]
         g.create_dataset("name", data=np.array(im["name"], dtype=object), dtype=_STR)
-        g.create_dataset("scene", data=np.array(im["scene"], np.int32).reshape(n))
-        g.create_dataset("width", data=np.array(im["width"], np.int32).reshape(n))
-        g.create_dataset("height", data=np.array(im["height"], np.int32).reshape(n))
-        g.create_dataset("K", data=np.array(im["K"], np.float64).reshape(n, 3, 3))
-        g.create_dataset("T_w2c", data=np.array(im["T_w2c"], np.float64).reshape(n, 4, 4))
+        g.create_dataset("scene", data=np.array(im["scene"], np.int32).reshape(n), **_CHECKED)
+        g.create_dataset("width", data=np.array(im["width"], np.int32).reshape(n), **_CHECKED)
+        g.create_dataset("height", data=np.array(im["height"], np.int32).reshape(n), **_CHECKED)
+        g.create_dataset("K", data=np.array(im["K"], np.float64).reshape(n, 3, 3), **_CHECKED)
+        g.create_dataset("T_w2c", data=np.array(im["T_w2c"], np.float64).reshape(n, 4, 4), **_CHECKED)
         g.create_dataset("format", data=np.array(im["fmt"], dtype=object), dtype=_STR)
-        g.create_dataset("has_depth", data=np.array(im["has_depth"], bool).reshape(n))
-        g.create_dataset("has_keypoints", data=np.array(im["has_keypoints"], bool).reshape(n))
+        g.create_dataset("has_depth", data=np.array(im["has_depth"], bool).reshape(n), **_CHECKED)
+        g.create_dataset("has_keypoints", data=np.array(im["has_keypoints"], bool).reshape(n), **_CHECKED)
         p = h["pairs"]
         m = self.num_pairs
-        p.create_dataset("image0", data=np.array(pr["image0"], np.int32).reshape(m))
-        p.create_dataset("image1", data=np.array(pr["image1"], np.int32).reshape(m))
-        p.create_dataset("scene", data=np.array(pr["scene"], np.int32).reshape(m))
-        p.create_dataset("rotation_deg", data=np.array(pr["rotation_deg"], np.float64).reshape(m))
-        p.create_dataset("overlap", data=np.array(pr["overlap"], np.float64).reshape(m))
+        p.create_dataset("image0", data=np.array(pr["image0"], np.int32).reshape(m), **_CHECKED)
+        p.create_dataset("image1", data=np.array(pr["image1"], np.int32).reshape(m), **_CHECKED)
+        p.create_dataset("scene", data=np.array(pr["scene"], np.int32).reshape(m), **_CHECKED)
+        p.create_dataset("rotation_deg", data=np.array(pr["rotation_deg"], np.float64).reshape(m), **_CHECKED)
+        p.create_dataset("overlap", data=np.array(pr["overlap"], np.float64).reshape(m), **_CHECKED)
         names = sorted(self._scenes, key=self._scenes.get)
         h["scenes"].create_dataset("name", data=np.array(names, dtype=object), dtype=_STR)
         h.attrs["num_images"] = n
@@ -274,14 +380,21 @@ class ShardWriter:
             self.abort()
 
 
+_IMAGE_KEYS = ("name", "scene", "width", "height", "K", "T_w2c", "format", "has_depth", "has_keypoints")
+_PAIR_KEYS = ("image0", "image1", "scene", "rotation_deg", "overlap")
+_SHAPES = {"images/K": (3, 3), "images/T_w2c": (4, 4)}
+
+
 class ShardReader:
     """Read a shard; the h5py handle is opened lazily in the process that uses it and is never pickled.
 
-    The constructor opens the file once to check the format attributes and read the pair count (so a bad shard
-    fails early, in the main process) and closes it again before any DataLoader fork.
+    The constructor opens the file once to check the format attributes, the pair count and that every per-image
+    and per-pair array has one entry per image / pair (so a bad shard fails early, in the main process), and
+    closes it again before any DataLoader fork. With ``check_build`` (the default) a shard of a multi-shard build
+    is refused unless the build's manifest lists it (:func:`check_manifest`); builders pass ``False``.
     """
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, check_build: bool = True):
         self.path = Path(path)
         self._h5: h5py.File | None = None
         self._pid: int | None = None
@@ -292,18 +405,40 @@ class ShardReader:
         if fmt != FORMAT_NAME:
             self.close()
             raise ShardError(self.path, "attrs/format", f"not a capslight shard (format={fmt!r})")
-        if ver is None or int(ver) != FORMAT_VERSION:
+        if ver is None or int(ver) not in SUPPORTED_VERSIONS:
             self.close()
             raise ShardError(self.path, "attrs/format_version",
-                             f"version {ver!r} is not supported (expected {FORMAT_VERSION})")
+                             f"version {ver!r} is not supported (this capslight reads {SUPPORTED_VERSIONS}); "
+                             "rebuild the shard with this version's capslight-data")
+        self.format_version = int(ver)
+        for key in ("images/name", "pairs/image0", "scenes/name", *(f"images/{k}" for k in _IMAGE_KEYS),
+                    *(f"pairs/{k}" for k in _PAIR_KEYS)):
+            if key not in f:
+                self.close()
+                raise ShardError(self.path, key, "missing key")
         try:
             self._num_pairs = int(f["pairs/image0"].shape[0])
             self._num_images = int(f["images/name"].shape[0])
             self._scenes = [s.decode() if isinstance(s, bytes) else str(s) for s in f["scenes/name"][()]]
+            lengths = {f"images/{k}": f[f"images/{k}"].shape for k in _IMAGE_KEYS}
+            lengths.update({f"pairs/{k}": f[f"pairs/{k}"].shape for k in _PAIR_KEYS})
         except KeyError as e:
             self.close()
             raise ShardError(self.path, str(e.args[0]) if e.args else "?", "missing key") from None
+        except (OSError, RuntimeError, ValueError) as e:
+            self.close()
+            raise ShardError(self.path, "scenes/name", f"read failed ({e})") from None
+        attrs = dict(f.attrs)
         self.close()
+        for key, shape in lengths.items():
+            n = self._num_images if key.startswith("images/") else self._num_pairs
+            want = _SHAPES.get(key, ())
+            if len(shape) < 1 or shape[0] != n or tuple(shape[1:]) != want:
+                what = "images/name" if key.startswith("images/") else "pairs/image0"
+                raise ShardError(self.path, key, f"shape {tuple(shape)} does not match {what} "
+                                                 f"({(n, *want)} expected)")
+        if check_build:
+            check_manifest(self.path, attrs)
 
     # -- handle management -------------------------------------------------------------------------
     def _file(self) -> h5py.File:
@@ -418,14 +553,21 @@ class ShardReader:
         j = self._check_image(j)
         if not bool(self._read("images/has_depth", j)):
             return None
-        return self._read(f"depth/{_key(j)}").astype(np.float32)
+        d = self._read(f"depth/{_key(j)}")
+        hw = (int(self._read("images/height", j)), int(self._read("images/width", j)))
+        if d.shape != hw:
+            raise ShardError(self.path, f"depth/{_key(j)}", f"depth shape {d.shape} != image shape {hw}")
+        return d.astype(np.float32)
 
     def keypoints(self, j: int) -> np.ndarray | None:
         """float32 ``(M, 2)`` stored keypoint candidates of image ``j`` (pixels), or ``None``."""
         j = self._check_image(j)
         if not bool(self._read("images/has_keypoints", j)):
             return None
-        return np.asarray(self._read(f"keypoints/{_key(j)}"), np.float32).reshape(-1, 2)
+        kp = np.asarray(self._read(f"keypoints/{_key(j)}"), np.float32)
+        if kp.ndim != 2 or kp.shape[1] != 2:
+            raise ShardError(self.path, f"keypoints/{_key(j)}", f"keypoints must be (M, 2); got shape {kp.shape}")
+        return kp
 
     def __repr__(self) -> str:
         return f"ShardReader({str(self.path)!r}, pairs={self._num_pairs}, images={self._num_images})"

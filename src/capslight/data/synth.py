@@ -10,11 +10,15 @@ therefore exact (z along the optical axis, 0 where no plane is hit) and occlusio
 Per view, illumination (light direction, ambient level), gain, gamma, colour tint, blur and noise change, and the
 camera moves around the scene so relative rotations run from a few degrees to ``max_rotation_deg`` (60).
 Train, val and test use disjoint photographs. Every shard is a pure function of ``(seed, split, shard index)``,
-so an interrupted build resumes by skipping finished shards and still yields the same dataset.
+so an interrupted build resumes by skipping finished shards and still yields the same dataset. A build marks its
+folder with ``.building`` while it runs and writes the manifest ``.complete`` (listing every shard with its
+fingerprint) last; readers refuse the shards of a folder without it, and a rebuild removes the synth shards it no
+longer produces.
 """
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 import time
@@ -27,7 +31,16 @@ import cv2
 import numpy as np
 
 from capslight.keypoints.sift import detect_sift
-from capslight.data.shards import ShardReader, ShardWriter, rotation_angle_deg
+from capslight.data.shards import (
+    BUILDING_MARKER,
+    FORMAT_VERSION,
+    ShardError,
+    ShardReader,
+    ShardWriter,
+    is_capslight_shard,
+    rotation_angle_deg,
+    write_manifest,
+)
 from capslight.geometry import relative_pose, warp_depth
 
 __all__ = [
@@ -347,10 +360,12 @@ def build_synth_shard(
     num_keypoints: int = 1024,
     photometric: bool = True,
     on_pair: Callable[[], None] | None = None,
+    extra_attrs: dict | None = None,
 ) -> dict:
     """Render scenes until ``num_pairs`` pairs are collected and write them to one shard. Returns stats.
 
-    ``on_pair`` is called after each pair is written (progress reporting).
+    ``on_pair`` is called after each pair is written (progress reporting); ``extra_attrs`` are added to the
+    shard's attributes (the build's fingerprint and manifest).
     """
     if split not in SPLIT_PHOTOS:
         raise ValueError(f"split must be one of {tuple(SPLIT_PHOTOS)}; got {split!r}")
@@ -359,7 +374,7 @@ def build_synth_shard(
     attrs = {"source": "capslight-synth", "generator_version": GENERATOR_VERSION, "split": split,
              "seed": int(seed), "shard_index": int(shard_index), "photos": json.dumps(photos),
              "image_size": json.dumps([int(v) for v in image_size]), "photometric": bool(photometric),
-             "num_keypoints": int(num_keypoints)}
+             "num_keypoints": int(num_keypoints), **(extra_attrs or {})}
     rots: list[float] = []
     n_scenes = 0
     with ShardWriter(path, attrs=attrs) as wr:
@@ -425,7 +440,10 @@ def build_synth_dataset(
     workers: int = 1,
     progress: bool = True,
 ) -> dict:
-    """Build ``out/{train,val,test}/*.h5`` and ``out/.complete``; finished shards of an earlier run are kept.
+    """Build ``out/{train,val,test}/*.h5`` and the manifest ``out/.complete``.
+
+    Finished shards of an earlier run with the same fingerprint are kept; synth shards under ``out/<split>/`` that
+    this build does not produce (e.g. of a larger earlier build) are removed, other files are never touched.
 
     Args:
         out: output folder.
@@ -451,8 +469,18 @@ def build_synth_dataset(
             raise ValueError(f"splits: {s} needs a positive pair count; got {n}")
     if pairs_per_shard <= 0:
         raise ValueError(f"pairs_per_shard must be > 0; got {pairs_per_shard}")
+    if len(image_size) != 2 or min(int(v) for v in image_size) < _MIN_SIZE:
+        raise ValueError(f"image_size (height, width) must both be >= {_MIN_SIZE}; got {tuple(image_size)}")
+    if num_keypoints < 0:
+        raise ValueError(f"num_keypoints must be >= 0; got {num_keypoints}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1; got {workers}")
     h, w = (int(v) for v in image_size)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"out={out} exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
     (out / ".complete").unlink(missing_ok=True)
+    (out / BUILDING_MARKER).write_text("capslight-data synth is building this folder (or was killed)\n")
     jobs = []
     for split, n in splits.items():
         n_shards = -(-int(n) // pairs_per_shard)
@@ -489,11 +517,25 @@ def build_synth_dataset(
         for job in todo:
             _run_job(job, None, lambda: bar.update(1))
     bar.close()
-    summary = _summarise(out, splits)
+    removed = _remove_stale(out, {job[0] for job in jobs})
+    summary = _summarise(out, splits, [job[0] for job in jobs])
     summary.update(seed=seed, image_size=[h, w], seconds=round(time.perf_counter() - t0, 1),
-                   shards_skipped=skipped, generator_version=GENERATOR_VERSION)
-    (out / ".complete").write_text(json.dumps(summary, indent=2) + "\n")
+                   shards_skipped=skipped, shards_removed=removed, generator_version=GENERATOR_VERSION)
+    write_manifest(out / ".complete", {f"{j[1]}/{j[0].name}": _job_fingerprint(j) for j in jobs}, **summary)
+    (out / BUILDING_MARKER).unlink(missing_ok=True)
     return summary
+
+
+_MIN_SIZE = 32  # smaller renders have too few pixels for the overlap test and SIFT to give pairs
+
+
+def _job_fingerprint(job) -> str:
+    """sha256 of everything a synth shard is a pure function of (its content is determined by these)."""
+    _, split, quota, seed, k, hw, nkp, photometric = job
+    doc = {"generator_version": GENERATOR_VERSION, "format_version": FORMAT_VERSION, "split": split,
+           "pairs": int(quota), "seed": int(seed), "shard_index": int(k), "image_size": [int(v) for v in hw],
+           "num_keypoints": int(nkp), "photometric": bool(photometric), "photos": list(SPLIT_PHOTOS[split])}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
 def _run_job(job, q=None, on_pair=None) -> dict:
@@ -501,33 +543,51 @@ def _run_job(job, q=None, on_pair=None) -> dict:
     if q is not None:
         on_pair = lambda: q.put(1)  # noqa: E731 - progress from a pool worker
     return build_synth_shard(path, split, quota, seed, k, image_size=hw, num_keypoints=nkp, photometric=photometric,
-                             on_pair=on_pair)
+                             on_pair=on_pair,
+                             extra_attrs={"fingerprint": _job_fingerprint(job), "manifest": "../.complete"})
 
 
 def _shard_matches(job) -> bool:
-    """A finished shard of an earlier run with the same parameters (the atomic rename makes it complete)."""
-    path, split, quota, seed, k, hw, nkp, photometric = job
+    """A finished shard of an earlier run with the same fingerprint (the atomic rename makes it complete)."""
     try:
-        r = ShardReader(path)
-        a = r.attrs
-        return (len(r) == quota and a.get("split") == split and int(a.get("seed", -1)) == seed
-                and int(a.get("shard_index", -1)) == k and json.loads(a.get("image_size", "[]")) == list(hw)
-                and bool(a.get("photometric")) == photometric and int(a.get("num_keypoints", -1)) == nkp
-                and int(a.get("generator_version", -1)) == GENERATOR_VERSION)
-    except (ValueError, KeyError):
+        r = ShardReader(job[0], check_build=False)
+    except ShardError:
         return False
+    try:
+        return r.attrs.get("fingerprint") == _job_fingerprint(job)
     finally:
-        if "r" in locals():
-            r.close()
+        r.close()
 
 
-def _summarise(out: Path, splits: dict[str, int]) -> dict:
+def _remove_stale(out: Path, keep: set[Path]) -> int:
+    """Delete the synth shards under ``out/<split>/`` that this build does not produce; returns how many.
+
+    Only files that are capslight shards written by synth (format and ``source`` attributes) are removed.
+    """
+    removed = 0
+    for split in SPLIT_PHOTOS:
+        for p in sorted((out / split).glob("*.h5")):
+            if p in keep or not is_capslight_shard(p):
+                continue
+            try:
+                r = ShardReader(p, check_build=False)
+                ours = r.attrs.get("source") == "capslight-synth"
+                r.close()
+            except ShardError:
+                ours = False
+            if ours:
+                p.unlink()
+                removed += 1
+    return removed
+
+
+def _summarise(out: Path, splits: dict[str, int], shards: list[Path]) -> dict:
     res: dict = {"splits": {}}
     for split in splits:
         n_p = n_i = 0
         rots = []
-        for p in sorted((out / split).glob("*.h5")):
-            r = ShardReader(p)
+        for p in sorted(q for q in shards if q.parent.name == split):
+            r = ShardReader(p, check_build=False)
             n_p += len(r)
             n_i += r.num_images
             rots.append(r.pairs_table()["rotation_deg"])
