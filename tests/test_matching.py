@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 import torch.nn.functional as F
@@ -213,6 +215,17 @@ def test_bad_inputs_raise_value_error_naming_the_argument():
         window_size((60, 80), 0.0)
 
 
+def _valid_train_config():
+    """The schema with the default supervision (the bare schema leaves its terms to conf/supervision)."""
+    from omegaconf import OmegaConf
+
+    from capslight.config import SupervisionConfig, TrainConfig
+
+    cfg = OmegaConf.structured(TrainConfig)
+    cfg.supervision = OmegaConf.structured(SupervisionConfig)
+    return cfg
+
+
 # ------------------------------------------------------------------------ low-memory fine window (window_impl)
 def _window_problem(b=2, n_q=7, c=8, h=12, w=10, stride=4, seed=0):
     gen = torch.Generator().manual_seed(seed)
@@ -315,7 +328,7 @@ def test_window_impl_is_validated_and_reaches_the_network():
         match_window(torch.randn(1, 2, 3), torch.randn(1, 3, 4, 4), torch.zeros(1, 2, 2), 2, 4, impl="sparse")
     with pytest.raises(ValueError, match="window_dense_max_elems"):
         Matcher(window_dense_max_elems=-1)
-    cfg = OmegaConf.structured(TrainConfig)
+    cfg = _valid_train_config()
     validate(cfg)
     cfg.model.matching.window_impl = "sparse"
     with pytest.raises(ValueError, match=r"model\.matching\.window_impl"):
@@ -324,3 +337,145 @@ def test_window_impl_is_validated_and_reaches_the_network():
                                "matching": {"window_impl": "lowmem", "window_dense_max_elems": 123}})
     assert net.matcher.window_impl == "lowmem" and net.matcher.window_dense_max_elems == 123
     assert CAPSNet.from_config(OmegaConf.structured(TrainConfig).model).matcher.window_impl == "auto"
+
+
+# ------------------------------------------------------- reference-fidelity switches (docs/reference-differences.md)
+def test_window_side_is_even_so_a_coarse_peak_centres_it():
+    # round(7.5) = 8 at 320x240 (unchanged); 0.125 * 120 = 15 at 640x480 -> 16 (15 could not be centred)
+    assert window_size((60, 80), 0.125) == 8 and window_size((120, 160), 0.125) == 16
+    assert window_size((60, 80), 0.1) == 6 and window_size((4, 4), 0.1) == 2 and window_size((3, 9), 1.0) == 3
+
+
+@pytest.mark.parametrize("fine_hw", [(60, 80), (120, 160), (36, 52)])
+def test_uniform_window_at_a_coarse_peak_is_centred_on_it(fine_hw):
+    # The odd-n bug: at 640x480 (n = 15 before the fix) the window sat at the coarse cell centre + (2, 2) px.
+    h, w = fine_hw
+    fmap = torch.ones(1, 3, h, w)
+    n = window_size(fine_hw, 0.125)
+    centers = torch.tensor([[[16.0 * 3 + 7.5, 16.0 * 2 + 7.5], [16.0 * 4 + 7.5, 16.0 * 5 + 7.5]]])
+    m = match_window(torch.randn(1, 2, 3), fmap, centers, n, 4, temperature=0.1)
+    torch.testing.assert_close(m.xy, centers)
+
+
+def _two_cell_problem(dtype=torch.float64):
+    """A 2 x 4 map (stride 4: a 16 x 8 image): probability 1/2 at the cells centred on (1.5, 1.5) and (5.5, 5.5)."""
+    fmap = torch.full((1, 1, 2, 4), -1000.0, dtype=dtype)
+    fmap[0, 0, 0, 0] = fmap[0, 0, 1, 1] = 0.0
+    return torch.ones(1, 1, 1, dtype=dtype), fmap
+
+
+def test_reference_std_is_the_sum_of_axis_stds_in_normalised_units():
+    desc, fmap = _two_cell_problem()
+    ours = match_full(desc, fmap, 4, temperature=1.0)
+    ref = match_full(desc, fmap, 4, temperature=1.0, std_mode="reference")
+    # var_x = var_y = 2^2 = 4 px^2 (two points 4 px apart on each axis, weight 1/2 each)
+    torch.testing.assert_close(ours.var, torch.tensor([[8.0]], dtype=torch.float64))
+    torch.testing.assert_close(ours.std, torch.tensor([[8.0 ** 0.5]], dtype=torch.float64))
+    # in normalised units a pixel is 2/16 in x and 2/8 in y: 2 * 2/16 + 2 * 2/8 = 0.75
+    torch.testing.assert_close(ref.std, torch.tensor([[0.75]], dtype=torch.float64))
+    torch.testing.assert_close(ref.xy, ours.xy)
+    torch.testing.assert_close(ref.var, ours.var)
+    # one axis with no spread: its term is the floor sqrt(1e-10)
+    fmap2 = torch.full((1, 1, 2, 4), -1000.0, dtype=torch.float64)
+    fmap2[0, 0, 0, 0] = fmap2[0, 0, 0, 1] = 0.0
+    ref2 = match_full(desc, fmap2, 4, temperature=1.0, std_mode="reference")
+    torch.testing.assert_close(ref2.std, torch.tensor([[2 * 2 / 16 + 1e-5]], dtype=torch.float64))
+
+
+@pytest.mark.parametrize("window", ["grid", "reference"])
+def test_gradcheck_reference_std(window):
+    f0, f1, q = _tiny_problem()
+    centers = torch.tensor([[9.5, 9.5], [13.5, 5.5], [1.5, 21.5], [25.5, 1.5]], dtype=torch.float64)[None]
+    m = Matcher(temperature=0.5, std_mode="reference", window=window, window_frac=0.5)
+
+    def fn(a, b):
+        d = _unit(sample_at_pixels(a, q, (24, 28)), -1)
+        full = m.full(d, _unit(b, 1), 4)
+        win = m.window(d, _unit(b, 1), centers, 4)
+        return full.std, win.std, win.xy
+
+    assert torch.autograd.gradcheck(fn, (f0, f1), eps=1e-6, atol=1e-5)
+
+
+def test_reference_window_offsets_by_hand():
+    # 60 x 80 fine map (320 x 240 image), f = 1/8: int(7.5) = 7 rows, int(10) = 10 columns over +-f normalised units
+    off = matching_mod.reference_window_offsets((60, 80), 0.125, 4, dtype=torch.float64)
+    assert off.shape == (70, 2)
+    torch.testing.assert_close(off[:10, 0], torch.linspace(-20, 20, 10, dtype=torch.float64))  # +-0.125 * 320 / 2
+    torch.testing.assert_close(off[::10, 1], torch.tensor([-15.0, -10, -5, 0, 5, 10, 15], dtype=torch.float64))
+    torch.testing.assert_close(off.mean(0), torch.zeros(2, dtype=torch.float64))  # symmetric about the centre
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        matching_mod.reference_window_offsets((8, 80), 0.125, 4)
+
+
+def test_reference_window_on_a_uniform_map_is_centred_on_any_point():
+    fmap = torch.ones(1, 2, 60, 80, dtype=torch.float64)
+    centers = torch.tensor([[[100.3, 50.7], [161.0, 119.5]]], dtype=torch.float64)  # off the cell grid
+    m = matching_mod.match_window_reference(torch.ones(1, 2, 2, dtype=torch.float64), fmap, centers, 0.125, 4,
+                                            temperature=1.0)
+    torch.testing.assert_close(m.xy, centers)
+    # evenly spaced points: variance spacing^2 (n^2 - 1) / 12 per axis
+    var = (40 / 9) ** 2 * 99 / 12 + 5.0 ** 2 * 48 / 12
+    torch.testing.assert_close(m.var, torch.full((1, 2), var, dtype=torch.float64))
+
+
+def test_reference_window_samples_outside_the_map_get_zero_descriptors():
+    # 8 x 8 map of ones (a 32 x 32 image), f = 1/4: 2 x 2 samples at +-4 px. Centre (0.5, 15.5): the samples at
+    # x = -3.5 fall outside the image (both bilinear neighbours are padding: score 0); those at x = 4.5 score
+    # ln 3. So p = 3/8 at x = 4.5 and 1/8 at x = -3.5 (twice each): E[x] = 0.75 * 4.5 - 0.25 * 3.5 = 2.5.
+    fmap = torch.full((1, 1, 8, 8), math.log(3.0), dtype=torch.float64)
+    m = matching_mod.match_window_reference(torch.ones(1, 1, 1, dtype=torch.float64), fmap,
+                                            torch.tensor([[[0.5, 15.5]]], dtype=torch.float64), 0.25, 4,
+                                            temperature=1.0)
+    torch.testing.assert_close(m.xy, torch.tensor([[[2.5, 15.5]]], dtype=torch.float64))
+    torch.testing.assert_close(m.peak_prob, torch.tensor([[3 / 8]], dtype=torch.float64))
+    assert m.peak_xy[0, 0, 0] == 4.5
+    # var_x = 0.75 * 2^2 + 0.25 * 6^2 = 12, var_y = 16
+    torch.testing.assert_close(m.var, torch.tensor([[28.0]], dtype=torch.float64))
+
+
+@pytest.mark.parametrize("similarity", ["correlation", "neg_distance"])
+def test_gradcheck_reference_window(similarity):
+    f0, f1, q = _tiny_problem()
+    centers = torch.tensor([[9.5, 9.5], [13.5, 5.5], [1.5, 21.5], [27.0, 0.0]], dtype=torch.float64)[None]
+
+    def fn(a, b):
+        d = _unit(sample_at_pixels(a, q, (24, 28)), -1)
+        m = matching_mod.match_window_reference(d, b, centers, 0.5, 4, temperature=0.5, similarity=similarity)
+        return m.xy, m.std
+
+    assert torch.autograd.gradcheck(fn, (f0, f1), eps=1e-6, atol=1e-5)
+
+
+def test_reference_window_batch_equals_loop_and_matches_explicit_sampling():
+    gen = torch.Generator().manual_seed(8)
+    desc = _unit(torch.randn(3, 5, 8, generator=gen, dtype=torch.float64), -1)
+    fmap = torch.randn(3, 8, 12, 16, generator=gen, dtype=torch.float64)
+    centers = torch.rand(3, 5, 2, generator=gen, dtype=torch.float64) * torch.tensor([63.0, 47.0])
+    mb = matching_mod.match_window_reference(desc, fmap, centers, 0.25, 4, temperature=0.3)
+    off = matching_mod.reference_window_offsets((12, 16), 0.25, 4, dtype=torch.float64)
+    for b in range(3):
+        one = matching_mod.match_window_reference(desc[b:b + 1], fmap[b:b + 1], centers[b:b + 1], 0.25, 4, 0.3)
+        torch.testing.assert_close(mb.xy[b:b + 1], one.xy)
+        torch.testing.assert_close(mb.var[b:b + 1], one.var)
+        for i in range(5):  # the same from sample_at_pixels with zero padding written out
+            pts = centers[b, i] + off  # (K, 2)
+            feats = F.grid_sample(fmap[b:b + 1], ((pts + 0.5) * torch.tensor([2 / 64, 2 / 48], dtype=torch.float64)
+                                                 - 1)[None, None], align_corners=False)[0, :, 0].T  # (K, C)
+            p = torch.softmax(feats @ desc[b, i] / 0.3, 0)
+            torch.testing.assert_close(mb.xy[b, i], (p[:, None] * pts).sum(0))
+
+
+def test_matcher_window_modes():
+    desc, fmap = torch.randn(1, 3, 4), torch.randn(1, 4, 16, 16)
+    c = torch.full((1, 3, 2), 30.0)
+    m = Matcher(window="reference", window_frac=0.25)
+    assert m.window(desc, fmap, c, 4).xy.shape == (1, 3, 2)
+    with pytest.raises(ValueError, match="window_frac, not by a cell count"):
+        m.window(desc, fmap, c, 4, n=4)
+    for kw, key in ((dict(window="box"), "window"), (dict(std_mode="px"), "std_mode"),
+                    (dict(window_frac=0.0), "window_frac")):
+        with pytest.raises(ValueError, match=f"model.matching.{key}"):
+            Matcher(**kw)
+    grid = Matcher(temperature=0.1, window_frac=0.25)  # n = window_size((16, 16), 0.25) = 4
+    torch.testing.assert_close(grid.window(desc, fmap, c, 4).xy, match_window(desc, fmap, c, 4, 4, 0.1).xy)

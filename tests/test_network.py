@@ -73,18 +73,113 @@ def test_bad_forward_inputs_name_the_argument():
         net(im, im, torch.zeros(2, 5))
 
 
-def test_forward_keys_follow_the_contract_and_gradients_reach_both_heads():
+def _cells(h, w, s):
+    """Pixel centres (h*w, 2) of a stride-s map, row-major, written out: (s j + (s - 1) / 2, s i + (s - 1) / 2)."""
+    i, j = torch.meshgrid(torch.arange(h), torch.arange(w), indexing="ij")
+    return torch.stack([s * j + (s - 1) / 2, s * i + (s - 1) / 2], -1).reshape(-1, 2).float()
+
+
+def _dist(d, fmap, coords, t):
+    """Softmax of d . fmap / t over the listed cells: (prob (K,), mean (2,), var ())."""
+    p = torch.softmax((fmap.flatten(1).T @ d) / t, 0) if fmap.ndim == 3 else torch.softmax(fmap @ d / t, 0)
+    mean = p @ coords
+    return p, mean, (p * (coords - mean).pow(2).sum(-1)).sum()
+
+
+def _block(fmap, coarse_xy):
+    """The 4 x 4 fine cells inside the coarse cell centred on coarse_xy: (descriptors (16, C), centres (16, 2))."""
+    j, i = int((coarse_xy[0] - 7.5) // 16), int((coarse_xy[1] - 7.5) // 16)
+    cells = fmap[:, 4 * i:4 * i + 4, 4 * j:4 * j + 4]
+    ii, jj = torch.meshgrid(torch.arange(4 * i, 4 * i + 4), torch.arange(4 * j, 4 * j + 4), indexing="ij")
+    return cells.flatten(1).T, torch.stack([4 * jj + 1.5, 4 * ii + 1.5], -1).reshape(-1, 2).float()
+
+
+def _by_hand(out, q, t, normalize=True, cycle="capslight"):
+    """Every output of forward for window_frac = 1/4 on a 64 x 96 image (fine window = the 4 x 4 fine cells of
+    the coarse peak's cell), recomputed from the returned maps with plain softmax sums."""
+    nrm = (lambda v: F.normalize(v, dim=-1)) if normalize else (lambda v: v)
+    want = {k: torch.zeros(q.shape[:2] + ((2,) if k.startswith(("xy", "center")) else ())) for k in C2F_KEYS
+            if not k.startswith("feats")}
+    cc = _cells(4, 6, 16)
+    for b in range(q.shape[0]):
+        f0, f1 = out["feats0"]["fine"][b], out["feats1"]["fine"][b]
+        c0, c1 = out["feats0"]["coarse"][b], out["feats1"]["coarse"][b]
+        for n in range(q.shape[1]):
+            qq = q[b:b + 1, n:n + 1]
+            p, xy1_c, var = _dist(nrm(sample_at_pixels(c0[None], qq, (64, 96))[0, 0]), c1, cc, t)
+            peak1 = cc[p.argmax()]
+            start = xy1_c if cycle == "capslight" else peak1
+            pb, xy0_c, var0 = _dist(nrm(sample_at_pixels(c1[None], start.view(1, 1, 2), (64, 96))[0, 0]), c0, cc, t)
+            desc, coords = _block(f1, peak1)
+            _, xy1_f, var_f = _dist(nrm(sample_at_pixels(f0[None], qq, (64, 96))[0, 0]), desc, coords, t)
+            centre0 = cc[pb.argmax()] if cycle == "capslight" else q[b, n]
+            desc0, coords0 = _block(f0, centre0)
+            _, xy0_f, var0_f = _dist(nrm(sample_at_pixels(f1[None], xy1_f.view(1, 1, 2), (64, 96))[0, 0]), desc0,
+                                     coords0, t)
+            for k, v in (("xy1_c", xy1_c), ("std1_c", var.sqrt()), ("center1_f", peak1), ("xy0_c_cycle", xy0_c),
+                         ("std0_c_cycle", var0.sqrt()), ("xy1_f", xy1_f), ("std1_f", var_f.sqrt()),
+                         ("xy0_f_cycle", xy0_f), ("std0_f_cycle", var0_f.sqrt())):
+                want[k][b, n] = v
+    return want
+
+
+@pytest.mark.parametrize("normalize,cycle", [(True, "capslight"), (False, "capslight"), (True, "reference"),
+                                             (False, "reference")])
+def test_forward_values_follow_the_contract(normalize, cycle):
+    """Every key's value recomputed by hand from the returned maps (a broad temperature, where the coarse peak and
+    the expectation differ, so a swapped window centre or a cycle from the wrong point shows)."""
+    torch.manual_seed(0)
+    t = 0.5 if normalize else 1.0
+    net = _net(temperature=t, window_frac=0.25, normalize=normalize, cycle=cycle).eval()
+    gen = torch.Generator().manual_seed(3)
+    if cycle == "capslight":
+        q = _queries(2, 12, 64, 96, gen)
+    else:  # coarse cell centres: the backward fine window centred on the query is then that cell's 4 x 4 block
+        q = torch.stack([16.0 * torch.randint(0, 6, (2, 12), generator=gen) + 7.5,
+                         16.0 * torch.randint(0, 4, (2, 12), generator=gen) + 7.5], -1)
+    with torch.no_grad():
+        out = net(torch.randn(2, 3, 64, 96, generator=gen), torch.randn(2, 3, 64, 96, generator=gen), q)
+    assert set(out) == C2F_KEYS
+    want = _by_hand(out, q, t, normalize, cycle)
+    for k, v in want.items():
+        torch.testing.assert_close(out[k], v, atol=1e-4, rtol=1e-4, msg=lambda m, k=k: f"{k}: {m}")
+    # the window centre is the coarse peak (a cell centre), not the expectation
+    assert ((out["center1_f"] - 7.5) % 16 == 0).all() and (out["center1_f"] - out["xy1_c"]).abs().max() > 1
+
+
+def test_window_center_expectation_places_the_window_at_the_coarse_expectation():
+    torch.manual_seed(0)
+    net = _net(temperature=0.5, window_center="expectation").eval()
+    gen = torch.Generator().manual_seed(4)
+    q = _queries(1, 10, 64, 96, gen)
+    with torch.no_grad():
+        out = net(torch.randn(1, 3, 64, 96, generator=gen), torch.randn(1, 3, 64, 96, generator=gen), q)
+    torch.testing.assert_close(out["center1_f"], out["xy1_c"])
+    assert ((out["center1_f"] - 7.5) % 16 != 0).any()
+
+
+def test_gradients_reach_both_heads_and_not_the_window_centre():
     net = _net()
     out = net(torch.randn(2, 3, 64, 96), torch.randn(2, 3, 64, 96), _queries(2, 30, 64, 96))
-    assert set(out) == C2F_KEYS
-    for k in C2F_KEYS - {"feats0", "feats1"}:
-        assert out[k].shape == ((2, 30, 2) if k.startswith(("xy", "center")) else (2, 30)), k
-        assert torch.isfinite(out[k]).all()
     assert not out["center1_f"].requires_grad
     (out["xy1_c"].sum() + out["xy1_f"].sum()).backward()
     assert net.net.coarse_head.weight.grad.abs().sum() > 0
     assert net.net.fine_head.weight.grad.abs().sum() > 0
     assert net.net.layer1[0].conv1.weight.grad.abs().sum() > 0
+
+
+def test_forward_from_features_is_forward_on_precomputed_maps():
+    torch.manual_seed(0)
+    net = _net().train()
+    im0, im1, q = torch.randn(2, 3, 64, 96), torch.randn(2, 3, 64, 96), _queries(2, 9, 64, 96)
+    out = net(im0, im1, q)
+    f0, f1 = net.pair_features(im0, im1)
+    leaves = [{k: v.detach().requires_grad_() for k, v in f.items()} for f in (f0, f1)]
+    again = net.forward_from_features(leaves[0], leaves[1], q)
+    for k in C2F_KEYS - {"feats0", "feats1"}:
+        torch.testing.assert_close(again[k], out[k].detach())
+    again["xy1_f"].sum().backward()
+    assert leaves[0]["fine"].grad.abs().sum() > 0 and leaves[1]["fine"].grad.abs().sum() > 0
 
 
 def test_no_c2f_has_no_coarse_level():
@@ -191,12 +286,28 @@ def test_from_config_reads_model_config():
         CAPSNet.from_config({"matching": {"window_center": "middle"}})
 
 
-def test_bf16_autocast_forward_is_finite_float32():
-    net = _net(channels_last=True)
-    with torch.autocast("cpu", dtype=torch.bfloat16):
-        out = net(torch.randn(1, 3, 64, 96), torch.randn(1, 3, 64, 96), _queries(1, 20, 64, 96))
-    for k in ("xy1_c", "xy1_f", "std1_f", "xy0_f_cycle"):
-        assert out[k].dtype == torch.float32 and torch.isfinite(out[k]).all()
+def test_bf16_autocast_forward_agrees_with_fp32():
+    """Float32 outputs under bf16 autocast, close to the fp32 NCHW forward of the same weights (tolerances as in
+    tests/test_precision.py: the coarse expectation within 2 px, the fine one within 0.5 px where the window did not
+    move, the stds within 2%)."""
+    torch.manual_seed(0)
+    ref = _net(channels_last=False).eval()
+    low = _net(channels_last=True).eval()
+    low.load_state_dict(ref.state_dict())
+    gen = torch.Generator().manual_seed(5)
+    im0, im1, q = torch.randn(1, 3, 64, 96, generator=gen), torch.randn(1, 3, 64, 96, generator=gen), \
+        _queries(1, 20, 64, 96, gen)
+    with torch.no_grad():
+        o32 = ref(im0, im1, q)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            o16 = low(im0, im1, q)
+    for k in ("xy1_c", "xy1_f", "std1_f", "xy0_f_cycle", "std1_c"):
+        assert o16[k].dtype == torch.float32 and torch.isfinite(o16[k]).all(), k
+    assert (o16["xy1_c"] - o32["xy1_c"]).abs().max() < 2.0
+    torch.testing.assert_close(o16["std1_c"], o32["std1_c"], rtol=0.02, atol=0)
+    same = (o16["center1_f"] == o32["center1_f"]).all(-1)
+    assert same.float().mean() >= 0.8
+    assert (o16["xy1_f"] - o32["xy1_f"])[same].abs().max() < 0.5
 
 
 class _ShiftedMaps(nn.Module):
@@ -234,3 +345,166 @@ def test_coarse_to_fine_finds_a_constructed_match():
     torch.testing.assert_close(out["xy1_f"], truth, atol=0.05, rtol=0)
     torch.testing.assert_close(out["xy0_f_cycle"], q, atol=0.05, rtol=0)
     assert (out["std1_f"] < 0.5).all()
+
+
+@pytest.mark.parametrize("t", [0.01, 1.0])
+def test_test_time_match_is_the_fine_peak_not_the_expectation(t):
+    """At T = 1 the window's distribution is broad: the expectation is pulled towards the window centre, the peak
+    (what match returns) stays on the true cell, and its score is the peak's probability written out."""
+    gen = torch.Generator().manual_seed(7)
+    H, W, dx, dy = 128, 192, 8, 4
+    fine0 = F.normalize(torch.randn(1, 64, H // 4, W // 4, generator=gen), dim=1)
+    coarse0 = F.normalize(torch.randn(1, 128, H // 16, W // 16, generator=gen), dim=1)
+    net = _net(temperature=t)
+    net.net = _ShiftedMaps(fine0, coarse0, dx, dy)
+    j, i = torch.meshgrid(torch.arange(W // 16 - 2), torch.arange(H // 16 - 1), indexing="xy")
+    q = torch.stack([16.0 * j + 1.5, 16.0 * i + 9.5], -1).reshape(1, -1, 2)
+    truth = q + torch.tensor([4.0 * dx, 4.0 * dy])
+    im0, im1 = torch.zeros(1, 3, H, W), torch.ones(1, 3, H, W)
+    m = net.match(im0, im1, q)
+    torch.testing.assert_close(m["xy1"], truth)
+    # the score: the peak's probability among the window's cells (n = 0.125 * 32 = 4: the 4 x 4 fine cells of the
+    # coarse peak's cell), the true cell's correlation being 1
+    f1 = net.net.maps[1]["fine"][0]
+    for n in range(q.shape[1]):
+        d = F.normalize(sample_at_pixels(fine0, q[:, n:n + 1], (H, W))[0, 0], dim=0)
+        desc, _ = _block(f1, m["xy1_c"][0, n])
+        p = torch.softmax(desc @ d / t, 0)
+        torch.testing.assert_close(m["score"][0, n], p.max())
+    if t == 1.0:
+        out = net(im0, im1, q)
+        assert (out["xy1_f"] - truth).abs().max() > 1.0  # the expectation is elsewhere: the test can tell
+
+
+def test_normalize_false_gives_raw_maps_and_unit_test_time_descriptors():
+    torch.manual_seed(0)
+    net = _net(normalize=False).eval()
+    img = torch.randn(1, 3, 64, 96)
+    f = net.features(img)
+    raw = net.net(img)
+    for k in f:
+        torch.testing.assert_close(f[k], raw[k].float())
+    assert not torch.allclose(f["fine"].norm(dim=1), torch.ones(1, 16, 24))
+    d = net.describe(f, torch.tensor([[[3.0, 7.5]]]), (64, 96))
+    torch.testing.assert_close(d.norm(dim=-1), torch.ones(1, 1))
+
+
+def test_reference_window_is_used_by_forward_and_match():
+    from capslight.models.matching import match_window_reference
+
+    torch.manual_seed(0)
+    net = _net(window="reference", window_frac=0.25, temperature=0.5).eval()
+    gen = torch.Generator().manual_seed(6)
+    im0, im1, q = torch.randn(1, 3, 64, 96, generator=gen), torch.randn(1, 3, 64, 96, generator=gen), \
+        _queries(1, 8, 64, 96, gen)
+    with torch.no_grad():
+        out = net(im0, im1, q)
+        d0 = F.normalize(sample_at_pixels(out["feats0"]["fine"], q, (64, 96)), dim=-1)
+        want = match_window_reference(d0, out["feats1"]["fine"], out["center1_f"], 0.25, 4, 0.5)
+        m = net.match(im0, im1, q)
+    torch.testing.assert_close(out["xy1_f"], want.xy)
+    torch.testing.assert_close(m["xy1"], want.peak_xy)
+    off = m["xy1"] - out["center1_f"]  # a sample point of the 4 x 6 grid of +-12 px x +-8 px around the centre
+    assert (off[..., 0].abs() <= 12 + 1e-4).all() and (off[..., 1].abs() <= 8 + 1e-4).all()
+
+
+def test_reference_decoder_structure_and_resolution():
+    torch.manual_seed(0)
+    net = _net(decoder="reference", normalize=False)
+    seen = {}
+    for name in ("up3", "fuse2", "up2", "fuse1"):
+        getattr(net.net, name).register_forward_hook(lambda m, i, o, name=name: seen.update({name: i[0].shape}))
+    img = torch.randn(2, 3, 64, 96)
+    f = net.features(img)
+    assert f["coarse"].shape == (2, 16, 4, 6) and f["fine"].shape == (2, 8, 16, 24)
+    # up-sample first: the 3x3 "up" convolutions run at the higher resolution (stride 8, then 4)
+    assert seen["up3"][-2:] == (8, 12) and seen["up2"][-2:] == (16, 24)
+    assert seen["fuse2"][1] == 128 + 512 and seen["fuse1"][1] == 64 + 256  # skip + the fixed widths 512 / 256
+    for head in (net.net.coarse_head, net.net.fine_head, net.net.up3, net.net.fuse1):
+        conv, bn, act = head
+        assert conv.bias is not None and isinstance(bn, nn.BatchNorm2d) and isinstance(act, nn.ELU)
+    # ELU heads: values > -1, some negative (raw maps with normalize=False)
+    assert f["fine"].min() > -1 and (f["fine"] < 0).any()
+    light = _net()
+    assert isinstance(light.net.fine_head, nn.Conv2d) and light.net.up3[0].bias is None
+    assert isinstance(light.net.up3[2], nn.ReLU)
+    with pytest.raises(ValueError, match="model.decoder"):
+        _net(decoder="heavy")
+
+
+def test_pair_batchnorm_separate_uses_per_image_statistics():
+    torch.manual_seed(0)
+    img0, img1 = torch.randn(1, 3, 64, 96), 3 * torch.randn(1, 3, 64, 96) + 1
+    for mode in ("joint", "separate"):
+        net = _net(pair_batchnorm=mode).train()
+        f0, f1 = net.pair_features(img0, img1)
+        alone0, alone1 = net.features(img0), net.features(img1)
+        both = net.features(torch.cat([img0, img1]))
+        for k in f0:
+            if mode == "separate":
+                torch.testing.assert_close(f0[k], alone0[k])
+                torch.testing.assert_close(f1[k], alone1[k])
+            else:
+                torch.testing.assert_close(f0[k], both[k][:1])
+                assert not torch.allclose(f0[k], alone0[k], atol=1e-3)
+    with pytest.raises(ValueError, match="model.pair_batchnorm"):
+        _net(pair_batchnorm="shared")
+
+
+def test_full_fine_search_finds_a_match_outside_the_coarse_window():
+    """The coarse maps point one coarse cell too far left; the fine maps are right. The window search stays
+    near the wrong coarse cell, the full search (the authors' test time) finds the true fine cell."""
+    gen = torch.Generator().manual_seed(9)
+    H, W, dx, dy = 128, 192, 16, 8  # true shift (64, 32) px
+    fine0 = F.normalize(torch.randn(1, 64, H // 4, W // 4, generator=gen), dim=1)
+    coarse0 = F.normalize(torch.randn(1, 128, H // 16, W // 16, generator=gen), dim=1)
+    nets = {}
+    for mode in ("window", "full"):
+        net = _net(temperature=0.1, test_fine_search=mode)
+        net.net = _ShiftedMaps(fine0, coarse0, dx, dy)
+        net.net.maps[1]["coarse"] = torch.roll(coarse0, (dy // 4, dx // 4 - 1), (2, 3))  # one cell short in x
+        nets[mode] = net
+    q = torch.tensor([[[20.5, 24.5], [41.5, 9.5], [60.0, 40.0]]])
+    truth_cell = torch.floor((q + torch.tensor([64.0, 32.0])) / 4) * 4 + 1.5
+    im0, im1 = torch.zeros(1, 3, H, W), torch.ones(1, 3, H, W)
+    full = nets["full"].match(im0, im1, q)
+    win = nets["window"].match(im0, im1, q)
+    torch.testing.assert_close(full["xy1"], truth_cell)
+    assert ((win["xy1"] - truth_cell).abs().amax(-1) > 8).all()
+    torch.testing.assert_close(full["xy1_c"], win["xy1_c"])
+    with pytest.raises(ValueError, match="model.test_fine_search"):
+        _net(test_fine_search="everywhere")
+
+
+def test_from_config_reads_the_reference_switches():
+    from capslight.config import validate
+
+    cfg = OmegaConf.structured(ModelConfig)
+    assert (cfg.matching.normalize, cfg.matching.std_mode, cfg.matching.cycle, cfg.matching.window, cfg.decoder,
+            cfg.pair_batchnorm, cfg.test_fine_search) == (True, "total_px", "capslight", "grid", "light", "joint",
+                                                          "window")
+    cfg.backbone.coarse_dim, cfg.backbone.fine_dim = 8, 8
+    cfg.matching.normalize, cfg.matching.temperature = False, 1.0
+    cfg.matching.std_mode, cfg.matching.cycle, cfg.matching.window = "reference", "reference", "reference"
+    cfg.decoder, cfg.pair_batchnorm, cfg.test_fine_search = "reference", "separate", "full"
+    net = CAPSNet.from_config(cfg)
+    assert not net.normalize and net.matcher.std_mode == "reference" and net.cycle == "reference"
+    assert net.matcher.window_mode == "reference" and net.net.decoder == "reference"
+    assert net.pair_batchnorm == "separate" and net.test_fine_search == "full"
+    out = net(torch.randn(1, 3, 64, 96), torch.randn(1, 3, 64, 96), _queries(1, 5, 64, 96))
+    assert all(torch.isfinite(out[k]).all() for k in C2F_KEYS - {"feats0", "feats1"})
+    with pytest.raises(ValueError, match="model.matching.cycle"):
+        CAPSNet.from_config({"matching": {"cycle": "loop"}})
+    with pytest.raises(ValueError, match="model.matching.std_mode"):
+        CAPSNet.from_config({"matching": {"std_mode": "px"}})
+    # validate names each bad switch (other errors of the bare schema may come with them)
+    from capslight.config import TrainConfig
+
+    tc = OmegaConf.structured(TrainConfig)
+    tc.model.matching.cycle, tc.model.decoder, tc.model.test_fine_search = "loop", "heavy", "everywhere"
+    tc.model.matching.window, tc.model.matching.window_frac = "reference", 0.02
+    with pytest.raises(ValueError) as exc:
+        validate(tc)
+    for key in ("model.matching.cycle='loop'", "model.decoder='heavy'", "model.test_fine_search='everywhere'",
+                "model.matching.window=reference"):
+        assert key in str(exc.value), key

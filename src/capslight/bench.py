@@ -55,8 +55,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from capslight.models.matching import Matcher, match_window, window_size
 from capslight.models.matching import WindowCorrelation as _WindowCorrelation  # noqa: F401 (tests use it)
-from capslight.models.matching import match_window
 
 __all__ = [
     "BenchConfig",
@@ -379,6 +379,21 @@ def naive_match_window(desc0, fmap1, center_xy, n: int, stride: int, temperature
     return MatchResult(xy=mean, var=var, std=torch.sqrt(var.clamp_min(1e-12)), peak_xy=peak, peak_prob=pmax)
 
 
+class NaiveWindowMatcher(Matcher):
+    """A :class:`~capslight.models.matching.Matcher` whose grid window is :func:`naive_match_window`."""
+
+    @classmethod
+    def like(cls, m: Matcher) -> NaiveWindowMatcher:
+        return cls(m.similarity, m.temperature, m.window_impl, m.window_dense_max_elems, std_mode=m.std_mode,
+                   window=m.window_mode, window_frac=m.window_frac)
+
+    def window(self, desc0, fmap1, center_xy, stride: int, n: int | None = None):
+        if self.window_mode != "grid" or self.std_mode != "total_px":
+            raise ValueError("the naive window covers window='grid', std_mode='total_px' only")
+        n = window_size(tuple(fmap1.shape[-2:]), self.window_frac) if n is None else n
+        return naive_match_window(desc0, fmap1, center_xy, n, stride, self.temperature, self.similarity)
+
+
 def lowmem_match_window(desc0, fmap1, center_xy, n: int, stride: int, temperature: float = 1.0,
                         similarity: str = "correlation", chunk_elems: int = 2**22):
     """:func:`capslight.models.matching.match_window` forced onto its low-memory path (``impl="lowmem"``)."""
@@ -444,31 +459,22 @@ def _worker_train(spec: dict[str, Any]) -> dict[str, Any]:
             keys = sorted(feats)
             torch.autograd.backward([feats[k] for k in keys], [grads[k] for k in keys])
     elif part in ("matching", "matching_naive", "matching_dense", "matching_lowmem"):
-        # The real CAPSNet.forward, with the backbone replaced by precomputed unit maps (leaves of the graph):
-        # what is timed is the matching layer and the loss, forward and backward, down to the feature maps.
-        b = batch["image0"].shape[0]
+        # CAPSNet.forward_from_features on precomputed maps (leaves of the graph): what is timed is the matching
+        # layer and the loss, forward and backward, down to the feature maps.
         with torch.no_grad(), _autocast(dev, prec):
-            both = net.features(torch.cat([batch["image0"], batch["image1"]], 0))
-        leaves = {k: v.detach().clone() for k, v in both.items()}
-        calls = []
-
-        def precomputed(image0, image1):
-            calls.append(1)
-            f = {k: v.requires_grad_(True) for k, v in leaves.items()}
-            return {k: v[:b] for k, v in f.items()}, {k: v[b:] for k, v in f.items()}
-
-        net._pair_features = precomputed  # instance attribute shadows the method
+            f0, f1 = net.pair_features(batch["image0"], batch["image1"])
+        leaves = [{k: v.detach().clone().requires_grad_(True) for k, v in f.items()} for f in (f0, f1)]
         if part == "matching_naive":
-            m = net.matcher
-            net.matcher.window = lambda d, f, c, n, s: naive_match_window(d, f, c, n, s, m.temperature, m.similarity)
+            net.matcher = NaiveWindowMatcher.like(net.matcher)
         elif part in ("matching_dense", "matching_lowmem"):
             net.matcher.window_impl = part.removeprefix("matching_")  # "matching": the configured default (auto)
 
         def fn():
-            for v in leaves.values():
-                v.grad = None
+            for f in leaves:
+                for v in f.values():
+                    v.grad = None
             with _autocast(dev, prec):
-                out = net(batch["image0"], batch["image1"], batch["query0"])
+                out = net.forward_from_features(leaves[0], leaves[1], batch["query0"])
                 total = loss_fn(out, batch)["total"]
             total.backward()
     else:
@@ -479,8 +485,6 @@ def _worker_train(spec: dict[str, Any]) -> dict[str, Any]:
         fn()
     with _PeakMemory(dev) as mem:
         timing = time_fn(fn, iters, 0, dev)
-    if part.startswith("matching") and not calls:
-        raise RuntimeError("CAPSNet.forward no longer calls _pair_features: the matching benchmark must be updated")
     res = {**timing, "peak_mem_mb": mem.peak_mb, "mem_method": mem.method}
     if part == "step" and prec == "bf16":
         res["finite"] = bool(all(torch.isfinite(p).all() for p in net.parameters()))

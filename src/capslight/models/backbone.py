@@ -1,8 +1,17 @@
 """ResUNet feature extractor of CAPS (Sec. 3.5): a torchvision ResNet truncated after ``layer3``.
 
-* coarse head: one 1x1 convolution on ``layer3`` (stride 16) -> ``coarse_dim`` channels;
-* fine head: ``layer3`` up-sampled x2 and fused with ``layer2`` (stride 8), up-sampled x2 again and fused with
-  ``layer1`` (stride 4), then a 1x1 convolution -> ``fine_dim`` channels.
+Two decoders (``model.decoder``):
+
+* ``light`` (capslight's default): coarse head one 1x1 convolution on ``layer3`` (stride 16) -> ``coarse_dim``;
+  fine head: ``layer3`` reduced to ``layer2``'s width by a 3x3 conv-BN-ReLU *then* up-sampled x2 and fused with
+  ``layer2`` (stride 8), the same again with ``layer1`` (stride 4), then a plain 1x1 convolution -> ``fine_dim``.
+  Decoder widths follow the backbone (``layer2``/``layer1`` channels). Convolving before up-sampling runs the 3x3
+  convolutions at the lower resolution.
+* ``reference`` (the authors' ResUNet): every convolution has a bias and is followed by BatchNorm + ELU, heads
+  included; each decoder stage up-samples x2 *first* and then applies its 3x3 convolution at the higher resolution;
+  fixed decoder widths 512 (stride 8) and 256 (stride 4); skip features come first in each concatenation. The
+  up-sampling keeps capslight's ``align_corners=False`` (the pixel convention; the authors use ``True``). For
+  ResNet-50 the widths are the same as ``light``'s; for ResNet-18/34 they are wider.
 
 **Any image size.** The input is zero-padded at the bottom and right to a multiple of 16 (zero is the ImageNet
 mean after normalisation), and each map is cropped back to ``ceil(H / stride) x ceil(W / stride)`` cells: the
@@ -24,7 +33,7 @@ import torch.nn.functional as F
 import torchvision
 from torch import nn
 
-__all__ = ["ResUNet", "COARSE_STRIDE", "FINE_STRIDE", "covered_hw", "load_resnet_weights"]
+__all__ = ["ResUNet", "COARSE_STRIDE", "FINE_STRIDE", "DECODERS", "covered_hw", "load_resnet_weights"]
 
 COARSE_STRIDE = 16
 FINE_STRIDE = 4
@@ -32,6 +41,8 @@ FINE_STRIDE = 4
 _CHANNELS = {"resnet18": (64, 128, 256), "resnet34": (64, 128, 256), "resnet50": (256, 512, 1024)}
 # ResNet parts we keep; everything else (layer4, fc) is dropped.
 _KEPT_PREFIXES = ("conv1.", "bn1.", "layer1.", "layer2.", "layer3.")
+DECODERS = ("light", "reference")
+_REFERENCE_WIDTHS = (256, 512)  # the authors' decoder widths at stride 4 and stride 8, for every backbone
 
 
 def covered_hw(fmap: torch.Tensor, stride: int) -> tuple[int, int]:
@@ -43,6 +54,13 @@ class _ConvBNReLU(nn.Sequential):
     def __init__(self, cin: int, cout: int, k: int = 3):
         conv = nn.Conv2d(cin, cout, k, padding=k // 2, bias=False)
         super().__init__(conv, nn.BatchNorm2d(cout), nn.ReLU(True))
+
+
+class _ConvBNELU(nn.Sequential):
+    """The reference decoder's unit: convolution with bias, BatchNorm, ELU."""
+
+    def __init__(self, cin: int, cout: int, k: int = 3):
+        super().__init__(nn.Conv2d(cin, cout, k, padding=k // 2, bias=True), nn.BatchNorm2d(cout), nn.ELU(True))
 
 
 def load_resnet_weights(resnet: nn.Module, name: str, weights: str | None) -> None:
@@ -101,13 +119,16 @@ class ResUNet(nn.Module):
         coarse_dim, fine_dim: output channels of the two heads.
         with_coarse: False drops the coarse head (single-scale ablation ``no_c2f``): no unused parameter.
         channels_last: run the backbone in channels-last memory format (weights and input).
+        decoder: ``light`` | ``reference`` (see the module docstring).
     """
 
     def __init__(self, name: str = "resnet18", weights: str | None = None, coarse_dim: int = 128,
-                 fine_dim: int = 128, with_coarse: bool = True, channels_last: bool = False):
+                 fine_dim: int = 128, with_coarse: bool = True, channels_last: bool = False, decoder: str = "light"):
         super().__init__()
         if name not in _CHANNELS:
             raise ValueError(f"model.backbone.name={name!r} is not one of {tuple(_CHANNELS)}")
+        if decoder not in DECODERS:
+            raise ValueError(f"model.decoder={decoder!r} is not one of {DECODERS}")
         if coarse_dim <= 0 or fine_dim <= 0:
             raise ValueError(f"model.backbone coarse_dim={coarse_dim} and fine_dim={fine_dim} must be > 0")
         resnet = torchvision.models.get_model(name, weights=None)
@@ -115,12 +136,22 @@ class ResUNet(nn.Module):
         c1, c2, c3 = _CHANNELS[name]
         self.stem = nn.Sequential(resnet.conv1, resnet.bn1, resnet.relu, resnet.maxpool)
         self.layer1, self.layer2, self.layer3 = resnet.layer1, resnet.layer2, resnet.layer3
-        self.coarse_head = nn.Conv2d(c3, coarse_dim, 1) if with_coarse else None
-        self.up3 = _ConvBNReLU(c3, c2)
-        self.fuse2 = _ConvBNReLU(2 * c2, c2)
-        self.up2 = _ConvBNReLU(c2, c1)
-        self.fuse1 = _ConvBNReLU(2 * c1, c1)
-        self.fine_head = nn.Conv2d(c1, fine_dim, 1)
+        self.decoder = decoder
+        if decoder == "light":
+            self.coarse_head = nn.Conv2d(c3, coarse_dim, 1) if with_coarse else None
+            self.up3 = _ConvBNReLU(c3, c2)
+            self.fuse2 = _ConvBNReLU(2 * c2, c2)
+            self.up2 = _ConvBNReLU(c2, c1)
+            self.fuse1 = _ConvBNReLU(2 * c1, c1)
+            self.fine_head = nn.Conv2d(c1, fine_dim, 1)
+        else:
+            d1, d2 = _REFERENCE_WIDTHS
+            self.coarse_head = _ConvBNELU(c3, coarse_dim, 1) if with_coarse else None
+            self.up3 = _ConvBNELU(c3, d2)
+            self.fuse2 = _ConvBNELU(c2 + d2, d2)
+            self.up2 = _ConvBNELU(d2, d1)
+            self.fuse1 = _ConvBNELU(c1 + d1, d1)
+            self.fine_head = _ConvBNELU(d1, fine_dim, 1)
         self.coarse_dim = coarse_dim if with_coarse else 0
         self.fine_dim = fine_dim
         self.channels_last = channels_last
@@ -150,8 +181,12 @@ class ResUNet(nn.Module):
         x1 = self.layer1(self.stem(x))
         x2 = self.layer2(x1)
         x3 = self.layer3(x2)
-        y = self.fuse2(torch.cat([self._up(self.up3(x3), x2), x2], 1))  # reduce channels, then up-sample
-        y = self.fuse1(torch.cat([self._up(self.up2(y), x1), x1], 1))
+        if self.decoder == "light":
+            y = self.fuse2(torch.cat([self._up(self.up3(x3), x2), x2], 1))  # reduce channels, then up-sample
+            y = self.fuse1(torch.cat([self._up(self.up2(y), x1), x1], 1))
+        else:
+            y = self.fuse2(torch.cat([x2, self.up3(self._up(x3, x2))], 1))  # up-sample, then convolve
+            y = self.fuse1(torch.cat([x1, self.up2(self._up(y, x1))], 1))
         fh, fw = math.ceil(h / FINE_STRIDE), math.ceil(w / FINE_STRIDE)
         out = {"fine": self.fine_head(y)[..., :fh, :fw].contiguous()}
         if self.coarse_head is not None:

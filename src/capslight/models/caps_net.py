@@ -1,24 +1,29 @@
 """The CAPS network with coarse-to-fine matching (Sec. 3.3, 3.5).
 
-Descriptors are L2-normalised per location before any correlation (as the reference implementation does). The
-correlation of unit vectors lies in [-1, 1], so the temperature sets how peaked the match distribution can
-get: the default ``model.matching.temperature = 0.1`` allows a probability ratio of up to ``e^20`` between the
-best and the worst cell, enough for a sub-cell peak, while a random network still starts from a broad
-distribution whose gradient reaches many cells (with T = 1 the distribution can never be sharper than a factor
-``e^2``, and a small network does not learn).
+By default (``model.matching.normalize = true``) descriptors are L2-normalised per location before any
+correlation; the authors' implementation does not normalise and has no temperature (``normalize = false``,
+``temperature = 1``, see ``docs/reference-differences.md``). The correlation of unit vectors lies in [-1, 1], so
+the temperature sets how peaked the match distribution can get: the default ``model.matching.temperature = 0.1``
+allows a probability ratio of up to ``e^20`` between the best and the worst cell, enough for a sub-cell peak, while
+a random network still starts from a broad distribution whose gradient reaches many cells (with T = 1 the
+distribution can never be sharper than a factor ``e^2``, and a small network does not learn).
 
 ``forward`` (training) produces, for queries ``query0`` in image 0:
 
 * coarse 0->1: expectation over the whole coarse map of image 1 -> ``xy1_c``, ``std1_c``;
-* coarse 1->0 (cycle): the coarse descriptor of image 1 sampled at ``xy1_c`` matched over image 0's coarse
-  map;
-* fine 0->1: expectation in the ``n x n`` fine window (``n = round(window_frac * min(fine h, w))``) centred at
-  the coarse peak (``window_center = argmax``, the paper) or the coarse expectation, detached -> ``xy1_f``;
+* coarse 1->0 (cycle): the coarse descriptor of image 1 sampled at ``xy1_c`` (``model.matching.cycle =
+  capslight``) or at the fine window's centre ``center1_f`` (``reference``: the coarse peak) matched over image 0's
+  coarse map;
+* fine 0->1: expectation in the fine window (``model.matching.window``: ``grid``, an ``n x n`` block of cells,
+  ``n`` even and about ``window_frac * min(fine h, w)``; ``reference``, bilinear samples) centred at the coarse
+  peak (``window_center = argmax``, the paper) or the coarse expectation, detached -> ``xy1_f``;
 * fine 1->0 (cycle): the fine descriptor of image 1 at ``xy1_f`` matched in image 0's window centred at the
-  coarse 1->0 peak.
+  coarse 1->0 peak (``cycle = capslight``) or at the query itself (``reference``: the window always contains the
+  target of the cycle).
 
 With ``coarse_to_fine = False`` (ablation ``no_c2f``) the network has no coarse head and the fine level is
 matched over the whole fine map. Keys follow ``docs/contracts.md`` ("Network outputs").
+:meth:`CAPSNet.forward_from_features` is the same pass on precomputed maps (the benchmark times it alone).
 """
 
 from __future__ import annotations
@@ -33,9 +38,9 @@ from torch import nn
 from capslight.config import cfg_get
 from capslight.geometry import check_points_inside, sample_at_pixels
 from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE, ResUNet, covered_hw
-from capslight.models.matching import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResult, window_size
+from capslight.models.matching import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResult
 
-__all__ = ["CAPSNet", "DESCRIPTOR_LEVELS", "descriptor_levels"]
+__all__ = ["CAPSNet", "DESCRIPTOR_LEVELS", "descriptor_levels", "CYCLES", "PAIR_BATCHNORM", "TEST_FINE_SEARCH"]
 
 _STRIDES = {"coarse": COARSE_STRIDE, "fine": FINE_STRIDE}
 DESCRIPTOR_LEVELS = ("coarse", "fine")  # the order of the concatenated test-time descriptor
@@ -51,6 +56,11 @@ def descriptor_levels(levels: tuple[str, ...] | list[str] | None) -> tuple[str, 
     return tuple(k for k in DESCRIPTOR_LEVELS if k in levels)
 
 
+PAIR_BATCHNORM = ("joint", "separate")
+TEST_FINE_SEARCH = ("window", "full")
+CYCLES = ("capslight", "reference")
+
+
 class CAPSNet(nn.Module):
     """ResUNet features + differentiable coarse-to-fine matching.
 
@@ -61,28 +71,50 @@ class CAPSNet(nn.Module):
         similarity, temperature: of the matching layer (see :mod:`capslight.models.matching`).
         window_frac: fine window side as a fraction of the fine map's shorter side.
         window_center: ``argmax`` (the paper) | ``expectation`` of the coarse distribution.
-        window_impl, window_dense_max_elems: how the fine window's scores are computed (``auto`` | ``dense`` |
+        window_impl, window_dense_max_elems: how the grid window's scores are computed (``auto`` | ``dense`` |
             ``lowmem``, see :func:`~capslight.models.matching.match_window`).
         coarse_to_fine: False: single-scale ablation (only the fine map, searched over the whole image).
         channels_last: channels-last memory format for the backbone.
+        normalize: L2-normalise the dense maps and the sampled query descriptors (False: the authors' raw maps).
+        std_mode: ``total_px`` | ``reference`` (:func:`~capslight.models.matching.match_std`).
+        cycle: ``capslight`` | ``reference``: where the backward (cycle) matches start (module docstring).
+        window: ``grid`` | ``reference``: the fine window (:class:`~capslight.models.matching.Matcher`).
+        decoder: ``light`` | ``reference`` (:mod:`capslight.models.backbone`).
+        pair_batchnorm: ``joint``: the two images of a pair go through the backbone as one batch (BatchNorm
+            statistics over both) | ``separate``: two passes, statistics per image (the authors').
+        test_fine_search: test-time fine nearest neighbour in the ``window`` around the coarse peak | over the
+            ``full`` fine map (the authors').
     """
 
     def __init__(self, backbone: str = "resnet18", weights: str | None = None, coarse_dim: int = 128,
                  fine_dim: int = 128, similarity: str = "correlation", temperature: float = 0.1,
                  window_frac: float = 0.125, window_center: str = "argmax", coarse_to_fine: bool = True,
                  channels_last: bool = False, window_impl: str = "auto",
-                 window_dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS):
+                 window_dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS, normalize: bool = True,
+                 std_mode: str = "total_px", cycle: str = "capslight", window: str = "grid",
+                 decoder: str = "light", pair_batchnorm: str = "joint", test_fine_search: str = "window"):
         super().__init__()
         if window_center not in ("argmax", "expectation"):
             raise ValueError(f"model.matching.window_center={window_center!r} is not argmax|expectation")
         if not 0 < window_frac <= 1:
             raise ValueError(f"model.matching.window_frac={window_frac} must be in (0, 1]")
+        if cycle not in CYCLES:
+            raise ValueError(f"model.matching.cycle={cycle!r} is not one of {CYCLES}")
+        if pair_batchnorm not in PAIR_BATCHNORM:
+            raise ValueError(f"model.pair_batchnorm={pair_batchnorm!r} is not one of {PAIR_BATCHNORM}")
+        if test_fine_search not in TEST_FINE_SEARCH:
+            raise ValueError(f"model.test_fine_search={test_fine_search!r} is not one of {TEST_FINE_SEARCH}")
         self.net = ResUNet(backbone, weights, coarse_dim, fine_dim, with_coarse=coarse_to_fine,
-                           channels_last=channels_last)
-        self.matcher = Matcher(similarity, temperature, window_impl, window_dense_max_elems)
+                           channels_last=channels_last, decoder=decoder)
+        self.matcher = Matcher(similarity, temperature, window_impl, window_dense_max_elems, std_mode=std_mode,
+                               window=window, window_frac=window_frac)
         self.window_frac = float(window_frac)
         self.window_center = window_center
         self.coarse_to_fine = bool(coarse_to_fine)
+        self.normalize = bool(normalize)
+        self.cycle = cycle
+        self.pair_batchnorm = pair_batchnorm
+        self.test_fine_search = test_fine_search
 
     @classmethod
     def from_config(cls, cfg: Any) -> CAPSNet:
@@ -98,6 +130,10 @@ class CAPSNet(nn.Module):
             channels_last=bool(cfg_get(cfg, "channels_last", False)),
             window_impl=cfg_get(m, "window_impl", "auto"),
             window_dense_max_elems=int(cfg_get(m, "window_dense_max_elems", WINDOW_DENSE_MAX_ELEMS)),
+            normalize=bool(cfg_get(m, "normalize", True)), std_mode=cfg_get(m, "std_mode", "total_px"),
+            cycle=cfg_get(m, "cycle", "capslight"), window=cfg_get(m, "window", "grid"),
+            decoder=cfg_get(cfg, "decoder", "light"), pair_batchnorm=cfg_get(cfg, "pair_batchnorm", "joint"),
+            test_fine_search=cfg_get(cfg, "test_fine_search", "window"),
         )
 
     @property
@@ -107,34 +143,38 @@ class CAPSNet(nn.Module):
 
     # ----------------------------------------------------------------------------------------------- features
     def features(self, image: torch.Tensor) -> dict[str, torch.Tensor]:
-        """``image (B, 3, H, W)`` -> unit-norm (per location, float32) maps.
+        """``image (B, 3, H, W)`` -> float32 maps, unit-norm per location (raw with ``normalize=False``).
 
         ``{"coarse": (B, Cc, H/16, W/16), "fine": (B, Cf, H/4, W/4)}`` (sides rounded up when ``H, W`` are
         not multiples of 16, see :mod:`capslight.models.backbone`); no ``"coarse"`` without the coarse level.
         """
         maps = self.net(image)
+        if not self.normalize:
+            return {k: v.float() for k, v in maps.items()}
         # Normalise in float32: under bf16 autocast the norm of 128 bf16 squares loses precision.
         return {k: F.normalize(v.float(), dim=1) for k, v in maps.items()}
 
-    def _sample(self, fmap: torch.Tensor, xy: torch.Tensor, level: str) -> torch.Tensor:
-        """Unit descriptors ``(B, N, C)`` bilinearly sampled at pixel coords ``xy`` of the level's map."""
+    def _sample(self, fmap: torch.Tensor, xy: torch.Tensor, level: str, unit: bool | None = None) -> torch.Tensor:
+        """Descriptors ``(B, N, C)`` bilinearly sampled at pixel coords ``xy`` of the level's map, L2-normalised
+        when ``unit`` (default: ``self.normalize``)."""
         d = sample_at_pixels(fmap, xy, covered_hw(fmap, _STRIDES[level]))
-        return F.normalize(d, dim=-1)
+        return F.normalize(d, dim=-1) if (self.normalize if unit is None else unit) else d
 
     def describe(self, feats: dict[str, torch.Tensor], xy: torch.Tensor, image_hw: tuple[int, int],
                  levels: tuple[str, ...] | list[str] | None = None) -> torch.Tensor:
         """Hierarchical descriptors ``(B, N, Cc + Cf)`` at pixel coords ``xy (B, N, 2)`` of an image.
 
-        Coarse and fine descriptors are sampled bilinearly, each L2-normalised, concatenated and divided by
-        sqrt(2), so the result has unit norm (the paper's test-time descriptor). ``levels`` picks a subset
-        (``("coarse",)`` or ``("fine",)``: one unit descriptor of that level), e.g. to see what each level adds.
+        Coarse and fine descriptors are sampled bilinearly, each L2-normalised (also with ``normalize=False``:
+        this is the test-time descriptor for nearest-neighbour matching), concatenated and divided by sqrt(2), so
+        the result has unit norm (the paper's test-time descriptor). ``levels`` picks a subset (``("coarse",)`` or
+        ``("fine",)``: one unit descriptor of that level), e.g. to see what each level adds.
         """
         check_points_inside("xy", xy, image_hw)
         wanted = descriptor_levels(levels)
         missing = [k for k in wanted if k not in feats]
         if levels is not None and missing:
             raise ValueError(f"levels={list(wanted)} but feats has no {missing} (keys {list(feats)})")
-        parts = [self._sample(feats[k], xy, k) for k in wanted if k in feats]
+        parts = [self._sample(feats[k], xy, k, unit=True) for k in wanted if k in feats]
         if not parts:
             raise ValueError(f"feats has neither 'coarse' nor 'fine' (keys {list(feats)})")
         return torch.cat(parts, -1) / math.sqrt(len(parts))
@@ -154,16 +194,16 @@ class CAPSNet(nn.Module):
                              f"query0 {query0.shape[0]}")
         check_points_inside("query0", query0, tuple(image0.shape[-2:]))
 
-    def _pair_features(self, image0: torch.Tensor, image1: torch.Tensor):
-        if image0.shape == image1.shape:
+    def pair_features(self, image0: torch.Tensor,
+                      image1: torch.Tensor) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+        """:meth:`features` of both images: one backbone pass over the concatenated pair (``pair_batchnorm =
+        joint``, when the shapes agree) or one pass per image (``separate``, or images of different sizes)."""
+        if self.pair_batchnorm == "joint" and image0.shape == image1.shape:
             # One backbone pass for both images (and batch-norm statistics over the pair).
             both = self.features(torch.cat([image0, image1], 0))
             b = image0.shape[0]
             return {k: v[:b] for k, v in both.items()}, {k: v[b:] for k, v in both.items()}
         return self.features(image0), self.features(image1)
-
-    def _window_n(self, fine: torch.Tensor) -> int:
-        return window_size(tuple(fine.shape[-2:]), self.window_frac)
 
     def _center(self, m: MatchResult) -> torch.Tensor:
         return (m.peak_xy if self.window_center == "argmax" else m.xy).detach()
@@ -177,8 +217,18 @@ class CAPSNet(nn.Module):
             query0: ``(B, N, 2)`` pixel coordinates in image 0.
         """
         self._check_inputs(image0, image1, query0)
-        feats0, feats1 = self._pair_features(image0, image1)
+        feats0, feats1 = self.pair_features(image0, image1)
+        return self.forward_from_features(feats0, feats1, query0)
+
+    def forward_from_features(self, feats0: dict[str, torch.Tensor], feats1: dict[str, torch.Tensor],
+                              query0: torch.Tensor) -> dict[str, Any]:
+        """The matching part of :meth:`forward` on precomputed :meth:`features` maps (differentiable in them).
+
+        ``feats0``/``feats1``: ``{"coarse": (B, Cc, h16, w16), "fine": (B, Cf, h4, w4)}`` (no ``"coarse"``
+        without the coarse level); ``query0 (B, N, 2)`` pixels of image 0. Returns the keys of :meth:`forward`.
+        """
         f0, f1 = feats0["fine"], feats1["fine"]
+        check_points_inside("query0", query0, covered_hw(f0, FINE_STRIDE))
         out: dict[str, Any] = {"feats0": feats0, "feats1": feats1}
         d0_f = self._sample(f0, query0, "fine")
         if not self.coarse_to_fine:
@@ -187,11 +237,15 @@ class CAPSNet(nn.Module):
         else:
             c0, c1 = feats0["coarse"], feats1["coarse"]
             fwd_c = self.matcher.full(self._sample(c0, query0, "coarse"), c1, COARSE_STRIDE)
-            bwd_c = self.matcher.full(self._sample(c1, fwd_c.xy, "coarse"), c0, COARSE_STRIDE)
-            center1, center0 = self._center(fwd_c), self._center(bwd_c)
-            fwd = self.matcher.window(d0_f, f1, center1, self._window_n(f1), FINE_STRIDE)
-            bwd = self.matcher.window(self._sample(f1, fwd.xy, "fine"), f0, center0, self._window_n(f0),
-                                      FINE_STRIDE)
+            center1 = self._center(fwd_c)
+            # capslight: the cycle starts at the (differentiable) coarse expectation; reference: at the window
+            # centre, the coarse peak.
+            start1 = fwd_c.xy if self.cycle == "capslight" else center1
+            bwd_c = self.matcher.full(self._sample(c1, start1, "coarse"), c0, COARSE_STRIDE)
+            fwd = self.matcher.window(d0_f, f1, center1, FINE_STRIDE)
+            # reference: the backward window is centred on the query, so it always contains the cycle's target.
+            center0 = self._center(bwd_c) if self.cycle == "capslight" else query0.detach()
+            bwd = self.matcher.window(self._sample(f1, fwd.xy, "fine"), f0, center0, FINE_STRIDE)
             out.update(xy1_c=fwd_c.xy, std1_c=fwd_c.std, xy0_c_cycle=bwd_c.xy, std0_c_cycle=bwd_c.std,
                        center1_f=center1)
         out.update(xy1_f=fwd.xy, std1_f=fwd.std, xy0_f_cycle=bwd.xy, std0_f_cycle=bwd.std)
@@ -203,10 +257,11 @@ class CAPSNet(nn.Module):
                        query0: torch.Tensor) -> dict[str, torch.Tensor]:
         """Nearest-neighbour matching of ``query0 (B, N, 2)`` with precomputed :meth:`features`.
 
-        Coarse NN over the whole coarse map, then fine NN in the window around it (or fine NN over the whole
-        fine map without the coarse level). Returns ``xy1 (B, N, 2)`` (pixel centre of the best fine cell),
-        ``score (B, N)`` (its probability in the fine distribution), ``std (B, N)`` (of that distribution),
-        ``xy1_c`` (coarse NN, only with the coarse level).
+        Coarse NN over the whole coarse map, then the fine NN in the window around it (``test_fine_search =
+        window``) or over the whole fine map (``full``, the authors'; also without the coarse level). Returns
+        ``xy1 (B, N, 2)`` (the most probable fine candidate: a cell centre, or a sample point of the reference
+        window), ``score (B, N)`` (its probability in the fine distribution it was taken from), ``std (B, N)`` (of
+        that distribution), ``xy1_c`` (coarse NN, only with the coarse level).
         """
         f0, f1 = feats0["fine"], feats1["fine"]
         d0_f = self._sample(f0, query0, "fine")
@@ -214,8 +269,11 @@ class CAPSNet(nn.Module):
         if "coarse" in feats0 and "coarse" in feats1 and self.coarse_to_fine:
             m_c = self.matcher.full(self._sample(feats0["coarse"], query0, "coarse"), feats1["coarse"],
                                     COARSE_STRIDE)
-            m = self.matcher.window(d0_f, f1, self._center(m_c), self._window_n(f1), FINE_STRIDE)
             out["xy1_c"] = m_c.peak_xy
+            if self.test_fine_search == "window":
+                m = self.matcher.window(d0_f, f1, self._center(m_c), FINE_STRIDE)
+            else:
+                m = self.matcher.full(d0_f, f1, FINE_STRIDE)
         else:
             m = self.matcher.full(d0_f, f1, FINE_STRIDE)
         out.update(xy1=m.peak_xy, score=m.peak_prob, std=m.std)
@@ -226,5 +284,5 @@ class CAPSNet(nn.Module):
               query0: torch.Tensor) -> dict[str, torch.Tensor]:
         """Test-time matching of ``query0 (B, N, 2)`` of image 0 into image 1 (:meth:`match_features`)."""
         self._check_inputs(image0, image1, query0)
-        feats0, feats1 = self._pair_features(image0, image1)
+        feats0, feats1 = self.pair_features(image0, image1)
         return self.match_features(feats0, feats1, query0)

@@ -4,7 +4,8 @@ For a query descriptor ``d`` and a map ``M`` of image 1, the match distribution 
 = softmax_x(s(d, M(x)) / T)`` with ``s`` the correlation ``d . M(x)`` (the paper) or the negative Euclidean
 distance ``-||d - M(x)||``. The predicted match is the expectation ``sum_x p(x) x`` (pixels of the image) and
 the uncertainty is the total variance ``sum_x p(x) ||x - E[x]||^2`` (trace of the covariance) with ``std =
-sqrt(var)``.
+sqrt(var)`` (``std_mode="total_px"``, capslight's) or, as the authors' implementation does, ``std =
+sqrt(var_x) + sqrt(var_y)`` in normalised image units (``std_mode="reference"``, see :func:`match_std`).
 
 Two versions:
 
@@ -12,7 +13,9 @@ Two versions:
   ablation);
 * :func:`match_window` - over an ``n x n`` window of cells of the fine map (Sec. 3.3). The window lies on the
   map's integer grid: it is the block of cells whose centre is nearest the requested centre, shifted to lie
-  inside the map. Two implementations of the window's scores, same values and gradients:
+  inside the map (``window="grid"``). Its side ``n`` is even (:func:`window_size`), so that a window placed at a
+  coarse cell centre is centred on it exactly. Two implementations of the window's scores, same values and
+  gradients:
 
   - ``dense``: each query is correlated with the *whole* map in one batched matmul ``(B, N, C) x (B, C, h*w)``
     and the window's cells are gathered from those scores. Fast (one large matmul, bf16 under autocast), but
@@ -22,6 +25,9 @@ Two versions:
     descriptors, in chunks of cells, and saves only its inputs: the graph holds ``(B, N, n*n)`` scores, and the
     temporaries are one chunk. Slower per query (gathers and scatter-adds instead of one matmul);
   - ``auto`` (the default) takes ``dense`` while ``B * N * h * w <= dense_max_elems`` and ``lowmem`` above.
+* :func:`match_window_reference` - the authors' window (``window="reference"``): ``int(f h) x int(f w)`` bilinear
+  samples spaced evenly over ``+-f`` normalised units around the centre (``f = window_frac``), not on the cell grid
+  and free to leave the map, where zero padding gives them a zero descriptor (and so probability).
 
 Numerics: the scores may come out of a bf16 matmul under autocast; the softmax, expectation and variance
 always run in (at least) float32 with autocast disabled, so that pixel coordinates up to thousands keep
@@ -31,13 +37,14 @@ to limit cancellation.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from capslight.geometry import feature_to_image, image_to_feature
+from capslight.geometry import ALIGN_CORNERS, feature_to_image, image_to_feature, pixel_to_normalized
 
 __all__ = [
     "SIMILARITIES",
@@ -45,6 +52,10 @@ __all__ = [
     "similarity_scores",
     "softmax_expectation",
     "cell_centers",
+    "STD_MODES",
+    "WINDOW_MODES",
+    "match_std",
+    "axis_variance",
     "window_size",
     "window_origin",
     "window_cells",
@@ -55,11 +66,15 @@ __all__ = [
     "window_correlation",
     "resolve_window_impl",
     "match_window",
+    "reference_window_offsets",
+    "match_window_reference",
     "Matcher",
 ]
 
 SIMILARITIES = ("correlation", "neg_distance")
 WINDOW_IMPLS = ("auto", "dense", "lowmem")
+STD_MODES = ("total_px", "reference")
+WINDOW_MODES = ("grid", "reference")
 # ``auto``: dense window scores up to this many elements of the whole-map scores ``B * N * h * w``, the low-memory
 # path above. Measured (matching + loss forward + backward, ResNet-18 maps, bf16 autocast, 1 CPU thread, batch 2 at
 # 320x240, a 60x80 fine map; README "Performance"): at 500 queries (4.8M) dense 49 MiB / 0.13-0.17 s, lowmem
@@ -76,7 +91,7 @@ class MatchResult:
     Attributes:
         xy: ``(B, N, 2)`` expected location in image pixels (differentiable).
         var: ``(B, N)`` total variance in pixels^2.
-        std: ``(B, N)`` ``sqrt(var)``.
+        std: ``(B, N)`` the uncertainty of :func:`match_std` (``sqrt(var)`` in pixels by default).
         peak_xy: ``(B, N, 2)`` pixel centre of the most probable cell (detached).
         peak_prob: ``(B, N)`` probability of that cell (detached).
     """
@@ -160,11 +175,47 @@ def cell_centers(h: int, w: int, stride: int, device=None, dtype=torch.float32) 
     return feature_to_image(torch.stack([xs, ys], -1).reshape(-1, 2), stride)
 
 
+def axis_variance(prob: torch.Tensor, coords: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
+    """Per-axis variance ``(B, N, 2)`` of the candidates ``coords`` (``(K, 2)`` or ``(B, N, K, 2)``) under ``prob
+    (B, N, K)`` around ``mean (B, N, 2)`` (two passes: ``sum_k p_k (c_k - mean)^2``), in ``prob``'s dtype."""
+    with torch.autocast(device_type=prob.device.type, enabled=False):
+        d = coords.to(prob.dtype) - mean[..., None, :]  # (B, N, K, 2), broadcast for shared coords
+        return (prob[..., None] * d.pow(2)).sum(-2)
+
+
+def match_std(var: torch.Tensor, std_mode: str = "total_px", var_xy: torch.Tensor | None = None,
+              image_hw: tuple[int, int] | None = None) -> torch.Tensor:
+    """The uncertainty ``(B, N)`` of a match distribution.
+
+    * ``total_px`` (capslight): ``sqrt(var)`` with ``var (B, N)`` the total variance in pixels^2 (clamped at
+      1e-12 so that a one-hot distribution keeps a finite gradient);
+    * ``reference`` (the authors' implementation): ``sqrt(var_x) + sqrt(var_y)`` of ``var_xy (B, N, 2)`` converted
+      to normalised image units, in which the ``W x H`` image ``image_hw`` spans 2 (a pixel is ``2 / W`` in x and
+      ``2 / H`` in y, the :func:`~capslight.geometry.pixel_to_normalized` scale), each variance clamped at 1e-10.
+    """
+    if std_mode == "total_px":
+        return torch.sqrt(var.clamp_min(1e-12))
+    if std_mode != "reference":
+        raise ValueError(f"std_mode={std_mode!r} is not one of {STD_MODES}")
+    if var_xy is None or image_hw is None:
+        raise ValueError("std_mode='reference' needs the per-axis variance var_xy and image_hw")
+    h, w = image_hw
+    scale = var_xy.new_tensor([(2.0 / w) ** 2, (2.0 / h) ** 2])
+    return torch.sqrt((var_xy * scale).clamp_min(1e-10)).sum(-1)
+
+
 def window_size(fine_hw: tuple[int, int], window_frac: float) -> int:
-    """Side ``n`` (cells) of the square fine window: ``round(window_frac * min(h, w))``, at least 1."""
+    """Side ``n`` (cells) of the square fine window: the even number nearest ``window_frac * min(h, w)`` (ties
+    upwards), at least 2, at most ``min(h, w)``.
+
+    Even, because the window is placed at a coarse cell centre (the coarse argmax): a stride-16 cell is centred
+    between two stride-4 cells (fine coordinate ``4 j + 1.5``), where an even block of fine cells is centred
+    exactly, while an odd one has to round the tie and sits half a fine cell (2 px) down and to the right.
+    """
     if not 0 < window_frac <= 1:
         raise ValueError(f"window_frac={window_frac} must be in (0, 1]")
-    return max(1, int(round(window_frac * min(fine_hw))))
+    x = window_frac * min(fine_hw)
+    return min(max(2, 2 * int(math.floor(x / 2 + 0.5))), min(fine_hw))
 
 
 def window_origin(center_xy: torch.Tensor, n: int, map_hw: tuple[int, int], stride: int) -> torch.Tensor:
@@ -191,7 +242,8 @@ def window_cells(origin: torch.Tensor, n: int, map_w: int, stride: int):
     return idx, feature_to_image(cells.float(), stride)
 
 
-def _result(prob: torch.Tensor, mean: torch.Tensor, var: torch.Tensor, coords: torch.Tensor) -> MatchResult:
+def _result(prob: torch.Tensor, mean: torch.Tensor, var: torch.Tensor, coords: torch.Tensor,
+            std_mode: str = "total_px", image_hw: tuple[int, int] | None = None) -> MatchResult:
     with torch.no_grad():
         pmax, imax = prob.max(-1)
         if coords.ndim == 2:
@@ -199,22 +251,22 @@ def _result(prob: torch.Tensor, mean: torch.Tensor, var: torch.Tensor, coords: t
         else:
             sel = imax[..., None, None].expand(*imax.shape, 1, 2)
             peak = coords.gather(-2, sel).squeeze(-2).to(mean.dtype)
-    # The clamp keeps sqrt's gradient finite for a one-hot distribution (var = 0).
-    std = torch.sqrt(var.clamp_min(1e-12))
+    var_xy = axis_variance(prob, coords, mean) if std_mode == "reference" else None
+    std = match_std(var, std_mode, var_xy, image_hw)
     return MatchResult(xy=mean, var=var, std=std, peak_xy=peak, peak_prob=pmax)
 
 
 def match_full(desc0: torch.Tensor, fmap1: torch.Tensor, stride: int, temperature: float = 1.0,
-               similarity: str = "correlation") -> MatchResult:
+               similarity: str = "correlation", std_mode: str = "total_px") -> MatchResult:
     """Match ``desc0 (B, N, C)`` against every cell of ``fmap1 (B, C, h, w)`` (a map of the given stride).
 
-    Memory ``O(B * N * h * w)``.
+    Memory ``O(B * N * h * w)``. ``std_mode``: see :func:`match_std` (the image is the map's extent ``h*s x w*s``).
     """
     scores = similarity_scores(desc0, fmap1, similarity)
     h, w = fmap1.shape[-2:]
     coords = cell_centers(h, w, stride, device=fmap1.device)
     prob, mean, var = softmax_expectation(scores, coords, temperature)
-    return _result(prob, mean, var, coords)
+    return _result(prob, mean, var, coords, std_mode, (h * stride, w * stride))
 
 
 class WindowCorrelation(torch.autograd.Function):
@@ -309,14 +361,15 @@ def resolve_window_impl(impl: str, batch: int, num_queries: int, map_hw: tuple[i
 
 def match_window(desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: torch.Tensor, n: int, stride: int,
                  temperature: float = 1.0, similarity: str = "correlation", impl: str = "auto",
-                 dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS, chunk_elems: int = 2**22) -> MatchResult:
+                 dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS, chunk_elems: int = 2**22,
+                 std_mode: str = "total_px") -> MatchResult:
     """Match ``desc0 (B, N, C)`` in the ``n x n`` window of ``fmap1 (B, C, h, w)`` around ``center_xy``.
 
     ``center_xy`` (pixels) only places the window; no gradient flows through it. ``impl``: ``dense`` (whole-map
     scores, then gather; memory ``O(B N h w)``), ``lowmem`` (window scores only, :class:`WindowCorrelation`;
     memory ``O(B N n^2)`` plus ``chunk_elems`` of temporaries) or ``auto`` (``dense`` while ``B * N * h * w <=
     dense_max_elems``). Both give the same values and gradients (up to rounding; the dense matmul runs in bf16
-    under autocast, the low-memory correlation in float32).
+    under autocast, the low-memory correlation in float32). ``std_mode``: see :func:`match_std`.
     """
     if center_xy.shape != (*desc0.shape[:2], 2):
         raise ValueError(f"center_xy must be (B, N, 2) = {(*desc0.shape[:2], 2)}; "
@@ -333,19 +386,86 @@ def match_window(desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: torch.Tens
     else:
         scores = _window_scores_lowmem(desc0, fmap1, idx, similarity, chunk_elems)
     prob, mean, var = softmax_expectation(scores, coords, temperature)
-    return _result(prob, mean, var, coords)
+    return _result(prob, mean, var, coords, std_mode, (h * stride, w * stride))
+
+
+def reference_window_offsets(map_hw: tuple[int, int], window_frac: float, stride: int,
+                             dtype=torch.float32, device=None) -> torch.Tensor:
+    """Pixel offsets ``(n_h * n_w, 2)`` (x, y; row-major, y outer) of the authors' fine window.
+
+    ``n_h = int(f h)``, ``n_w = int(f w)`` (``f = window_frac``, ``h x w`` the map) samples spaced evenly from
+    ``-f`` to ``+f`` normalised units, i.e. ``+-f W / 2`` pixels in x and ``+-f H / 2`` in y for the map's extent
+    ``H x W = h*s x w*s``; both ends included, so the window is symmetric about its centre.
+    """
+    h, w = map_hw
+    if not 0 < window_frac <= 1:
+        raise ValueError(f"window_frac={window_frac} must be in (0, 1]")
+    n_h, n_w = int(window_frac * h), int(window_frac * w)
+    if min(n_h, n_w) < 2:
+        raise ValueError(f"window='reference' needs at least 2 samples per side; window_frac={window_frac} on a "
+                         f"{h}x{w} map gives {n_h}x{n_w}")
+    ox = torch.linspace(-window_frac * w * stride / 2, window_frac * w * stride / 2, n_w, dtype=dtype, device=device)
+    oy = torch.linspace(-window_frac * h * stride / 2, window_frac * h * stride / 2, n_h, dtype=dtype, device=device)
+    gy, gx = torch.meshgrid(oy, ox, indexing="ij")
+    return torch.stack([gx, gy], -1).reshape(-1, 2)
+
+
+def match_window_reference(desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: torch.Tensor, window_frac: float,
+                           stride: int, temperature: float = 1.0, similarity: str = "correlation",
+                           std_mode: str = "total_px") -> MatchResult:
+    """Match ``desc0 (B, N, C)`` in the authors' window of ``fmap1 (B, C, h, w)`` around ``center_xy (B, N, 2)``.
+
+    The candidates are the points ``center_xy + reference_window_offsets(...)`` (pixels, not cell centres, possibly
+    outside the image); ``fmap1`` is sampled there bilinearly (``align_corners=False``, zero padding: a point
+    outside the map gets a zero descriptor, score 0 for ``correlation``). The expectation and variance are over
+    those points. ``center_xy`` only places the window (detached). Memory ``O(B C N n_h n_w)`` (the sampled
+    descriptors). ``peak_xy`` is the most probable sample point.
+    """
+    if center_xy.shape != (*desc0.shape[:2], 2):
+        raise ValueError(f"center_xy must be (B, N, 2) = {(*desc0.shape[:2], 2)}; "
+                         f"got {tuple(center_xy.shape)}")
+    _check_desc_map(desc0, fmap1)
+    if similarity not in SIMILARITIES:
+        raise ValueError(f"similarity={similarity!r} is not one of {SIMILARITIES}")
+    h, w = fmap1.shape[-2:]
+    dt = torch.promote_types(desc0.dtype, fmap1.dtype)
+    off = reference_window_offsets((h, w), window_frac, stride, dtype=torch.promote_types(dt, torch.float32),
+                                   device=fmap1.device)
+    coords = center_xy.detach().to(off.dtype)[..., None, :] + off  # (B, N, K, 2)
+    with torch.autocast(device_type=desc0.device.type, enabled=False):
+        grid = pixel_to_normalized(coords, (h * stride, w * stride)).to(dt)
+        win = F.grid_sample(fmap1.to(dt), grid, mode="bilinear", padding_mode="zeros",
+                            align_corners=ALIGN_CORNERS)  # (B, C, N, K)
+        d = desc0.to(dt)
+        corr = torch.einsum("bnc,bcnk->bnk", d, win)
+        if similarity == "correlation":
+            scores = corr
+        else:
+            sq = d.pow(2).sum(-1, keepdim=True) + win.pow(2).sum(1)
+            scores = -torch.sqrt((sq - 2 * corr).clamp_min(1e-12))
+    prob, mean, var = softmax_expectation(scores, coords, temperature)
+    return _result(prob, mean, var, coords, std_mode, (h * stride, w * stride))
 
 
 class Matcher(nn.Module):
     """Thin module holding the matching hyper-parameters (no learnable parameters).
 
-    ``window_impl`` / ``window_dense_max_elems``: how :meth:`window` computes the window's scores (see
-    :func:`match_window`).
+    ``window_impl`` / ``window_dense_max_elems``: how :meth:`window` computes the grid window's scores (see
+    :func:`match_window`). ``std_mode``: :func:`match_std`. ``window``: ``grid`` (:func:`match_window`, an ``n x n``
+    block of cells, ``n`` from :func:`window_size`) | ``reference`` (:func:`match_window_reference`); both sized by
+    ``window_frac``.
     """
 
     def __init__(self, similarity: str = "correlation", temperature: float = 1.0, window_impl: str = "auto",
-                 window_dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS):
+                 window_dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS, std_mode: str = "total_px",
+                 window: str = "grid", window_frac: float = 0.125):
         super().__init__()
+        if std_mode not in STD_MODES:
+            raise ValueError(f"model.matching.std_mode={std_mode!r} is not one of {STD_MODES}")
+        if window not in WINDOW_MODES:
+            raise ValueError(f"model.matching.window={window!r} is not one of {WINDOW_MODES}")
+        if not 0 < window_frac <= 1:
+            raise ValueError(f"model.matching.window_frac={window_frac} must be in (0, 1]")
         if similarity not in SIMILARITIES:
             raise ValueError(f"model.matching.similarity={similarity!r} is not one of {SIMILARITIES}")
         if temperature <= 0:
@@ -358,15 +478,28 @@ class Matcher(nn.Module):
         self.temperature = float(temperature)
         self.window_impl = window_impl
         self.window_dense_max_elems = int(window_dense_max_elems)
+        self.std_mode = std_mode
+        self.window_mode = window
+        self.window_frac = float(window_frac)
 
     def full(self, desc0: torch.Tensor, fmap1: torch.Tensor, stride: int) -> MatchResult:
-        return match_full(desc0, fmap1, stride, self.temperature, self.similarity)
+        """:func:`match_full` with this matcher's settings."""
+        return match_full(desc0, fmap1, stride, self.temperature, self.similarity, self.std_mode)
 
-    def window(self, desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: torch.Tensor, n: int,
-               stride: int) -> MatchResult:
+    def window(self, desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: torch.Tensor, stride: int,
+               n: int | None = None) -> MatchResult:
+        """The fine window around ``center_xy``: ``grid`` (side ``n``, default :func:`window_size` of the map) or
+        ``reference`` (``n`` must be None)."""
+        if self.window_mode == "reference":
+            if n is not None:
+                raise ValueError("window='reference' is sized by window_frac, not by a cell count n")
+            return match_window_reference(desc0, fmap1, center_xy, self.window_frac, stride, self.temperature,
+                                          self.similarity, self.std_mode)
+        n = window_size(tuple(fmap1.shape[-2:]), self.window_frac) if n is None else n
         return match_window(desc0, fmap1, center_xy, n, stride, self.temperature, self.similarity,
-                            self.window_impl, self.window_dense_max_elems)
+                            self.window_impl, self.window_dense_max_elems, std_mode=self.std_mode)
 
     def extra_repr(self) -> str:
-        return (f"similarity={self.similarity}, temperature={self.temperature}, window_impl={self.window_impl}, "
+        return (f"similarity={self.similarity}, temperature={self.temperature}, window={self.window_mode}, "
+                f"window_frac={self.window_frac}, std_mode={self.std_mode}, window_impl={self.window_impl}, "
                 f"window_dense_max_elems={self.window_dense_max_elems}")
