@@ -26,7 +26,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from capslight.keypoints.sift import detect_sift
 from capslight.data.pairs_file import read_pairs_file
 from capslight.data.shards import (
     FORMAT_VERSION,
@@ -41,6 +40,7 @@ from capslight.data.shards import (
 )
 from capslight.data.transforms import scale_intrinsics
 from capslight.geometry import relative_pose
+from capslight.keypoints.sift import detect_sift
 
 __all__ = [
     "ImageRecord",

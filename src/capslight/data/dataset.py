@@ -22,10 +22,10 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from capslight.keypoints.sift import detect_sift
 from capslight.data.shards import ShardError, ShardReader, validate_intrinsics
 from capslight.data.transforms import color_jitter, normalize_np, resize_crop, transform_points
 from capslight.geometry import epipolar_lines, fundamental_from_pose, relative_pose, warp_depth
+from capslight.keypoints.sift import detect_sift
 
 __all__ = [
     "resolve_shards",

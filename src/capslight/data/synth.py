@@ -30,7 +30,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from capslight.keypoints.sift import detect_sift
 from capslight.data.shards import (
     BUILDING_MARKER,
     FORMAT_VERSION,
@@ -42,6 +41,7 @@ from capslight.data.shards import (
     write_manifest,
 )
 from capslight.geometry import relative_pose, warp_depth
+from capslight.keypoints.sift import detect_sift
 
 __all__ = [
     "SPLIT_PHOTOS",
