@@ -9,6 +9,10 @@ Subcommands and their keys (defaults in brackets):
 * ``colmap model=DIR images=DIR out=DIR [scene=None min_shared=50 max_pairs=None max_size=None keypoints=1024
   pixel_offset=0.5]``
 * ``pairs pairs=FILE images=DIR out=DIR [scene=None max_size=None keypoints=1024]``
+* ``photos images=DIR out=DIR [scene=None max_size=640 min_shared=30 pairs_per_image=20 min_rotation_deg=0
+  max_rotation_deg=80 val_fraction=0.1 seed=0 exhaustive_max=50 sequential_overlap=10 camera_model=SIMPLE_RADIAL
+  single_camera=true keypoints=1024 overwrite=false verbose=false]`` — your own photos -> SfM -> shards
+  (``capslight.data.photos``); prints a summary and writes ``out/summary.json``
 * ``check path=GLOB [decode=true]`` — exits 1 naming every bad shard and key
 * ``info path=GLOB``
 
@@ -52,6 +56,12 @@ SPECS: dict[str, dict[str, tuple[Callable[[str], Any], Any]]] = {
                "max_rotation_deg": (_opt(float), None), "keypoints": (int, 1024), "pixel_offset": (float, 0.5)},
     "pairs": {"pairs": (str, _REQ), "images": (str, _REQ), "out": (str, _REQ), "scene": (_opt(str), None),
               "max_size": (_opt(int), None), "keypoints": (int, 1024)},
+    "photos": {"images": (str, _REQ), "out": (str, _REQ), "scene": (_opt(str), None), "max_size": (_opt(int), 640),
+               "min_shared": (int, 30), "pairs_per_image": (_opt(int), 20), "min_rotation_deg": (float, 0.0),
+               "max_rotation_deg": (_opt(float), 80.0), "val_fraction": (float, 0.1), "seed": (int, 0),
+               "exhaustive_max": (int, 50), "sequential_overlap": (int, 10), "camera_model": (str, "SIMPLE_RADIAL"),
+               "single_camera": (_bool, True), "keypoints": (int, 1024), "overwrite": (_bool, False),
+               "verbose": (_bool, False)},
     "check": {"path": (str, _REQ), "decode": (_bool, True)},
     "info": {"path": (str, _REQ)},
 }
@@ -188,6 +198,10 @@ def run(cmd: str, a: dict) -> int:
         print(f"{s['pairs']} pairs, {s['images']} images ({s['inconsistent']} pose-inconsistent pair(s)) in "
               f"{len(s['shards'])} shard(s)")
         return 0
+    if cmd == "photos":
+        from capslight.data.photos import photos_main
+
+        return photos_main(a)
     if cmd == "check":
         return _check(a)
     if cmd == "info":

@@ -101,6 +101,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     import lightning as L
 
     from capslight.data.datamodule import PosePairDataModule
+    from capslight.training.init_from import apply_init_from
     from capslight.training.module import CAPSModule
 
     validate(cfg)  # before any data is read
@@ -111,6 +112,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
     datamodule = PosePairDataModule(cfg.data, seed=cfg.seed)
     module = CAPSModule(cfg)
+    apply_init_from(cfg, module.net, resuming=ckpt is not None)  # fine-tuning: weights only, fresh optimizer
     loggers = _make_loggers(cfg, run_dir, resuming=ckpt is not None) if cfg.logger.name != "none" else False
     t = cfg.trainer
     trainer = L.Trainer(

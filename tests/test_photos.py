@@ -1,0 +1,244 @@
+"""Your own photos -> SfM (pycolmap) -> pose shards -> fine-tuning from a checkpoint (``init_from``).
+
+The photos are views of one scene rendered by the embedded generator (exact poses known), so the SfM poses can be
+checked against the truth; bad folders must fail naming the folder or the files; ``init_from`` must load exactly the
+checkpoint's weights and refuse a checkpoint of another network.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import re
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from capslight.data.cli import main
+from capslight.data.photos import (
+    PhotosError,
+    check_shard_against_points,
+    list_images,
+    photos_to_shards,
+    read_points,
+    sfm_matches,
+)
+from capslight.data.shards import ShardReader, rotation_angle_deg
+from capslight.training.init_from import InitFromError, load_init_weights
+
+N_VIEWS = 8
+SIZE_HW = (240, 320)
+
+
+@pytest.fixture(scope="module")
+def scene_photos(tmp_path_factory):
+    """``N_VIEWS`` overlapping views of one synthetic scene (one camera, each view near the last), PNG, plus the true
+    world-to-camera poses by file name; and a noise image that cannot register."""
+    from capslight.data.synth import SPLIT_PHOTOS, render_view, sample_camera, sample_scene
+
+    folder = tmp_path_factory.mktemp("photos") / "images"
+    folder.mkdir()
+    rng = np.random.default_rng(0)
+    scene = sample_scene(rng, SPLIT_PHOTOS["train"])
+    K, T, where = sample_camera(rng, scene, SIZE_HW)
+    truth = {}
+    for v in range(N_VIEWS):
+        if v:
+            _, T, where = sample_camera(rng, scene, SIZE_HW, near=where)
+        img, _ = render_view(scene, K, T, SIZE_HW)
+        name = f"view{v}.png"
+        cv2.imwrite(str(folder / name), cv2.cvtColor((img * 255 + 0.5).astype(np.uint8), cv2.COLOR_RGB2BGR))
+        truth[name] = T
+    noise = np.random.default_rng(1).integers(0, 256, (*SIZE_HW, 3), dtype=np.uint8)
+    cv2.imwrite(str(folder / "zz_noise.png"), noise)
+    return folder, truth
+
+
+@pytest.fixture(scope="module")
+def photos_out(scene_photos, tmp_path_factory):
+    folder, _ = scene_photos
+    out = tmp_path_factory.mktemp("photos_out")
+    # max_size below the image size: the shards' K and the SfM points must follow the resize
+    rc = main(["photos", f"images={folder}", f"out={out}", "max_size=200", "min_shared=20"])
+    assert rc == 0
+    return out
+
+
+def test_photos_registers_the_scene_and_names_what_does_not(photos_out, scene_photos, capsys):
+    s = json.loads((photos_out / "summary.json").read_text())
+    assert s["images"] == N_VIEWS + 1
+    assert s["registered"] == N_VIEWS
+    assert s["unregistered"] == ["zz_noise.png"]
+    assert s["matching"] == "exhaustive"
+    assert s["pairs"]["train"] > 0 and s["pairs"]["val"] >= 1
+    assert s["points3d"] > 100 and s["mean_track_length"] > 2
+    assert s["rotation_deg"]["max"] <= 80
+    assert s["scene"] == scene_photos[0].parent.name  # the folder is called images: its parent names the scene
+
+
+def test_photos_poses_match_the_truth(photos_out, scene_photos):
+    _, truth = scene_photos
+    poses = {}
+    for split in ("train", "val"):
+        for p in sorted((photos_out / split).glob("*.h5")):
+            with ShardReader(p) as r:
+                assert r.attrs["source"] == "photos"
+                for j in range(r.num_images):
+                    c = r.camera(j)
+                    assert max(c["width"], c["height"]) <= 200
+                    poses[c["name"]] = c["T_w2c"]
+    assert set(poses) == set(truth)
+    errs = []
+    for a, b in itertools.combinations(sorted(poses), 2):
+        R_sfm = poses[b][:3, :3] @ poses[a][:3, :3].T
+        R_true = truth[b][:3, :3] @ truth[a][:3, :3].T
+        errs.append(rotation_angle_deg(R_sfm @ R_true.T))
+    assert max(errs) < 1.0, errs  # SfM is up to a similarity; relative rotations are invariant to it
+
+
+def test_photos_points_are_ground_truth_for_the_stored_images(photos_out):
+    pts = read_points(photos_out / "sfm" / "points.h5")
+    with ShardReader(sorted((photos_out / "train").glob("*.h5"))[0]) as r:
+        p = r.pair(0)
+        c0, c1 = r.camera(p["image0"]), r.camera(p["image1"])
+    m = sfm_matches(pts, c0["name"], c1["name"])
+    assert m.shape[1] == 4 and len(m) >= 20
+    for xy, c in ((m[:, :2], c0), (m[:, 2:], c1)):
+        assert (xy >= -0.5).all() and (xy[:, 0] <= c["width"] - 0.5).all() and (xy[:, 1] <= c["height"] - 0.5).all()
+    for split in ("train", "val"):
+        for shard in (photos_out / split).glob("*.h5"):
+            chk = check_shard_against_points(shard, photos_out / "sfm" / "points.h5")
+            assert chk["pairs"] > 0 and chk["median_sampson_px"] < 0.5, chk
+    with pytest.raises(KeyError, match="zz_noise.png"):
+        sfm_matches(pts, c0["name"], "zz_noise.png")
+
+
+def test_photos_refuses_a_used_out_folder_unless_overwrite(photos_out, scene_photos, capsys):
+    folder, _ = scene_photos
+    assert main(["photos", f"images={folder}", f"out={photos_out}"]) == 1
+    assert "is not empty" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("case", ["missing", "empty", "no_images", "one_image", "unreadable"])
+def test_bad_folders_fail_naming_the_culprit(tmp_path, case, capsys):
+    folder = tmp_path / "imgs"
+    good = np.full((64, 64, 3), 128, np.uint8)
+    if case != "missing":
+        folder.mkdir()
+    if case == "no_images":
+        (folder / "notes.txt").write_text("not a photo")
+    if case in ("one_image", "unreadable"):
+        cv2.imwrite(str(folder / "a.png"), good)
+    if case == "unreadable":
+        cv2.imwrite(str(folder / "b.png"), good)
+        (folder / "broken.jpg").write_bytes(b"\xff\xd8\xff not really a jpeg")
+    expect = {"missing": "no such folder", "empty": "it is empty", "no_images": "notes.txt",
+              "one_image": "only one image (a.png)", "unreadable": "cannot be decoded: broken.jpg"}[case]
+    with pytest.raises(PhotosError, match=re.escape(str(folder))) as e:
+        list_images(folder)
+    assert expect in str(e.value)
+    assert main(["photos", f"images={folder}", f"out={tmp_path / 'out'}"]) == 1
+    err = capsys.readouterr().err
+    assert expect in err and str(folder) in err
+    assert not (tmp_path / "out" / "train").exists()  # nothing is written for a bad folder
+
+
+def test_unrelated_photos_give_a_named_error(tmp_path):
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    for k in range(3):
+        cv2.imwrite(str(folder / f"n{k}.png"), np.random.default_rng(k).integers(0, 256, (120, 160, 3), np.uint8))
+    with pytest.raises(PhotosError, match="no model"):
+        photos_to_shards(folder, tmp_path / "out", progress=False)
+
+
+# -- init_from -------------------------------------------------------------------------------------------------------
+def _net(**backbone):
+    from omegaconf import OmegaConf
+
+    from capslight.config import ModelConfig
+    from capslight.models.caps_net import CAPSNet
+
+    cfg = OmegaConf.structured(ModelConfig)
+    for k, v in backbone.items():
+        cfg.backbone[k] = v
+    return CAPSNet.from_config(cfg)
+
+
+def _lightning_ckpt(path, net, coarse_dim=128):
+    # The layout Lightning writes: tensors under state_dict with the module's attribute prefix, the config beside.
+    torch.save({"state_dict": {f"net.{k}": v for k, v in net.state_dict().items()}, "global_step": 123,
+                "optimizer_states": [], "hyper_parameters": {"cfg": {"model": {"backbone": {
+                    "name": "resnet18", "coarse_dim": coarse_dim, "fine_dim": 128}}}}}, path)
+
+
+def test_init_from_loads_exactly_the_weights(tmp_path):
+    torch.manual_seed(1)
+    src = _net()
+    _lightning_ckpt(tmp_path / "a.ckpt", src)
+    torch.manual_seed(2)
+    dst = _net()
+    assert any(not torch.equal(a, b) for a, b in zip(src.state_dict().values(), dst.state_dict().values()))
+    info = load_init_weights(dst, tmp_path / "a.ckpt")
+    assert info["tensors"] == len(src.state_dict())
+    for k, v in src.state_dict().items():
+        assert torch.equal(v, dst.state_dict()[k]), k
+    torch.save(src.state_dict(), tmp_path / "bare.pt")  # a bare state dict of the network works too
+    load_init_weights(_net(), tmp_path / "bare.pt")
+
+
+def test_init_from_refuses_missing_bad_and_mismatching_checkpoints(tmp_path):
+    net = _net()
+    with pytest.raises(InitFromError, match="nope.ckpt: no such checkpoint file"):
+        load_init_weights(net, tmp_path / "nope.ckpt")
+    (tmp_path / "junk.ckpt").write_bytes(b"not a checkpoint at all")
+    with pytest.raises(InitFromError, match="junk.ckpt: cannot be read as a weights-only checkpoint"):
+        load_init_weights(net, tmp_path / "junk.ckpt")
+    torch.save({"state_dict": {"net.x": 3}}, tmp_path / "odd.ckpt")  # weights-only loadable, but no tensors
+    with pytest.raises(InitFromError, match="odd.ckpt: not a checkpoint"):
+        load_init_weights(net, tmp_path / "odd.ckpt")
+    _lightning_ckpt(tmp_path / "other.ckpt", _net(coarse_dim=64), coarse_dim=64)
+    before = {k: v.clone() for k, v in net.state_dict().items()}
+    with pytest.raises(InitFromError, match="other.ckpt: the checkpoint does not fit") as e:
+        load_init_weights(net, tmp_path / "other.ckpt")
+    assert "shape mismatch" in str(e.value) and "coarse_dim=64" in str(e.value)
+    assert all(torch.equal(v, net.state_dict()[k]) for k, v in before.items())  # nothing half-loaded
+    sd = _net().state_dict()
+    sd.pop(next(iter(sd)))
+    torch.save(sd, tmp_path / "short.pt")
+    with pytest.raises(InitFromError, match="1 missing"):
+        load_init_weights(net, tmp_path / "short.pt")
+
+
+def test_finetune_on_the_photos_from_a_checkpoint(photos_out, tmp_path):
+    """The loop end to end: experiment=finetune init_from=<checkpoint> data.root=<photos out> trains a step from
+    exactly the checkpoint's weights with a fresh optimizer."""
+    from hydra import compose, initialize_config_dir
+
+    from capslight.config import register_configs
+    from capslight.training.train import train
+    from tests.conftest import CONF_DIR
+
+    register_configs()
+    torch.manual_seed(3)
+    src = _net()
+    _lightning_ckpt(tmp_path / "base.ckpt", src)
+    tiny = ["data.image_size=[96,128]", "data.num_queries=32", "data.batch_size=2", "model.channels_last=false",
+            "trainer.enable_progress_bar=false", "logger=csv", "trainer.max_steps=1", "trainer.val_check_interval=1",
+            "trainer.limit_val_batches=1", "optim.lr=1e-12"]  # so small that one Adam step leaves the weights
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="train", overrides=["experiment=finetune", f"init_from={tmp_path / 'base.ckpt'}",
+                                                      f"data.root={photos_out}", f"paths.output_dir={tmp_path / 'run'}",
+                                                      *tiny])
+    assert cfg.supervision.name == "pose" and cfg.evaluation.enabled is False
+    res = train(cfg)
+    assert res["global_step"] == 1  # a fresh step counter, not the checkpoint's 123
+    ck = torch.load(tmp_path / "run" / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)
+    (adam,) = ck["optimizer_states"]
+    assert all(int(s["step"]) == 1 for s in adam["state"].values())  # a fresh optimizer
+    params = dict(src.named_parameters())
+    for k, v in ck["state_dict"].items():
+        if k.startswith("net.") and k[4:] in params:
+            assert torch.allclose(v, params[k[4:]], atol=1e-6), k
