@@ -8,7 +8,6 @@ decorated with ``@register_benchmark``; its module is listed in :data:`BENCHMARK
 
 from __future__ import annotations
 
-import importlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,14 +17,15 @@ import numpy as np
 
 from capslight.benchmarks.cache import NullCache, PredictionCache
 from capslight.features.methods import Method, fingerprint
+from capslight.registry import Registry
 
 __all__ = ["Benchmark", "BenchmarkConfig", "RunContext", "register_benchmark", "benchmark_class", "benchmark_names",
-           "BENCHMARK_MODULES", "markdown_table", "pct", "curve_plot", "match_figure"]
+           "BENCHMARK_MODULES", "SequencesConfig", "run_each", "markdown_table", "pct", "curve_plot", "match_figure"]
 
 # Modules whose import registers benchmarks (a new benchmark file adds its module here).
 BENCHMARK_MODULES = ["capslight.benchmarks.hpatches", "capslight.benchmarks.pck", "capslight.benchmarks.homography",
                      "capslight.benchmarks.pose", "capslight.benchmarks.sfm", "capslight.benchmarks.shards"]
-_REGISTRY: dict[str, type[Benchmark]] = {}
+BENCHMARKS = Registry("benchmark", BENCHMARK_MODULES)
 
 
 @dataclass
@@ -36,6 +36,13 @@ class BenchmarkConfig:
     root: str | None = None  # data folder (or shard file / glob for shards)
     max_keypoints: int | None = None  # overrides method.max_keypoints (homography: 1000, SuperPoint's protocol)
     resize: int | None = None  # longer image side the methods see (None: native size, the published numbers)
+
+
+@dataclass
+class SequencesConfig(BenchmarkConfig):
+    """The HPatches-layout benchmarks' config."""
+
+    max_sequences: int | None = None
 
 
 @dataclass
@@ -57,6 +64,15 @@ class RunContext:
         return PredictionCache(Path(self.cache_dir) / cfg.name / f"{method.name}-{fp}.h5", fingerprint=f"{fp}:{root}")
 
 
+def run_each(cfg: BenchmarkConfig, methods: dict[str, Method], ctx: RunContext, evaluate, cached: bool = True):
+    """``{name: evaluate(method, cache)}``, each method with its prediction cache (none when not ``cached``)."""
+    out = {}
+    for n, m in methods.items():
+        with ctx.cache(cfg, m) if cached else NullCache() as cache:
+            out[n] = evaluate(m, cache)
+    return out
+
+
 class Benchmark(Protocol):
     name: ClassVar[str]
     Config: ClassVar[type[BenchmarkConfig]]
@@ -76,27 +92,15 @@ class Benchmark(Protocol):
 
 def register_benchmark(cls):
     """Class decorator; the class has ``name`` and ``Config``."""
-    if cls.name in _REGISTRY and _REGISTRY[cls.name] is not cls:
-        raise ValueError(f"benchmark {cls.name!r} is registered twice")
-    _REGISTRY[cls.name] = cls
-    return cls
-
-
-def _load_registry() -> dict[str, type[Benchmark]]:
-    for mod in BENCHMARK_MODULES:
-        importlib.import_module(mod)
-    return _REGISTRY
+    return BENCHMARKS.add(cls.name, cls)
 
 
 def benchmark_names() -> tuple[str, ...]:
-    return tuple(_load_registry())
+    return BENCHMARKS.names()
 
 
 def benchmark_class(name: str) -> type[Benchmark]:
-    reg = _load_registry()
-    if name not in reg:
-        raise ValueError(f"benchmark.name={name!r} is not one of {tuple(reg)}")
-    return reg[name]
+    return BENCHMARKS.get(name)
 
 
 # ---------------------------------------------------------------------------------------------- tables, plots

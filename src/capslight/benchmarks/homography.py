@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from capslight.benchmarks.base import BenchmarkConfig, markdown_table, match_figure, pct, register_benchmark
+from capslight.benchmarks.base import SequencesConfig, markdown_table, match_figure, pct, register_benchmark, run_each
 from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, split_of
 from capslight.benchmarks.estimators import estimate_homography
@@ -71,13 +71,12 @@ def summarize_homography(per_pair: list[dict], epsilons) -> dict:
 
 
 @dataclass
-class HomographyConfig(BenchmarkConfig):
+class HomographyConfig(SequencesConfig):
     name: str = "homography"
     epsilons: list[float] = field(default_factory=lambda: [1.0, 3.0, 5.0])  # corner error px
     max_keypoints: int | None = 1000  # SuperPoint's protocol
     ransac: str = "opencv"  # opencv | poselib
     ransac_threshold_px: float = 3.0  # reprojection error px
-    max_sequences: int | None = None
 
 
 @register_benchmark
@@ -88,13 +87,9 @@ class Homography:
     Config = HomographyConfig
 
     def run(self, cfg, methods, ctx):
-        out = {}
-        for n, m in methods.items():
-            with ctx.cache(cfg, m) as cache:
-                out[n] = evaluate_homography(cfg.root, m, epsilons=cfg.epsilons, backend=cfg.ransac,
-                                             threshold_px=cfg.ransac_threshold_px, match_kwargs=ctx.match_kwargs,
-                                             cache=cache, progress=ctx.progress, max_sequences=cfg.max_sequences)
-        return out
+        return run_each(cfg, methods, ctx, lambda m, cache: evaluate_homography(
+            cfg.root, m, epsilons=cfg.epsilons, backend=cfg.ransac, threshold_px=cfg.ransac_threshold_px,
+            match_kwargs=ctx.match_kwargs, cache=cache, progress=ctx.progress, max_sequences=cfg.max_sequences))
 
     def table(self, results):
         eps = next(iter(results.values()))["epsilons"]

@@ -15,7 +15,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from capslight.benchmarks.base import BenchmarkConfig, curve_plot, markdown_table, match_figure, pct, register_benchmark
+from capslight.benchmarks.base import (
+    SequencesConfig,
+    curve_plot,
+    markdown_table,
+    match_figure,
+    pct,
+    register_benchmark,
+    run_each,
+)
 from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, split_of
 from capslight.benchmarks.metrics import match_accuracy
@@ -64,10 +72,9 @@ def summarize_mma(per_pair: list[dict], thresholds, num_features: list[int]) -> 
 
 
 @dataclass
-class HPatchesConfig(BenchmarkConfig):
+class HPatchesConfig(SequencesConfig):
     name: str = "hpatches"
     thresholds: list[float] = field(default_factory=lambda: [float(t) for t in range(1, 11)])  # MMA px
-    max_sequences: int | None = None
 
 
 @register_benchmark
@@ -76,15 +83,11 @@ class HPatches:
 
     name = "hpatches"
     Config = HPatchesConfig
-    cached = True
 
     def run(self, cfg, methods, ctx):
-        out = {}
-        for n, m in methods.items():
-            with ctx.cache(cfg, m) as cache:
-                out[n] = evaluate_hpatches(cfg.root, m, thresholds=cfg.thresholds, match_kwargs=ctx.match_kwargs,
-                                           cache=cache, progress=ctx.progress, max_sequences=cfg.max_sequences)
-        return out
+        return run_each(cfg, methods, ctx, lambda m, cache: evaluate_hpatches(
+            cfg.root, m, thresholds=cfg.thresholds, match_kwargs=ctx.match_kwargs, cache=cache,
+            progress=ctx.progress, max_sequences=cfg.max_sequences))
 
     def table(self, results):
         ths = next(iter(results.values()))["thresholds"]

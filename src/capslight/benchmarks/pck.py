@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from capslight.benchmarks.base import BenchmarkConfig, curve_plot, markdown_table, match_figure, pct, register_benchmark
-from capslight.benchmarks.datasets import list_sequences, load_sequence, split_of
+from capslight.benchmarks.base import SequencesConfig, curve_plot, markdown_table, match_figure, pct, register_benchmark
+from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, split_of
 from capslight.benchmarks.metrics import pck_for_pair, warp_points
 from capslight.features.matching import mutual_nn_match
 from capslight.image import read_image
@@ -58,8 +58,7 @@ def evaluate_pck(root, method, *, thresholds=tuple(range(1, 11)), query_step: in
                              "num_queries": int(ok.sum()), "pck": acc.tolist()})
     out = {"thresholds": [float(t) for t in thresholds], "pck": {}, "num_pairs": {}, "query_step": query_step,
            "dense_stride": dense_stride}
-    groups = {"overall": per_pair} | {s: [p for p in per_pair if p["split"] == s] for s in ("i", "v", "other")}
-    for g, sel in groups.items():
+    for g, sel in group_by_split(per_pair).items():
         if sel:
             out["pck"][g] = np.mean([p["pck"] for p in sel], axis=0).tolist()
             out["num_pairs"][g] = len(sel)
@@ -69,12 +68,11 @@ def evaluate_pck(root, method, *, thresholds=tuple(range(1, 11)), query_step: in
 
 
 @dataclass
-class PckConfig(BenchmarkConfig):
+class PckConfig(SequencesConfig):
     name: str = "pck"
     thresholds: list[float] = field(default_factory=lambda: [float(t) for t in range(1, 11)])  # PCK px
     query_step: int = 16  # grid step of the query points in image 1
     dense_stride: int = 4  # stride of the dense descriptors of image k
-    max_sequences: int | None = None
 
 
 @register_benchmark

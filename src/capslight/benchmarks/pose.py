@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from capslight.benchmarks.base import BenchmarkConfig, markdown_table, pct, register_benchmark
+from capslight.benchmarks.base import BenchmarkConfig, markdown_table, pct, register_benchmark, run_each
 from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import PoseSample, pose_samples
 from capslight.benchmarks.estimators import estimate_relative_pose
@@ -118,12 +118,9 @@ class Pose:
 
     def run(self, cfg, methods, ctx):
         samples: list[PoseSample] = pose_samples(cfg.root, cfg.max_pairs)
-        out = {}
-        for n, m in methods.items():
-            with ctx.cache(cfg, m) as cache:
-                out[n] = evaluate_pose(samples, m, backend=cfg.ransac, threshold_px=cfg.ransac_threshold_px,
-                                       match_kwargs=ctx.match_kwargs, cache=cache, progress=ctx.progress)
-        return out
+        return run_each(cfg, methods, ctx, lambda m, cache: evaluate_pose(
+            samples, m, backend=cfg.ransac, threshold_px=cfg.ransac_threshold_px, match_kwargs=ctx.match_kwargs,
+            cache=cache, progress=ctx.progress))
 
     def table(self, results):
         head = ["method", "subset", "#pairs", "R@5", "t@5", "R@10", "t@10", "AUC@5", "AUC@10", "AUC@20", "#matches"]

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from capslight.benchmarks.base import BenchmarkConfig, markdown_table, register_benchmark
+from capslight.benchmarks.base import BenchmarkConfig, markdown_table, register_benchmark, run_each
 from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.metrics import rotation_error_deg
 from capslight.features.matching import mutual_nn_match
@@ -174,13 +174,9 @@ class Sfm:
     def run(self, cfg, methods, ctx):
         root = Path(cfg.root)
         image_dir = root / "images" if (root / "images").is_dir() else root
-        out = {}
-        for n, m in methods.items():
-            with ctx.cache(cfg, m) as cache:
-                out[n] = run_sfm(image_dir, m, work_dir=Path(ctx.output_dir) / f"sfm_{m.name}",
-                                 match_kwargs=ctx.match_kwargs, cache=cache, gt_model=cfg.gt_model,
-                                 min_num_matches=cfg.min_num_matches, progress=ctx.progress)
-        return out
+        return run_each(cfg, methods, ctx, lambda m, cache: run_sfm(
+            image_dir, m, work_dir=Path(ctx.output_dir) / f"sfm_{m.name}", match_kwargs=ctx.match_kwargs,
+            cache=cache, gt_model=cfg.gt_model, min_num_matches=cfg.min_num_matches, progress=ctx.progress))
 
     def table(self, results):
         head = ["method", "#registered", "#points3D", "#observations", "track length", "reproj. err (px)",

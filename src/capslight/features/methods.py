@@ -19,7 +19,6 @@ Adding a method is one file: a :class:`FeatureMethod` subclass with its ``Config
 from __future__ import annotations
 
 import hashlib
-import importlib
 import json
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -29,13 +28,14 @@ import numpy as np
 
 from capslight.image import resize_longer_side, scale_points
 from capslight.keypoints import DETECTORS, detect_keypoints, grid_points
+from capslight.registry import Registry
 
 __all__ = ["Method", "FeatureMethod", "MethodConfig", "register_method", "method_class", "method_names",
-           "build_method", "fingerprint", "file_fingerprint", "METHOD_MODULES"]
+           "build_method", "fingerprint", "file_fingerprint", "METHOD_MODULES", "METHODS"]
 
 # Modules whose import registers methods (a new method file adds its module here).
 METHOD_MODULES = ["capslight.features.classical", "capslight.features.caps_method", "capslight.features.learned"]
-_REGISTRY: dict[str, type[FeatureMethod]] = {}
+METHODS = Registry("method", METHOD_MODULES)
 
 
 class Method(Protocol):
@@ -65,30 +65,18 @@ def register_method(name: str):
     """Class decorator: ``@register_method("sift")`` makes ``build_method("sift", ...)`` build the class."""
 
     def deco(cls):
-        if name in _REGISTRY and _REGISTRY[name] is not cls:
-            raise ValueError(f"method {name!r} is registered twice ({_REGISTRY[name].__name__}, {cls.__name__})")
         cls.name = name
-        _REGISTRY[name] = cls
-        return cls
+        return METHODS.add(name, cls)
 
     return deco
 
 
-def _load_registry() -> dict[str, type[FeatureMethod]]:
-    for mod in METHOD_MODULES:
-        importlib.import_module(mod)
-    return _REGISTRY
-
-
 def method_names() -> tuple[str, ...]:
-    return tuple(_load_registry())
+    return METHODS.names()
 
 
 def method_class(name: str) -> type[FeatureMethod]:
-    reg = _load_registry()
-    if name not in reg:
-        raise ValueError(f"method {name!r} is not one of {tuple(reg)}")
-    return reg[name]
+    return METHODS.get(name)
 
 
 def build_method(name: str, **options) -> FeatureMethod:
