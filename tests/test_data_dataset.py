@@ -221,3 +221,64 @@ def test_no_preloading(tiny_synth, tmp_path, monkeypatch):
     ds[50]
     assert calls == {"image": 2, "depth": 2}
     assert sum(r._h5 is not None for r in ds.readers) == 1
+
+
+def test_query_pruning_exact_vs_reference_by_hand():
+    """K = [[100, 0, 50], [0, 100, 50], [0, 0, 1]], 101x101 images, camera 1 shifted by t = (1, 0, 0).
+
+    Epipolar lines are the rows y = y0. (50, 50): kept by both. (-60, 50): its row crosses image 1 (exact keeps it),
+    but lifted to depth d it lands at x = -60 + 100 / d: -35 (d = 4) and -59.75 (d = 400), both left of the image,
+    so the reference's depth-range test drops it. (50, 300): the row y = 300 misses image 1 and is more than the
+    diagonal (142.8 px) from every corner: dropped by both.
+    """
+    from capslight.data.dataset import reference_query_mask
+
+    K = np.array([[100.0, 0, 50], [0, 100.0, 50], [0, 0, 1]])
+    T = np.eye(4)
+    T[0, 3] = 1.0
+    F = fundamental_from_pose(torch.from_numpy(K)[None], torch.from_numpy(K)[None], torch.from_numpy(T)[None])[0]
+    xy = np.array([[50.0, 50.0], [-60.0, 50.0], [50.0, 300.0]])
+    exact = lines_cross_image(epipolar_lines(F[None], torch.from_numpy(xy)[None])[0], (101, 101))
+    assert exact.tolist() == [True, True, False]
+    assert reference_query_mask(xy, F.numpy(), (101, 101), K, K, T).tolist() == [True, False, False]
+    # The corner/diagonal test alone: the line x = -10 misses the image (exact drops it) but lies within the
+    # diagonal of all four corners (distances 10 and 110), so the reference keeps (50, 50); x = -200 is 200 px away.
+    F_near = np.array([[0.0, 0, 1], [0, 0, 0], [0, 0, 10]])  # F x = (1, 0, 10) for every x with w = 1
+    F_far = np.array([[0.0, 0, 1], [0, 0, 0], [0, 0, 200]])
+    assert not lines_cross_image(torch.tensor([[1.0, 0.0, 10.0]]), (101, 101)).item()
+    assert reference_query_mask(xy[:1], F_near, (101, 101), K, K, T).tolist() == [True]
+    assert reference_query_mask(xy[:1], F_far, (101, 101), K, K, T).tolist() == [False]
+
+
+def test_sample_queries_reference_pruning_masks_what_the_reference_drops():
+    from capslight.data.dataset import reference_query_mask
+
+    rng = np.random.default_rng(0)
+    K = np.array([[50.0, 0, 31.5], [0, 50.0, 23.5], [0, 0, 1]])
+    T = np.eye(4)
+    T[:3, 3] = [1.5, 0.3, 0.2]
+    F = fundamental_from_pose(torch.from_numpy(K)[None], torch.from_numpy(K)[None], torch.from_numpy(T)[None])[0]
+    kp = rng.uniform([0, 0], [63, 47], (300, 2)).astype(np.float32)
+    q, m = sample_queries(rng, kp, F, (48, 64), 100, 0.9, "reference", (K, K, T))
+    ref = reference_query_mask(q, F.numpy(), (48, 64), K, K, T)
+    assert m.any() and (ref[m]).all() and not ref[~m].any()
+    with pytest.raises(ValueError, match="needs cameras"):
+        sample_queries(rng, kp, F, (48, 64), 10, 0.9, "reference")
+    with pytest.raises(ValueError, match="query_pruning='loose'"):
+        PosePairDataset("nowhere", query_pruning="loose")
+
+
+def test_config_rejects_unknown_query_pruning():
+    from capslight.config import validate
+
+    def errors(value):
+        cfg = OmegaConf.structured(TrainConfig)
+        cfg.data.query_pruning = value
+        try:
+            validate(cfg)
+        except ValueError as e:
+            return str(e)
+        return ""
+
+    assert "query_pruning" not in errors("reference")
+    assert "data.query_pruning='loose' must be exact|reference" in errors("loose")

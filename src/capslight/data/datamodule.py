@@ -55,6 +55,7 @@ class PosePairDataModule(L.LightningDataModule):
             max_rotation_deg=cfg_get(c, "max_rotation_deg"),
             max_pairs=None if train else cfg_get(c, "max_val_pairs"),
             depth_rel_tol=float(cfg_get(c, "depth_rel_tol", 0.05)),
+            query_pruning=str(cfg_get(c, "query_pruning", "exact")),
             max_bad_fraction=float(cfg_get(c, "max_bad_fraction", 0.01)),
         )
 

@@ -34,7 +34,14 @@ __all__ = [
     "lines_cross_image",
     "gt_from_depth",
     "sample_queries",
+    "reference_query_mask",
+    "QUERY_PRUNING",
+    "REFERENCE_DEPTH_RANGE",
 ]
+
+QUERY_PRUNING = ("exact", "reference")
+# The depth range of the reference's pruning (MegaDepth's reconstruction units).
+REFERENCE_DEPTH_RANGE = (4.0, 400.0)
 
 _MAX_REPLACEMENTS = 16
 
@@ -103,6 +110,47 @@ def gt_from_depth(
     return np.where(valid[:, None], x1, 0.0).astype(np.float32), valid
 
 
+def reference_query_mask(
+    xy0: np.ndarray,
+    F: np.ndarray,
+    size_hw: tuple[int, int],
+    K0: np.ndarray,
+    K1: np.ndarray,
+    T_0to1: np.ndarray,
+    depth_range: tuple[float, float] = REFERENCE_DEPTH_RANGE,
+) -> np.ndarray:
+    """The authors' query pruning (``data.query_pruning=reference``): bool ``(N,)`` keep-mask of ``xy0 (N, 2)``.
+
+    Two loose tests, as in the CAPS reference implementation:
+
+    * corner/diagonal: with the epipolar line ``F x0`` scaled to unit normal, the point is dropped when *any* of
+      image 1's corner pixels ``(0, 0), (0, H-1), (W-1, 0), (W-1, H-1)`` is farther from it than the diagonal
+      ``sqrt(W^2 + H^2)``; a line that misses the image by less than about the diagonal is kept;
+    * depth range: the point lifted to depths ``d_min`` and ``d_max`` of camera 0 and moved into image 1 is
+      dropped when both positions lie beyond the same border (``x < 0``, ``y < 0``, ``x > W-1`` or ``y > H-1``).
+      As the reference does, the projections are divided by the camera-0 depth ``d`` (not by the depth in camera
+      1), so this test is exact only where the depth does not change between the views.
+
+    ``size_hw`` is image 1's ``(H, W)``. :func:`lines_cross_image` is the exact test (``data.query_pruning=exact``).
+    """
+    h, w = size_hw
+    xy0 = np.asarray(xy0, np.float64)
+    hom = np.concatenate([xy0, np.ones((len(xy0), 1))], 1)
+    lines = hom @ np.asarray(F, np.float64).T
+    lines = lines / np.clip(np.linalg.norm(lines[:, :2], axis=1, keepdims=True), 1e-10, None)
+    corners = np.array([[0, 0, 1], [0, h - 1, 1], [w - 1, 0, 1], [w - 1, h - 1, 1]], np.float64)
+    far = (np.abs(lines @ corners.T) > np.sqrt(w**2 + h**2)).any(1)
+    R, t = np.asarray(T_0to1, np.float64)[:3, :3], np.asarray(T_0to1, np.float64)[:3, 3]
+    rays = hom @ np.linalg.inv(np.asarray(K0, np.float64)).T
+    beyond = []
+    for d in depth_range:
+        p = (d * rays @ R.T + t) @ np.asarray(K1, np.float64).T
+        q = p[:, :2] / (d + 1e-10)
+        beyond.append(np.stack([q[:, 0] < 0, q[:, 1] < 0, q[:, 0] > w - 1, q[:, 1] > h - 1], 1))
+    out_of_range = (beyond[0] & beyond[1]).any(1)
+    return ~(far | out_of_range)
+
+
 def sample_queries(
     rng: np.random.Generator,
     keypoints: np.ndarray,
@@ -110,13 +158,21 @@ def sample_queries(
     size_hw: tuple[int, int],
     num_queries: int,
     sift_fraction: float,
+    pruning: str = "exact",
+    cameras: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``num_queries`` query points ``(N, 2)`` of image 0 and their mask ``(N,)``.
 
     ``round(sift_fraction * N)`` come from ``keypoints`` (inside image 0), the rest are uniform random; candidates
-    whose epipolar line misses image 1 are pruned (the paper's pruning). A shortfall of SIFT points is filled with
-    random ones; if still short, pruned candidates pad the array with ``mask = False``.
+    that cannot have a match in image 1 are pruned (the paper's pruning): ``pruning="exact"``: their epipolar line
+    misses image 1 (:func:`lines_cross_image`); ``"reference"``: the authors' loose test
+    (:func:`reference_query_mask`, needs ``cameras = (K0, K1, T_0to1)``). A shortfall of SIFT points is filled
+    with random ones; if still short, pruned candidates pad the array with ``mask = False``.
     """
+    if pruning not in QUERY_PRUNING:
+        raise ValueError(f"query pruning must be one of {QUERY_PRUNING}; got {pruning!r}")
+    if pruning == "reference" and cameras is None:
+        raise ValueError("query pruning 'reference' needs cameras=(K0, K1, T_0to1)")
     h, w = size_hw
     kp = keypoints[(keypoints[:, 0] >= 0) & (keypoints[:, 0] <= w - 1) & (keypoints[:, 1] >= 0)
                    & (keypoints[:, 1] <= h - 1)] if len(keypoints) else np.zeros((0, 2), np.float32)
@@ -124,8 +180,11 @@ def sample_queries(
     rnd = rng.uniform([0, 0], [w - 1, h - 1], (2 * num_queries, 2)).astype(np.float32)
     cand = np.concatenate([kp, rnd]).astype(np.float32)
     is_sift = np.arange(len(cand)) < len(kp)
-    lines = epipolar_lines(F[None].double(), torch.from_numpy(cand)[None].double())[0]
-    ok = lines_cross_image(lines, size_hw).numpy()
+    if pruning == "exact":
+        lines = epipolar_lines(F[None].double(), torch.from_numpy(cand)[None].double())[0]
+        ok = lines_cross_image(lines, size_hw).numpy()
+    else:
+        ok = reference_query_mask(cand, F.double().numpy(), size_hw, *cameras)
     n_sift = min(int(round(sift_fraction * num_queries)), int((ok & is_sift).sum()))
     chosen = list(np.flatnonzero(ok & is_sift)[:n_sift])
     chosen += list(np.flatnonzero(ok & ~is_sift)[: num_queries - len(chosen)])
@@ -151,6 +210,8 @@ class PosePairDataset(Dataset):
         max_rotation_deg: drop pairs with a larger stored relative rotation.
         max_pairs: keep this many pairs, evenly spaced (deterministic validation subsets).
         depth_rel_tol: depth-consistency tolerance of the ground truth.
+        query_pruning: ``"exact"`` (epipolar line crosses image 1) or ``"reference"`` (the authors' loose
+            corner/diagonal + depth-range test), see :func:`sample_queries`.
         max_bad_fraction: more bad samples than this fraction raises :class:`BadDataError`.
     """
 
@@ -168,7 +229,11 @@ class PosePairDataset(Dataset):
         depth_rel_tol: float = 0.05,
         max_bad_fraction: float = 0.01,
         num_sift: int = 1024,
+        query_pruning: str = "exact",
     ):
+        if query_pruning not in QUERY_PRUNING:
+            raise ValueError(f"data.query_pruning={query_pruning!r} must be one of {QUERY_PRUNING}")
+        self.query_pruning = query_pruning
         self.shard_paths = resolve_shards(shards)
         self.readers = [ShardReader(p) for p in self.shard_paths]
         self.image_size = (int(image_size[0]), int(image_size[1]))
@@ -283,7 +348,7 @@ class PosePairDataset(Dataset):
         Ft = fundamental_from_pose(torch.from_numpy(K0)[None], torch.from_numpy(K1)[None],
                                    torch.from_numpy(T_0to1)[None])[0]
         q, qmask = sample_queries(rng, kp0 if kp0 is not None else np.zeros((0, 2), np.float32), Ft, (H, W),
-                                  self.num_queries, self.sift_fraction)
+                                  self.num_queries, self.sift_fraction, self.query_pruning, (K0, K1, T_0to1))
         has_gt = d0 is not None and d1 is not None
         if has_gt:
             gt1, gmask = gt_from_depth(q, d0, d1, K0, K1, T_0to1, self.depth_rel_tol)
