@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from capslight.geometry import warp_depth
+
 __all__ = ["warp_points", "match_accuracy", "pck_for_pair", "image_corners", "corner_error", "rotation_error_deg",
            "translation_error_deg", "pose_errors", "pose_auc", "difficulty_of", "warp_with_depth", "DIFFICULTY"]
 
@@ -126,18 +128,6 @@ def difficulty_of(rotation_deg: float) -> str:
 
 
 
-def _bilinear_valid_depth(depth: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """Depth at ``xy`` by nearest pixel (bilinear would mix foreground and background at edges); 0 outside."""
-    h, w = depth.shape
-    ij = np.round(xy).astype(np.int64)
-    inside = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
-    out = np.zeros(len(xy), np.float64)
-    out[inside] = depth[ij[inside, 1], ij[inside, 0]]
-    out[~np.isfinite(out)] = 0.0
-    return out
-
-
-
 def warp_with_depth(xy0: np.ndarray, depth0: np.ndarray, K0: np.ndarray, K1: np.ndarray, T_0to1: np.ndarray,
                     image1_hw: tuple[int, int], depth1: np.ndarray | None = None,
                     depth_tolerance: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
@@ -146,22 +136,9 @@ def warp_with_depth(xy0: np.ndarray, depth0: np.ndarray, K0: np.ndarray, K1: np.
     Valid: depth0 > 0 at the point, in front of camera 1, inside image 1, and (with ``depth1``) the projected
     depth agrees with depth1 there within ``depth_tolerance`` (relative).
     """
-    xy0 = np.asarray(xy0, np.float64).reshape(-1, 2)
-    z0 = _bilinear_valid_depth(depth0, xy0)
-    valid = z0 > 0
-    X0 = np.linalg.inv(K0) @ np.concatenate([xy0, np.ones((len(xy0), 1))], 1).T * z0[None]  # (3, N)
-    X1 = T_0to1[:3, :3] @ X0 + T_0to1[:3, 3:4]
-    z1 = X1[2]
-    valid &= z1 > 1e-6
-    with np.errstate(divide="ignore", invalid="ignore"):
-        p = (K1 @ X1)[:2] / z1[None]
-    xy1 = p.T
-    h, w = image1_hw
-    valid &= np.isfinite(xy1).all(1) & (xy1[:, 0] >= -0.5) & (xy1[:, 0] <= w - 0.5) & (xy1[:, 1] >= -0.5) & (
-        xy1[:, 1] <= h - 0.5)
-    if depth1 is not None:
-        d1 = _bilinear_valid_depth(depth1, np.where(valid[:, None], xy1, 0))
-        valid &= (d1 > 0) & (np.abs(d1 - z1) <= depth_tolerance * np.maximum(d1, 1e-9))
-    xy1[~valid] = np.nan
-    return xy1, valid
+    # capslight.geometry.warp_depth with this protocol's settings: nearest-pixel depth (bilinear would mix
+    # foreground and background at edges) and the tolerance relative to the observed depth1.
+    return warp_depth(np.asarray(xy0, np.float64).reshape(-1, 2), depth0, K0, K1, T_0to1, depth1,
+                      rel_tol=depth_tolerance, image1_hw=image1_hw, interpolation="nearest",
+                      tol_relative_to="observed")
 

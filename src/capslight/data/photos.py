@@ -464,7 +464,7 @@ def check_shard_against_points(shard: str | Path, points_path: str | Path) -> di
     import torch
     from kornia.geometry.epipolar import sampson_epipolar_distance
 
-    from capslight.geometry import fundamental_from_pose
+    from capslight.geometry import fundamental_from_pose, relative_pose
 
     pts = read_points(points_path)
     errs = []
@@ -475,7 +475,7 @@ def check_shard_against_points(shard: str | Path, points_path: str | Path) -> di
             m = torch.from_numpy(sfm_matches(pts, c0["name"], c1["name"])).double()
             if not len(m):
                 continue
-            T = torch.from_numpy(c1["T_w2c"] @ np.linalg.inv(c0["T_w2c"]))[None]
+            T = torch.from_numpy(relative_pose(c0["T_w2c"], c1["T_w2c"]))[None]
             F = fundamental_from_pose(torch.from_numpy(c0["K"])[None], torch.from_numpy(c1["K"])[None], T)
             d = sampson_epipolar_distance(m[None, :, :2], m[None, :, 2:], F, squared=False)
             errs.append(float(d.median()))
