@@ -45,13 +45,13 @@ test-slow: setup ## Run only the slow tests
 	$(PY) -m pytest -m "slow" -q $(ARGS)
 
 bench: setup ## Speed and memory benchmarks (JSON + markdown under experiments/bench/)
-	$(PY) -m capslight.bench $(ARGS)
+	$(PY) -m capslight.perf $(ARGS)
 
 lint: setup ## ruff check
 	$(VENV)/bin/ruff check src tests
 
 clean: ## Remove the venv, generated data and run outputs
-	rm -rf $(VENV) outputs multirun data .pytest_cache
+	rm -rf $(VENV) outputs multirun data .pytest_cache build
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
 
 .PHONY: help setup data train ablate eval test test-slow bench lint clean

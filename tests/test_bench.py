@@ -9,7 +9,7 @@ import math
 import pytest
 import torch
 
-from capslight import bench
+from capslight import perf
 from capslight.models.matching import match_window
 
 
@@ -19,9 +19,9 @@ def _number(v) -> bool:
 
 @pytest.fixture(scope="module")
 def minimal_result(tmp_path_factory):
-    """``python -m capslight.bench preset=minimal`` on CPU, with the subprocess memory meter and a rendered shard."""
+    """``python -m capslight.perf preset=minimal`` on CPU, with the subprocess memory meter and a rendered shard."""
     out = tmp_path_factory.mktemp("bench")
-    rc = bench.main(["preset=minimal", "device=cpu", "threads=1", f"out={out}",
+    rc = perf.main(["preset=minimal", "device=cpu", "threads=1", f"out={out}",
                      f"data_root={out / 'no_shards_here'}"])
     return rc, out
 
@@ -76,7 +76,7 @@ def test_minimal_bench_has_every_row(minimal_result):
     assert all(isinstance(t["met"], bool) for t in result["targets"])
 
     md = (out / "cpu-minimal.md").read_text()
-    for sec in bench.SECTIONS:
+    for sec in perf.SECTIONS:
         assert f"## {sec}" in md
     assert m["cpu"] in md and "## targets" in md
 
@@ -86,10 +86,10 @@ def test_reference_windows_match_the_real_one(impl):
     """The memory comparison's "straightforward" matcher and the proposed low-memory one compute the same values
     and gradients as match_window (the low-memory one with chunks of 3 cells, so several chunks run)."""
     if impl == "naive":
-        alt = bench.naive_match_window
+        alt = perf.naive_match_window
     else:
         def alt(*a):
-            return bench.lowmem_match_window(*a, chunk_elems=3 * 2 * 7 * 8)
+            return perf.lowmem_match_window(*a, chunk_elems=3 * 2 * 7 * 8)
     g = torch.Generator().manual_seed(0)
     b, n_q, c, h, w, stride, n = 2, 7, 8, 12, 10, 4, 4
     desc = torch.nn.functional.normalize(torch.randn(b, n_q, c, generator=g, dtype=torch.float64), dim=-1)
@@ -108,18 +108,28 @@ def test_reference_windows_match_the_real_one(impl):
     torch.testing.assert_close(gf1, gf0, atol=1e-9, rtol=1e-9)
 
 
-def test_lowmem_window_correlation_gradcheck():
-    g = torch.Generator().manual_seed(1)
-    desc = torch.randn(2, 5, 4, generator=g, dtype=torch.float64, requires_grad=True)
-    fmap = torch.randn(2, 4, 3, 5, generator=g, dtype=torch.float64, requires_grad=True)
-    idx = torch.randint(0, 15, (2, 5, 6), generator=g)  # repeated cells exercise the index_add accumulation
-    assert torch.autograd.gradcheck(lambda d, f: bench._WindowCorrelation.apply(d, f, idx, 2 * 5 * 4 * 4),
-                                    (desc, fmap))
+def test_naive_window_matcher_replaces_only_the_grid_window():
+    """The queries section swaps in NaiveWindowMatcher for the baseline rows: same forward as the real matcher."""
+    from capslight.models import CAPSNet
+
+    torch.manual_seed(0)
+    net = CAPSNet(coarse_dim=8, fine_dim=8).eval()
+    b = perf.synthetic_batch(1, (64, 96), 12)
+    with torch.no_grad():
+        f0, f1 = net.pair_features(b["image0"], b["image1"])
+        want = net.forward_from_features(f0, f1, b["query0"])
+        net.matcher = perf.NaiveWindowMatcher.like(net.matcher)
+        got = net.forward_from_features(f0, f1, b["query0"])
+    for k in ("xy1_f", "std1_f", "xy0_f_cycle", "xy1_c"):
+        torch.testing.assert_close(got[k], want[k])
+    net.matcher.std_mode = "reference"
+    with pytest.raises(ValueError, match="naive window"):
+        net.forward_from_features(f0, f1, b["query0"])
 
 
 def test_peak_memory_meter_sees_torch_allocations():
     """A 64 MiB tensor allocated and freed inside the region is what the CPU meter reports (tracemalloc would not)."""
-    with bench._PeakMemory("cpu") as mem:
+    with perf.PeakMemory("cpu") as mem:
         x = torch.ones(16 * 2**20)  # 64 MiB of float32, touched
         del x
     assert mem.method in ("VmHWM-reset", "ru_maxrss-delta")
@@ -130,7 +140,7 @@ def test_peak_memory_meter_sees_torch_allocations():
 def test_synthetic_batch_follows_the_contract():
     from capslight.geometry import epipolar_lines, fundamental_from_pose
 
-    b = bench.synthetic_batch(3, (64, 96), 20)
+    b = perf.synthetic_batch(3, (64, 96), 20)
     assert b["image0"].shape == (3, 3, 64, 96) and b["query0"].shape == (3, 20, 2)
     assert b["query_mask"].dtype == torch.bool and b["F"].shape == (3, 3, 3)
     torch.testing.assert_close(b["F"], fundamental_from_pose(b["K0"], b["K1"], b["T_0to1"]))
@@ -139,16 +149,16 @@ def test_synthetic_batch_follows_the_contract():
 
 
 def test_options():
-    c = bench.resolve_config(["--quick", "device=cpu"])
+    c = perf.resolve_config(["--quick", "device=cpu"])
     assert c.preset == "quick" and c.backbones == ["resnet18"] and c.sizes == [[240, 320]] and c.batches == [2]
     assert c.num_queries == 500 and c.precision == "bf16"
-    f = bench.resolve_config(["preset=full", "device=cpu", "backbones=[resnet50]"])
+    f = perf.resolve_config(["preset=full", "device=cpu", "backbones=[resnet50]"])
     assert f.backbones == ["resnet50"] and f.batches == [2, 6] and [480, 640] in f.sizes
     with pytest.raises(ValueError, match="no_such_key"):
-        bench.resolve_config(["no_such_key=1"])
+        perf.resolve_config(["no_such_key=1"])
     with pytest.raises(ValueError, match="sections"):
-        bench.resolve_config(["sections=[train,bogus]", "device=cpu"])
+        perf.resolve_config(["sections=[train,bogus]", "device=cpu"])
     with pytest.raises(ValueError, match="preset"):
-        bench.resolve_config(["preset=huge", "device=cpu"])
+        perf.resolve_config(["preset=huge", "device=cpu"])
     with pytest.raises(ValueError, match="multiples of 16"):
-        bench.resolve_config(["sizes=[[100,100]]", "device=cpu"])
+        perf.resolve_config(["sizes=[[100,100]]", "device=cpu"])

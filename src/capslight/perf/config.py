@@ -1,0 +1,115 @@
+"""Options of ``python -m capslight.perf``: :class:`BenchConfig`, its presets and their parsing."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["BenchConfig", "PRESETS", "SECTIONS", "resolve_config"]
+
+SECTIONS = ("train", "precision", "queries", "extract", "mnn", "loader")
+
+
+@dataclass
+class BenchConfig:
+    """Options of ``python -m capslight.perf``; ``None`` fields take the preset's value."""
+
+    preset: str = "auto"  # auto (quick on CPU, full on CUDA) | quick | full | minimal
+    device: str = "auto"  # auto | cpu | cuda
+    precision: str = "auto"  # auto (bf16) | bf16 | fp32: autocast dtype of the train/extract rows
+    channels_last: bool = True  # memory format of the backbone in the train/extract rows
+    compile: bool = False  # torch.compile the backbone (CUDA; very slow to compile on a CPU)
+    backbones: list[str] | None = None
+    sizes: list[list[int]] | None = None  # [[H, W], ...]
+    batches: list[int] | None = None
+    num_queries: int | None = None
+    query_scaling: list[int] | None = None  # query counts of the `queries` section
+    iters: int | None = None
+    warmup: int | None = None
+    extract_size: list[int] | None = None  # [H, W]
+    num_keypoints: int | None = None
+    mnn_size: int | None = None
+    loader_pairs: int | None = None  # pairs read per loader measurement
+    loader_workers: list[int] | None = None
+    loader_batch: int | None = None
+    data_root: str | None = None  # shards for the loader; default data/synth, or a tiny one rendered to a temp dir
+    sections: list[str] = field(default_factory=lambda: list(SECTIONS))
+    out: str = "experiments/bench"
+    isolate: bool = True  # CPU: one fresh subprocess per memory row (False: in-process, memory not measured)
+    # torch intra-op threads (None: torch's default, one per core). On a machine whose cores are busy with other
+    # processes, OpenMP barriers wait for descheduled threads and 2 threads can be ~10x slower than 1.
+    threads: int | None = None
+    seed: int = 0
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "quick": dict(backbones=["resnet18"], sizes=[[240, 320]], batches=[2], num_queries=500,
+                  query_scaling=[500, 1000, 2000], iters=5, warmup=1, extract_size=[480, 640], num_keypoints=2000,
+                  mnn_size=4000, loader_pairs=24, loader_workers=[0, 2], loader_batch=2),
+    "full": dict(backbones=["resnet18", "resnet50"], sizes=[[240, 320], [480, 640]], batches=[2, 6],
+                 num_queries=500, query_scaling=[500, 1000, 2000], iters=10, warmup=2, extract_size=[480, 640],
+                 num_keypoints=2000, mnn_size=4000, loader_pairs=96, loader_workers=[0, 2], loader_batch=6),
+    "minimal": dict(backbones=["resnet18"], sizes=[[64, 96]], batches=[1], num_queries=16, query_scaling=[16, 32],
+                    iters=1, warmup=0, extract_size=[64, 96], num_keypoints=64, mnn_size=256, loader_pairs=2,
+                    loader_workers=[0, 2], loader_batch=1),
+}
+
+
+def resolve_config(argv: list[str]) -> BenchConfig:
+    """Parse ``key=value`` overrides (and ``--quick`` / ``--full``) into a :class:`BenchConfig` with presets filled.
+
+    Raises:
+        ValueError: an unknown key, a value of the wrong type, an unknown preset/section/precision.
+    """
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    dotlist = []
+    for a in argv:
+        if a in ("--quick", "--full", "--minimal"):
+            dotlist.append(f"preset={a[2:]}")
+        elif "=" in a:
+            dotlist.append(a.lstrip("-"))
+        else:
+            raise ValueError(f"argument {a!r}: expected key=value (keys: {list(BenchConfig.__dataclass_fields__)})")
+    try:
+        cfg = OmegaConf.merge(OmegaConf.structured(BenchConfig), OmegaConf.from_dotlist(dotlist))
+        c: BenchConfig = OmegaConf.to_object(cfg)  # type: ignore[assignment]
+    except OmegaConfBaseException as exc:
+        raise ValueError(f"bad benchmark option: {exc}") from exc
+    if c.device == "auto":
+        import torch
+
+        c.device = "cuda" if torch.cuda.is_available() else "cpu"
+    if c.device not in ("cpu", "cuda"):
+        raise ValueError(f"device={c.device!r} is not auto|cpu|cuda")
+    if c.device == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ValueError("device=cuda but torch.cuda.is_available() is False")
+    if c.preset == "auto":
+        c.preset = "full" if c.device == "cuda" else "quick"
+    if c.preset not in PRESETS:
+        raise ValueError(f"preset={c.preset!r} is not one of {('auto', *PRESETS)}")
+    for k, v in PRESETS[c.preset].items():
+        if getattr(c, k) is None:
+            setattr(c, k, v)
+    if c.precision == "auto":
+        c.precision = "bf16"
+    if c.precision not in ("bf16", "fp32"):
+        raise ValueError(f"precision={c.precision!r} is not auto|bf16|fp32")
+    bad = [s for s in c.sections if s not in SECTIONS]
+    if bad:
+        raise ValueError(f"sections: unknown {bad} (known: {SECTIONS})")
+    for name in ("iters",):
+        if getattr(c, name) < 1:
+            raise ValueError(f"{name}={getattr(c, name)} must be >= 1")
+    if c.threads is not None and c.threads < 1:
+        raise ValueError(f"threads={c.threads} must be >= 1 (or null: torch's default)")
+    if c.warmup < 0:
+        raise ValueError(f"warmup={c.warmup} must be >= 0")
+    for hw in [*c.sizes, c.extract_size]:
+        if len(hw) != 2 or min(hw) < 32 or hw[0] % 16 or hw[1] % 16:
+            raise ValueError(f"image size {hw} must be [H, W], multiples of 16, at least 32")
+    return c
