@@ -325,19 +325,27 @@ class _ShiftedMaps(nn.Module):
         return {k: torch.cat([self.maps[i][k] for i in which]) for k in ("fine", "coarse")}
 
 
-def test_coarse_to_fine_finds_a_constructed_match():
+def _shifted_problem(t):
+    """A 192 x 128 pair whose image-1 maps are image 0's shifted by (32, 16) px: two coarse cells right, one down.
+
+    Queries at fine cell centres (-6, +2) px off the centre of coarse cell (j, i), so their (bilinear) coarse
+    descriptor is closest to cell (j, i); the match is 2 cells right and 1 down, on the window's left edge.
+    Returns ``(net, fine0, q, truth, im0, im1)``.
+    """
     gen = torch.Generator().manual_seed(7)
-    H, W, dx, dy = 128, 192, 8, 4  # shift of (32, 16) px: two coarse cells right, one down
+    H, W, dx, dy = 128, 192, 8, 4
     fine0 = F.normalize(torch.randn(1, 64, H // 4, W // 4, generator=gen), dim=1)
     coarse0 = F.normalize(torch.randn(1, 128, H // 16, W // 16, generator=gen), dim=1)
-    net = _net(temperature=0.01)
+    net = _net(temperature=t)
     net.net = _ShiftedMaps(fine0, coarse0, dx, dy)
-    # Queries at fine cell centres (-6, +2) px off the centre of coarse cell (j, i), so their (bilinear) coarse
-    # descriptor is closest to cell (j, i); the match is 2 cells right and 1 down, on the window's left edge.
     j, i = torch.meshgrid(torch.arange(W // 16 - 2), torch.arange(H // 16 - 1), indexing="xy")
     q = torch.stack([16.0 * j + 1.5, 16.0 * i + 9.5], -1).reshape(1, -1, 2)
     truth = q + torch.tensor([4.0 * dx, 4.0 * dy])
-    im0, im1 = torch.zeros(1, 3, H, W), torch.ones(1, 3, H, W)
+    return net, fine0, q, truth, torch.zeros(1, 3, H, W), torch.ones(1, 3, H, W)
+
+
+def test_coarse_to_fine_finds_a_constructed_match():
+    net, _, q, truth, im0, im1 = _shifted_problem(0.01)
     m = net.match(im0, im1, q)
     torch.testing.assert_close(m["xy1"], truth)
     torch.testing.assert_close(m["xy1_c"], torch.floor(truth / 16) * 16 + 7.5)
@@ -351,16 +359,8 @@ def test_coarse_to_fine_finds_a_constructed_match():
 def test_test_time_match_is_the_fine_peak_not_the_expectation(t):
     """At T = 1 the window's distribution is broad: the expectation is pulled towards the window centre, the peak
     (what match returns) stays on the true cell, and its score is the peak's probability written out."""
-    gen = torch.Generator().manual_seed(7)
-    H, W, dx, dy = 128, 192, 8, 4
-    fine0 = F.normalize(torch.randn(1, 64, H // 4, W // 4, generator=gen), dim=1)
-    coarse0 = F.normalize(torch.randn(1, 128, H // 16, W // 16, generator=gen), dim=1)
-    net = _net(temperature=t)
-    net.net = _ShiftedMaps(fine0, coarse0, dx, dy)
-    j, i = torch.meshgrid(torch.arange(W // 16 - 2), torch.arange(H // 16 - 1), indexing="xy")
-    q = torch.stack([16.0 * j + 1.5, 16.0 * i + 9.5], -1).reshape(1, -1, 2)
-    truth = q + torch.tensor([4.0 * dx, 4.0 * dy])
-    im0, im1 = torch.zeros(1, 3, H, W), torch.ones(1, 3, H, W)
+    net, fine0, q, truth, im0, im1 = _shifted_problem(t)
+    H, W = im0.shape[-2:]
     m = net.match(im0, im1, q)
     torch.testing.assert_close(m["xy1"], truth)
     # the score: the peak's probability among the window's cells (n = 0.125 * 32 = 4: the 4 x 4 fine cells of the

@@ -113,6 +113,15 @@ def _check_desc_map(desc: torch.Tensor, fmap: torch.Tensor) -> None:
         raise ValueError(f"descriptor dims differ: desc has {desc.shape[2]}, fmap has {fmap.shape[1]}")
 
 
+def _check_window_args(desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: torch.Tensor, similarity: str) -> None:
+    if center_xy.shape != (*desc0.shape[:2], 2):
+        raise ValueError(f"center_xy must be (B, N, 2) = {(*desc0.shape[:2], 2)}; "
+                         f"got {tuple(center_xy.shape)}")
+    _check_desc_map(desc0, fmap1)
+    if similarity not in SIMILARITIES:
+        raise ValueError(f"similarity={similarity!r} is not one of {SIMILARITIES}")
+
+
 def similarity_scores(desc: torch.Tensor, fmap: torch.Tensor,
                       similarity: str = "correlation") -> torch.Tensor:
     """Scores ``(B, N, h*w)`` of descriptors ``desc (B, N, C)`` against every cell of ``fmap (B, C, h, w)``.
@@ -371,12 +380,7 @@ def match_window(desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: torch.Tens
     dense_max_elems``). Both give the same values and gradients (up to rounding; the dense matmul runs in bf16
     under autocast, the low-memory correlation in float32). ``std_mode``: see :func:`match_std`.
     """
-    if center_xy.shape != (*desc0.shape[:2], 2):
-        raise ValueError(f"center_xy must be (B, N, 2) = {(*desc0.shape[:2], 2)}; "
-                         f"got {tuple(center_xy.shape)}")
-    _check_desc_map(desc0, fmap1)
-    if similarity not in SIMILARITIES:
-        raise ValueError(f"similarity={similarity!r} is not one of {SIMILARITIES}")
+    _check_window_args(desc0, fmap1, center_xy, similarity)
     h, w = fmap1.shape[-2:]
     path = resolve_window_impl(impl, desc0.shape[0], desc0.shape[1], (h, w), dense_max_elems)
     origin = window_origin(center_xy, n, (h, w), stride)
@@ -421,12 +425,7 @@ def match_window_reference(desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: 
     those points. ``center_xy`` only places the window (detached). Memory ``O(B C N n_h n_w)`` (the sampled
     descriptors). ``peak_xy`` is the most probable sample point.
     """
-    if center_xy.shape != (*desc0.shape[:2], 2):
-        raise ValueError(f"center_xy must be (B, N, 2) = {(*desc0.shape[:2], 2)}; "
-                         f"got {tuple(center_xy.shape)}")
-    _check_desc_map(desc0, fmap1)
-    if similarity not in SIMILARITIES:
-        raise ValueError(f"similarity={similarity!r} is not one of {SIMILARITIES}")
+    _check_window_args(desc0, fmap1, center_xy, similarity)
     h, w = fmap1.shape[-2:]
     dt = torch.promote_types(desc0.dtype, fmap1.dtype)
     off = reference_window_offsets((h, w), window_frac, stride, dtype=torch.promote_types(dt, torch.float32),
