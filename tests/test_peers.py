@@ -257,3 +257,22 @@ def test_config_keys_name_the_weights(tmp_path):
     with pytest.raises(ValueError, match="ALIKED model 'aliked-x'"):
         learned.load_aliked("aliked-x")
     assert AlikedMethod(model="aliked-n32").lightglue is None  # LightGlue's ALIKED weights fit aliked-n16
+
+
+@pytest.mark.parametrize("name", sorted(MATCHERS))
+def test_matcher_group_composes_typed(name):
+    """Each conf/matcher/<name>.yaml composes onto its schema; a misspelt key fails at compose time."""
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import ConfigCompositionException
+
+    from capslight.features.matchers import register_matcher_configs
+    from tests.conftest import CONF_DIR
+
+    register_matcher_configs()
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name=f"matcher/{name}").matcher
+        assert cfg.name == name
+        m = build_matcher(cfg, AlikedMethod())
+        assert m.config()["name"] == name
+        with pytest.raises(ConfigCompositionException):
+            compose(config_name=f"matcher/{name}", overrides=["matcher.ratoi=0.7"])
