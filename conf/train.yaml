@@ -17,3 +17,4 @@ defaults:
 
 task_name: train
 seed: 0
+optimized_metric: caps/mma@3  # what capslight-train returns to a Hydra sweeper (a key of the evaluation's metrics)

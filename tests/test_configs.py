@@ -151,10 +151,20 @@ def test_misspelt_override_fails_naming_it(override, needle):
         ("optim.lr=-1e-4", "optim.lr"),
         ("model.matching.window_frac=1.5", "window_frac"),
         ("data.image_size=[250,320]", "data.image_size"),
+        ("data.image_size=[64]", r"data.image_size=[64] must be [H, W]"),
+        ("data.color_jitter.hue=2", r"data.color_jitter.hue=2.0 must be in [0, 0.5]"),
+        ("data.color_jitter.brightness=-1", "data.color_jitter.brightness"),
+        ("trainer.val_check_interval=0", r"trainer.val_check_interval=0 must be"),
+        ("trainer.val_check_interval=1.5", "trainer.val_check_interval=1.5"),
+        ("trainer.accumulate_grad_batches=0", r"trainer.accumulate_grad_batches=0 must be >= 1"),
+        ("trainer.log_every_n_steps=0", "trainer.log_every_n_steps"),
+        ("trainer.max_steps=0", "trainer.max_steps"),
     ],
 )
 def test_bad_values_fail_validation(override, needle):
-    with pytest.raises(ValueError, match=needle.replace(".", r"\.")):
+    import re
+
+    with pytest.raises(ValueError, match=re.escape(needle) if "[" in needle else needle.replace(".", r"\.")):
         validate(_compose([override]))
 
 

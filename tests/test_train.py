@@ -4,6 +4,7 @@ W&B offline, multirun aggregation, non-finite losses."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -60,6 +61,14 @@ ABLATIONS = sorted(p.stem for p in (CONF_DIR / "ablation").glob("*.yaml"))
 SUPERVISIONS = sorted(p.stem for p in (CONF_DIR / "supervision").glob("*.yaml"))
 
 
+def _expected_terms(override: str) -> set[str]:
+    """The loss terms a run of ``override`` must log (what the supervision yaml and the ablation say)."""
+    from capslight.losses import build_loss
+
+    cfg = _cfg(Path("/tmp/unused"), Path("/tmp/unused"), [override])
+    return set(build_loss(cfg.supervision, drop_terms=cfg.ablation.drop_terms).terms)
+
+
 @pytest.mark.parametrize(
     "override",
     [f"experiment={e}" for e in EXPERIMENTS] + [f"ablation={a}" for a in ABLATIONS]
@@ -71,7 +80,46 @@ def test_fast_dev_run(tmp_path, tiny_synth, override):
     assert res["global_step"] == 1
     m = res["train_metrics"]
     assert "train/total" in m and torch.isfinite(torch.tensor(m["train/total"]))
-    assert (tmp_path / "results.json").is_file()
+    # exactly the terms of the config reach the loss (the name selects nothing; an ablation drops its term)
+    terms = _expected_terms(override) if not override.startswith("experiment=") else {"epipolar", "cycle"}
+    assert {k.split("/")[-1] for k in m if k.startswith("train/fine/")} == terms
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert saved["global_step"] == 1 and saved["partial"] is False and saved["resumed_from"] is None
+
+
+def test_a_short_run_learns_and_saves_the_final_state(tmp_path, tiny_synth):
+    """12 steps (3 passes over the 4 batches of tiny_synth) at a high learning rate: the loss of the last pass is
+    below the first's, every reported metric is finite, and last.ckpt is the final step (Lightning's save_last
+    with a monitor would leave it at the best validation, step 4 or 8 here)."""
+    import csv
+
+    from capslight import CAPS
+
+    res = _train(tmp_path, tiny_synth, ["trainer.max_steps=10", "trainer.val_check_interval=4", "optim.lr=1e-3",
+                                        "trainer.log_every_n_steps=1", "trainer.precision=32-true",
+                                        "data.augment=false"])
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert saved["global_step"] == 10 and saved["partial"] is False
+    flat = saved["evaluation"]["flat"]
+    assert {"caps/mma@3", "sift/mma@3"} <= set(flat)
+    assert all(math.isfinite(v) for v in flat.values()) and 0 <= flat["caps/mma@3"] <= 100
+    assert all(math.isfinite(v) for v in saved["train_metrics"].values())
+    rows = list(csv.DictReader(open(tmp_path / "csv/metrics.csv")))
+    total = {int(r["step"]): float(r["train/total"]) for r in rows if r.get("train/total")}
+    assert sorted(total) == list(range(10))
+    first, last = sum(total[s] for s in range(4)) / 4, sum(total[s] for s in range(6, 10)) / 4
+    assert last < 0.9 * first, total
+    ck = torch.load(tmp_path / "checkpoints/last.ckpt", map_location="cpu", weights_only=True)
+    assert ck["global_step"] == 10
+    (best,) = (tmp_path / "checkpoints").glob("best-*.ckpt")
+    assert res["best_checkpoint"] == str(best) and best.name in ("best-4.ckpt", "best-8.ckpt")
+    # the README's CAPS.from_checkpoint(".../last.ckpt") gets the final weights
+    caps = CAPS.from_checkpoint(tmp_path / "checkpoints/last.ckpt", device="cpu")
+    final = {k[len("net."):]: v for k, v in ck["state_dict"].items() if k.startswith("net.")}
+    got = caps.net.state_dict()
+    assert final.keys() == got.keys() and all(torch.equal(final[k], got[k].cpu()) for k in final)
+    best_sd = torch.load(best, map_location="cpu", weights_only=True)["state_dict"]
+    assert any(not torch.equal(best_sd[k], ck["state_dict"][k]) for k in best_sd if "weight" in k)
 
 
 def test_evaluation_has_coarse_and_fine_rows_by_default(tmp_path, tiny_synth):
@@ -103,22 +151,97 @@ def _weights(ckpt):
     return torch.load(ckpt, map_location="cpu", weights_only=True)["state_dict"]
 
 
+def _csv_steps(run: Path, key: str = "train/total") -> dict[int, float]:
+    import csv
+
+    with open(run / "csv/metrics.csv", newline="") as f:
+        return {int(r["step"]): float(r[key]) for r in csv.DictReader(f) if r.get(key)}
+
+
 def test_resume_matches_uninterrupted_run(tmp_path, tiny_synth):
     common = ["trainer.precision=32-true", "trainer.val_check_interval=100", "evaluation.enabled=false",
-              "callbacks.every_n_train_steps=1", "data.augment=true", "seed=7"]
+              "callbacks.every_n_train_steps=1", "data.augment=true", "seed=7", "trainer.log_every_n_steps=1"]
     a = _train(tmp_path / "a", tiny_synth, [*common, "trainer.max_steps=6"])
     _train(tmp_path / "b", tiny_synth, [*common, "trainer.max_steps=3"])  # 3 of 4 batches of the first epoch
-    b = _train(tmp_path / "b", tiny_synth, [*common, "trainer.max_steps=6", "ckpt_path=last"])
-    assert a["global_step"] == b["global_step"] == 6
-    wa, wb = _weights(tmp_path / "a/checkpoints/last.ckpt"), _weights(tmp_path / "b/checkpoints/last.ckpt")
+    b_results = (tmp_path / "b/results.json").read_bytes()
+    ck = tmp_path / "b/checkpoints/last.ckpt"
+    b2 = _train(tmp_path / "b2", tiny_synth, [*common, "trainer.max_steps=6", f"ckpt_path={ck}"])
+    assert a["global_step"] == b2["global_step"] == 6
+    wa, wb = _weights(tmp_path / "a/checkpoints/last.ckpt"), _weights(tmp_path / "b2/checkpoints/last.ckpt")
     assert wa.keys() == wb.keys()
     for k in wa:
         torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=1e-6, msg=k)
+    # the resumed run has its own folder, says where it came from, and keeps the whole metric history
+    assert (tmp_path / "b/results.json").read_bytes() == b_results
+    assert json.loads((tmp_path / "b2/results.json").read_text())["resumed_from"] == str(ck)
+    ha, hb = _csv_steps(tmp_path / "a"), _csv_steps(tmp_path / "b2")
+    assert sorted(hb) == sorted(ha) == list(range(6))
+    for step in ha:
+        assert hb[step] == pytest.approx(ha[step], rel=1e-5, abs=1e-6), step
+    assert sorted(_csv_steps(tmp_path / "b")) == [0, 1, 2]  # the old run's history is left as it was
     # And a different seed really gives different weights (the comparison above can fail).
-    c = _train(tmp_path / "c", tiny_synth, [*common[:-1], "seed=8", "trainer.max_steps=6"])
+    c = _train(tmp_path / "c", tiny_synth, [*common[:-2], "seed=8", "trainer.max_steps=6"])
     assert c["global_step"] == 6
     wc = _weights(tmp_path / "c/checkpoints/last.ckpt")
     assert any(not torch.equal(wa[k], wc[k]) for k in wa if wa[k].is_floating_point())
+
+
+def test_resume_refuses_a_changed_config_and_never_writes_into_another_run(tmp_path, tiny_synth):
+    from capslight.training.resume import ResumeConfigError, RunDirError
+
+    common = ["trainer.max_steps=2", "evaluation.enabled=false", "trainer.val_check_interval=2",
+              "trainer.log_every_n_steps=1"]
+    runs = tmp_path / "runs"
+    _train(runs / "first", tiny_synth, common)
+    before = {p.name: p.read_bytes() for p in [runs / "first/results.json", runs / "first/csv/metrics.csv",
+                                                runs / "first/csv/hparams.yaml"]}
+    changed = ["supervision=gt_l2", "data.num_queries=48", "ckpt_path=last", "trainer.max_steps=3"]
+    with pytest.raises(ResumeConfigError) as e:
+        _train(runs / "second", tiny_synth, [*common, *changed])
+    msg = str(e.value)
+    assert str(runs / "first/checkpoints/last.ckpt") in msg
+    assert "data.num_queries: 32 -> 48" in msg and "supervision.terms.gt_l2: None -> 1.0" in msg
+    assert "supervision.terms.epipolar: 1.0 -> None" in msg and "trainer.max_steps" not in msg
+    assert not (runs / "second").exists()
+    # resuming into the checkpoint's own folder (or any folder holding a run) is refused too
+    with pytest.raises(RunDirError, match=r"already holds a run \(results\.json, checkpoints, csv"):
+        _train(runs / "first", tiny_synth, [*common, "ckpt_path=last", "trainer.max_steps=3"])
+    # an explicit override resumes, into its own folder, and records where it came from
+    res = _train(runs / "second", tiny_synth, [*common, *changed,
+                                               "resume_allow_config_change=[supervision,data.num_queries]"])
+    assert res["global_step"] == 3 and res["resumed_from"] == str(runs / "first/checkpoints/last.ckpt")
+    assert json.loads((runs / "second/results.json").read_text())["config"]["supervision"]["name"] == "gt_l2"
+    assert {p.name: p.read_bytes() for p in [runs / "first/results.json", runs / "first/csv/metrics.csv",
+                                              runs / "first/csv/hparams.yaml"]} == before
+    assert sorted(_csv_steps(runs / "second")) == [0, 1, 2]
+
+
+def test_checkpoint_errors_name_the_file_and_a_pickle_never_runs(tmp_path, tiny_synth, monkeypatch):
+    import pickle
+
+    from capslight.training.resume import CheckpointError
+
+    marker = tmp_path / "pwned"
+
+    class Evil:
+        def __reduce__(self):
+            return (os.system, (f"touch {marker}",))
+
+    bad = tmp_path / "evil.ckpt"
+    torch.save({"state_dict": {}, "x": Evil()}, bad, pickle_protocol=pickle.DEFAULT_PROTOCOL)
+    monkeypatch.setenv("TORCH_FORCE_NO_WEIGHTS_ONLY_LOAD", "1")  # torch's default alone would run it
+    with pytest.raises(CheckpointError, match=rf"ckpt_path={bad}: refused: not a weights-only checkpoint"):
+        _train(tmp_path / "r1", tiny_synth, [f"ckpt_path={bad}", "evaluation.enabled=false"])
+    assert not marker.exists()
+    empty = tmp_path / "empty.ckpt"
+    empty.write_bytes(b"")
+    with pytest.raises(CheckpointError, match=rf"ckpt_path={empty}: the file is empty"):
+        _train(tmp_path / "r2", tiny_synth, [f"ckpt_path={empty}"])
+    cut = tmp_path / "cut.ckpt"
+    torch.save({"state_dict": {"w": torch.zeros(1000)}}, cut)
+    cut.write_bytes(cut.read_bytes()[:500])
+    with pytest.raises(CheckpointError, match=rf"ckpt_path={cut}: cannot be read"):
+        _train(tmp_path / "r3", tiny_synth, [f"ckpt_path={cut}"])
 
 
 def test_checkpoint_loads_weights_only_and_rebuilds_the_net(tmp_path, tiny_synth):
@@ -169,11 +292,11 @@ def _cli(args, cwd, **kw):
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
 
 
-def test_sigterm_saves_a_checkpoint(tmp_path, tiny_synth):
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_saves_a_checkpoint_exits_non_zero_and_marks_results_partial(tmp_path, tiny_synth, sig, code):
     run = tmp_path / "run"
     p = _cli([f"hydra.run.dir={run}", f"data.root={tiny_synth}", *TINY, "trainer.max_steps=100000",
-              "trainer.val_check_interval=100000", "evaluation.enabled=false", "logger.figure_every_n_steps=1000000"],
-             cwd=tmp_path)
+              "trainer.val_check_interval=100000", "logger.figure_every_n_steps=1000000"], cwd=tmp_path)
     deadline = time.time() + 240
     lines = []
     for line in p.stdout:  # wait until training has begun
@@ -181,17 +304,20 @@ def test_sigterm_saves_a_checkpoint(tmp_path, tiny_synth):
         if "Trainable params" in line or time.time() > deadline:
             break
     time.sleep(4)
-    p.send_signal(signal.SIGTERM)
+    p.send_signal(sig)
     out, _ = p.communicate(timeout=240)
     text = "".join(lines) + out
-    assert p.returncode == 0, text[-3000:]
-    assert "SIGTERM: checkpoint saved" in text
+    assert p.returncode == code, text[-3000:]
+    assert f"{sig.name}: checkpoint saved" in text and "PARTIAL run" in text
     ck = torch.load(run / "checkpoints/last.ckpt", map_location="cpu", weights_only=True)
     assert ck["global_step"] >= 1
+    res = json.loads((run / "results.json").read_text())
+    assert res["partial"] is True and res["stopped_by"] == sig.name and res["global_step"] == ck["global_step"]
+    assert "evaluation" not in res  # a pre-empted run leaves at once
 
 
 def test_wandb_offline_run_has_the_logged_keys(tmp_path, tiny_synth):
-    from capslight.training.wandb_offline import read_offline_run
+    from tests.helpers.wandb_offline import read_offline_run
 
     res = _train(tmp_path, tiny_synth, ["logger=wandb", "trainer.max_steps=3", "trainer.val_check_interval=3",
                                         "trainer.log_every_n_steps=1", "logger.figure_every_n_steps=2",
@@ -235,12 +361,31 @@ def test_ddp_two_cpu_processes(tmp_path, tiny_synth):
     assert json.loads((run / "results.json").read_text())["global_step"] == 2
 
 
-def test_bad_config_fails_before_reading_data(tmp_path):
+@pytest.mark.parametrize("override, needle", [
+    ("optim.lr=-1", r"optim\.lr"),
+    ("callbacks.checkpoint_monitor=val/epipolar_pix",
+     r"callbacks\.checkpoint_monitor='val/epipolar_pix' is not a metric this run logs \(did you mean val/epipolar_px"),
+    ("trainer.val_check_interval=0", r"trainer\.val_check_interval=0"),
+])
+def test_bad_config_fails_before_reading_data(tmp_path, override, needle):
     from capslight.training.train import train
 
-    cfg = _cfg(tmp_path, tmp_path / "does-not-exist", ["optim.lr=-1"])
-    with pytest.raises(ValueError, match=r"optim\.lr"):
+    cfg = _cfg(tmp_path, tmp_path / "does-not-exist", [override])
+    with pytest.raises(ValueError, match=needle):
         train(cfg)
+    assert not (tmp_path / "csv").exists()
+
+
+def test_every_metric_the_module_declares_is_what_it_logs(tmp_path, tiny_synth):
+    from capslight.training.module import CAPSModule
+
+    cfg = _cfg(tmp_path, tiny_synth, ["trainer.max_steps=1", "trainer.val_check_interval=1",
+                                      "evaluation.enabled=false"])
+    res = _train(tmp_path, tiny_synth, ["trainer.max_steps=1", "trainer.val_check_interval=1",
+                                        "evaluation.enabled=false"])
+    logged = {k for k in res["train_metrics"] if k.startswith(("train/", "val/"))}
+    declared = CAPSModule(cfg).logged_metrics()
+    assert "val/epipolar_px" in logged and logged <= declared, logged - declared
 
 
 _ = REPO_ROOT

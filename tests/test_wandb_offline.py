@@ -32,7 +32,7 @@ def _copy_with(run_dir: Path, dst: Path, data: bytes) -> Path:
 
 
 def test_reads_history_config_and_exit(offline_run):
-    from capslight.training.wandb_offline import read_offline_run
+    from tests.helpers.wandb_offline import read_offline_run
 
     run = read_offline_run(offline_run, wait_s=60)
     assert run["finished"]
@@ -43,7 +43,7 @@ def test_reads_history_config_and_exit(offline_run):
 
 def test_a_file_cut_anywhere_reads_as_unfinished_never_raises(offline_run, tmp_path):
     """A reader racing W&B's writer sees a file cut at an arbitrary byte: it must return a prefix, not misparse."""
-    from capslight.training.wandb_offline import read_offline_run
+    from tests.helpers.wandb_offline import read_offline_run
 
     (wandb_file,) = offline_run.glob("run-*.wandb")
     data = wandb_file.read_bytes()
@@ -59,7 +59,7 @@ def test_a_file_cut_anywhere_reads_as_unfinished_never_raises(offline_run, tmp_p
 
 
 def test_corruption_inside_the_file_names_the_byte(offline_run, tmp_path):
-    from capslight.training.wandb_offline import read_offline_run
+    from tests.helpers.wandb_offline import read_offline_run
 
     (wandb_file,) = offline_run.glob("run-*.wandb")
     data = bytearray(wandb_file.read_bytes())
@@ -69,7 +69,7 @@ def test_corruption_inside_the_file_names_the_byte(offline_run, tmp_path):
 
 
 def test_not_a_wandb_file(tmp_path):
-    from capslight.training.wandb_offline import read_offline_run
+    from tests.helpers.wandb_offline import read_offline_run
 
     (tmp_path / "run-x.wandb").write_bytes(b"hello world, not a run")
     with pytest.raises(ValueError, match="not a W&B run file"):

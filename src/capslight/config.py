@@ -9,7 +9,10 @@ before any data is read.
 
 from __future__ import annotations
 
+import math
+import os
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
@@ -92,6 +95,38 @@ class SupervisionConfig:
     triplet_margin: float = 1.0
     triplet_neg_radius_px: float = 16.0  # negatives are mined outside this radius of the true match
     triplet_num_neg: int = 1
+    # Switches toward the authors' implementation (issue 9 items 6-11, docs/reference-differences.md,
+    # capslight.losses.terms); the defaults are capslight's. One cycle weight (terms.cycle) serves both levels, as
+    # in the authors' code (its w_cycle_fine option is read nowhere).
+    masks: str = "capslight"  # capslight (coarse_mask_px above) | reference (the authors' masks of every pose term)
+    fine_mask_frac: float = 0.125  # masks=reference: fine loss needs the coarse expectation < this * shorter side
+    cycle_max_px: float | None = None  # cycle distances >= this (pixels) count 0 (the authors: 40); null: no limit
+    cycle_weights: str = "epipolar"  # epipolar: the epipolar term's 1/sigma | reference: 1/(sigma * sigma_cycle)
+    weight_norm: str = "pair"  # pair: 1/sigma weights sum to 1 per pair | batch: over the whole batch (authors')
+    std_floor: float = 1e-3  # sigma clamped at this before 1/sigma (the authors: 1e-10)
+    scale_by_image_side: bool = False  # divide every pixel term by the longer image side (the authors)
+
+
+# Every switch toward the authors' implementation (issue 9; the table of docs/reference-differences.md): the
+# issue's item -> {config key: the authors' value}. experiment=caps_paper sets all of them (conf/fidelity/all.yaml),
+# +fidelity=<item> one item (the sweep conf/experiment/fidelity.yaml); tests/test_fidelity.py checks all three and
+# the doc against this list. Item 2 (the pixel convention) is a convention, kept; item 12 needs no switch.
+REFERENCE_SWITCHES: dict[str, dict[str, Any]] = {
+    "matching": {"model.matching.normalize": False, "model.matching.temperature": 1.0},  # 1
+    "std_mode": {"model.matching.std_mode": "reference"},  # 3
+    "cycle_path": {"model.matching.cycle": "reference"},  # 4
+    "window": {"model.matching.window": "reference"},  # 5
+    "loss_masks": {"supervision.masks": "reference"},  # 6
+    "cycle_max": {"supervision.cycle_max_px": 40.0},  # 7
+    "cycle_weights": {"supervision.cycle_weights": "reference"},  # 8
+    "weight_norm": {"supervision.weight_norm": "batch"},  # 9
+    "std_floor": {"supervision.std_floor": 1e-10},  # 10
+    "image_side": {"supervision.scale_by_image_side": True},  # 11
+    "decoder": {"model.decoder": "reference"},  # 13
+    "pair_batchnorm": {"model.pair_batchnorm": "separate"},  # 14
+    "query_pruning": {"data.query_pruning": "reference"},  # 15
+    "test_fine_search": {"model.test_fine_search": "full"},  # 16
+}
 
 
 @dataclass
@@ -128,6 +163,7 @@ class DataConfig:
     max_val_pairs: int | None = None
     max_rotation_deg: float | None = None  # drop pairs with a larger relative rotation (MegaDepth: 80)
     depth_rel_tol: float = 0.05  # ground truth from depth: max relative depth disagreement in view 1 (occlusion)
+    query_pruning: str = "exact"  # exact (epipolar line crosses image 1) | reference (the authors' loose test)
 
 
 @dataclass
@@ -216,7 +252,13 @@ class TrainConfig:
     task_name: str = "train"
     experiment_name: str = "default"
     seed: int = 0
-    ckpt_path: str | None = None  # null | last (resume this run's last.ckpt) | a path
+    # null | last (the newest last.ckpt of this run folder or its siblings) | a path. A resumed run writes into its
+    # own new folder and refuses a config that differs from the checkpoint's (capslight.training.resume).
+    ckpt_path: str | None = None
+    # Keys (or prefixes: `data`) a resume may change beyond the free ones (run length, logging, paths).
+    resume_allow_config_change: list[str] = field(default_factory=list)
+    # The value `capslight-train` returns to a Hydra sweeper: a key of the post-training evaluation's metrics.
+    optimized_metric: str | None = "caps/mma@3"
     # A checkpoint whose network weights start this run (fine-tuning, experiment=finetune): weights only, a fresh
     # optimizer and schedule (training/init_from.py). Ignored when ckpt_path resumes a run (that restores all).
     init_from: str | None = None
@@ -228,6 +270,16 @@ def cfg_get(cfg: Any, key: str, default: Any = None) -> Any:
     if isinstance(cfg, dict):
         return cfg.get(key, default)
     return getattr(cfg, key, default)
+
+
+def conf_search_path() -> str:
+    """Hydra's ``config_path`` for the command-line tools: ``$CAPSLIGHT_CONF``, else the repository's ``conf/`` when
+    running from a source checkout (an editable install), else the copy the wheel carries (``capslight/_conf``)."""
+    env = os.environ.get("CAPSLIGHT_CONF")
+    if env:
+        return env
+    src = Path(__file__).resolve().parents[2] / "conf"
+    return str(src) if (src / "train.yaml").is_file() else "pkg://capslight._conf"
 
 
 def register_configs() -> None:
@@ -262,11 +314,26 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
         errors.append(f"optim.lr={c.optim.lr} must be > 0")
     if c.optim.lr_step <= 0 or not 0 < c.optim.lr_gamma <= 1:
         errors.append(f"optim.lr_step={c.optim.lr_step} must be > 0 and optim.lr_gamma={c.optim.lr_gamma} in (0, 1]")
-    h, w = c.data.image_size
+    size = list(c.data.image_size)
+    if len(size) != 2:
+        errors.append(f"data.image_size={size} must be [H, W] (two values: height, width)")
+        size = [256, 256]  # go on with the other checks
+    h, w = size
     if h < 32 or w < 32 or h % 16 or w % 16:
-        errors.append(f"data.image_size={list(c.data.image_size)} must be multiples of 16, at least 32")
+        errors.append(f"data.image_size={size} must be multiples of 16, at least 32")
+    cj = c.data.color_jitter
+    for k in ("brightness", "contrast", "saturation"):
+        if not 0 <= getattr(cj, k) < math.inf:
+            errors.append(f"data.color_jitter.{k}={getattr(cj, k)} must be >= 0")
+    if not 0 <= cj.hue <= 0.5:
+        errors.append(f"data.color_jitter.hue={cj.hue} must be in [0, 0.5] (a fraction of the hue circle)")
+    if not 0 <= cj.p <= 1:
+        errors.append(f"data.color_jitter.p={cj.p} must be in [0, 1]")
+    errors += _trainer_errors(c.trainer)
     if c.data.num_queries <= 0:
         errors.append(f"data.num_queries={c.data.num_queries} must be > 0")
+    if c.data.query_pruning not in ("exact", "reference"):
+        errors.append(f"data.query_pruning={c.data.query_pruning!r} must be exact|reference")
     if not 0 <= c.data.sift_fraction <= 1:
         errors.append(f"data.sift_fraction={c.data.sift_fraction} must be in [0, 1]")
     if c.data.batch_size <= 0:
@@ -279,6 +346,26 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
         errors.append(f"fine window {win} is larger than the fine map {fine_hw}")
     if errors:
         raise ValueError("invalid config:\n  " + "\n  ".join(errors))
+
+
+def _trainer_errors(t: Any) -> list[str]:
+    """The trainer's counts and intervals (Lightning would fail on them only after start, or divide by zero)."""
+    errors = []
+    vci = t.val_check_interval
+    if isinstance(vci, bool) or not isinstance(vci, int | float):
+        errors.append(f"trainer.val_check_interval={vci!r} must be a number of steps (int) or a fraction (float)")
+    elif isinstance(vci, int) and vci < 1 or isinstance(vci, float) and not 0 < vci <= 1:
+        errors.append(f"trainer.val_check_interval={vci} must be a step count >= 1 or a fraction in (0, 1]")
+    for k in ("accumulate_grad_batches", "log_every_n_steps", "num_nodes"):
+        if getattr(t, k) < 1:
+            errors.append(f"trainer.{k}={getattr(t, k)} must be >= 1")
+    if t.max_steps == 0 or t.max_steps < -1:
+        errors.append(f"trainer.max_steps={t.max_steps} must be >= 1 (or -1: no step limit)")
+    if t.check_val_every_n_epoch is not None and t.check_val_every_n_epoch < 1:
+        errors.append(f"trainer.check_val_every_n_epoch={t.check_val_every_n_epoch} must be >= 1 or null")
+    if t.gradient_clip_val is not None and t.gradient_clip_val < 0:
+        errors.append(f"trainer.gradient_clip_val={t.gradient_clip_val} must be >= 0 or null")
+    return errors
 
 
 def _supervision_errors(sup: Any, ablation: Any) -> list[str]:
@@ -310,10 +397,20 @@ def _reference_switch_errors(c: Any) -> list[str]:
                "model.matching.window": (c.model.matching.window, ("grid", "reference")),
                "model.decoder": (c.model.decoder, ("light", "reference")),
                "model.pair_batchnorm": (c.model.pair_batchnorm, ("joint", "separate")),
-               "model.test_fine_search": (c.model.test_fine_search, ("window", "full"))}
+               "model.test_fine_search": (c.model.test_fine_search, ("window", "full")),
+               "supervision.masks": (c.supervision.masks, ("capslight", "reference")),
+               "supervision.cycle_weights": (c.supervision.cycle_weights, ("epipolar", "reference")),
+               "supervision.weight_norm": (c.supervision.weight_norm, ("pair", "batch"))}
     for key, (value, allowed) in choices.items():
         if value not in allowed:
             errors.append(f"{key}={value!r} is not one of {'|'.join(allowed)}")
+    sup = c.supervision
+    if not 0 < sup.fine_mask_frac <= 1:
+        errors.append(f"supervision.fine_mask_frac={sup.fine_mask_frac} must be in (0, 1]")
+    if sup.cycle_max_px is not None and not 0 < sup.cycle_max_px < math.inf:
+        errors.append(f"supervision.cycle_max_px={sup.cycle_max_px} must be > 0 or null")
+    if not 0 < sup.std_floor < math.inf:
+        errors.append(f"supervision.std_floor={sup.std_floor} must be > 0")
     if c.model.matching.window == "reference":
         fh, fw = c.data.image_size[0] // 4, c.data.image_size[1] // 4
         f = c.model.matching.window_frac
@@ -327,4 +424,5 @@ __all__ = [
     "BackboneConfig", "MatchingConfig", "ModelConfig", "TermsConfig", "SupervisionConfig", "AblationConfig",
     "DataConfig", "ColorJitterConfig", "OptimConfig", "TrainerConfig", "LoggerConfig", "CallbacksConfig", "PathsConfig",
     "EvalAfterTrainConfig", "TrainConfig", "cfg_get", "register_configs", "validate", "MISSING", "TERM_NAMES",
+    "conf_search_path",
 ]

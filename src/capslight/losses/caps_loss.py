@@ -10,7 +10,10 @@ paper), ``gt_l2`` = {gt_l2: 1}, ``triplet`` = {triplet: 1}, ``pose_gt`` = pose +
 
 Masks. A query enters a level's loss when ``batch["query_mask"]`` is True and its predictions are finite; GT
 terms also need ``gt_mask`` (and ``has_gt`` of the pair). The fine level of the pose and GT terms also drops the
-queries whose fine window is off (``coarse_mask_px``, see :mod:`capslight.losses.terms`). ``mask_fraction`` is the
+queries whose fine window is off (``coarse_mask_px``, see :mod:`capslight.losses.terms`); ``supervision.masks =
+reference`` gives the pose terms the authors' masks instead, and the other switches toward the authors'
+implementation (``cycle_max_px``, ``cycle_weights``, ``weight_norm``, ``std_floor``, ``scale_by_image_side``) are
+the fields of :class:`~capslight.losses.terms.LossSwitches`. ``mask_fraction`` is the
 fraction of ``query_mask`` queries that enter the fine loss of the first term with such a mask (pose before GT).
 
 Outputs: ``total``; ``<level>/<term>`` (each unweighted); ``<term>`` = ``sum_l w_l <level>/<term>``; diagnostics
@@ -33,7 +36,8 @@ from capslight.config import cfg_get
 from capslight.geometry import check_points_inside
 from capslight.losses.common import finite_rows, masked_mean, sanitize
 from capslight.losses.epipolar import epipolar_distance
-from capslight.losses.terms import TERMS, LossContext
+from capslight.losses.common import STD_FLOOR
+from capslight.losses.terms import TERMS, LossContext, LossSwitches
 
 __all__ = ["CAPSLoss", "DEFAULT_TERMS", "term_weights"]
 
@@ -83,7 +87,10 @@ class CAPSLoss(nn.Module):
 
     def __init__(self, terms: Any = None, name: str = "pose", reweight: bool = True, coarse_weight: float = 1.0,
                  fine_weight: float = 1.0, coarse_mask_px: float | None = 32.0, triplet_margin: float = 1.0,
-                 triplet_neg_radius_px: float = 16.0, triplet_num_neg: int = 1, drop_terms: Iterable[str] = ()):
+                 triplet_neg_radius_px: float = 16.0, triplet_num_neg: int = 1, masks: str = "capslight",
+                 fine_mask_frac: float = 0.125, cycle_max_px: float | None = None, cycle_weights: str = "epipolar",
+                 weight_norm: str = "pair", std_floor: float = STD_FLOOR, scale_by_image_side: bool = False,
+                 drop_terms: Iterable[str] = ()):
         super().__init__()
         self.terms = term_weights(DEFAULT_TERMS if terms is None else terms, drop_terms)
         for k, v in {"coarse_weight": coarse_weight, "fine_weight": fine_weight}.items():
@@ -98,6 +105,10 @@ class CAPSLoss(nn.Module):
         self.triplet_args = {"margin": float(triplet_margin), "neg_radius_px": float(triplet_neg_radius_px),
                              "num_neg": int(triplet_num_neg)}
         self.needs_gt = any(TERMS[t].needs_gt for t in self.terms)
+        self.switches = LossSwitches(
+            masks=masks, fine_mask_frac=float(fine_mask_frac),
+            cycle_max_px=None if cycle_max_px is None else float(cycle_max_px), cycle_weights=cycle_weights,
+            weight_norm=weight_norm, std_floor=float(std_floor), scale_by_image_side=bool(scale_by_image_side))
 
     @classmethod
     def from_config(cls, cfg: Any, drop_terms: Iterable[str] = ()) -> CAPSLoss:
@@ -106,8 +117,18 @@ class CAPSLoss(nn.Module):
         kw = {k: cfg_get(cfg, k, p.default) for k, p in params.items() if k not in ("self", "drop_terms")}
         return cls(**kw, drop_terms=drop_terms)
 
+    def output_keys(self, coarse: bool = True) -> set[str]:
+        """The keys of the dict ``forward`` returns (with or without coarse outputs)."""
+        levels = ("coarse", "fine") if coarse else ("fine",)
+        keys = {"total", "epipolar_px_f", "std_f", "mask_fraction", *self.terms}
+        keys |= {f"{lvl}/{t}" for lvl in levels for t in self.terms}
+        return keys | ({"std_c"} if coarse else set())
+
     def extra_repr(self) -> str:
-        return f"name={self.name}, terms={self.terms}, levels={self.level_weights}, reweight={self.reweight}"
+        changed = {k: v for k, v in dataclasses.asdict(self.switches).items()
+                   if v != getattr(LossSwitches, k)}  # only the switches away from capslight's defaults
+        extra = "".join(f", {k}={v}" for k, v in changed.items())
+        return f"name={self.name}, terms={self.terms}, levels={self.level_weights}, reweight={self.reweight}{extra}"
 
     # ------------------------------------------------------------------------------------------------ checks
     def _check(self, outputs: dict[str, Any], batch: dict[str, Any]) -> None:
@@ -158,7 +179,7 @@ class CAPSLoss(nn.Module):
             return self._forward(outputs, batch)
 
     def _forward(self, outputs: dict[str, Any], batch: dict[str, Any]) -> dict[str, torch.Tensor]:
-        ctx = LossContext(outputs, batch, self.reweight, self.coarse_mask_px, self.triplet_args)
+        ctx = LossContext(outputs, batch, self.reweight, self.coarse_mask_px, self.triplet_args, self.switches)
         qmask, query0 = ctx.qmask, ctx.query0
         res: dict[str, torch.Tensor] = {}
         total = query0.new_zeros(())

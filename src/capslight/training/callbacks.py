@@ -1,4 +1,5 @@
-"""Training callbacks: checkpoint on SIGTERM/SIGINT, correspondence figures, bad-sample accounting."""
+"""Training callbacks: the final checkpoint, checkpoint on SIGTERM/SIGINT, correspondence figures, bad-sample
+accounting."""
 
 from __future__ import annotations
 
@@ -11,6 +12,22 @@ import numpy as np
 import torch
 
 log = logging.getLogger(__name__)
+
+
+class FinalCheckpoint(L.Callback):
+    """Writes ``last.ckpt`` at the end of fit: the final state, whatever the monitor did.
+
+    (Lightning's ``ModelCheckpoint(save_last=True)`` with a monitor writes ``last`` only together with a new
+    best, so ``last.ckpt`` could be hundreds of steps old.)
+    """
+
+    def __init__(self, ckpt_dir: str | Path):
+        self.ckpt_dir = Path(ckpt_dir)
+
+    def on_train_end(self, trainer, pl_module) -> None:
+        if trainer.fast_dev_run:
+            return
+        trainer.save_checkpoint(self.ckpt_dir / "last.ckpt")
 
 
 class SignalCheckpoint(L.Callback):
@@ -26,6 +43,7 @@ class SignalCheckpoint(L.Callback):
     def __init__(self, ckpt_dir: str | Path):
         self.ckpt_dir = Path(ckpt_dir)
         self.received: int | None = None
+        self.saved = False
         self._previous: dict[int, object] = {}
 
     def _handler(self, signum, frame):
@@ -49,13 +67,23 @@ class SignalCheckpoint(L.Callback):
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
         if self.received is None:
             return
+        self._save(trainer)
+        trainer.should_stop = True
+
+    def _save(self, trainer) -> None:
         path = self.ckpt_dir / "last.ckpt"
         trainer.save_checkpoint(path)
+        self.saved = True
         log.warning("saved %s at step %d after %s; stopping", path, trainer.global_step,
                     signal.Signals(self.received).name)
         print(f"[capslight] {signal.Signals(self.received).name}: checkpoint saved to {path} "
               f"(step {trainer.global_step}); resume with ckpt_path={path}", flush=True)
-        trainer.should_stop = True
+
+    def on_exception(self, trainer, pl_module, exception: BaseException) -> None:
+        # Lightning's own SIGTERM handling raises SIGTERMException at the next batch end (after the save above) or
+        # inside a validation (before it): save there too; train() turns the exception into a partial result.
+        if self.received is not None and not self.saved:
+            self._save(trainer)
 
     def teardown(self, trainer, pl_module, stage: str) -> None:
         for s, h in self._previous.items():

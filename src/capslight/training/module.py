@@ -41,13 +41,41 @@ class CAPSModule(L.LightningModule):
         self.c = c
         self.net = CAPSNet.from_config(c.model)
         self.loss_fn = build_loss(c.supervision, drop_terms=c.get("ablation", {}).get("drop_terms") or ())
+        self._loss_keys = self.loss_fn.output_keys(coarse=bool(c.model.coarse_to_fine))
         self.nonfinite_total = 0
         self._nonfinite_run: list[str] = []
         self.max_consecutive_nonfinite = int(c.callbacks.max_consecutive_nonfinite)
 
+    def logged_metrics(self) -> set[str]:
+        """Every metric name this module logs (``train/...``, ``val/...``), for checking a monitor up front."""
+        loss = self._loss_keys
+        val = {f"val/{k}" for k in loss} | {"val/epipolar_px"} | {f"val/pck@{t:g}px" for t in PCK_THRESHOLDS}
+        return {f"train/{k}" for k in loss} | {"train/nonfinite_steps"} | val
+
+    def check_monitor(self, monitor: str | None) -> None:
+        """Raise ``ValueError`` naming ``callbacks.checkpoint_monitor`` when the module never logs ``monitor``."""
+        if monitor is None:
+            return
+        names = self.logged_metrics()
+        if monitor not in names:
+            import difflib
+
+            close = difflib.get_close_matches(monitor, sorted(names), n=3)
+            raise ValueError(f"callbacks.checkpoint_monitor={monitor!r} is not a metric this run logs"
+                             + (f" (did you mean {', '.join(close)}?)" if close else "")
+                             + f"; the val/ metrics: {', '.join(sorted(n for n in names if n.startswith('val/')))}")
+
     # ----------------------------------------------------------------------------------------------- training
     def forward(self, batch: dict[str, Any]) -> dict[str, Any]:
         return self.net(batch["image0"], batch["image1"], batch["query0"])
+
+    def on_train_batch_start(self, batch: Any, batch_idx: int) -> None:
+        # Lightning counts one stepped batch too many when it resumes from a checkpoint written after a validation
+        # at the end of a run (measured: the resumed run's first row is logged at step N+1): keep the logging step
+        # equal to the optimizer step, so the rows of a resumed run continue the history it carries.
+        epoch_loop = self.trainer.fit_loop.epoch_loop
+        if epoch_loop._batches_that_stepped != self.trainer.global_step:
+            epoch_loop._batches_that_stepped = self.trainer.global_step
 
     def on_train_start(self) -> None:
         # Let a resumable train loader report the trainer's own progress (not its prefetch position) at save time.

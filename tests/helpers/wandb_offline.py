@@ -2,7 +2,7 @@
 
 The file is W&B's record log: a 7-byte file header, then LevelDB-log-style chunks (4-byte CRC, 2-byte length,
 1-byte type) in 32 KiB blocks, each record a ``wandb_internal_pb2.Record`` protobuf. Used by the tests to check what
-a run logged, and handy to inspect a cluster run before ``wandb sync``.
+a run logged (test-only: not part of the package).
 """
 
 from __future__ import annotations
@@ -134,7 +134,3 @@ def _read_once(run_dir: Path) -> dict[str, Any]:
     except _Tail:
         complete = False
     return {"history": history, "config": config, "summary": summary, "finished": finished and complete}
-
-
-def logged_keys(run_dir: str | Path) -> set[str]:
-    return {k for row in read_offline_run(run_dir)["history"] for k in row}

@@ -1,0 +1,173 @@
+"""Resuming a run safely: find and read the checkpoint (weights-only, clear errors), refuse a changed config,
+never write into another run's folder, and carry the metric history into the new one.
+
+A resumed run is a new run: its own folder (``paths.output_dir``), with ``resumed_from`` in its ``results.json``
+and, in its ``csv/metrics.csv``, the rows of the run it resumes up to the checkpoint's step.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import os
+import pickle
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+log = logging.getLogger(__name__)
+
+__all__ = ["CheckpointError", "ResumeConfigError", "RunDirError", "resolve_ckpt_path", "load_training_checkpoint",
+           "config_differences", "check_resume_config", "check_run_dir_is_new", "carry_metric_history",
+           "RESUME_FREE_KEYS", "RUN_OUTPUTS"]
+
+# Keys a resumed run may change without asking: where and how long it runs, what it logs and evaluates. Anything
+# else (model, loss, data, optimiser, seed, ...) changes what the checkpoint's run was training, so a resume with
+# a difference there is refused unless `resume_allow_config_change` lists the key (or a prefix of it).
+RESUME_FREE_KEYS = (
+    "ckpt_path", "resume_allow_config_change", "init_from", "paths", "task_name", "train", "optimized_metric", "logger",
+    "evaluation", "trainer.max_steps", "trainer.max_epochs", "trainer.val_check_interval",
+    "trainer.limit_val_batches", "trainer.log_every_n_steps", "trainer.enable_progress_bar",
+    "trainer.num_sanity_val_steps", "data.num_workers", "callbacks.save_on_signal", "callbacks.every_n_train_steps",
+)
+# What a run writes into its folder; a folder holding any of these belongs to another run.
+RUN_OUTPUTS = ("results.json", "results.md", "evaluation.json", "checkpoints", "csv", "tb", "wandb", "figures")
+
+
+class CheckpointError(RuntimeError):
+    """A training checkpoint cannot be used; the message names the file."""
+
+
+class ResumeConfigError(ValueError):
+    """The config of a resumed run differs from the checkpoint's; the message names the keys."""
+
+
+class RunDirError(RuntimeError):
+    """The run folder holds another run's outputs."""
+
+
+def _is_first_process() -> bool:
+    """False in the DDP/SLURM worker processes of a run (they share rank 0's folder and must not judge it)."""
+    return all(os.environ.get(k, "0") == "0" for k in ("LOCAL_RANK", "NODE_RANK", "RANK", "SLURM_PROCID"))
+
+
+def resolve_ckpt_path(ckpt_path: str | None, output_dir: Path) -> Path | None:
+    """``ckpt_path``: null, a file, or ``last``: the newest ``last.ckpt`` of this run folder or its siblings (the
+    other runs of the experiment: ``hydra.run.dir`` puts them side by side)."""
+    if ckpt_path is None:
+        return None
+    if ckpt_path != "last":
+        p = Path(ckpt_path)
+        if not p.exists():
+            raise CheckpointError(f"ckpt_path={ckpt_path}: no such checkpoint file")
+        if not p.is_file():
+            raise CheckpointError(f"ckpt_path={ckpt_path}: not a file")
+        return p
+    candidates = [c for c in (output_dir / "checkpoints" / "last.ckpt",
+                              *output_dir.parent.glob("*/checkpoints/last.ckpt")) if c.is_file()]
+    if not candidates:
+        raise CheckpointError(f"ckpt_path=last: no last.ckpt in {output_dir / 'checkpoints'} nor in any sibling "
+                              f"run of {output_dir.parent}")
+    found = max(candidates, key=lambda p: p.stat().st_mtime)
+    log.info("ckpt_path=last: resuming from %s", found)
+    return found
+
+
+def load_training_checkpoint(path: str | Path) -> dict[str, Any]:
+    """The checkpoint at ``path``, read weights-only (explicitly: ``TORCH_FORCE_NO_WEIGHTS_ONLY_LOAD`` does not
+    override an explicit ``weights_only=True``). Raises :class:`CheckpointError` naming the file when it is empty,
+    truncated, not a checkpoint, or holds objects other than tensors and plain containers (a pickle that could
+    run code is refused, never executed)."""
+    p = Path(path)
+    if p.stat().st_size == 0:
+        raise CheckpointError(f"ckpt_path={p}: the file is empty (0 bytes): a checkpoint whose write was cut off?")
+    try:
+        ckpt = torch.load(p, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        raise CheckpointError(f"ckpt_path={p}: refused: not a weights-only checkpoint (it holds objects other "
+                              f"than tensors and plain containers, which loading would execute): {e}") from e
+    except (EOFError, RuntimeError, zipfile.BadZipFile, OSError, ValueError) as e:
+        raise CheckpointError(f"ckpt_path={p}: cannot be read as a checkpoint (truncated or not a torch file): "
+                              f"{type(e).__name__}: {e}") from e
+    if not isinstance(ckpt, dict) or "state_dict" not in ckpt:
+        raise CheckpointError(f"ckpt_path={p}: not a Lightning training checkpoint (no 'state_dict')")
+    return ckpt
+
+
+def _flatten(d: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(d, dict):
+        out: dict[str, Any] = {}
+        for k, v in d.items():
+            out.update(_flatten(v, f"{prefix}{k}."))
+        return out if out or not prefix else {prefix[:-1]: {}}
+    return {prefix[:-1]: d}
+
+
+def _covered(key: str, prefixes: Any) -> bool:
+    return any(key == p or key.startswith(p + ".") for p in prefixes)
+
+
+def config_differences(old: dict, new: dict, allowed: Any = ()) -> list[str]:
+    """``key: old -> new`` for each dotted key whose value differs (or exists in one only), except the keys under
+    :data:`RESUME_FREE_KEYS` and ``allowed``."""
+    a, b = _flatten(old), _flatten(new)
+    free = (*RESUME_FREE_KEYS, *allowed)
+    return [f"{k}: {a.get(k, '<absent>')!r} -> {b.get(k, '<absent>')!r}" for k in sorted(set(a) | set(b))
+            if not _covered(k, free) and a.get(k, "<absent>") != b.get(k, "<absent>")]
+
+
+def check_resume_config(ckpt: dict[str, Any], cfg: DictConfig, path: Path) -> None:
+    """Refuse to resume ``path`` with a config that trains something else than the checkpoint's run."""
+    old = (ckpt.get("hyper_parameters") or {}).get("cfg")
+    if old is None:
+        raise ResumeConfigError(f"ckpt_path={path}: the checkpoint has no stored config (hyper_parameters['cfg']): "
+                                "not a capslight training checkpoint")
+    new = OmegaConf.to_container(cfg, resolve=True)
+    allowed = list(cfg.resume_allow_config_change or [])
+    diffs = config_differences(old, new, allowed)
+    if diffs:
+        raise ResumeConfigError(
+            f"ckpt_path={path}: the config differs from the checkpoint's run in {len(diffs)} key(s):\n  "
+            + "\n  ".join(diffs)
+            + "\nResume with the checkpoint's config, or allow the change explicitly, e.g. "
+            f"resume_allow_config_change=[{','.join(d.split(':')[0] for d in diffs)}]")
+
+
+def check_run_dir_is_new(run_dir: Path, ckpt: Path | None) -> None:
+    """``run_dir`` must not hold another run's outputs (a resumed run included: it gets its own folder)."""
+    if not _is_first_process() or not run_dir.is_dir():
+        return
+    held = [n for n in RUN_OUTPUTS if (run_dir / n).exists() and not ((run_dir / n).is_dir()
+                                                                     and not any((run_dir / n).iterdir()))]
+    if held:
+        what = f"resuming {ckpt} " if ckpt is not None else ""
+        raise RunDirError(
+            f"paths.output_dir={run_dir} already holds a run ({', '.join(held)}); {what}would overwrite it. A run "
+            "(a resumed one too) writes into its own folder: leave hydra.run.dir at its default (a new "
+            "timestamped folder; ckpt_path=last finds the newest sibling run) or give a new one")
+
+
+def carry_metric_history(ckpt: Path, step: int, loggers: list[Any]) -> int:
+    """Start the CSV logger's ``metrics.csv`` with the rows of the checkpoint's run up to ``step``; returns the
+    number of rows carried (0 when the old run has no CSV metrics)."""
+    old = ckpt.parent.parent / "csv" / "metrics.csv" if ckpt.parent.name == "checkpoints" else None
+    csv_loggers = [lg for lg in loggers if type(lg).__name__ == "CSVLogger"]
+    if old is None or not old.is_file() or not csv_loggers:
+        return 0
+    with open(old, newline="") as f:
+        reader = csv.DictReader(f)
+        header = sorted(reader.fieldnames or [])  # Lightning's writer keeps its header sorted
+        rows = [r for r in reader if r.get("step", "") != "" and int(float(r["step"])) < step]
+    for lg in csv_loggers:
+        writer = lg.experiment  # creating it removes a stale metrics.csv: seed the file after
+        Path(writer.log_dir).mkdir(parents=True, exist_ok=True)
+        with open(writer.metrics_file_path, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=header)
+            w.writeheader()
+            w.writerows(rows)
+        writer.metrics_keys = list(header)  # new keys extend this header instead of replacing it
+    log.info("carried %d metric rows (steps < %d) from %s", len(rows), step, old)
+    return len(rows)
