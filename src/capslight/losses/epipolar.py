@@ -7,6 +7,11 @@ Per level (coarse and fine) and per pair (Eq. 5)::
 
 over the valid queries ``i`` of the pair; the batch value is the mean over pairs. Both the epipolar and the
 cycle term are reported separately (each already reduced with the weights ``w_i``).
+
+Toward the authors' implementation (``docs/reference-differences.md``; the caller passes the switches): the cycle
+term may have its own mask and its own weights (``1 / (sigma sigma_cycle)``), cycle distances of ``cycle_max_px``
+or more count zero, and the weights may be normalised over the whole batch (:func:`~capslight.losses.common.
+weighted_mean`).
 """
 
 from __future__ import annotations
@@ -14,7 +19,8 @@ from __future__ import annotations
 import torch
 
 from capslight.geometry import epipolar_lines, point_line_distance
-from capslight.losses.common import finite_rows, pair_mean, safe_norm, sanitize, uncertainty_weights
+from capslight.losses.common import (STD_FLOOR, finite_rows, pair_mean, safe_norm, sanitize, uncertainty_weights,
+                                    weighted_mean)
 
 __all__ = ["epipolar_distance", "cycle_distance", "pose_level_terms"]
 
@@ -35,13 +41,22 @@ def cycle_distance(xy0_cycle: torch.Tensor, xy0: torch.Tensor) -> torch.Tensor:
 
 
 def pose_level_terms(xy1: torch.Tensor, std1: torch.Tensor, xy0_cycle: torch.Tensor | None, query0: torch.Tensor,
-                     Fm: torch.Tensor, mask: torch.Tensor, reweight: bool = True) -> dict[str, torch.Tensor]:
+                     Fm: torch.Tensor, mask: torch.Tensor, reweight: bool = True, *,
+                     cycle_mask: torch.Tensor | None = None, cycle_std: torch.Tensor | None = None,
+                     cycle_max_px: float | None = None, weight_norm: str = "pair", std_floor: float = STD_FLOOR,
+                     population: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
     """Epipolar and cycle terms of one level.
 
     Args:
         xy1: ``(B, N, 2)`` predicted matches in image 1; std1: ``(B, N)`` their std.
         xy0_cycle: ``(B, N, 2)`` forward-backward predictions in image 0, or None (no cycle term).
         query0: ``(B, N, 2)``; Fm: ``(B, 3, 3)``; mask: ``(B, N)`` bool, queries that enter this level's loss.
+        reweight: ``1 / sigma`` weights (else uniform).
+        cycle_mask: ``(B, N)`` the queries of the cycle term (default ``mask``).
+        cycle_std: ``(B, N)`` the sigma of the cycle weights (default ``std1``; the authors: ``std1 *
+            std0_cycle``).
+        cycle_max_px: cycle distances ``>=`` this count 0 (value and gradient; the weights are unchanged), or None.
+        weight_norm, std_floor, population: the reduction (:func:`~capslight.losses.common.weighted_mean`).
 
     Returns:
         ``{"epipolar": scalar, "cycle": scalar (if xy0_cycle), "dist": (B, N) detached epipolar distances,
@@ -49,9 +64,23 @@ def pose_level_terms(xy1: torch.Tensor, std1: torch.Tensor, xy0_cycle: torch.Ten
     """
     tensors = [xy1, std1] + ([xy0_cycle] if xy0_cycle is not None else [])
     mask = mask & finite_rows(*tensors)
-    w = uncertainty_weights(std1, mask, reweight)
+    # capslight's default: one set of per-pair weights shared by both terms
+    shared = uncertainty_weights(std1, mask, reweight, std_floor) if (
+        weight_norm == "pair" and cycle_mask is None and cycle_std is None) else None
+
+    def reduce(v: torch.Tensor, s: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+        if shared is not None:
+            return pair_mean(v, shared)
+        return weighted_mean(v, s, m, reweight, weight_norm=weight_norm, std_floor=std_floor, population=population)
     dist = epipolar_distance(sanitize(xy1, mask), Fm, query0)
-    out = {"epipolar": pair_mean(dist, w), "dist": dist.detach(), "mask": mask}
+    out = {"epipolar": reduce(dist, std1, mask), "dist": dist.detach(), "mask": mask}
     if xy0_cycle is not None:
-        out["cycle"] = pair_mean(cycle_distance(sanitize(xy0_cycle, mask), query0), w)
+        cmask = mask if cycle_mask is None else cycle_mask & finite_rows(*tensors)
+        cstd = std1 if cycle_std is None else cycle_std
+        if cycle_std is not None:
+            cmask = cmask & finite_rows(cycle_std)
+        cyc = cycle_distance(sanitize(xy0_cycle, cmask), query0)
+        if cycle_max_px is not None:
+            cyc = torch.where(cyc < cycle_max_px, cyc, torch.zeros_like(cyc))
+        out["cycle"] = reduce(cyc, cstd, cmask)
     return out
