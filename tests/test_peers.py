@@ -276,3 +276,19 @@ def test_matcher_group_composes_typed(name):
         assert m.config()["name"] == name
         with pytest.raises(ConfigCompositionException):
             compose(config_name=f"matcher/{name}", overrides=["matcher.ratoi=0.7"])
+
+
+def test_match_features_is_the_one_call(synth_pair):
+    """What the benchmarks call: mutual-NN keywords as before, or a matcher config by name."""
+    from capslight.features.matchers import match_features
+
+    a, b, *_ = synth_pair
+    m = AlikedMethod(max_keypoints=128)
+    f0, f1 = m.extract(a), m.extract(b)
+    plain = mutual_nn_match(f0["descriptors"], f1["descriptors"])
+    assert np.array_equal(match_features(f0, f1).indices, plain.indices)
+    assert np.array_equal(match_features(f0, f1, {"ratio": None, "max_distance": None}).indices, plain.indices)
+    ratio = match_features(f0, f1, {"name": "ratio", "ratio": 0.8, "mutual": True, "max_distance": None})
+    assert np.array_equal(ratio.indices, mutual_nn_match(f0["descriptors"], f1["descriptors"], ratio=0.8).indices)
+    lg = match_features(f0, f1, {"name": "lightglue"}, m)
+    assert isinstance(lg, ScoredMatches) and len(lg) > 50

@@ -27,6 +27,7 @@ __all__ = [
     "LightGlueMatcher",
     "MATCHERS",
     "build_matcher",
+    "match_features",
     "register_matcher_configs",
 ]
 
@@ -170,6 +171,17 @@ def build_matcher(cfg, method=None) -> Matcher:
     return LightGlueMatcher(features, weights=get("weights"), filter_threshold=get("filter_threshold", 0.1),
                             depth_confidence=get("depth_confidence", 0.95),
                             width_confidence=get("width_confidence", 0.99))
+
+
+def match_features(feats0: dict, feats1: dict, match: dict | None = None, method=None) -> Matches:
+    """Match two feature dicts with the matcher that ``match`` describes: a matcher config with ``name`` (a JSON-able
+    dict, so it can key a prediction cache), or, without ``name``, :func:`mutual_nn_match`'s keywords (``ratio``,
+    ``max_distance``, ``mutual``: the mutual-NN matcher). ``method``: the method that made the features (it picks
+    LightGlue's weights)."""
+    match = dict(match or {})
+    if "name" not in match:
+        match = {"name": "mnn", **match}
+    return build_matcher(match, method)(feats0, feats1)
 
 
 def register_matcher_configs(group: str = "matcher") -> None:
