@@ -326,3 +326,202 @@ def test_loss_inside_bf16_autocast_is_computed_in_float32():
     for k in ("triplet", "epipolar_px_f", "total"):
         assert got[k].dtype == torch.float32
         torch.testing.assert_close(got[k], ref[k], msg=k)
+
+
+# ------------------------------------------------------------------------------------------------------------------
+# Switches toward the authors' implementation (issue 9 items 6-11; docs/reference-differences.md). Hand-computed
+# values on a real two-view geometry: a prediction ``x1 + d * normal`` is exactly ``d`` pixels off the epipolar line.
+# The image is 320 x 240: shorter side S = 240, so the reference masks' thresholds are 0.5 S = 120 (epipolar),
+# 0.025 S = 6 (cycle) and fine_mask_frac S = 30 (fine level, on the coarse expectation).
+
+def _offset_outputs(batch, x1, d_c, d_f, cyc_err, std=None):
+    """Coarse/fine predictions ``d_c``/``d_f`` px off the epipolar lines, cycle errors ``cyc_err`` px (along x)."""
+    nrm = _normals(batch)
+    t = lambda v: torch.as_tensor(v, dtype=x1.dtype)[..., None]  # noqa: E731
+    cyc = batch["query0"] + t(cyc_err) * torch.tensor([1.0, 0.0], dtype=x1.dtype)
+    std = torch.ones(x1.shape[:2], dtype=x1.dtype) if std is None else std
+    return {"xy1_c": x1 + t(d_c) * nrm, "std1_c": std.clone(), "xy0_c_cycle": cyc.clone(), "std0_c_cycle": std.clone(),
+            "center1_f": (x1 + t(d_c) * nrm).detach(), "xy1_f": x1 + t(d_f) * nrm, "std1_f": std.clone(),
+            "xy0_f_cycle": cyc.clone(), "std0_f_cycle": std.clone()}
+
+
+def test_reference_masks_by_hand():
+    batch, x1 = _scene(b=1, n=4, dtype=torch.float64)
+    out = _offset_outputs(batch, x1, d_c=[[1.0, 5.0, 29.0, 130.0]], d_f=[[2.0, 7.0, 3.0, 4.0]],
+                          cyc_err=[[1.0, 2.0, 3.0, 4.0]])
+    res = CAPSLoss(reweight=False, masks="reference", fine_mask_frac=0.125)(out, batch)
+    # coarse epipolar: d_c < 120 keeps 1, 5, 29; coarse cycle: d_c < 6 keeps the first two (errors 1, 2)
+    torch.testing.assert_close(res["coarse/epipolar"], torch.tensor(35.0 / 3, dtype=torch.float64))
+    torch.testing.assert_close(res["coarse/cycle"], torch.tensor(1.5, dtype=torch.float64))
+    # fine epipolar: d_f < 120 and d_c < 30 keeps the first three (2, 7, 3); fine cycle: d_f < 6 drops the 7 px one
+    torch.testing.assert_close(res["fine/epipolar"], torch.tensor(4.0, dtype=torch.float64))
+    torch.testing.assert_close(res["fine/cycle"], torch.tensor(8.0 / 3, dtype=torch.float64))
+    torch.testing.assert_close(res["mask_fraction"], torch.tensor(0.75))
+    # the fine mask scales with the window fraction: 0.25 * 240 = 60 px lets nothing more in, 0.1 * 240 = 24 drops 29
+    narrow = CAPSLoss(reweight=False, masks="reference", fine_mask_frac=0.1)(out, batch)
+    torch.testing.assert_close(narrow["fine/epipolar"], torch.tensor(4.5, dtype=torch.float64))
+    # capslight's masks: coarse unmasked; the fine mask on the window centre (center1_f = coarse here), 32 px
+    cl = CAPSLoss(reweight=False)(out, batch)
+    torch.testing.assert_close(cl["coarse/epipolar"], torch.tensor(165.0 / 4, dtype=torch.float64))
+    torch.testing.assert_close(cl["coarse/cycle"], torch.tensor(2.5, dtype=torch.float64))
+    torch.testing.assert_close(cl["fine/cycle"], torch.tensor(2.0, dtype=torch.float64))
+
+
+def test_reference_masks_without_the_coarse_level_and_without_an_image_size():
+    batch, x1 = _scene(b=1, n=3, dtype=torch.float64)
+    out = _offset_outputs(batch, x1, d_c=[[0.0] * 3], d_f=[[2.0, 100.0, 125.0]], cyc_err=[[1.0, 2.0, 3.0]])
+    fine_only = {k: v for k, v in out.items() if k.endswith("_f") or k.endswith("f_cycle")}
+    res = CAPSLoss(reweight=False, masks="reference")(fine_only, batch)
+    torch.testing.assert_close(res["fine/epipolar"], torch.tensor(51.0, dtype=torch.float64))  # 125 > 120 out
+    torch.testing.assert_close(res["fine/cycle"], torch.tensor(1.0, dtype=torch.float64))  # only d_f < 6
+    with pytest.raises(ValueError, match=r"batch\['image0'\]"):
+        CAPSLoss(masks="reference")(fine_only, {k: v for k, v in batch.items() if k != "image0"})
+
+
+def test_cycle_max_px_zeroes_long_cycles_in_value_and_gradient():
+    batch, x1 = _scene(b=1, n=4, dtype=torch.float64)
+    out = _offset_outputs(batch, x1, d_c=[[0.0] * 4], d_f=[[0.0] * 4], cyc_err=[[5.0, 39.5, 40.0, 100.0]])
+    cyc = out["xy0_f_cycle"].requires_grad_(True)
+    res = CAPSLoss(reweight=False, cycle_max_px=40.0)(out, batch)
+    # the weights are not renormalised: (5 + 39.5 + 0 + 0) / 4
+    torch.testing.assert_close(res["fine/cycle"], torch.tensor(44.5 / 4, dtype=torch.float64))
+    res["fine/cycle"].backward()
+    assert cyc.grad[0, 2:].abs().max() == 0 and cyc.grad[0, :2].abs().sum(-1).min() > 0
+    torch.testing.assert_close(cyc.grad[0, 0], torch.tensor([0.25, 0.0], dtype=torch.float64))
+    off = CAPSLoss(reweight=False)(out, batch)
+    torch.testing.assert_close(off["fine/cycle"], torch.tensor(184.5 / 4, dtype=torch.float64))
+
+
+def test_reference_cycle_weights_are_one_over_sigma_times_sigma_cycle():
+    batch, x1 = _scene(b=1, n=4, dtype=torch.float64)
+    std = torch.tensor([[1.0, 2.0, 4.0, 4.0]], dtype=torch.float64)
+    out = _offset_outputs(batch, x1, d_c=[[1.0, 2.0, 3.0, 10.0]], d_f=[[1.0, 2.0, 3.0, 10.0]],
+                          cyc_err=[[5.0, 1.0, 0.0, 10.0]], std=std)
+    out["std0_f_cycle"] = torch.tensor([[2.0, 1.0, 1.0, 0.5]], dtype=torch.float64)  # sigma sigma_cycle: 2, 2, 4, 2
+    res = CAPSLoss(coarse_mask_px=None, cycle_weights="reference")(out, batch)
+    torch.testing.assert_close(res["fine/cycle"], torch.tensor((2.5 + 0.5 + 0 + 5) / 1.75, dtype=torch.float64))
+    # the epipolar term keeps 1/sigma: (1 + 1 + 0.75 + 2.5) / (1 + 0.5 + 0.25 + 0.25)
+    torch.testing.assert_close(res["fine/epipolar"], torch.tensor(5.25 / 2, dtype=torch.float64))
+    del out["std0_f_cycle"]
+    with pytest.raises(ValueError, match="std0_f_cycle"):
+        CAPSLoss(cycle_weights="reference")(out, batch)
+
+
+def test_batch_weight_normalisation_by_hand():
+    batch, x1 = _scene(b=2, n=2, dtype=torch.float64)
+    std = torch.tensor([[1.0, 1.0], [2.0, 2.0]], dtype=torch.float64)
+    d = [[1.0, 3.0], [5.0, 7.0]]
+    out = _offset_outputs(batch, x1, d_c=d, d_f=d, cyc_err=[[0.0, 0.0], [0.0, 0.0]], std=std)
+    pair = CAPSLoss(coarse_mask_px=None)(out, batch)
+    torch.testing.assert_close(pair["fine/epipolar"], torch.tensor(4.0, dtype=torch.float64))  # mean(2, 6)
+    got = CAPSLoss(coarse_mask_px=None, weight_norm="batch")(out, batch)
+    # 1/sigma over the batch: (1 + 3 + 0.5 * 5 + 0.5 * 7) / 3, times the authors' 1 / (1 + 1e-8)
+    # (the scene's points lie on their lines to ~1e-10 px: rtol 1e-9 still sees the eps)
+    torch.testing.assert_close(got["fine/epipolar"], torch.tensor(10.0 / 3 / (1 + 1e-8), dtype=torch.float64),
+                               rtol=1e-9, atol=0)
+    # a masked query leaves the batch's normalisation: the 7 px one fails the fine (coarse-centre) mask
+    out["center1_f"] = out["center1_f"] + torch.tensor([[0.0, 0.0], [0.0, 40.0]],
+                                                       dtype=torch.float64)[..., None] * _normals(batch)
+    masked = CAPSLoss(coarse_mask_px=32.0, weight_norm="batch")(out, batch)
+    want = (1 + 3 + 0.5 * 5) / 2.5 * (2.5 / 4) / (2.5 / 4 + 1e-8 * 0.75)  # sum(u d) / sum(u), with the eps
+    torch.testing.assert_close(masked["fine/epipolar"], torch.tensor(want, dtype=torch.float64), rtol=1e-9, atol=0)
+    # one pair: the batch normalisation is the pair's, up to the eps
+    one = {k: v[1:] for k, v in out.items()}
+    b1 = {k: v[1:] for k, v in batch.items()}
+    torch.testing.assert_close(CAPSLoss(coarse_mask_px=None, weight_norm="batch")(one, b1)["fine/epipolar"],
+                               CAPSLoss(coarse_mask_px=None)(one, b1)["fine/epipolar"], rtol=1e-7, atol=0)
+
+
+def test_std_floor_sets_the_largest_weight():
+    batch, x1 = _scene(b=1, n=2, dtype=torch.float64)
+    std = torch.tensor([[1e-6, 1.0]], dtype=torch.float64)
+    out = _offset_outputs(batch, x1, d_c=[[1.0, 3.0]], d_f=[[1.0, 3.0]], cyc_err=[[0.0, 0.0]], std=std)
+    for floor, u0 in ((1e-3, 1e3), (1e-10, 1e6)):
+        res = CAPSLoss(coarse_mask_px=None, std_floor=floor)(out, batch)
+        torch.testing.assert_close(res["fine/epipolar"], torch.tensor((u0 * 1 + 3) / (u0 + 1), dtype=torch.float64))
+    assert CAPSLoss().switches.std_floor == 1e-3  # capslight's default
+
+
+def test_scale_by_image_side_divides_every_pixel_term_by_the_longer_side():
+    batch, x1 = _scene(b=1, n=4, dtype=torch.float64)
+    out = _offset_outputs(batch, x1, d_c=[[1.0, 2.0, 3.0, 10.0]], d_f=[[1.0, 2.0, 3.0, 10.0]],
+                          cyc_err=[[5.0, 1.0, 0.0, 10.0]])
+    sup = dict(reweight=False, coarse_mask_px=None, terms=POSE_GT)
+    res = CAPSLoss(**sup, scale_by_image_side=True)(out, batch)
+    torch.testing.assert_close(res["fine/epipolar"], torch.tensor(4.0 / 320, dtype=torch.float64))
+    torch.testing.assert_close(res["fine/cycle"], torch.tensor(4.0 / 320, dtype=torch.float64))
+    plain = CAPSLoss(**sup)(out, batch)
+    torch.testing.assert_close(res["fine/gt_l2"], plain["fine/gt_l2"] / 320)
+    torch.testing.assert_close(res["total"], plain["total"] / 320)
+
+
+ALL_REFERENCE = dict(masks="reference", cycle_max_px=40.0, cycle_weights="reference", weight_norm="batch",
+                     std_floor=1e-10, scale_by_image_side=True)
+
+
+def test_gradcheck_of_the_reference_pose_loss_in_float64():
+    batch, x1 = _scene(b=2, n=6, dtype=torch.float64)
+    gen = torch.Generator().manual_seed(7)
+    r = lambda *s: torch.randn(*s, generator=gen, dtype=torch.float64)  # noqa: E731
+    xy1_c = x1 + 3 * r(x1.shape)
+    xy1_f = (x1 + 2 * r(x1.shape)).requires_grad_(True)
+    cyc_f = (batch["query0"] + r(x1.shape)).requires_grad_(True)
+    cyc_c = (batch["query0"] + 2 * r(x1.shape)).requires_grad_(True)
+    std = torch.rand(2, 6, generator=gen, dtype=torch.float64) + 0.5
+    loss = CAPSLoss(**ALL_REFERENCE)
+
+    def fn(a, c, cc):
+        out = {"xy1_f": a, "std1_f": std, "xy0_f_cycle": c, "std0_f_cycle": std * 0.7, "xy1_c": xy1_c,
+               "std1_c": std + 1, "xy0_c_cycle": cc, "std0_c_cycle": std + 2, "center1_f": xy1_c.detach()}
+        return loss(out, batch)["total"]
+
+    assert torch.autograd.gradcheck(fn, (xy1_f, cyc_f, cyc_c), eps=1e-6, atol=1e-8)
+
+
+def test_reference_switches_batch_equals_loop_where_normalised_per_pair():
+    batch, x1 = _scene(b=3, n=12)
+    gen = torch.Generator().manual_seed(8)
+    out = _outputs(batch, x1 + 4 * torch.randn(x1.shape, generator=gen), 6 * torch.randn(x1.shape, generator=gen),
+                   torch.rand(3, 12, generator=gen) + 0.1)
+    out["xy1_c"] = x1 + 12 * torch.randn(x1.shape, generator=gen)  # every pair keeps some coarse cycles (< 6 px)
+    out["std0_f_cycle"] = torch.rand(3, 12, generator=gen) + 0.2
+    per_pair = dict(ALL_REFERENCE, weight_norm="pair")
+    loss = CAPSLoss(**per_pair)
+    full = loss(out, batch)
+
+    def pick(d, b):
+        return {k: v[b:b + 1] for k, v in d.items() if torch.is_tensor(v)}
+
+    loop = [loss(pick(out, b), pick(batch, b)) for b in range(3)]
+    for k in ("coarse/epipolar", "fine/epipolar", "coarse/cycle", "fine/cycle", "total"):
+        torch.testing.assert_close(full[k], torch.stack([r[k] for r in loop]).mean(), msg=k)
+    # batch normalisation = one flat weighted mean over every query of the batch, written as a loop
+    assert 0 < full["coarse/cycle"] and all(r["coarse/cycle"] > 0 for r in loop)
+    # batch normalisation = one weighted mean over every query of the batch, written as a loop over the queries
+    out["xy1_c"][0, :3] += 200 * _normals(batch)[0, :3]  # 200 px off: out of the coarse epipolar mask (120 px)
+    bl = CAPSLoss(**ALL_REFERENCE)(out, batch)
+    num = den = sum_u = 0.0
+    for b in range(3):
+        d = epipolar_distance(out["xy1_c"][b:b + 1], batch["F"][b:b + 1], batch["query0"][b:b + 1])[0]
+        for i in range(12):
+            u = 1.0 / float(out["std1_c"][b, i])
+            sum_u += u
+            if d[i] < 120.0:
+                num, den = num + u * float(d[i]), den + u
+    # w_i = u_i / mean(u) on the mask, then w / (mean(w) + 1e-8), the mean of w d over the 36 queries
+    want = (num / sum_u) / (den / sum_u + 1e-8) / 320
+    torch.testing.assert_close(bl["coarse/epipolar"], torch.tensor(want), rtol=1e-5, atol=0)
+
+
+def test_switches_come_from_the_config_and_bad_values_name_the_key():
+    loss = build_loss(SupervisionConfig(masks="reference", cycle_max_px=40.0, cycle_weights="reference",
+                                        weight_norm="batch", std_floor=1e-10, scale_by_image_side=True,
+                                        fine_mask_frac=0.25))
+    assert loss.switches.masks == "reference" and loss.switches.fine_mask_frac == 0.25
+    assert loss.switches.cycle_max_px == 40.0 and loss.switches.std_floor == 1e-10
+    assert "weight_norm=batch" in repr(loss) and "masks" not in repr(CAPSLoss())
+    for kw, needle in ((dict(masks="authors"), "supervision.masks"), (dict(weight_norm="pairs"), "weight_norm"),
+                       (dict(cycle_weights="x"), "cycle_weights"), (dict(std_floor=0.0), "std_floor"),
+                       (dict(cycle_max_px=-1.0), "cycle_max_px"), (dict(fine_mask_frac=2.0), "fine_mask_frac")):
+        with pytest.raises(ValueError, match=needle):
+            CAPSLoss(**kw)

@@ -34,9 +34,8 @@ from torch import nn
 
 from capslight.config import cfg_get
 from capslight.geometry import check_points_inside
-from capslight.losses.common import finite_rows, masked_mean, sanitize
+from capslight.losses.common import STD_FLOOR, finite_rows, masked_mean, sanitize
 from capslight.losses.epipolar import epipolar_distance
-from capslight.losses.common import STD_FLOOR
 from capslight.losses.terms import TERMS, LossContext, LossSwitches
 
 __all__ = ["CAPSLoss", "DEFAULT_TERMS", "term_weights"]

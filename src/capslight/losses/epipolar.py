@@ -19,8 +19,15 @@ from __future__ import annotations
 import torch
 
 from capslight.geometry import epipolar_lines, point_line_distance
-from capslight.losses.common import (STD_FLOOR, finite_rows, pair_mean, safe_norm, sanitize, uncertainty_weights,
-                                    weighted_mean)
+from capslight.losses.common import (
+    STD_FLOOR,
+    finite_rows,
+    pair_mean,
+    safe_norm,
+    sanitize,
+    uncertainty_weights,
+    weighted_mean,
+)
 
 __all__ = ["epipolar_distance", "cycle_distance", "pose_level_terms"]
 

@@ -8,7 +8,15 @@ from __future__ import annotations
 
 import torch
 
-from capslight.losses.common import STD_FLOOR, finite_rows, pair_mean, safe_norm, sanitize, uncertainty_weights, weighted_mean
+from capslight.losses.common import (
+    STD_FLOOR,
+    finite_rows,
+    pair_mean,
+    safe_norm,
+    sanitize,
+    uncertainty_weights,
+    weighted_mean,
+)
 
 __all__ = ["gt_l2_level_term"]
 
