@@ -1,4 +1,5 @@
-"""Evaluation protocols with hand-computed values, matching vs brute force / OpenCV, bad input, cache, hloc export."""
+"""Evaluation protocols with hand-computed values, matching vs brute force / OpenCV, bad input and bad ground truth,
+config validation, hloc export (the prediction cache: test_benchmarks_cache.py)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,6 @@ import numpy as np
 import pytest
 import torch
 
-from capslight.benchmarks.cache import PredictionCache
 from capslight.benchmarks.datasets import load_sequence, read_homography, samples_from_folder
 from capslight.benchmarks.estimators import estimate_homography, estimate_relative_pose
 from capslight.benchmarks.hpatches import summarize_mma
@@ -238,27 +238,7 @@ def test_pairs_line_with_wrong_field_count_is_named(tmp_path):
         read_image_pairs(p)
 
 
-# ------------------------------------------------------------------------------------------------ cache, export
-def test_prediction_cache_reuses_and_invalidates(tmp_path):
-    calls = []
-
-    def compute():
-        calls.append(1)
-        return {"keypoints": np.ones((3, 2), np.float32)}
-
-    with PredictionCache(tmp_path / "c.h5", "fp1") as c:
-        c.features("seq/1", compute)
-        out = c.features("seq/1", compute)
-        assert c.hits == 1
-    np.testing.assert_array_equal(out["keypoints"], np.ones((3, 2)))
-    with PredictionCache(tmp_path / "c.h5", "fp1") as c:
-        c.features("seq/1", compute)
-    assert len(calls) == 1
-    with PredictionCache(tmp_path / "c.h5", "fp2") as c:  # config changed: recomputed
-        c.features("seq/1", compute)
-    assert len(calls) == 2
-
-
+# ------------------------------------------------------------------------------------------------ export
 def test_hloc_layout(tmp_path):
     assert names_to_pair("a/b.jpg", "c.jpg") == "a-b.jpg/c.jpg"
     assert names_to_pair("a/b.jpg", "c.jpg", "_") == "a-b.jpg_c.jpg"
@@ -274,3 +254,155 @@ def test_hloc_layout(tmp_path):
         assert key == "dir-x.jpg/y.jpg"
         assert f[key]["matches0"][()].tolist() == [2, -1, 0]
         np.testing.assert_allclose(f[key]["matching_scores0"][()], [0.9, 0, 0.5])
+
+
+# ------------------------------------------------------------------------------------------------ more hand cases
+def test_mutual_check_by_hand():
+    # both queries' nearest neighbour is d1[0]; d1[0]'s is d0[0]: only (0, 0) is mutual; d1[1] is nobody's NN
+    d0 = np.array([[0.0], [1.0]], np.float32)
+    d1 = np.array([[0.2], [5.0]], np.float32)
+    assert mutual_nn_match(d0, d1).indices.tolist() == [[0, 0]]
+    assert mutual_nn_match(d0, d1, mutual=False).indices.tolist() == [[0, 0], [1, 0]]
+    # and from the other side: a set matched with itself is the identity
+    d = np.random.default_rng(0).normal(size=(50, 8)).astype(np.float32)
+    assert mutual_nn_match(d, d).indices.tolist() == [[i, i] for i in range(50)]
+
+
+def test_mma_thresholds_are_inclusive_and_per_threshold():
+    # a projective H with errors exactly on the thresholds: 2, 4 and 6 px (binary fractions: exact in float)
+    H = np.diag([2.0, 2.0, 1.0])
+    k0 = np.array([[1, 1], [2, 2], [3, 3], [4, 4]], np.float64)
+    k1 = np.array([[4, 2], [4, 8], [6, 12], [8, 8]], np.float64)  # H k0 = (2,2),(4,4),(6,6),(8,8)
+    m = np.array([[0, 0], [1, 1], [2, 2], [3, 3]])
+    np.testing.assert_array_equal(match_accuracy(k0, k1, m, H, [0, 1.99, 2, 4, 6]), [0.25, 0.25, 0.5, 0.75, 1.0])
+    # only the listed matches count: the correct pair (3, 3) alone
+    np.testing.assert_array_equal(match_accuracy(k0, k1, m[[3]], H, [0.5]), [1.0])
+
+
+def test_pose_auc_start_point_and_shape_by_hand():
+    # all errors 0: recall is 1 from e=0 on, AUC 1 at every threshold (a curve not starting at (0, 0) still says 1)
+    assert pose_auc([0.0, 0.0], [1.0, 10.0]) == [pytest.approx(1.0), pytest.approx(1.0)]
+    # errors 1, 2, 3 at threshold 4: (0,0),(1,1/3),(2,2/3),(3,1),(4,1): 1/6 + 1/2 + 5/6 + 1 = 2.5 -> 0.625
+    assert pose_auc([3.0, 1.0, 2.0], [4.0]) == [pytest.approx(0.625)]
+    # a threshold below the smallest error: recall 0 up to it
+    assert pose_auc([3.0, 1.0, 2.0], [0.5]) == [pytest.approx(0.0)]
+    # errors 2 and 4 at threshold 3: (0,0),(2,1/2),(3,1/2): 0.5 + 0.5 = 1 -> 1/3 (SuperGlue's code leaves an error
+    # equal to the threshold out: searchsorted's left side)
+    assert pose_auc([2.0, 4.0], [3.0]) == [pytest.approx(1 / 3)]
+
+
+def test_pose_summary_scores_the_worse_of_the_two_errors():
+    from capslight.benchmarks.pose import summarize_pose
+
+    # rotation right, translation 30 degrees off (and the other way round): a wrong pose at 5 and 10 degrees
+    per_pair = [{"pair": "a", "err_R": 1.0, "err_t": 30.0, "num_matches": 10, "num_inliers": 8, "difficulty": "easy"},
+                {"pair": "b", "err_R": 25.0, "err_t": 2.0, "num_matches": 10, "num_inliers": 8, "difficulty": "easy"}]
+    g = summarize_pose(per_pair, (5.0, 10.0), (5.0, 10.0, 40.0))["groups"]["all"]
+    assert g["acc_R"] == [0.5, 0.5] and g["acc_t"] == [0.5, 0.5]
+    # AUC of max(err_R, err_t) = (30, 25): zero up to 10; at 40: (0,0),(25,.5),(30,1),(40,1) = 6.25+3.75+10 = 20/40
+    assert g["auc"] == [0.0, 0.0, pytest.approx(0.5)]
+
+
+# ------------------------------------------------------------------------------------------------ ground truth
+def test_homography_singularity_test_is_scale_invariant(tmp_path):
+    H = np.array([[0.9, 0.1, 20], [-0.05, 1.1, 5], [1e-4, 2e-4, 1]])
+    p = tmp_path / "H_1_2"
+    np.savetxt(p, H * 1e-5)  # the same homography at another scale (det 1e-15): valid
+    np.testing.assert_allclose(read_homography(p), H * 1e-5)
+    S = np.array([[1, 2, 3], [2, 4, 6 + 1e-12], [1, 1, 1]]) * 1e4  # rank 2 up to 1e-12, det ~1 at this scale
+    np.savetxt(p, S)
+    with pytest.raises(ValueError, match=r"H_1_2: homography is singular \(condition number"):
+        read_homography(p)
+    np.savetxt(p, np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="H_1_2: homography is singular"):
+        read_homography(p)
+
+
+def _pairs_line(K0, K1, T, names=("a.png", "b.png")):
+    return " ".join([*names, "0", "0"] + [repr(float(v)) for v in (*np.ravel(K0), *np.ravel(K1), *np.ravel(T))])
+
+
+@pytest.mark.parametrize("case,match", [
+    ("zero_focal", r"pairs_with_gt.txt:3: bad ground truth for pair \(a.png, b.png\): K1 has focal lengths fx=0"),
+    ("non_orthonormal", r"pairs_with_gt.txt:3: .*rotation is not a rotation \(max \|R\^T R - I\| = 0.21"),
+    ("reflection", r"pairs_with_gt.txt:3: .*rotation is not a rotation .*det = -1"),
+    ("zero_translation", r"pairs_with_gt.txt:3: .*zero translation"),
+])
+def test_bad_pose_ground_truth_is_refused_naming_file_and_line(tmp_path, case, match):
+    scene = tmp_path / "scene"
+    (scene / "images").mkdir(parents=True)
+    for n in ("a.png", "b.png"):
+        cv2.imwrite(str(scene / "images" / n), np.zeros((48, 64, 3), np.uint8))
+    K = np.array([[50.0, 0, 32], [0, 50, 24], [0, 0, 1]])
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = _rot([0, 1, 0], 10), [1.0, 0, 0]
+    K1, Tb = K.copy(), T.copy()
+    if case == "zero_focal":
+        K1[0, 0] = 0
+    elif case == "non_orthonormal":
+        Tb[:3, :3] = Tb[:3, :3] * 1.1  # scaled: ||R^T R - I|| = 0.21
+    elif case == "reflection":
+        Tb[:3, :3] = Tb[:3, :3] @ np.diag([1, 1, -1])
+    else:
+        Tb[:3, 3] = 0
+    # line 1 a comment, line 2 a good pair, line 3 the bad one
+    (scene / "pairs_with_gt.txt").write_text(f"# header\n{_pairs_line(K, K, T)}\n{_pairs_line(K, K1, Tb)}\n")
+    with pytest.raises(ValueError, match=match):
+        samples_from_folder(scene)
+    (scene / "pairs_with_gt.txt").write_text(f"{_pairs_line(K, K, T)}\n")
+    assert len(samples_from_folder(scene)) == 1
+
+
+def test_bad_pose_ground_truth_in_a_shard_is_refused(tmp_path, tiny_synth):
+    import shutil
+
+    from capslight.benchmarks.datasets import samples_from_shards
+
+    src = sorted((tiny_synth / "test").glob("*.h5"))[0]
+    shard = tmp_path / src.name
+    shutil.copyfile(src, shard)
+    assert len(samples_from_shards([shard])) > 0
+    with h5py.File(shard, "a") as f:
+        img1 = int(f["pairs/image1"][0])
+        T = f["images/T_w2c"][()]
+        T[img1] = T[int(f["pairs/image0"][0])]  # the second camera where the first is: no baseline
+        del f["images/T_w2c"]
+        f["images"].create_dataset("T_w2c", data=T)  # written without a checksum (the reader accepts v1 too)
+    with pytest.raises(ValueError, match=rf"{shard.name}: bad ground truth for pair 0 .*zero translation"):
+        samples_from_shards([shard])
+
+
+# ------------------------------------------------------------------------------------------------ config
+@pytest.mark.parametrize("override,key", [
+    ("benchmark.max_sequences=0", "benchmark.max_sequences=0"),
+    ("benchmark.max_keypoints=0", "benchmark.max_keypoints=0"),
+    ("benchmark.max_keypoints=-5", "benchmark.max_keypoints=-5"),
+    ("method.max_keypoints=0", "method.max_keypoints=0"),
+])
+def test_eval_config_refuses_empty_counts_naming_the_key(override, key, tmp_path):
+    from hydra import compose, initialize_config_dir
+
+    from capslight.benchmarks.cli import CONF_DIR
+    from capslight.benchmarks.config import validate
+
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["benchmark=homography", f"benchmark.root={tmp_path}", "method=sift",
+                                         override])
+    with pytest.raises(ValueError, match=rf"{key} must be > 0"):
+        validate(cfg)
+
+
+def test_shared_data_tests_skip_naming_the_path(tmp_path):
+    """Without ../shared/data the shared-data tests are skipped, and the skip says where the data was looked for."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    missing = tmp_path / "no_shared_data_here"
+    r = subprocess.run([sys.executable, "-m", "pytest", "tests/test_benchmarks_shared.py", "-q", "-rs", "-p",
+                        "no:cacheprovider", "-m", "not slow"], cwd=repo, capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "CAPSLIGHT_SHARED_DATA": str(missing)})
+    assert r.returncode == 0, r.stdout[-2000:]
+    assert f"shared data not found at {missing}" in r.stdout and "1 skipped" in r.stdout, r.stdout[-2000:]

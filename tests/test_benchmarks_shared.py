@@ -15,7 +15,7 @@ pytestmark = pytest.mark.shared_data
 def test_sift_mma_and_homography_on_three_sequences(shared_data, tmp_path):
     root = shared_data / "homography"
     sift = SiftMethod(max_keypoints=1000)  # SuperPoint's homography protocol budget; reused for MMA
-    with PredictionCache(tmp_path / "sift.h5", "sift1000") as cache:
+    with PredictionCache(tmp_path / "sift_cache", "sift1000") as cache:
         mma = evaluate_hpatches(root, sift, cache=cache, progress=False)
         hom = evaluate_homography(root, sift, cache=cache, progress=False)
     assert mma["num_pairs"] == {"overall": 15, "i": 5, "v": 10}

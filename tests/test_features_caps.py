@@ -14,6 +14,8 @@ from capslight import CAPS, match_pair
 from capslight.benchmarks.hpatches import evaluate_hpatches
 from capslight.features.caps_method import CapsMethod
 from capslight.features.classical import SiftMethod
+from capslight.features.descriptors import sift_describe
+from capslight.keypoints import grid_points
 from capslight.models.caps_net import CAPSNet
 
 MODEL_CFG = {"backbone": {"name": "resnet18", "weights": None, "coarse_dim": 32, "fine_dim": 32},
@@ -80,7 +82,14 @@ def test_extract_shapes_norms_and_batching(tiny_net):
     dense = caps.extract(im1)  # no keypoints: the stride-4 grid
     assert len(dense["keypoints"]) == (64 // 4) * (96 // 4)
     m = match_pair(f, f)
-    assert len(m["matches"]) > 0 and m["mkpts0"].shape == m["mkpts1"].shape
+    # a set matched with itself: every keypoint to itself. SIFT may detect one location twice (two orientations,
+    # one CAPS descriptor), and the tie may pair the two copies: every match joins a location to itself, and
+    # every location is matched
+    np.testing.assert_array_equal(m["mkpts0"], m["mkpts1"])
+    np.testing.assert_allclose(m["distances"], 0, atol=1e-3)
+    assert {tuple(p) for p in m["mkpts0"].tolist()} == {tuple(p) for p in f["keypoints"].tolist()}
+    g = caps.extract(im0, keypoints=grid_points(im0.shape[:2], 8))  # distinct points: exactly the identity
+    assert match_pair(g, g)["matches"].tolist() == [[i, i] for i in range(len(g["keypoints"]))]
     with pytest.raises(ValueError, match="uint8"):
         caps.extract(im0.astype(np.float32))
     with pytest.raises(ValueError, match="outside"):
@@ -113,13 +122,18 @@ def test_from_checkpoint_weights_only(tmp_path, tiny_net):
     torch.save({"state_dict": {}}, tmp_path / "bad.ckpt")
     with pytest.raises(ValueError, match="bad.ckpt"):
         CAPS.from_checkpoint(tmp_path / "bad.ckpt")
+    # weights of a 32-d net under a config that says 64-d (another backbone set-up): the file is named
+    other = {**MODEL_CFG, "backbone": {**MODEL_CFG["backbone"], "coarse_dim": 64}}
+    torch.save({**ckpt, "hyper_parameters": {"cfg": {"model": other}}}, tmp_path / "mismatch.ckpt")
+    with pytest.raises(ValueError, match=r"(?s)mismatch.ckpt: its weights do not fit .*'resnet18'.*size mismatch"):
+        CAPS.from_checkpoint(tmp_path / "mismatch.ckpt")
 
 
 def test_caps_and_sift_through_the_same_hpatches_path(tiny_hpatches, tiny_net, tmp_path):
     from capslight.benchmarks.cache import PredictionCache
 
     caps = CapsMethod(caps=CAPS(tiny_net, device="cpu"), max_keypoints=200)
-    with PredictionCache(tmp_path / "c.h5", "x") as cache:
+    with PredictionCache(tmp_path / "cache", "x") as cache:
         r = evaluate_hpatches(tiny_hpatches, caps, cache=cache, progress=False)
         r2 = evaluate_hpatches(tiny_hpatches, caps, cache=cache, progress=False)
         assert cache.hits == 12 + 10  # 12 images and 10 pairs came from the cache the second time
@@ -180,7 +194,7 @@ def test_cli_method_levels_run_and_get_their_own_cache(tiny_hpatches, tiny_net, 
             cfg.output_dir = str(tmp_path / levels.strip("[]").replace(",", "_"))
         results[levels] = run_eval(cfg)["caps"]
     # two cache files (the level choice is part of the key), and the fine-only run is not the cached default
-    assert len(list((tmp_path / "cache" / "hpatches").glob("caps-*.h5"))) == 2
+    assert len(list((tmp_path / "cache" / "hpatches").glob("caps-*"))) == 2
     assert results["[fine]"]["num_matches"] != results["[coarse,fine]"]["num_matches"]
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
         bad = compose("eval", overrides=[f"benchmark.root={tiny_hpatches}", "method=caps", "method.levels=[fnie]",
@@ -236,3 +250,91 @@ def test_export_cli_writes_hloc_files(tiny_hpatches, tmp_path):
         p = np.c_[k0[ok], np.ones(ok.sum())] @ H.T
         err = np.linalg.norm(p[:, :2] / p[:, 2:] - k1[m0[ok]], axis=1)
         assert (err < 3).mean() > 0.6
+
+
+def test_export_without_ckpt_suggests_the_flag(tiny_hpatches, tmp_path, capsys):
+    from capslight.features.export import main
+
+    with pytest.raises(SystemExit):
+        main(["--images", str(tiny_hpatches / "v_tex"), "--output", str(tmp_path / "f.h5"), "--method", "caps"])
+    err = capsys.readouterr().err
+    assert "--method caps needs --ckpt PATH" in err and "ckpt=<" not in err
+    assert not (tmp_path / "f.h5").exists()
+
+
+def test_failing_or_killed_export_leaves_no_partial_file(tiny_hpatches, tmp_path):
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from capslight.features.export import export
+
+    images = tmp_path / "images"
+    shutil.copytree(tiny_hpatches / "v_tex", images)
+    out = tmp_path / "features.h5"
+    sift = SiftMethod(max_keypoints=50)
+    export(images, out, sift, names=["1.ppm", "2.ppm"], progress=False)
+    before = out.read_bytes()
+    (images / "4.ppm").write_bytes(b"not an image")  # the third image of the next run fails to decode
+    with pytest.raises(ValueError, match="4.ppm"):
+        export(images, out, sift, names=["3.ppm", "5.ppm", "4.ppm", "6.ppm"], progress=False)
+    assert out.read_bytes() == before  # the earlier, complete file as it was; no image of the failed run in it
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["features.h5", "images"]
+    # killed (SIGKILL) after the first image: nothing under the final name, the partial file named as such
+    script = (
+        "import os, signal\n"
+        "import capslight.features.export as ex\n"
+        "from capslight.features.classical import SiftMethod\n"
+        "write = ex.write_features\n"
+        "def write_then_die(*a):\n"
+        "    write(*a)\n"
+        "    os.kill(os.getpid(), signal.SIGKILL)\n"
+        "ex.write_features = write_then_die\n"
+        f"ex.export({str(images)!r}, {str(tmp_path / 'new.h5')!r}, SiftMethod(max_keypoints=50), "
+        "names=['1.ppm', '2.ppm'], progress=False)\n")
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120,
+                       cwd=Path(__file__).resolve().parents[1])
+    assert r.returncode == -9, r.stderr
+    assert not (tmp_path / "new.h5").exists()
+    assert [p.name.split("-")[0] for p in tmp_path.glob("new.h5.partial-*")] == ["new.h5.partial"]
+
+
+def test_feature_method_resize_maps_keypoints_back_by_hand():
+    """SIFT descriptors at grid keypoints with resize: the grid is laid on the resized image and its points come
+    back in the original image's pixels (centre of the top-left pixel at 0): x = (x_resized + 0.5) / s - 0.5."""
+    im = _texture(64, 96, 5)  # longer side 96 -> resize=48: s = 0.5, a 32 x 48 image
+    small = cv2.resize(im, (48, 32), interpolation=cv2.INTER_AREA)
+    method = SiftMethod(detector="grid", resize=48, max_keypoints=None)
+    f = method.extract(im)
+    # grid step 8 on 32 x 48: x_resized = 3.5, 11.5, ..., 43.5 and y_resized = 3.5, ..., 27.5 -> 2 x + 0.5
+    xs, ys = [7.5, 23.5, 39.5, 55.5, 71.5, 87.5], [7.5, 23.5, 39.5, 55.5]
+    np.testing.assert_array_equal(f["keypoints"], [[x, y] for y in ys for x in xs])
+    assert f["image_hw"].tolist() == [64, 96]
+    at_small = np.array([[x, y] for y in (3.5, 11.5, 19.5, 27.5) for x in (3.5, 11.5, 19.5, 27.5, 35.5, 43.5)],
+                        np.float32)
+    np.testing.assert_allclose(f["descriptors"], sift_describe(small, at_small), atol=1e-6)
+    # describe: points given in the original image are described where they fall in the resized one
+    kp = np.array([[0, 0], [95, 63], [10.5, 20.25]], np.float32)
+    mapped = np.array([[-0.25, -0.25], [47.25, 31.25], [5.0, 9.875]], np.float32)  # (x + 0.5) * 0.5 - 0.5
+    np.testing.assert_allclose(method.describe(im, kp), sift_describe(small, mapped), atol=1e-6)
+    # without resize the method sees the native image
+    assert len(SiftMethod(detector="grid", max_keypoints=None).extract(im)["keypoints"]) == 12 * 8
+
+
+def test_caps_resize_maps_keypoints_back_by_hand(tiny_net):
+    im = _texture(64, 96, 6)
+    small = cv2.resize(im, (48, 32), interpolation=cv2.INTER_AREA)
+    caps, native = CAPS(tiny_net, device="cpu", resize=48), CAPS(tiny_net, device="cpu")
+    dense = caps.extract(im)  # the stride-4 grid of the 32 x 48 network input: x_resized = 1.5, 5.5, ..., 45.5
+    assert len(dense["keypoints"]) == 12 * 8
+    np.testing.assert_array_equal(dense["keypoints"][[0, 1, 12, -1]], [[3.5, 3.5], [11.5, 3.5], [3.5, 11.5],
+                                                                      [91.5, 59.5]])
+    np.testing.assert_allclose(dense["descriptors"], native.extract(small)["descriptors"], atol=1e-5)
+    kp = np.array([[0, 0], [95, 63], [10.5, 20.25]], np.float32)
+    mapped = np.array([[-0.25, -0.25], [47.25, 31.25], [5.0, 9.875]], np.float32)
+    got = caps.extract(im, keypoints=kp)
+    np.testing.assert_array_equal(got["keypoints"], kp)  # given points come back as given
+    np.testing.assert_allclose(got["descriptors"], native.extract(small, keypoints=mapped)["descriptors"], atol=1e-5)
+    with pytest.raises(ValueError, match="resize=0"):
+        CAPS(tiny_net, device="cpu", resize=0)

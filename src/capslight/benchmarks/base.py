@@ -20,7 +20,8 @@ from capslight.features.methods import Method, fingerprint
 from capslight.registry import Registry
 
 __all__ = ["Benchmark", "BenchmarkConfig", "RunContext", "register_benchmark", "benchmark_class", "benchmark_names",
-           "BENCHMARK_MODULES", "SequencesConfig", "run_each", "markdown_table", "pct", "curve_plot", "match_figure"]
+           "BENCHMARK_MODULES", "SequencesConfig", "run_each", "sequence_matches", "markdown_table", "pct",
+           "curve_plot", "match_figure"]
 
 # Modules whose import registers benchmarks (a new benchmark file adds its module here).
 BENCHMARK_MODULES = ["capslight.benchmarks.hpatches", "capslight.benchmarks.pck", "capslight.benchmarks.homography",
@@ -55,13 +56,29 @@ class RunContext:
     progress: bool = True
 
     def cache(self, cfg: BenchmarkConfig, method: Method):
-        """The HDF5 prediction cache of (benchmark, method), keyed by the method config, the matcher and the
-        data folder; :class:`NullCache` without ``cache_dir``."""
+        """The prediction cache of (benchmark, method): a folder keyed by the method config, the matcher and the
+        data folder (its entries by the content of their images); :class:`NullCache` without ``cache_dir``."""
         if self.cache_dir is None:
             return NullCache()
         root = str(Path(cfg.root).resolve())
-        fp = fingerprint({"method": method.config(), "bench": {"match": self.match_kwargs, "root": root}})
-        return PredictionCache(Path(self.cache_dir) / cfg.name / f"{method.name}-{fp}.h5", fingerprint=f"{fp}:{root}")
+        identity = {"method": method.config(), "bench": {"match": self.match_kwargs, "root": root}}
+        fp = fingerprint(identity)
+        return PredictionCache(Path(self.cache_dir) / cfg.name / f"{method.name}-{fp}", fingerprint=f"{fp}:{root}",
+                               config=identity)
+
+
+def sequence_matches(seq, method: Method, cache, match_kwargs: dict) -> tuple[list[dict], dict[int, np.ndarray]]:
+    """The features of the six images of an HPatches-layout ``seq`` and the mutual-NN matches ``(M, 2)`` of each
+    pair (1, k), ``{k: matches}`` for k = 2..6, through ``cache`` (entries keyed by the image files' content)."""
+    from capslight.features.matching import mutual_nn_match
+    from capslight.image import read_image
+
+    feats = [cache.features(f"{seq.name}/{i + 1}", lambda p=p: method.extract(read_image(p)), source=p)
+             for i, p in enumerate(seq.image_paths)]
+    matches = {k: cache.matches(f"{seq.name}/1_{k}", lambda k=k: mutual_nn_match(
+        feats[0]["descriptors"], feats[k - 1]["descriptors"], **match_kwargs).indices,
+        source=(seq.image_paths[0], seq.image_paths[k - 1])) for k in range(2, 7)}
+    return feats, matches
 
 
 def run_each(cfg: BenchmarkConfig, methods: dict[str, Method], ctx: RunContext, evaluate, cached: bool = True):

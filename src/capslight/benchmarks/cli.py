@@ -20,11 +20,13 @@ from omegaconf import DictConfig, OmegaConf
 
 from capslight.benchmarks.base import RunContext, benchmark_class
 from capslight.benchmarks.config import register_configs, validate
+from capslight.config import conf_search_path
 from capslight.features.methods import build_method, method_class
 
 __all__ = ["run_eval", "build_methods", "main", "CONF_DIR"]
 
-CONF_DIR = Path(os.environ.get("CAPSLIGHT_CONF", Path(__file__).resolve().parents[3] / "conf"))
+# $CAPSLIGHT_CONF, the checkout's conf/ (editable install) or the wheel's pkg://capslight._conf
+CONF_DIR = conf_search_path()
 register_configs()
 
 
@@ -90,7 +92,7 @@ def run_eval(cfg: DictConfig) -> dict:
     return results
 
 
-@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="eval")
+@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="eval")
 def _hydra_main(cfg: DictConfig) -> None:
     run_eval(cfg)
 

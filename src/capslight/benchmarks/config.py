@@ -94,6 +94,12 @@ def validate(cfg) -> None:
         errors.append(f"benchmark.ransac={b.ransac!r} is not one of {RANSAC_BACKENDS}")
     if "ransac_threshold_px" in b and b.ransac_threshold_px <= 0:
         errors.append(f"benchmark.ransac_threshold_px={b.ransac_threshold_px} must be > 0")
+    # counts that would silently give an empty or meaningless evaluation (null: all / the method's default)
+    for key in ("max_sequences", "max_pairs", "max_keypoints", "num_keypoints", "query_step", "dense_stride"):
+        if b.get(key) is not None and b[key] <= 0:
+            errors.append(f"benchmark.{key}={b[key]} must be > 0" + (" (or null)" if key.startswith("max") else ""))
+    if m.max_keypoints is not None and m.max_keypoints <= 0:
+        errors.append(f"method.max_keypoints={m.max_keypoints} must be > 0")
     if b.get("resize") is not None and b.resize <= 0:
         errors.append(f"benchmark.resize={b.resize} must be > 0 (or null: native size)")
     if m.ratio is not None and not 0 < m.ratio <= 1:

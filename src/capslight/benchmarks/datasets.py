@@ -14,7 +14,13 @@ from capslight.geometry import relative_pose
 from capslight.image import read_image
 
 __all__ = ["Sequence", "read_homography", "load_sequence", "list_sequences", "split_of", "group_by_split",
-           "PoseSample", "samples_from_folder", "samples_from_shards", "pose_samples", "shard_paths"]
+           "PoseSample", "samples_from_folder", "samples_from_shards", "pose_samples", "shard_paths",
+           "pose_gt_problems", "MAX_HOMOGRAPHY_COND"]
+
+# HPatches' homographies (translations of hundreds of pixels) have condition numbers below 1e7; a rank-deficient
+# matrix written as text has 1e13 and more.
+MAX_HOMOGRAPHY_COND = 1e12
+_RIGID_TOL = 1e-3  # |R^T R - I| and |det R - 1|: pairs files store ~6 significant digits
 
 
 @dataclass
@@ -44,8 +50,13 @@ def read_homography(path: str | Path) -> np.ndarray:
     if len(rows) != 3:
         raise ValueError(f"{path}: expected 3 rows, got {len(rows)}")
     H = np.array(rows, np.float64)
-    if not np.isfinite(H).all() or abs(np.linalg.det(H)) < 1e-12:
-        raise ValueError(f"{path}: homography is singular or non-finite")
+    if not np.isfinite(H).all():
+        raise ValueError(f"{path}: homography has non-finite values")
+    # A homography is defined up to scale: test the condition number (scale-invariant), not the determinant
+    # (which scales with the cube of the matrix's scale, so a valid H / 1e5 would fail and a singular 1e4 H pass).
+    cond = np.linalg.cond(H)
+    if not np.isfinite(cond) or cond > MAX_HOMOGRAPHY_COND:
+        raise ValueError(f"{path}: homography is singular (condition number {cond:.3g} > {MAX_HOMOGRAPHY_COND:g})")
     return H
 
 
@@ -113,6 +124,36 @@ class PoseSample:
     K0: np.ndarray
     K1: np.ndarray
     T_0to1: np.ndarray
+    source0: Path | None = None  # the files the images come from (image files or the shard): the cache's identity
+    source1: Path | None = None
+
+
+def pose_gt_problems(K0: np.ndarray, K1: np.ndarray, T_0to1: np.ndarray) -> list[str]:
+    """What makes a pair's ground truth unusable for scoring (empty when none): intrinsics without positive focal
+    lengths or with a bottom row other than (0, 0, 1), a rotation that is not orthonormal with det 1, a last row of
+    ``T`` other than (0, 0, 0, 1), a zero translation (its direction, which the t error measures, is undefined)."""
+    out = []
+    for name, K in (("K0", K0), ("K1", K1)):
+        if not (K[0, 0] > 0 and K[1, 1] > 0):
+            out.append(f"{name} has focal lengths fx={K[0, 0]:g}, fy={K[1, 1]:g} (must be > 0)")
+        if not np.allclose(K[2], [0, 0, 1]):
+            out.append(f"{name} has bottom row {K[2].tolist()} (must be [0, 0, 1])")
+    R, t = T_0to1[:3, :3], T_0to1[:3, 3]
+    ortho = float(np.abs(R.T @ R - np.eye(3)).max())
+    det = float(np.linalg.det(R))
+    if ortho > _RIGID_TOL or abs(det - 1) > _RIGID_TOL:
+        out.append(f"T_0to1's rotation is not a rotation (max |R^T R - I| = {ortho:.3g}, det = {det:.4g})")
+    if not np.allclose(T_0to1[3], [0, 0, 0, 1]):
+        out.append(f"T_0to1 has last row {T_0to1[3].tolist()} (must be [0, 0, 0, 1])")
+    if np.linalg.norm(t) < 1e-9:
+        out.append("T_0to1 has zero translation (the translation direction is undefined)")
+    return out
+
+
+def _data_lines(path: Path) -> list[int]:
+    """Line numbers of the records of a pairs file (as ``read_pairs_file`` skips blank and ``#`` lines)."""
+    with path.open() as f:
+        return [i for i, line in enumerate(f, start=1) if line.strip() and not line.strip().startswith("#")]
 
 
 
@@ -123,9 +164,14 @@ def samples_from_folder(scene_dir: str | Path) -> list[PoseSample]:
     scene_dir = Path(scene_dir)
     pairs_path = scene_dir / "pairs_with_gt.txt"
     records = read_pairs_file(pairs_path)
+    lines = _data_lines(pairs_path)
     img_dir = scene_dir / "images" if (scene_dir / "images").is_dir() else scene_dir
     out = []
     for i, r in enumerate(records):
+        bad = pose_gt_problems(r.K0, r.K1, r.T_0to1)
+        if bad:
+            raise ValueError(f"{pairs_path}:{lines[i]}: bad ground truth for pair ({r.name0}, {r.name1}): "
+                             + "; ".join(bad))
         if r.rot0 or r.rot1:
             raise ValueError(f"{pairs_path}: pair {i} has an EXIF rotation ({r.rot0}, {r.rot1}); not supported")
         for n in (r.name0, r.name1):
@@ -135,7 +181,7 @@ def samples_from_folder(scene_dir: str | Path) -> list[PoseSample]:
             key=f"{scene_dir.name}/{r.name0}_{r.name1}".replace(".", "-"),
             name0=f"{scene_dir.name}/{r.name0}", name1=f"{scene_dir.name}/{r.name1}",
             load0=lambda p=img_dir / r.name0: read_image(p), load1=lambda p=img_dir / r.name1: read_image(p),
-            K0=r.K0, K1=r.K1, T_0to1=r.T_0to1))
+            K0=r.K0, K1=r.K1, T_0to1=r.T_0to1, source0=img_dir / r.name0, source1=img_dir / r.name1))
     return out
 
 
@@ -151,10 +197,15 @@ def samples_from_shards(shard_paths, max_pairs: int | None = None) -> list[PoseS
         for i in range(len(r)):
             p = r.pair(i)
             c0, c1 = r.camera(p["image0"]), r.camera(p["image1"])
+            T = relative_pose(c0["T_w2c"], c1["T_w2c"])
+            bad = pose_gt_problems(c0["K"], c1["K"], T)
+            if bad:
+                raise ValueError(f"{sp}: bad ground truth for pair {i} (images {p['image0']}, {p['image1']}): "
+                                 + "; ".join(bad))
             out.append(PoseSample(
                 key=f"{stem}/{i}", name0=f"{stem}/img{p['image0']}", name1=f"{stem}/img{p['image1']}",
                 load0=lambda r=r, j=p["image0"]: r.image(j), load1=lambda r=r, j=p["image1"]: r.image(j),
-                K0=c0["K"], K1=c1["K"], T_0to1=relative_pose(c0["T_w2c"], c1["T_w2c"])))
+                K0=c0["K"], K1=c1["K"], T_0to1=T, source0=Path(sp), source1=Path(sp)))
             if max_pairs is not None and len(out) >= max_pairs:
                 return out
     return out

@@ -14,13 +14,19 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from capslight.benchmarks.base import SequencesConfig, markdown_table, match_figure, pct, register_benchmark, run_each
+from capslight.benchmarks.base import (
+    SequencesConfig,
+    markdown_table,
+    match_figure,
+    pct,
+    register_benchmark,
+    run_each,
+    sequence_matches,
+)
 from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, split_of
 from capslight.benchmarks.estimators import estimate_homography
 from capslight.benchmarks.metrics import corner_error
-from capslight.features.matching import mutual_nn_match
-from capslight.image import read_image
 
 __all__ = ["HomographyConfig", "Homography", "evaluate_homography", "summarize_homography"]
 
@@ -39,20 +45,12 @@ def evaluate_homography(root, method, *, epsilons=(1.0, 3.0, 5.0), backend: str 
     seqs = [load_sequence(p) for p in list_sequences(root)][:max_sequences]
     per_pair = []
     for seq in tqdm(seqs, desc=f"homography/{method.name}", disable=not progress):
-        img1 = None
-        feats = []
-        for i, p in enumerate(seq.image_paths):
-            def compute(p=p):
-                return method.extract(read_image(p))
-            feats.append(cache.features(f"{seq.name}/{i + 1}", compute))
-        img1 = read_image(seq.image_paths[0])
-        for k in range(2, 7):
+        feats, matches = sequence_matches(seq, method, cache, match_kwargs)
+        for k, m in matches.items():
             f0, f1 = feats[0], feats[k - 1]
-            m = cache.matches(f"{seq.name}/1_{k}", lambda f0=f0, f1=f1: mutual_nn_match(
-                f0["descriptors"], f1["descriptors"], **match_kwargs).indices)
             H, inl = estimate_homography(f0["keypoints"][m[:, 0]], f1["keypoints"][m[:, 1]], backend=backend,
                                          threshold_px=threshold_px)
-            err = corner_error(H, seq.homographies[k], img1.shape[:2])
+            err = corner_error(H, seq.homographies[k], tuple(int(v) for v in f0["image_hw"]))
             per_pair.append({"sequence": seq.name, "k": k, "split": split_of(seq.name), "corner_error": err,
                              "num_matches": int(len(m)), "num_inliers": int(inl.sum())})
     return summarize_homography(per_pair, epsilons)

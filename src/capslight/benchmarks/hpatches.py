@@ -23,12 +23,11 @@ from capslight.benchmarks.base import (
     pct,
     register_benchmark,
     run_each,
+    sequence_matches,
 )
 from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, split_of
 from capslight.benchmarks.metrics import match_accuracy
-from capslight.features.matching import mutual_nn_match
-from capslight.image import read_image
 
 __all__ = ["HPatchesConfig", "HPatches", "evaluate_hpatches", "summarize_mma"]
 
@@ -46,13 +45,10 @@ def evaluate_hpatches(root, method, *, thresholds=tuple(range(1, 11)), match_kwa
     per_pair = []
     nfeat = []
     for seq in tqdm(seqs, desc=f"hpatches/{method.name}", disable=not progress):
-        feats = [cache.features(f"{seq.name}/{i + 1}", lambda p=p: method.extract(read_image(p)))
-                 for i, p in enumerate(seq.image_paths)]
+        feats, matches = sequence_matches(seq, method, cache, match_kwargs)
         nfeat += [len(f["keypoints"]) for f in feats]
-        for k in range(2, 7):
+        for k, m in matches.items():
             f0, f1 = feats[0], feats[k - 1]
-            m = cache.matches(f"{seq.name}/1_{k}", lambda f0=f0, f1=f1: mutual_nn_match(
-                f0["descriptors"], f1["descriptors"], **match_kwargs).indices)
             acc = match_accuracy(f0["keypoints"], f1["keypoints"], m, seq.homographies[k], thresholds)
             per_pair.append({"sequence": seq.name, "k": k, "split": split_of(seq.name),
                              "num_matches": int(len(m)), "accuracy": acc.tolist()})

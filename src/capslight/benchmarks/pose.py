@@ -39,13 +39,13 @@ def _iter_features(samples, method, cache) -> Iterator:
     # Images recur across pairs: keep this run's features in memory (the HDF5 cache persists them across runs).
     memo: dict[str, dict] = {}
 
-    def get(name, load):
+    def get(name, load, source):
         if name not in memo:
-            memo[name] = cache.features(name, lambda: method.extract(load()))
+            memo[name] = cache.features(name, lambda: method.extract(load()), source=source)
         return memo[name]
 
     for s in samples:
-        yield s, get(s.name0, s.load0), get(s.name1, s.load1)
+        yield s, get(s.name0, s.load0, s.source0), get(s.name1, s.load1, s.source1)
 
 
 def evaluate_pose(samples: list[PoseSample], method, *, backend: str = "opencv", threshold_px: float = 1.0,
@@ -61,7 +61,7 @@ def evaluate_pose(samples: list[PoseSample], method, *, backend: str = "opencv",
     for s, f0, f1 in tqdm(_iter_features(samples, method, cache), total=len(samples),
                           desc=f"pose/{method.name}", disable=not progress):
         m = cache.matches(s.key, lambda f0=f0, f1=f1: mutual_nn_match(
-            f0["descriptors"], f1["descriptors"], **match_kwargs).indices)
+            f0["descriptors"], f1["descriptors"], **match_kwargs).indices, source=(s.source0, s.source1))
         est = estimate_relative_pose(f0["keypoints"][m[:, 0]], f1["keypoints"][m[:, 1]], s.K0, s.K1,
                                      backend=backend, threshold_px=threshold_px,
                                      image_sizes=_sizes(f0, f1))

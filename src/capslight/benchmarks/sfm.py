@@ -113,7 +113,7 @@ def run_sfm(image_dir: str | Path, method, *, work_dir: str | Path | None = None
     if db_path.exists():
         db_path.unlink()
     try:
-        feats = {n: cache.features(n, lambda n=n: method.extract(read_image(image_dir / n)))
+        feats = {n: cache.features(n, lambda n=n: method.extract(read_image(image_dir / n)), source=image_dir / n)
                  for n in tqdm(names, desc=f"sfm/{method.name} features", disable=not progress)}
         opts = pycolmap.ImageReaderOptions()
         opts.camera_model = camera_model
@@ -129,7 +129,8 @@ def run_sfm(image_dir: str | Path, method, *, work_dir: str | Path | None = None
                 db.write_keypoints(ids[n], np.ascontiguousarray(feats[n]["keypoints"] + 0.5, np.float32))
             for a, b in tqdm(pairs, desc=f"sfm/{method.name} matching", disable=not progress):
                 m = cache.matches(f"{a}__{b}", lambda a=a, b=b: mutual_nn_match(
-                    feats[a]["descriptors"], feats[b]["descriptors"], **match_kwargs).indices)
+                    feats[a]["descriptors"], feats[b]["descriptors"], **match_kwargs).indices,
+                    source=(image_dir / a, image_dir / b))
                 db.write_matches(ids[a], ids[b], np.ascontiguousarray(m, np.uint32).reshape(-1, 2))
         pairs_path = work_dir / "pairs.txt"
         pairs_path.write_text("".join(f"{a} {b}\n" for a, b in pairs))

@@ -53,8 +53,13 @@ def load_checkpoint_net(path: str | Path, map_location: str | torch.device = "cp
         raise ValueError(f"{path}: state_dict has no 'net.*' keys")
     # the backbone's init weights are irrelevant here (the state dict overwrites them) and may not be on disk
     model_cfg = {**model_cfg, "backbone": {**model_cfg.get("backbone", {}), "weights": None}}
-    net = CAPSNet.from_config(model_cfg)
-    net.load_state_dict(net_state)
+    try:
+        net = CAPSNet.from_config(model_cfg)
+        net.load_state_dict(net_state)
+    except (RuntimeError, ValueError, KeyError, TypeError) as e:
+        # e.g. a state dict of another backbone or other feature dims than hyper_parameters.cfg.model says
+        raise ValueError(f"{path}: its weights do not fit the network its model config describes "
+                         f"(backbone {model_cfg.get('backbone', {}).get('name')!r}): {e}") from e
     return net, model_cfg
 
 

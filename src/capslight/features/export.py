@@ -14,6 +14,9 @@ int32 (index into image 1's keypoints, -1 when unmatched) and ``matching_scores0
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
+from contextlib import contextmanager
 from pathlib import Path
 
 import h5py
@@ -79,10 +82,32 @@ def write_matches(path: str | Path, name0: str, name1: str, indices: np.ndarray,
     return key
 
 
+@contextmanager
+def _partial(path: str | Path):
+    """Write ``path`` under a temporary name beside it (a copy of the existing file, so groups are still added to
+    it), renamed over ``path`` only when the block succeeds: a killed or failing export leaves ``path`` as it was
+    (a killed one also leaves ``<name>.partial-<pid>``, never a file under the final name with some images)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.partial-{os.getpid()}")
+    if path.is_file():
+        shutil.copyfile(path, tmp)
+    else:
+        tmp.unlink(missing_ok=True)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def export(image_dir: str | Path, features_path: str | Path, method, *, names: list[str] | None = None,
            pairs_path: str | Path | None = None, matches_path: str | Path | None = None, match_kwargs=None,
            separator: str = "/", progress: bool = True) -> dict:
-    """Extract ``method``'s features for the images and (with ``pairs_path``) match the listed pairs."""
+    """Extract ``method``'s features for the images and (with ``pairs_path``) match the listed pairs.
+
+    Each output file appears under its name only when complete (:func:`_partial`)."""
     image_dir = Path(image_dir)
     pairs = read_image_pairs(pairs_path) if pairs_path is not None else []
     if names is None:
@@ -90,22 +115,22 @@ def export(image_dir: str | Path, features_path: str | Path, method, *, names: l
     for n in names:
         if not (image_dir / n).is_file():
             raise ValueError(f"image {n!r} not found in {image_dir}")
-    Path(features_path).parent.mkdir(parents=True, exist_ok=True)
+    if pairs and matches_path is None:
+        raise ValueError("a pairs list needs matches_path (--matches)")
     feats = {}
-    for n in tqdm(names, desc=f"extract/{method.name}", disable=not progress):
-        feats[n] = method.extract(read_image(image_dir / n))
-        write_features(features_path, n, feats[n])
+    with _partial(features_path) as tmp:
+        for n in tqdm(names, desc=f"extract/{method.name}", disable=not progress):
+            feats[n] = method.extract(read_image(image_dir / n))
+            write_features(tmp, n, feats[n])
     out = {"features": str(features_path), "num_images": len(names)}
     if pairs:
-        if matches_path is None:
-            raise ValueError("a pairs list needs matches_path (--matches)")
-        Path(matches_path).parent.mkdir(parents=True, exist_ok=True)
-        for a, b in tqdm(pairs, desc="match", disable=not progress):
-            for n in (a, b):
-                if n not in feats:
-                    raise ValueError(f"{pairs_path}: pair ({a}, {b}) names {n!r}, which was not extracted")
-            m = mutual_nn_match(feats[a]["descriptors"], feats[b]["descriptors"], **dict(match_kwargs or {}))
-            write_matches(matches_path, a, b, m.indices, m.scores(), len(feats[a]["keypoints"]), separator)
+        with _partial(matches_path) as tmp:
+            for a, b in tqdm(pairs, desc="match", disable=not progress):
+                for n in (a, b):
+                    if n not in feats:
+                        raise ValueError(f"{pairs_path}: pair ({a}, {b}) names {n!r}, which was not extracted")
+                m = mutual_nn_match(feats[a]["descriptors"], feats[b]["descriptors"], **dict(match_kwargs or {}))
+                write_matches(tmp, a, b, m.indices, m.scores(), len(feats[a]["keypoints"]), separator)
         out.update(matches=str(matches_path), num_pairs=len(pairs))
     return out
 
@@ -130,6 +155,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--pair-separator", default="/", choices=["/", "_"],
                     help="hloc pair naming: '/' (current hloc) or '_' (names_to_pair_old)")
     a = ap.parse_args(argv)
+    if a.method == "caps" and not a.ckpt:
+        ap.error("--method caps needs --ckpt PATH (a capslight checkpoint, e.g. outputs/.../checkpoints/last.ckpt)")
     opts = {"max_keypoints": a.max_keypoints, "detector": a.detector, "ckpt": a.ckpt, "device": a.device,
             "superpoint_weights": a.superpoint_weights, "resize": a.resize}
     if a.method != "caps":  # only CAPS has a checkpoint and a device
