@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
+from omegaconf import OmegaConf
 
 
 def collect(sweep_dir: Path) -> list[dict[str, Any]]:
@@ -29,9 +30,21 @@ def collect(sweep_dir: Path) -> list[dict[str, Any]]:
             "seed": c["seed"],
             "steps": r.get("global_step"),
             "train_s": r.get("train_seconds"),
+            "overrides": _job_overrides(res.parent),
             **{k: v for k, v in flat.items()},
         })
+    # variant: the job's overrides that the jobs do not share (besides supervision/ablation, their own columns),
+    # e.g. +fidelity=window in experiment=fidelity; "-" when the sweep is only supervision x ablation
+    common = set.intersection(*[set(r["overrides"]) for r in rows]) if rows else set()
+    for r in rows:
+        r["variant"] = " ".join(o.lstrip("+") for o in r.pop("overrides") if o not in common
+                                and o.split("=")[0].lstrip("+") not in ("supervision", "ablation")) or "-"
     return rows
+
+
+def _job_overrides(job_dir: Path) -> list[str]:
+    p = job_dir / ".hydra" / "overrides.yaml"  # what Hydra records for each job
+    return [str(o) for o in OmegaConf.to_container(OmegaConf.load(p))] if p.is_file() else []
 
 
 def aggregate(sweep_dir: str | Path) -> Path | None:
@@ -43,19 +56,20 @@ def aggregate(sweep_dir: str | Path) -> Path | None:
         return None
     metric_keys = sorted({k for r in rows for k in r if "/" in k})
     with open(sweep_dir / "summary.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["job", "supervision", "ablation", "seed", "steps", "train_s", *metric_keys])
+        w = csv.DictWriter(f, fieldnames=["job", "supervision", "ablation", "variant", "seed", "steps", "train_s",
+                                          *metric_keys])
         w.writeheader()
         for r in rows:
             w.writerow({k: r.get(k, "") for k in w.fieldnames})
 
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for r in rows:
-        groups.setdefault((r["supervision"], r["ablation"]), []).append(r)
+        groups.setdefault((r["supervision"], r["ablation"], r["variant"]), []).append(r)
     shown = [k for k in metric_keys if k.split("/", 1)[1] in ("mma@1", "mma@3", "mma@5", "auc@10")]
     shown = shown or metric_keys
-    lines = ["| supervision | ablation | seeds | " + " | ".join(f"{k} [%]" for k in shown) + " |",
-             "|---|---|---|" + "---|" * len(shown)]
-    for (sup, abl), rs in sorted(groups.items()):
+    lines = ["| supervision | ablation | variant | seeds | " + " | ".join(f"{k} [%]" for k in shown) + " |",
+             "|---|---|---|---|" + "---|" * len(shown)]
+    for (sup, abl, var), rs in sorted(groups.items()):
         cells = []
         for k in shown:
             vals = [100 * float(r[k]) for r in rs if r.get(k) not in (None, "")]  # fractions -> %
@@ -65,7 +79,7 @@ def aggregate(sweep_dir: str | Path) -> Path | None:
                 cells.append(f"{vals[0]:.1f}")
             else:
                 cells.append(f"{statistics.mean(vals):.1f} ± {statistics.stdev(vals):.1f}")
-        lines.append(f"| {sup} | {abl} | {len(rs)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {sup} | {abl} | {var} | {len(rs)} | " + " | ".join(cells) + " |")
     md = sweep_dir / "summary.md"
     md.write_text("\n".join(lines) + "\n")
     _plot(groups, sweep_dir / "mma_curves.png")
@@ -75,7 +89,7 @@ def aggregate(sweep_dir: str | Path) -> Path | None:
     return md
 
 
-def _plot(groups: dict[tuple[str, str], list[dict[str, Any]]], path: Path) -> None:
+def _plot(groups: dict[tuple[str, str, str], list[dict[str, Any]]], path: Path) -> None:
     """MMA against the pixel threshold, one curve per variant (like the paper's Fig. 6), plus SIFT as reference."""
     import matplotlib
 
@@ -92,10 +106,11 @@ def _plot(groups: dict[tuple[str, str], list[dict[str, Any]]], path: Path) -> No
         return xs, [statistics.mean(pts[x]) for x in xs]
 
     fig, ax = plt.subplots(figsize=(5, 4))
-    for (sup, abl), rs in sorted(groups.items()):
+    for (sup, abl, var), rs in sorted(groups.items()):
         xs, ys = curve(rs, "caps")
         if xs:
-            ax.plot(xs, ys, marker="o", ls="-" if sup in ("gt_l2", "triplet") else "--", label=f"{sup} / {abl}")
+            ax.plot(xs, ys, marker="o", ls="-" if sup in ("gt_l2", "triplet") else "--",
+                    label=f"{sup} / {abl}" + ("" if var == "-" else f" / {var}"))
     xs, ys = curve([r for rs in groups.values() for r in rs], "sift")
     if xs:
         ax.plot(xs, ys, color="k", lw=1, label="SIFT")

@@ -1,0 +1,2 @@
+# @package _global_
+# No switch flipped: capslight's defaults (the baseline job of experiment=fidelity).
