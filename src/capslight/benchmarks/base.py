@@ -20,8 +20,8 @@ from capslight.features.methods import Method, fingerprint
 from capslight.registry import Registry
 
 __all__ = ["Benchmark", "BenchmarkConfig", "RunContext", "register_benchmark", "benchmark_class", "benchmark_names",
-           "BENCHMARK_MODULES", "SequencesConfig", "run_each", "sequence_matches", "markdown_table", "pct",
-           "curve_plot", "match_figure"]
+           "BENCHMARK_MODULES", "SequencesConfig", "CurvesConfig", "MethodBenchmark", "run_each", "sequence_matches",
+           "markdown_table", "pct", "curve_plot", "match_figure"]
 
 # Modules whose import registers benchmarks (a new benchmark file adds its module here).
 BENCHMARK_MODULES = ["capslight.benchmarks.hpatches", "capslight.benchmarks.pck", "capslight.benchmarks.homography",
@@ -44,6 +44,13 @@ class SequencesConfig(BenchmarkConfig):
     """The HPatches-layout benchmarks' config."""
 
     max_sequences: int | None = None
+
+
+@dataclass
+class CurvesConfig(SequencesConfig):
+    """Sequences benchmarks that report a curve over pixel thresholds (MMA, PCK)."""
+
+    thresholds: list[float] = field(default_factory=lambda: [float(t) for t in range(1, 11)])  # px
 
 
 @dataclass
@@ -88,6 +95,53 @@ def run_each(cfg: BenchmarkConfig, methods: dict[str, Method], ctx: RunContext, 
         with ctx.cache(cfg, m) if cached else NullCache() as cache:
             out[n] = evaluate(m, cache)
     return out
+
+
+class MethodBenchmark:
+    """The skeleton of a benchmark with one result per method: ``run`` loads the data once (:meth:`load`) and calls
+    :meth:`evaluate` for each method with its prediction cache; ``table`` has a row per (method, split) of
+    ``results[method][field][split]`` (values per threshold, as percentages) and :meth:`extra` columns; ``plots``
+    draws the ``curve`` of ``field`` over ``thresholds_key`` (when ``curve`` is set) and, with ``match_figures``,
+    each method's matches of the first pair. Subclasses override what differs."""
+
+    name: ClassVar[str]
+    Config: ClassVar[type[BenchmarkConfig]]
+    cached: ClassVar[bool] = True  # False: no prediction cache (e.g. dense maps, too large to keep)
+    field: ClassVar[str] = ""
+    thresholds_key: ClassVar[str] = "thresholds"
+    column: ClassVar[str] = "{:g}"  # table header of a threshold
+    extra_head: ClassVar[tuple[str, ...]] = ()
+    curve: ClassVar[str | None] = None  # label of the curve plot
+    match_figures: ClassVar[bool] = False
+
+    def load(self, cfg: BenchmarkConfig) -> Any:
+        """What every method is evaluated on (read once); ``None`` by default."""
+        return None
+
+    def evaluate(self, cfg: BenchmarkConfig, method: Method, ctx: RunContext, cache, data: Any) -> dict:
+        raise NotImplementedError
+
+    def extra(self, result: dict, split: str) -> list[str]:
+        return []
+
+    def run(self, cfg: BenchmarkConfig, methods: dict[str, Method], ctx: RunContext) -> dict:
+        data = self.load(cfg)
+        return run_each(cfg, methods, ctx, lambda m, cache: self.evaluate(cfg, m, ctx, cache, data), self.cached)
+
+    def table(self, results: dict) -> str:
+        ths = next(iter(results.values()))[self.thresholds_key]
+        head = ["method", "split"] + [self.column.format(t) for t in ths] + list(self.extra_head)
+        return markdown_table(head, [[name, split] + [pct(x) for x in v] + self.extra(r, split)
+                                     for name, r in results.items() for split, v in r[self.field].items()])
+
+    def plots(self, cfg: BenchmarkConfig, results: dict, methods: dict[str, Method], ctx: RunContext) -> list[Path]:
+        out = []
+        if self.curve:
+            out.append(curve_plot(results, self.field, self.thresholds_key, self.curve,
+                                  ctx.output_dir / f"{self.name}_{self.field}.png"))
+        if self.match_figures:
+            out += [match_figure(cfg.root, m, ctx.match_kwargs, ctx.output_dir) for m in methods.values()]
+        return out
 
 
 class Benchmark(Protocol):

@@ -14,7 +14,7 @@ from capslight.geometry import relative_pose
 from capslight.image import read_image
 
 __all__ = ["Sequence", "read_homography", "load_sequence", "list_sequences", "split_of", "group_by_split",
-           "PoseSample", "samples_from_folder", "samples_from_shards", "pose_samples", "shard_paths",
+           "mean_by_split", "PoseSample", "samples_from_folder", "samples_from_shards", "pose_samples", "shard_paths",
            "pose_gt_problems", "MAX_HOMOGRAPHY_COND"]
 
 # HPatches' homographies (translations of hundreds of pixels) have condition numbers below 1e7; a rank-deficient
@@ -110,6 +110,12 @@ def group_by_split(per_pair: list[dict]) -> dict[str, list[dict]]:
             groups[s] = sel
     return groups
 
+
+
+def mean_by_split(per_pair: list[dict], key: str) -> dict[str, list[float] | float]:
+    """``{split: mean of p[key] over the split's pairs}`` (a list for per-threshold values), splits of
+    :func:`group_by_split` (none without pairs)."""
+    return {g: np.mean([p[key] for p in sel], axis=0).tolist() for g, sel in group_by_split(per_pair).items() if sel}
 
 
 @dataclass

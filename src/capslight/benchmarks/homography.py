@@ -14,15 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from capslight.benchmarks.base import (
-    SequencesConfig,
-    markdown_table,
-    match_figure,
-    pct,
-    register_benchmark,
-    run_each,
-    sequence_matches,
-)
+from capslight.benchmarks.base import MethodBenchmark, SequencesConfig, register_benchmark, sequence_matches
 from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, split_of
 from capslight.benchmarks.estimators import estimate_homography
@@ -78,22 +70,18 @@ class HomographyConfig(SequencesConfig):
 
 
 @register_benchmark
-class Homography:
+class Homography(MethodBenchmark):
     """SuperPoint's homography-estimation accuracy (one result per method)."""
 
     name = "homography"
     Config = HomographyConfig
+    field, thresholds_key, column, match_figures = "accuracy", "epsilons", "acc@{:g}px", True
+    extra_head = ("mean corner err",)
 
-    def run(self, cfg, methods, ctx):
-        return run_each(cfg, methods, ctx, lambda m, cache: evaluate_homography(
-            cfg.root, m, epsilons=cfg.epsilons, backend=cfg.ransac, threshold_px=cfg.ransac_threshold_px,
-            match_kwargs=ctx.match_kwargs, cache=cache, progress=ctx.progress, max_sequences=cfg.max_sequences))
+    def evaluate(self, cfg, method, ctx, cache, data):
+        return evaluate_homography(cfg.root, method, epsilons=cfg.epsilons, backend=cfg.ransac,
+                                   threshold_px=cfg.ransac_threshold_px, match_kwargs=ctx.match_kwargs, cache=cache,
+                                   progress=ctx.progress, max_sequences=cfg.max_sequences)
 
-    def table(self, results):
-        eps = next(iter(results.values()))["epsilons"]
-        head = ["method", "split"] + [f"acc@{e:g}px" for e in eps] + ["mean corner err"]
-        return markdown_table(head, [[name, split] + [pct(x) for x in v] + [f"{r['mean_corner_error'][split]:.2f}"]
-                                     for name, r in results.items() for split, v in r["accuracy"].items()])
-
-    def plots(self, cfg, results, methods, ctx):
-        return [match_figure(cfg.root, m, ctx.match_kwargs, ctx.output_dir) for m in methods.values()]
+    def extra(self, result, split):
+        return [f"{result['mean_corner_error'][split]:.2f}"]

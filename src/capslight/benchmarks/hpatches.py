@@ -10,23 +10,14 @@ mean number of features per image and of matches per pair.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from tqdm import tqdm
 
-from capslight.benchmarks.base import (
-    SequencesConfig,
-    curve_plot,
-    markdown_table,
-    match_figure,
-    pct,
-    register_benchmark,
-    run_each,
-    sequence_matches,
-)
+from capslight.benchmarks.base import CurvesConfig, MethodBenchmark, register_benchmark, sequence_matches
 from capslight.benchmarks.cache import NullCache
-from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, split_of
+from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, mean_by_split, split_of
 from capslight.benchmarks.metrics import match_accuracy
 
 __all__ = ["HPatchesConfig", "HPatches", "evaluate_hpatches", "summarize_mma"]
@@ -57,41 +48,31 @@ def evaluate_hpatches(root, method, *, thresholds=tuple(range(1, 11)), match_kwa
 
 def summarize_mma(per_pair: list[dict], thresholds, num_features: list[int]) -> dict:
     """Average per-pair accuracies by split (see :func:`evaluate_hpatches`)."""
-    out = {"thresholds": [float(t) for t in thresholds], "mma": {}, "num_matches": {}, "num_pairs": {}}
-    for g, sel in group_by_split(per_pair).items():
-        out["mma"][g] = np.mean([p["accuracy"] for p in sel], axis=0).tolist() if sel else []
-        out["num_matches"][g] = float(np.mean([p["num_matches"] for p in sel])) if sel else 0.0
-        out["num_pairs"][g] = len(sel)
+    out = {"thresholds": [float(t) for t in thresholds], "mma": mean_by_split(per_pair, "accuracy"),
+           "num_matches": {g: float(v) for g, v in mean_by_split(per_pair, "num_matches").items()},
+           "num_pairs": {g: len(sel) for g, sel in group_by_split(per_pair).items()}}
     out["num_features"] = float(np.mean(num_features)) if num_features else 0.0
     out["per_pair"] = per_pair
     return out
 
 
 @dataclass
-class HPatchesConfig(SequencesConfig):
-    name: str = "hpatches"
-    thresholds: list[float] = field(default_factory=lambda: [float(t) for t in range(1, 11)])  # MMA px
+class HPatchesConfig(CurvesConfig):
+    name: str = "hpatches"  # thresholds: MMA px
 
 
 @register_benchmark
-class HPatches:
+class HPatches(MethodBenchmark):
     """D2-Net's MMA protocol on HPatches-layout sequences (one result per method)."""
 
     name = "hpatches"
     Config = HPatchesConfig
+    field, column, curve, match_figures = "mma", "MMA@{:g}", "MMA", True
+    extra_head = ("#features", "#matches")
 
-    def run(self, cfg, methods, ctx):
-        return run_each(cfg, methods, ctx, lambda m, cache: evaluate_hpatches(
-            cfg.root, m, thresholds=cfg.thresholds, match_kwargs=ctx.match_kwargs, cache=cache,
-            progress=ctx.progress, max_sequences=cfg.max_sequences))
+    def evaluate(self, cfg, method, ctx, cache, data):
+        return evaluate_hpatches(cfg.root, method, thresholds=cfg.thresholds, match_kwargs=ctx.match_kwargs,
+                                 cache=cache, progress=ctx.progress, max_sequences=cfg.max_sequences)
 
-    def table(self, results):
-        ths = next(iter(results.values()))["thresholds"]
-        head = ["method", "split"] + [f"MMA@{t:g}" for t in ths] + ["#features", "#matches"]
-        rows = [[name, split] + [pct(x) for x in v] + [f"{r['num_features']:.0f}", f"{r['num_matches'][split]:.0f}"]
-                for name, r in results.items() for split, v in r["mma"].items()]
-        return markdown_table(head, rows)
-
-    def plots(self, cfg, results, methods, ctx):
-        return [curve_plot(results, "mma", "thresholds", "MMA", ctx.output_dir / "hpatches_mma.png")] + [
-            match_figure(cfg.root, m, ctx.match_kwargs, ctx.output_dir) for m in methods.values()]
+    def extra(self, result, split):
+        return [f"{result['num_features']:.0f}", f"{result['num_matches'][split]:.0f}"]

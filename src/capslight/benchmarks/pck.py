@@ -9,13 +9,13 @@ maps; the SIFT baseline is dense SIFT (fixed-size upright descriptors at the sam
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from tqdm import tqdm
 
-from capslight.benchmarks.base import SequencesConfig, curve_plot, markdown_table, match_figure, pct, register_benchmark
-from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, split_of
+from capslight.benchmarks.base import CurvesConfig, MethodBenchmark, register_benchmark
+from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, mean_by_split, split_of
 from capslight.benchmarks.metrics import pck_for_pair, warp_points
 from capslight.features.matching import mutual_nn_match
 from capslight.image import read_image
@@ -58,41 +58,28 @@ def evaluate_pck(root, method, *, thresholds=tuple(range(1, 11)), query_step: in
                              "num_queries": int(ok.sum()), "pck": acc.tolist()})
     out = {"thresholds": [float(t) for t in thresholds], "pck": {}, "num_pairs": {}, "query_step": query_step,
            "dense_stride": dense_stride}
-    for g, sel in group_by_split(per_pair).items():
-        if sel:
-            out["pck"][g] = np.mean([p["pck"] for p in sel], axis=0).tolist()
-            out["num_pairs"][g] = len(sel)
+    out["pck"] = mean_by_split(per_pair, "pck")
+    out["num_pairs"] = {g: len(sel) for g, sel in group_by_split(per_pair).items()}
     out["num_queries"] = float(np.mean([p["num_queries"] for p in per_pair])) if per_pair else 0.0
     out["per_pair"] = per_pair
     return out
 
 
 @dataclass
-class PckConfig(SequencesConfig):
-    name: str = "pck"
-    thresholds: list[float] = field(default_factory=lambda: [float(t) for t in range(1, 11)])  # PCK px
+class PckConfig(CurvesConfig):
+    name: str = "pck"  # thresholds: PCK px
     query_step: int = 16  # grid step of the query points in image 1
     dense_stride: int = 4  # stride of the dense descriptors of image k
 
 
 @register_benchmark
-class Pck:
+class Pck(MethodBenchmark):
     """Dense PCK on HPatches-layout sequences (one result per method; no cache: dense maps are large)."""
 
     name = "pck"
     Config = PckConfig
+    field, column, curve, match_figures, cached = "pck", "PCK@{:g}", "PCK", True, False
 
-    def run(self, cfg, methods, ctx):
-        return {n: evaluate_pck(cfg.root, m, thresholds=cfg.thresholds, query_step=cfg.query_step,
-                                dense_stride=cfg.dense_stride, progress=ctx.progress, max_sequences=cfg.max_sequences)
-                for n, m in methods.items()}
-
-    def table(self, results):
-        ths = next(iter(results.values()))["thresholds"]
-        head = ["method", "split"] + [f"PCK@{t:g}" for t in ths]
-        return markdown_table(head, [[name, split] + [pct(x) for x in v]
-                                     for name, r in results.items() for split, v in r["pck"].items()])
-
-    def plots(self, cfg, results, methods, ctx):
-        return [curve_plot(results, "pck", "thresholds", "PCK", ctx.output_dir / "pck_pck.png")] + [
-            match_figure(cfg.root, m, ctx.match_kwargs, ctx.output_dir) for m in methods.values()]
+    def evaluate(self, cfg, method, ctx, cache, data):
+        return evaluate_pck(cfg.root, method, thresholds=cfg.thresholds, query_step=cfg.query_step,
+                            dense_stride=cfg.dense_stride, progress=ctx.progress, max_sequences=cfg.max_sequences)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from capslight.benchmarks.base import BenchmarkConfig, markdown_table, pct, register_benchmark, run_each
+from capslight.benchmarks.base import BenchmarkConfig, MethodBenchmark, markdown_table, pct, register_benchmark
 from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import PoseSample, pose_samples
 from capslight.benchmarks.estimators import estimate_relative_pose
@@ -110,17 +110,18 @@ class PoseConfig(BenchmarkConfig):
 
 
 @register_benchmark
-class Pose:
+class Pose(MethodBenchmark):
     """Relative pose accuracy and AUC (one result per method)."""
 
     name = "pose"
     Config = PoseConfig
 
-    def run(self, cfg, methods, ctx):
-        samples: list[PoseSample] = pose_samples(cfg.root, cfg.max_pairs)
-        return run_each(cfg, methods, ctx, lambda m, cache: evaluate_pose(
-            samples, m, backend=cfg.ransac, threshold_px=cfg.ransac_threshold_px, match_kwargs=ctx.match_kwargs,
-            cache=cache, progress=ctx.progress))
+    def load(self, cfg) -> list[PoseSample]:
+        return pose_samples(cfg.root, cfg.max_pairs)
+
+    def evaluate(self, cfg, method, ctx, cache, data):
+        return evaluate_pose(data, method, backend=cfg.ransac, threshold_px=cfg.ransac_threshold_px,
+                             match_kwargs=ctx.match_kwargs, cache=cache, progress=ctx.progress)
 
     def table(self, results):
         head = ["method", "subset", "#pairs", "R@5", "t@5", "R@10", "t@10", "AUC@5", "AUC@10", "AUC@20", "#matches"]
@@ -128,6 +129,3 @@ class Pose:
                  pct(v["acc_t"][1])] + [pct(a) for a in v["auc"]] + [f"{v['mean_matches']:.0f}"]
                 for name, r in results.items() for g, v in r["groups"].items()]
         return markdown_table(head, rows)
-
-    def plots(self, cfg, results, methods, ctx):
-        return []

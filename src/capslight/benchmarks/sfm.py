@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from capslight.benchmarks.base import BenchmarkConfig, markdown_table, register_benchmark, run_each
+from capslight.benchmarks.base import BenchmarkConfig, MethodBenchmark, markdown_table, register_benchmark
 from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.metrics import rotation_error_deg
 from capslight.features.matching import mutual_nn_match
@@ -166,18 +166,20 @@ class SfmConfig(BenchmarkConfig):
 
 
 @register_benchmark
-class Sfm:
+class Sfm(MethodBenchmark):
     """pycolmap reconstruction with each method's features (one result per method)."""
 
     name = "sfm"
     Config = SfmConfig
 
-    def run(self, cfg, methods, ctx):
+    def load(self, cfg) -> Path:
         root = Path(cfg.root)
-        image_dir = root / "images" if (root / "images").is_dir() else root
-        return run_each(cfg, methods, ctx, lambda m, cache: run_sfm(
-            image_dir, m, work_dir=Path(ctx.output_dir) / f"sfm_{m.name}", match_kwargs=ctx.match_kwargs,
-            cache=cache, gt_model=cfg.gt_model, min_num_matches=cfg.min_num_matches, progress=ctx.progress))
+        return root / "images" if (root / "images").is_dir() else root
+
+    def evaluate(self, cfg, method, ctx, cache, data):
+        return run_sfm(data, method, work_dir=Path(ctx.output_dir) / f"sfm_{method.name}",
+                       match_kwargs=ctx.match_kwargs, cache=cache, gt_model=cfg.gt_model,
+                       min_num_matches=cfg.min_num_matches, progress=ctx.progress)
 
     def table(self, results):
         head = ["method", "#registered", "#points3D", "#observations", "track length", "reproj. err (px)",
@@ -191,6 +193,3 @@ class Sfm:
                          f"{gt['rotation_error_deg_median']:.2f}" if gt.get("aligned") else "-",
                          f"{gt['center_error_median']:.3f}" if gt.get("aligned") else "-"])
         return markdown_table(head, rows)
-
-    def plots(self, cfg, results, methods, ctx):
-        return []

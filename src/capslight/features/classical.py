@@ -18,8 +18,16 @@ from capslight.keypoints import detect_cv
 __all__ = ["SiftConfig", "SiftMethod", "RootSiftMethod", "OrbConfig", "OrbMethod"]
 
 
-def _empty(dim: int, dtype) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    return np.zeros((0, 2), np.float32), np.zeros((0, dim), dtype), np.zeros(0, np.float32)
+def _own_keypoints(image: np.ndarray, detector: str, max_keypoints: int | None, extractor, dim: int, dtype):
+    """OpenCV's keypoints of ``detector`` described by ``extractor`` (their own scale and orientation): ``(N, 2)``
+    xy, ``(N, dim)`` descriptors, ``(N,)`` responses; empty arrays when nothing is detected or kept."""
+    kps = detect_cv(image, detector, max_keypoints)
+    desc = None
+    if kps:
+        kps, desc = extractor.compute(to_gray(image), kps)
+    if not kps or desc is None:
+        return np.zeros((0, 2), np.float32), np.zeros((0, dim), dtype), np.zeros(0, np.float32)
+    return np.array([k.pt for k in kps], np.float32), desc, np.array([k.response for k in kps], np.float32)
 
 
 @dataclass
@@ -41,13 +49,10 @@ class SiftMethod(FeatureMethod):
     def _extract(self, image):
         if self.cfg.detector != "sift":
             return super()._extract(image)
-        kps = detect_cv(image, "sift", self.cfg.max_keypoints)
-        if not kps:
-            return _empty(128, np.float32)
-        kps, desc = cv2.SIFT_create().compute(to_gray(image), kps)
+        xy, desc, scores = _own_keypoints(image, "sift", self.cfg.max_keypoints, cv2.SIFT_create(), 128, np.float32)
         desc = desc.astype(np.float32)
         desc = rootsift(desc) if self.cfg.root else desc / (np.linalg.norm(desc, axis=1, keepdims=True) + 1e-7)
-        return np.array([k.pt for k in kps], np.float32), desc, np.array([k.response for k in kps], np.float32)
+        return xy, desc, scores
 
     def _describe(self, image, xy):
         return sift_describe(image, xy, root=self.cfg.root)
@@ -85,13 +90,7 @@ class OrbMethod(FeatureMethod):
     def _extract(self, image):
         if self.cfg.detector != "orb":
             return super()._extract(image)
-        kps = detect_cv(image, "orb", self.cfg.max_keypoints)
-        if not kps:
-            return _empty(32, np.uint8)
-        kps, desc = cv2.ORB_create().compute(to_gray(image), kps)
-        if desc is None:
-            return _empty(32, np.uint8)
-        return np.array([k.pt for k in kps], np.float32), desc, np.array([k.response for k in kps], np.float32)
+        return _own_keypoints(image, "orb", self.cfg.max_keypoints, cv2.ORB_create(), 32, np.uint8)
 
     def _describe(self, image, xy):
         return orb_describe(image, xy)
