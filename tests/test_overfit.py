@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch
 
-from capslight.config import SupervisionConfig
+from capslight.config import SupervisionConfig, TermsConfig
 from capslight.geometry import fundamental_from_pose
 from capslight.losses import build_loss
 from capslight.losses.epipolar import epipolar_distance
@@ -99,9 +99,8 @@ def test_variants_overfit_one_pair(variant):
     kw = {"coarse_to_fine": False} if variant == "no_c2f" else {}
     net = CAPSNet(coarse_dim=32, fine_dim=32, window_frac=1 / 3, channels_last=False, **kw)
     sup = {"no_c2f": SupervisionConfig(),
-           "gt_l2": SupervisionConfig(name="gt_l2", w_epipolar=0, w_cycle=0, w_gt=1.0),
-           "triplet": SupervisionConfig(name="triplet", w_epipolar=0, w_cycle=0, w_triplet=1.0,
-                                        reweight=False)}[variant]
+           "gt_l2": SupervisionConfig(name="gt_l2", terms=TermsConfig(gt_l2=1.0)),
+           "triplet": SupervisionConfig(name="triplet", terms=TermsConfig(triplet=1.0), reweight=False)}[variant]
     hist, out = _fit(batch, net, sup, steps=40)
     key = {"no_c2f": "fine/epipolar", "gt_l2": "fine/gt_l2", "triplet": "triplet"}[variant]
     assert hist[-1][key] < 0.2 * hist[0][key], (key, hist[0][key], hist[-1][key])

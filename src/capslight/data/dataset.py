@@ -2,7 +2,7 @@
 
 Every random choice of a sample (query points, colour jitter) comes from a generator seeded by
 ``(seed, epoch, index)``: the train sampler yields keys ``k = epoch * len + index``
-(``capslight.training.resumable.EpochSeededSampler``; a plain index is epoch 0), so a sample does not depend on
+(``capslight.data.sampler.EpochSeededSampler``; a plain index is epoch 0), so a sample does not depend on
 which worker made it or in what order, and the same seed gives the same batches with any number of workers.
 
 Bad samples (an undecodable image, a missing key, a non-finite pose) are replaced by another deterministic sample
