@@ -1,4 +1,5 @@
-"""The embedded synthetic dataset: exact geometry, photometric consistency, determinism, resumable build."""
+"""The embedded synthetic dataset: exact geometry, photometric consistency, determinism, resumable build, and the
+generator levers (in-plane roll, scale change, procedural textures, pairs per scene)."""
 
 from __future__ import annotations
 
@@ -10,10 +11,24 @@ import numpy as np
 import pytest
 import torch
 
+from capslight.data.cli import main as data_main
 from capslight.data.dataset import PosePairDataset, gt_from_depth
-from capslight.data.shards import ShardReader
-from capslight.data.synth import SPLIT_PHOTOS, build_synth_dataset, load_photo
+from capslight.data.shards import ShardReader, rotation_angle_deg
+from capslight.data.synth import (
+    PROCEDURAL_BANK_SIZE,
+    SPLIT_PHOTOS,
+    SynthOptions,
+    build_synth_dataset,
+    load_photo,
+    procedural_names,
+    procedural_texture,
+    render_view,
+    roll_and_zoom,
+    sample_camera,
+    sample_scene,
+)
 from capslight.geometry import epipolar_lines, fundamental_from_pose, point_line_distance, sample_at_pixels
+from capslight.keypoints.sift import detect_sift
 
 
 def test_split_photos_are_bundled_and_disjoint():
@@ -143,3 +158,145 @@ def test_dataset_over_synth_has_contract_shapes(tiny_synth):
     d = point_line_distance(b["gt1"][None].double(), epipolar_lines(b["F"][None].double(),
                                                                     b["query0"][None].double()))[0]
     assert float(d[b["gt_mask"]].max()) < 0.1
+
+
+# ------------------------------------------------------------------------------------------ generator levers
+def _project(K, T, X):
+    """Pixels ``(M, 2)`` and camera z ``(M,)`` of world points ``X (M, 3)``."""
+    Xc = X @ T[:3, :3].T + T[:3, 3]
+    x = Xc @ K.T
+    return x[:, :2] / x[:, 2:], Xc[:, 2]
+
+
+def test_rolled_and_zoomed_pair_ground_truth_maps_known_points():
+    """Points sampled on the scene's planes, projected into a rolled + zoomed pair: the depth + pose ground truth
+    of view 0 sends each to its projection in view 1 to < 0.1 px; the roll is part of the stored rotation."""
+    rng = np.random.default_rng(11)
+    hw = (240, 320)
+    scene = sample_scene(rng, SPLIT_PHOTOS["train"])
+    K0, T0, where = sample_camera(rng, scene, hw)
+    K1, T1, _ = sample_camera(rng, scene, hw, near=where)
+    K0r, T0r = roll_and_zoom(K0, T0, -30.0, 0.8)
+    K1r, T1r = roll_and_zoom(K1, T1, 70.0, 1.5)
+    # the roll turns the camera about its optical axis only: same centre, rotation angle = the roll
+    np.testing.assert_allclose(-T1r[:3, :3].T @ T1r[:3, 3], -T1[:3, :3].T @ T1[:3, 3], atol=1e-12)
+    np.testing.assert_allclose(T1r[:3, :3][2], T1[:3, :3][2], atol=1e-12)
+    assert abs(rotation_angle_deg(T1r[:3, :3] @ T1[:3, :3].T) - 70.0) < 1e-9
+    assert K1r[0, 0] == pytest.approx(1.5 * K1[0, 0]) and K1r[0, 2] == K1[0, 2]
+    _, d0 = render_view(scene, K0r, T0r, hw)
+    _, d1 = render_view(scene, K1r, T1r, hw)
+    X = np.concatenate([p.origin + rng.uniform(0, 1, (4000, 1)) * p.a + rng.uniform(0, 1, (4000, 1)) * p.b
+                        for p in scene.planes])
+    plane = np.repeat(np.arange(len(scene.planes)), 4000)
+    x0, z0 = _project(K0r, T0r, X)
+    x1, z1 = _project(K1r, T1r, X)
+    inside = (z0 > 0) & (x0.min(1) >= 1) & (x0[:, 0] <= hw[1] - 2) & (x0[:, 1] <= hw[0] - 2)
+    x0, x1, z0, plane = x0[inside], x1[inside], z0[inside], plane[inside]
+    # visible in view 0 and not at an edge or crease: the four depth neighbours are the point's own plane (its
+    # depth along their rays, the renderer's exact intersection)
+    ij = np.floor(x0).astype(int)
+    C0 = -T0r[:3, :3].T @ T0r[:3, 3]
+    normal = np.stack([scene.planes[k].normal for k in plane])
+    offset = np.einsum("md,md->m", normal, np.stack([scene.planes[k].origin for k in plane]) - C0)
+    keep = np.ones(len(x0), bool)
+    for a in (0, 1):
+        for b in (0, 1):
+            pix = np.stack([ij[:, 0] + b, ij[:, 1] + a, np.ones(len(ij))], 1)
+            rays = pix @ np.linalg.inv(K0r).T @ T0r[:3, :3]  # world directions with unit camera z
+            z_plane = offset / np.einsum("md,md->m", rays, normal)
+            keep &= np.abs(d0[ij[:, 1] + a, ij[:, 0] + b] - z_plane) < 1e-4 * z_plane
+    gt, ok = gt_from_depth(x0[keep].astype(np.float32), d0, d1, K0r, K1r, T1r @ np.linalg.inv(T0r))
+    assert ok.sum() > 200
+    err = np.linalg.norm(gt[ok] - x1[keep][ok], axis=1)
+    assert err.max() < 0.1, err.max()
+    # the pair really is rotated and scaled: the matches are not a translation of the queries
+    assert rotation_angle_deg(T1r[:3, :3] @ T0r[:3, :3].T) > 60
+
+
+def test_inplane_build_stores_the_full_rotation(tmp_path):
+    opts = SynthOptions(max_inplane_deg=90.0, scale_range=(0.7, 1.4))
+    s = build_synth_dataset(tmp_path / "r", seed=1, splits={"train": 12}, progress=False, options=opts)
+    assert s["generator_options"] == {"max_inplane_deg": 90.0, "scale_range": [0.7, 1.4]}
+    r = ShardReader(next((tmp_path / "r" / "train").glob("*.h5")))
+    assert json.loads(r.attrs["generator_options"]) == s["generator_options"]
+    rots = []
+    for i in range(len(r)):
+        p = r.pair(i)
+        R0, R1 = r.camera(p["image0"])["T_w2c"][:3, :3], r.camera(p["image1"])["T_w2c"][:3, :3]
+        assert p["rotation_deg"] == pytest.approx(rotation_angle_deg(R1 @ R0.T), abs=1e-4)
+        rots.append(p["rotation_deg"])
+    # the 60-degree filter applies to the viewpoint change, the stored angle includes the roll
+    assert max(rots) > 60, rots
+    fx = [r.camera(j)["K"][0, 0] for j in range(r.num_images)]
+    assert max(fx) / min(fx) > 1.2  # the focal factor varies (default: f in [0.7, 1.05] w = 224..336 px)
+
+
+def test_default_options_change_nothing():
+    assert SynthOptions().changed() == {}
+    assert SynthOptions().sources("val") == (SPLIT_PHOTOS["val"], ())
+
+
+@pytest.mark.parametrize("bad, key", [({"max_inplane_deg": 200}, "max_inplane_deg"),
+                                      ({"scale_range": (2.0, 1.0)}, "scale_range"),
+                                      ({"textures": "fractal"}, "textures"),
+                                      ({"max_pairs_per_scene": 0}, "max_pairs_per_scene")])
+def test_bad_options_name_the_option(bad, key):
+    with pytest.raises(ValueError, match=key):
+        SynthOptions(**bad)
+
+
+def test_cli_bad_textures_exits_naming_it(tmp_path, capsys):
+    assert data_main(["synth", f"out={tmp_path / 'x'}", "pairs=8", "textures=fractal"]) == 1
+    assert "textures" in capsys.readouterr().err
+    assert data_main(["synth", f"out={tmp_path / 'x'}", "scale_range=2"]) == 2
+
+
+def test_procedural_textures_deterministic_disjoint_and_textured():
+    """Every bank texture is a pure function of its name; the splits' banks are disjoint; a 240 x 320 view of
+    each (a random crop, resized) gives SIFT enough keypoints."""
+    names = {s: set(procedural_names(s)) for s in PROCEDURAL_BANK_SIZE}
+    assert not names["train"] & names["val"] and not names["train"] & names["test"] and not names["val"] & names["test"]
+    a = procedural_texture("proc/train/005").copy()
+    procedural_texture.cache_clear()
+    np.testing.assert_array_equal(a, procedural_texture("proc/train/005"))
+    assert a.shape == (512, 512, 3) and a.dtype == np.float32 and 0 <= a.min() and a.max() <= 1
+    # textures of different splits with the same index differ (split is part of the seed)
+    assert np.abs(procedural_texture("proc/val/005") - a).mean() > 0.05
+    rng = np.random.default_rng(0)
+    counts = []
+    for n in sorted(set().union(*names.values())):
+        t = procedural_texture(n)
+        y, x = rng.integers(0, 512 - 240), rng.integers(0, 512 - 320)
+        img = (t[y:y + 240, x:x + 320] * 255 + 0.5).astype(np.uint8)
+        counts.append(len(detect_sift(img, 1024)))
+    assert min(counts) >= 150, sorted(counts)[:5]
+    with pytest.raises(ValueError, match="proc/"):
+        procedural_texture("proc/holdout/001")
+
+
+def test_procedural_build_is_deterministic_textured_and_split_disjoint(tmp_path):
+    opts = SynthOptions(textures="procedural", max_pairs_per_scene=2)
+    splits = {"train": 4, "val": 2, "test": 2}
+    a = build_synth_dataset(tmp_path / "a", seed=2, splits=splits, progress=False, options=opts)
+    build_synth_dataset(tmp_path / "b", seed=2, splits=splits, progress=False, options=opts)
+    pools, counts = {}, []
+    for split in splits:
+        ra = ShardReader(next((tmp_path / "a" / split).glob("*.h5")))
+        rb = ShardReader(next((tmp_path / "b" / split).glob("*.h5")))
+        assert json.loads(ra.attrs["photos"]) == []
+        pools[split] = set(json.loads(ra.attrs["procedural_textures"]))
+        assert pools[split] == set(procedural_names(split))
+        assert ra.num_images == rb.num_images
+        for j in range(ra.num_images):
+            assert ra.encoded(j) == rb.encoded(j)
+        # rendered views of procedural scenes give SIFT keypoints like the photographs' (stored, at most 1024; the
+        # default build's median is about 300, with far, blurred views far below)
+        counts += [len(ra.keypoints(j)) for j in range(ra.num_images)]
+        # at most 2 pairs per scene: more scenes than the default's up to 15
+        assert len({ra.pair(i)["scene"] for i in range(len(ra))}) >= len(ra) / 2
+    assert np.median(counts) >= 150, counts
+    assert not pools["train"] & pools["val"] and not pools["train"] & pools["test"] and not pools["val"] & pools["test"]
+    assert a["splits"]["train"]["procedural_textures"] == PROCEDURAL_BANK_SIZE["train"]
+    # mixed: photographs and procedural textures of the split, still disjoint from the other splits
+    m = SynthOptions(textures="mixed")
+    assert m.sources("test") == (SPLIT_PHOTOS["test"], procedural_names("test"))

@@ -3,7 +3,10 @@
 Subcommands and their keys (defaults in brackets):
 
 * ``synth out=DIR [pairs=1000 seed=0 height=240 width=320 pairs_per_shard=250 keypoints=1024 workers=2
-  photometric=true val_pairs=pairs/10 test_pairs=pairs/10]``
+  photometric=true val_pairs=pairs/10 test_pairs=pairs/10 inplane_deg=0 scale_range=1,1 textures=photos
+  pairs_per_scene=None]`` (the last four: the generator levers of ``capslight.data.synth.SynthOptions``, off by
+  default: in-plane roll up to +-inplane_deg per view, focal-length factor in scale_range=lo,hi per view,
+  textures=photos|procedural|mixed, at most pairs_per_scene pairs per rendered scene)
 * ``megadepth root=DIR out=DIR [max_size=None max_rotation_deg=80 keypoints=1024 pairs_per_shard=1000
   scenes=None pixel_offset=0.5]`` (``scenes`` comma-separated)
 * ``colmap model=DIR images=DIR out=DIR [scene=None min_shared=50 max_pairs=None max_size=None keypoints=1024
@@ -44,10 +47,19 @@ def _opt(t: Callable[[str], Any]) -> Callable[[str], Any]:
     return lambda v: None if v.lower() in ("none", "null", "") else t(v)
 
 
+def _range(v: str) -> tuple[float, float]:
+    parts = v.split(",")
+    if len(parts) != 2:
+        raise ValueError(f"not lo,hi: {v!r}")
+    return float(parts[0]), float(parts[1])
+
+
 SPECS: dict[str, dict[str, tuple[Callable[[str], Any], Any]]] = {
     "synth": {"out": (str, _REQ), "pairs": (int, 1000), "seed": (int, 0), "height": (int, 240),
               "width": (int, 320), "pairs_per_shard": (int, 250), "keypoints": (int, 1024), "workers": (int, 2),
-              "photometric": (_bool, True), "val_pairs": (_opt(int), None), "test_pairs": (_opt(int), None)},
+              "photometric": (_bool, True), "val_pairs": (_opt(int), None), "test_pairs": (_opt(int), None),
+              "inplane_deg": (float, 0.0), "scale_range": (_range, (1.0, 1.0)), "textures": (str, "photos"),
+              "pairs_per_scene": (_opt(int), None)},
     "megadepth": {"root": (str, _REQ), "out": (str, _REQ), "max_size": (_opt(int), None),
                   "max_rotation_deg": (_opt(float), 80.0), "keypoints": (int, 1024),
                   "pairs_per_shard": (int, 1000), "scenes": (_opt(str), None), "pixel_offset": (float, 0.5)},
@@ -159,18 +171,22 @@ def _info(a: dict) -> int:
 
 def run(cmd: str, a: dict) -> int:
     if cmd == "synth":
-        from capslight.data.synth import build_synth_dataset
+        from capslight.data.synth import SynthOptions, build_synth_dataset
 
         small = max(a["pairs"] // 10, 8)
         splits = {"train": a["pairs"], "val": a["val_pairs"] or small, "test": a["test_pairs"] or small}
+        opts = SynthOptions(max_inplane_deg=a["inplane_deg"], scale_range=a["scale_range"], textures=a["textures"],
+                            max_pairs_per_scene=a["pairs_per_scene"])  # ValueError (exit 1) names a bad one
         s = build_synth_dataset(a["out"], seed=a["seed"], image_size=(a["height"], a["width"]), splits=splits,
                                 pairs_per_shard=a["pairs_per_shard"], num_keypoints=a["keypoints"],
-                                photometric=a["photometric"], workers=a["workers"])
+                                photometric=a["photometric"], workers=a["workers"], options=opts)
         for split, v in s["splits"].items():
             rd = v["rotation_deg"]
             print(f"{split:5s}: {v['pairs']:5d} pairs, {v['images']:5d} images, {v['shards']} shard(s), rotation "
                   f"{rd['min']:.1f}/{rd['median']:.1f}/{rd['max']:.1f} deg (min/median/max), photos "
                   f"{', '.join(v['photos'])}")
+        if s.get("generator_options"):
+            print(f"generator options: {s['generator_options']}")
         print(f"built in {s['seconds']} s ({s['shards_skipped']} shard(s) kept from an earlier run) -> {a['out']}")
         return 0
     if cmd == "megadepth":

@@ -14,6 +14,14 @@ so an interrupted build resumes by skipping finished shards and still yields the
 folder with ``.building`` while it runs and writes the manifest ``.complete`` (listing every shard with its
 fingerprint) last; readers refuse the shards of a folder without it, and a rebuild removes the synth shards it no
 longer produces.
+
+Generator levers (:class:`SynthOptions`, issue 10), each off by default so that the default dataset stays
+bit-identical: an extra camera roll about the optical axis per view (``max_inplane_deg``: in-plane rotation
+between the views of a pair), a per-view focal-length factor (``scale_range``: scale change; poses and intrinsics
+stay exact), procedural textures beside or instead of the photographs (``textures``: a fixed bank of seeded
+noise/line/blob/checker textures per split, disjoint between splits like the photographs) and a cap on the pairs
+taken from one scene (``max_pairs_per_scene``: more scenes for the same number of pairs). The levers draw from their
+own random stream, so turning one on keeps the scenes and the cameras' positions of the first scene.
 """
 
 from __future__ import annotations
@@ -45,6 +53,12 @@ from capslight.keypoints.sift import detect_sift
 
 __all__ = [
     "SPLIT_PHOTOS",
+    "TEXTURE_MODES",
+    "PROCEDURAL_BANK_SIZE",
+    "SynthOptions",
+    "procedural_names",
+    "procedural_texture",
+    "load_texture",
     "Plane",
     "Scene",
     "load_photo",
@@ -65,6 +79,156 @@ SPLIT_PHOTOS: dict[str, tuple[str, ...]] = {
 }
 _SPLIT_ID = {"train": 0, "val": 1, "test": 2}
 GENERATOR_VERSION = 2
+TEXTURE_MODES = ("photos", "procedural", "mixed")
+# Procedural textures per split: a fixed bank (like the photographs), seeded by split and index only, so the three
+# splits never share a texture and a build's seed only decides which bank textures a scene uses.
+PROCEDURAL_BANK_SIZE = {"train": 64, "val": 12, "test": 12}
+_PROC_TAG = 0x7E47  # the procedural bank's own seed-sequence root, apart from every build seed
+_LEVER_TAG = 1  # the levers' random stream: SeedSequence([seed, split, shard, 1]), apart from the scene stream
+
+
+@dataclass(frozen=True)
+class SynthOptions:
+    """Generator levers of issue 10, each off by default (the default dataset does not change).
+
+    Attributes:
+        max_inplane_deg: per view an extra roll about the optical axis, uniform in ``[-v, v]`` degrees (0: none;
+            at most 180). The pair filter ``max_rotation_deg`` applies to the viewpoint rotation without this roll,
+            the stored ``rotation_deg`` is the full relative rotation (roll included).
+        scale_range: ``(lo, hi)`` per-view focal-length factor, log-uniform (``(1, 1)``: none); a pair's scale
+            change is the ratio of its two factors.
+        textures: ``photos`` (the bundled photographs) | ``procedural`` (the split's procedural bank only) |
+            ``mixed`` (each plane: photograph or procedural texture with probability 1/2).
+        max_pairs_per_scene: at most this many pairs from one rendered scene (None: all that pass the filters, up
+            to 15 for 6 views): fewer pairs per scene means more scenes for the same pair count.
+    """
+
+    max_inplane_deg: float = 0.0
+    scale_range: tuple[float, float] = (1.0, 1.0)
+    textures: str = "photos"
+    max_pairs_per_scene: int | None = None
+
+    def __post_init__(self) -> None:
+        lo, hi = (float(v) for v in self.scale_range)
+        object.__setattr__(self, "scale_range", (lo, hi))
+        errors = []
+        if not 0 <= self.max_inplane_deg <= 180:
+            errors.append(f"max_inplane_deg={self.max_inplane_deg} must be in [0, 180]")
+        if not 0 < lo <= hi:
+            errors.append(f"scale_range={[lo, hi]} must be (lo, hi) with 0 < lo <= hi")
+        if self.textures not in TEXTURE_MODES:
+            errors.append(f"textures={self.textures!r} is not one of {'|'.join(TEXTURE_MODES)}")
+        if self.max_pairs_per_scene is not None and self.max_pairs_per_scene < 1:
+            errors.append(f"max_pairs_per_scene={self.max_pairs_per_scene} must be >= 1 or None")
+        if errors:
+            raise ValueError("synth options: " + "; ".join(errors))
+
+    def changed(self) -> dict:
+        """The options that differ from the defaults, JSON-ready (empty for the default generator)."""
+        d = SynthOptions()
+        out: dict = {}
+        if self.max_inplane_deg != d.max_inplane_deg:
+            out["max_inplane_deg"] = float(self.max_inplane_deg)
+        if self.scale_range != d.scale_range:
+            out["scale_range"] = list(self.scale_range)
+        if self.textures != d.textures:
+            out["textures"] = self.textures
+        if self.max_pairs_per_scene != d.max_pairs_per_scene:
+            out["max_pairs_per_scene"] = int(self.max_pairs_per_scene)
+        return out
+
+    def sources(self, split: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """``(photographs, procedural names)`` a split's planes draw from under these options."""
+        photos = SPLIT_PHOTOS[split] if self.textures in ("photos", "mixed") else ()
+        proc = procedural_names(split) if self.textures in ("procedural", "mixed") else ()
+        return photos, proc
+
+
+def procedural_names(split: str) -> tuple[str, ...]:
+    """Names ``proc/<split>/<k>`` of a split's procedural texture bank (disjoint between splits)."""
+    if split not in PROCEDURAL_BANK_SIZE:
+        raise ValueError(f"split must be one of {tuple(PROCEDURAL_BANK_SIZE)}; got {split!r}")
+    return tuple(f"proc/{split}/{k:03d}" for k in range(PROCEDURAL_BANK_SIZE[split]))
+
+
+def _palette(rng: np.random.Generator, t: np.ndarray) -> np.ndarray:
+    """Map ``t (H, W)`` in [0, 1] through a random piecewise-linear colour ramp of 3-5 colours -> ``(H, W, 3)``."""
+    k = int(rng.integers(3, 6))
+    stops = np.sort(np.concatenate([[0.0, 1.0], rng.uniform(0, 1, k - 2)]))
+    cols = rng.uniform(0.05, 0.95, (k, 3))
+    return np.stack([np.interp(t, stops, cols[:, c]) for c in range(3)], -1).astype(np.float32)
+
+
+def _value_noise(rng: np.random.Generator, size: int, base: int, octaves: int, persistence: float) -> np.ndarray:
+    """Multi-octave value noise ``(size, size)`` in [0, 1]: random grids of ``base * 2^o`` cells, bicubic up."""
+    out = np.zeros((size, size), np.float32)
+    amp, total = 1.0, 0.0
+    for o in range(octaves):
+        n = min(base * 2**o, size)
+        grid = rng.uniform(0, 1, (n, n)).astype(np.float32)
+        out += amp * cv2.resize(grid, (size, size), interpolation=cv2.INTER_CUBIC)
+        total += amp
+        amp *= persistence
+    out /= total
+    lo, hi = np.percentile(out, (1, 99))
+    return np.clip((out - lo) / max(hi - lo, 1e-6), 0, 1)
+
+
+@lru_cache(maxsize=128)
+def procedural_texture(name: str, size: int = 512) -> np.ndarray:
+    """The procedural texture ``proc/<split>/<k>`` as float32 ``(size, size, 3)`` RGB in [0, 1].
+
+    A pure function of the name: a coloured multi-octave value-noise base, then 2-4 layers drawn with OpenCV
+    (anti-aliased random lines, filled ellipses, a checkerboard of random cell size and angle blended through a
+    noise mask, dots), and a fine noise octave on top so that every region has gradients (SIFT keypoints).
+    """
+    parts = name.split("/")
+    if len(parts) != 3 or parts[0] != "proc" or parts[1] not in PROCEDURAL_BANK_SIZE or not parts[2].isdigit():
+        raise ValueError(f"procedural texture name {name!r} is not proc/<train|val|test>/<index>")
+    rng = np.random.default_rng(np.random.SeedSequence([_PROC_TAG, _SPLIT_ID[parts[1]], int(parts[2])]))
+    s = int(size)
+    tex = _palette(rng, _value_noise(rng, s, int(rng.integers(2, 6)), int(rng.integers(4, 7)),
+                                     rng.uniform(0.45, 0.7)))
+    for layer in rng.choice(4, size=int(rng.integers(2, 5)), replace=True):
+        over = np.ascontiguousarray(tex.copy())
+        if layer == 0:  # lines
+            for _ in range(int(rng.integers(8, 40))):
+                p0, p1 = rng.uniform(-0.2 * s, 1.2 * s, 2), rng.uniform(-0.2 * s, 1.2 * s, 2)
+                cv2.line(over, tuple(int(v) for v in p0), tuple(int(v) for v in p1),
+                         tuple(float(c) for c in rng.uniform(0, 1, 3)), int(rng.integers(1, 7)), cv2.LINE_AA)
+        elif layer == 1:  # blobs
+            for _ in range(int(rng.integers(6, 30))):
+                c = tuple(int(v) for v in rng.uniform(0, s, 2))
+                ax = tuple(int(v) for v in rng.uniform(0.01 * s, 0.12 * s, 2))
+                cv2.ellipse(over, c, ax, float(rng.uniform(0, 180)), 0, 360,
+                            tuple(float(v) for v in rng.uniform(0, 1, 3)), -1, cv2.LINE_AA)
+        elif layer == 2:  # rotated checkerboard, shown where a low-frequency noise mask is high
+            cell, ang = rng.uniform(0.03 * s, 0.15 * s), rng.uniform(0, np.pi)
+            ys, xs = np.mgrid[0:s, 0:s].astype(np.float32)
+            u = (xs * np.cos(ang) + ys * np.sin(ang)) / cell
+            v = (-xs * np.sin(ang) + ys * np.cos(ang)) / cell
+            chk = ((np.floor(u) + np.floor(v)) % 2).astype(np.float32)
+            c0, c1 = rng.uniform(0, 1, 3).astype(np.float32), rng.uniform(0, 1, 3).astype(np.float32)
+            board = c0 + chk[..., None] * (c1 - c0)
+            m = (_value_noise(rng, s, 2, 2, 0.5) > rng.uniform(0.3, 0.6)).astype(np.float32)[..., None]
+            over = over * (1 - m) + board * m
+        else:  # dots
+            for _ in range(int(rng.integers(40, 200))):
+                c = tuple(int(v) for v in rng.uniform(0, s, 2))
+                cv2.circle(over, c, int(rng.integers(1, 6)), tuple(float(v) for v in rng.uniform(0, 1, 3)), -1,
+                           cv2.LINE_AA)
+        alpha = np.float32(rng.uniform(0.6, 1.0))
+        tex = tex * (1 - alpha) + over * alpha
+    # fine detail everywhere, in luminance and colour: the flat regions of the layers above would give no keypoints
+    # (additive, so that dark regions get it too)
+    fine = _value_noise(rng, s, 40, 3, 0.6)[..., None] - 0.5
+    tex = tex + np.float32(rng.uniform(0.25, 0.4)) * fine * rng.uniform(0.8, 1.2, 3).astype(np.float32)
+    return np.ascontiguousarray(np.clip(tex, 0, 1).astype(np.float32))
+
+
+def load_texture(name: str) -> np.ndarray:
+    """A texture source by name: ``proc/...`` (:func:`procedural_texture`) or a bundled photograph."""
+    return procedural_texture(name) if name.startswith("proc/") else load_photo(name)
 
 
 @lru_cache(maxsize=32)
@@ -107,9 +271,15 @@ class Scene:
     light_world: np.ndarray
 
 
-def _texture_for(rng: np.random.Generator, photos: tuple[str, ...], aspect: float) -> np.ndarray:
-    """A random crop of a random photo with about the given width/height aspect, randomly flipped."""
-    img = load_photo(photos[rng.integers(len(photos))])
+def _texture_for(rng: np.random.Generator, photos: tuple[str, ...], aspect: float,
+                 procedural: tuple[str, ...] = ()) -> np.ndarray:
+    """A random crop of a random photo (or procedural texture) with about the given width/height aspect, randomly
+    flipped. With both kinds, each is chosen with probability 1/2 (without ``procedural`` no extra draw is made,
+    so the default dataset is unchanged)."""
+    if procedural and (not photos or rng.random() < 0.5):
+        img = procedural_texture(procedural[rng.integers(len(procedural))])
+    else:
+        img = load_photo(photos[rng.integers(len(photos))])
     h, w = img.shape[:2]
     aspect = float(np.clip(aspect, 0.5, 2.0))
     frac = rng.uniform(0.45, 1.0)
@@ -134,21 +304,28 @@ def _face(centre, normal, right, down, width, height, tex, reps=1.0, albedo=1.0)
                  normal=np.asarray(normal, np.float64), texture=tex, reps=reps, albedo=albedo)
 
 
-def sample_scene(rng: np.random.Generator, photos: tuple[str, ...]) -> Scene:
-    """A room corner (floor, back wall, optional side walls) with 1-3 boxes, all textured."""
+def sample_scene(rng: np.random.Generator, photos: tuple[str, ...], procedural: tuple[str, ...] = ()) -> Scene:
+    """A room corner (floor, back wall, optional side walls) with 1-3 boxes, all textured (from ``photos`` and
+    ``procedural`` texture names, see :func:`_texture_for`)."""
+    if not photos and not procedural:
+        raise ValueError("sample_scene needs at least one photo or procedural texture name")
+
+    def tex(aspect: float) -> np.ndarray:
+        return _texture_for(rng, photos, aspect, procedural)
+
     L = rng.uniform(5.5, 7.0)  # room half size
     Hr = rng.uniform(3.5, 5.0)
     ex, ey, ez = np.eye(3)
     planes = [
-        _face([0, 0, 0], ey, ex, -ez, 2 * L, 2 * L, _texture_for(rng, photos, 1.0), reps=rng.uniform(2, 4)),
-        _face([0, Hr / 2, -L], ez, ex, -ey, 2 * L, Hr, _texture_for(rng, photos, 2 * L / Hr),
+        _face([0, 0, 0], ey, ex, -ez, 2 * L, 2 * L, tex(1.0), reps=rng.uniform(2, 4)),
+        _face([0, Hr / 2, -L], ez, ex, -ey, 2 * L, Hr, tex(2 * L / Hr),
               reps=rng.uniform(1.5, 3)),
     ]
     if rng.random() < 0.7:  # left wall, seen from inside: right vector is -z
-        planes.append(_face([-L, Hr / 2, 0], ex, -ez, -ey, 2 * L, Hr, _texture_for(rng, photos, 2 * L / Hr),
+        planes.append(_face([-L, Hr / 2, 0], ex, -ez, -ey, 2 * L, Hr, tex(2 * L / Hr),
                             reps=rng.uniform(1.5, 3)))
     if rng.random() < 0.7:
-        planes.append(_face([L, Hr / 2, 0], -ex, ez, -ey, 2 * L, Hr, _texture_for(rng, photos, 2 * L / Hr),
+        planes.append(_face([L, Hr / 2, 0], -ex, ez, -ey, 2 * L, Hr, tex(2 * L / Hr),
                             reps=rng.uniform(1.5, 3)))
     boxes = []
     for _ in range(int(rng.integers(1, 4))):
@@ -169,8 +346,8 @@ def sample_scene(rng: np.random.Generator, photos: tuple[str, ...]) -> Scene:
             right = np.cross(-n, ey)  # seen from outside, looking along -n with y up
             width = 2 * half_r
             planes.append(_face(base + n * half_n + ey * h / 2, n, right, -ey, width, h,
-                                _texture_for(rng, photos, width / h), albedo=rng.uniform(0.7, 1.1)))
-        planes.append(_face(base + ey * h, ey, u, w, 2 * hx, 2 * hz, _texture_for(rng, photos, hx / hz),
+                                tex(width / h), albedo=rng.uniform(0.7, 1.1)))
+        planes.append(_face(base + ey * h, ey, u, w, 2 * hx, 2 * hz, tex(hx / hz),
                             albedo=rng.uniform(0.7, 1.1)))
     light = np.array([rng.uniform(-1, 1), rng.uniform(0.5, 1.5), rng.uniform(-0.2, 1.0)])
     return Scene(planes=planes, room_half=L, room_height=Hr, boxes=boxes, light_world=light / np.linalg.norm(light))
@@ -226,6 +403,26 @@ def sample_camera(
             continue
         return K, _look_at(C, target, np.radians(rng.uniform(-10, 10))), (C, target)
     raise RuntimeError("could not place a camera in the scene")
+
+
+def roll_and_zoom(K: np.ndarray, T_w2c: np.ndarray, roll_deg: float = 0.0,
+                  zoom: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The same camera rolled by ``roll_deg`` about its optical axis and with its focal length times ``zoom``.
+
+    The centre and viewing direction stay; the image rotates about the principal point (positive: the scene turns
+    clockwise in the image, the camera's x axis towards its y axis) and scales by ``zoom`` about it. Returns
+    ``(K', T_w2c')``, exact (the renderer ray-casts with them).
+    """
+    a = np.radians(roll_deg)
+    ca, sa = np.cos(a), np.sin(a)
+    Rz = np.array([[ca, -sa, 0.0], [sa, ca, 0.0], [0.0, 0.0, 1.0]])
+    T = np.asarray(T_w2c, np.float64).copy()
+    T[:3, :3] = Rz @ T[:3, :3]
+    T[:3, 3] = Rz @ T[:3, 3]  # the centre -R^T t is unchanged
+    K = np.asarray(K, np.float64).copy()
+    K[0, 0] *= zoom
+    K[1, 1] *= zoom
+    return K, T
 
 
 def _mip_sample(pyr: list[np.ndarray], u: np.ndarray, v: np.ndarray, level: int) -> np.ndarray:
@@ -361,25 +558,36 @@ def build_synth_shard(
     photometric: bool = True,
     on_pair: Callable[[], None] | None = None,
     extra_attrs: dict | None = None,
+    options: SynthOptions | None = None,
 ) -> dict:
     """Render scenes until ``num_pairs`` pairs are collected and write them to one shard. Returns stats.
 
     ``on_pair`` is called after each pair is written (progress reporting); ``extra_attrs`` are added to the
-    shard's attributes (the build's fingerprint and manifest).
+    shard's attributes (the build's fingerprint and manifest); ``options``: the generator levers
+    (:class:`SynthOptions`; None: all off). Non-default options are recorded in the attribute
+    ``generator_options`` (JSON), the texture pool in ``photos`` and ``procedural_textures``.
     """
     if split not in SPLIT_PHOTOS:
         raise ValueError(f"split must be one of {tuple(SPLIT_PHOTOS)}; got {split!r}")
-    photos = SPLIT_PHOTOS[split]
+    opts = options or SynthOptions()
+    photos, procedural = opts.sources(split)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), _SPLIT_ID[split], int(shard_index)]))
+    lever_rng = np.random.default_rng(np.random.SeedSequence([int(seed), _SPLIT_ID[split], int(shard_index),
+                                                              _LEVER_TAG]))
+    roll_on = opts.max_inplane_deg > 0
+    zoom_on = opts.scale_range != (1.0, 1.0)
     attrs = {"source": "capslight-synth", "generator_version": GENERATOR_VERSION, "split": split,
              "seed": int(seed), "shard_index": int(shard_index), "photos": json.dumps(photos),
              "image_size": json.dumps([int(v) for v in image_size]), "photometric": bool(photometric),
              "num_keypoints": int(num_keypoints), **(extra_attrs or {})}
+    if opts.changed():  # only then: the default shards keep their attributes bit for bit
+        attrs["generator_options"] = json.dumps(opts.changed(), sort_keys=True)
+        attrs["procedural_textures"] = json.dumps(procedural)
     rots: list[float] = []
     n_scenes = 0
     with ShardWriter(path, attrs=attrs) as wr:
         while wr.num_pairs < num_pairs:
-            scene = sample_scene(rng, photos)
+            scene = sample_scene(rng, photos, procedural)
             n_scenes += 1
             ambient = rng.uniform(0.35, 0.65)
             views, placed = [], []
@@ -388,6 +596,12 @@ def build_synth_shard(
                 near = placed[rng.integers(len(placed))] if v and rng.random() < 0.35 else None
                 K, T, where = sample_camera(rng, scene, image_size, near=near)
                 placed.append(where)
+                T_view = T  # the pose before the in-plane roll: the pair filter's viewpoint rotation
+                if roll_on or zoom_on:
+                    roll = lever_rng.uniform(-opts.max_inplane_deg, opts.max_inplane_deg) if roll_on else 0.0
+                    lo, hi = opts.scale_range
+                    zoom = float(np.exp(lever_rng.uniform(np.log(lo), np.log(hi)))) if zoom_on else 1.0
+                    K, T = roll_and_zoom(K, T, roll, zoom)
                 if photometric:
                     lv = scene.light_world + rng.normal(0, 0.5, 3)
                     lv = lv / max(np.linalg.norm(lv), 1e-9)
@@ -395,26 +609,28 @@ def build_synth_shard(
                     img = _photometric(rng, lin)
                 else:
                     img, depth = render_view(scene, K, T, image_size, ambient=ambient)
-                views.append((K, T, (img * 255 + 0.5).astype(np.uint8), depth))
+                views.append((K, T, (img * 255 + 0.5).astype(np.uint8), depth, T_view))
             # Candidate pairs of this scene, shuffled so that truncation at the quota is not biased.
             cands = []
             for i, j in itertools.combinations(range(views_per_scene), 2):
-                Ki, Ti, _, di = views[i]
-                Kj, Tj, _, dj = views[j]
-                rot = rotation_angle_deg(Tj[:3, :3] @ Ti[:3, :3].T)
-                if rot > max_rotation_deg:
+                Ki, Ti, _, di, Vi = views[i]
+                Kj, Tj, _, dj, Vj = views[j]
+                rot = rotation_angle_deg(Tj[:3, :3] @ Ti[:3, :3].T)  # stored: the full rotation, roll included
+                if (rotation_angle_deg(Vj[:3, :3] @ Vi[:3, :3].T) if roll_on else rot) > max_rotation_deg:
                     continue
                 ov = min(pair_overlap(di, Ki, Ti, dj, Kj, Tj), pair_overlap(dj, Kj, Tj, di, Ki, Ti))
                 if ov >= min_overlap:
                     cands.append((i, j, rot, ov))
             rng.shuffle(cands)
+            if opts.max_pairs_per_scene is not None:
+                cands = cands[: opts.max_pairs_per_scene]
             index: dict[int, int] = {}
             for i, j, rot, ov in cands:
                 if wr.num_pairs >= num_pairs:
                     break
                 for v in (i, j):
                     if v not in index:
-                        K, T, img, depth = views[v]
+                        K, T, img, depth, _ = views[v]
                         index[v] = wr.add_image(img, K, T, name=f"s{n_scenes:04d}_v{v}.jpg",
                                                 scene=f"{split}_{shard_index:03d}_{n_scenes:04d}", depth=depth,
                                                 keypoints=detect_sift(img, num_keypoints), fmt="jpeg")
@@ -439,6 +655,7 @@ def build_synth_dataset(
     photometric: bool = True,
     workers: int = 1,
     progress: bool = True,
+    options: SynthOptions | None = None,
 ) -> dict:
     """Build ``out/{train,val,test}/*.h5`` and the manifest ``out/.complete``.
 
@@ -450,6 +667,7 @@ def build_synth_dataset(
         pairs: train pairs; val and test get ``max(pairs // 10, 8)`` each unless ``splits`` gives counts.
         splits: ``{"train": n, "val": n, "test": n}`` pair counts, or a tuple of split names (default counts).
         workers: shards rendered in parallel processes.
+        options: the generator levers (:class:`SynthOptions`; None: all off, the default dataset).
 
     Returns:
         A summary dict (also written to ``out/.complete`` as JSON).
@@ -476,6 +694,7 @@ def build_synth_dataset(
     if workers < 1:
         raise ValueError(f"workers must be >= 1; got {workers}")
     h, w = (int(v) for v in image_size)
+    opts = options or SynthOptions()
     if out.exists() and not out.is_dir():
         raise ValueError(f"out={out} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
@@ -487,7 +706,7 @@ def build_synth_dataset(
         for k in range(n_shards):
             quota = min(pairs_per_shard, int(n) - k * pairs_per_shard)
             jobs.append((out / split / f"{split}_{k:03d}.h5", split, quota, seed, k, (h, w), num_keypoints,
-                         photometric))
+                         photometric, opts))
     t0 = time.perf_counter()
     todo, skipped = [], 0
     for job in jobs:
@@ -518,9 +737,11 @@ def build_synth_dataset(
             _run_job(job, None, lambda: bar.update(1))
     bar.close()
     removed = _remove_stale(out, {job[0] for job in jobs})
-    summary = _summarise(out, splits, [job[0] for job in jobs])
+    summary = _summarise(out, splits, [job[0] for job in jobs], opts)
     summary.update(seed=seed, image_size=[h, w], seconds=round(time.perf_counter() - t0, 1),
                    shards_skipped=skipped, shards_removed=removed, generator_version=GENERATOR_VERSION)
+    if opts.changed():
+        summary["generator_options"] = opts.changed()
     write_manifest(out / ".complete", {f"{j[1]}/{j[0].name}": _job_fingerprint(j) for j in jobs}, **summary)
     (out / BUILDING_MARKER).unlink(missing_ok=True)
     return summary
@@ -531,19 +752,21 @@ _MIN_SIZE = 32  # smaller renders have too few pixels for the overlap test and S
 
 def _job_fingerprint(job) -> str:
     """sha256 of everything a synth shard is a pure function of (its content is determined by these)."""
-    _, split, quota, seed, k, hw, nkp, photometric = job
+    _, split, quota, seed, k, hw, nkp, photometric, opts = job
     doc = {"generator_version": GENERATOR_VERSION, "format_version": FORMAT_VERSION, "split": split,
            "pairs": int(quota), "seed": int(seed), "shard_index": int(k), "image_size": [int(v) for v in hw],
            "num_keypoints": int(nkp), "photometric": bool(photometric), "photos": list(SPLIT_PHOTOS[split])}
+    if opts.changed():  # only then: the default build keeps its fingerprints (its finished shards stay valid)
+        doc["options"] = opts.changed()
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
 def _run_job(job, q=None, on_pair=None) -> dict:
-    path, split, quota, seed, k, hw, nkp, photometric = job
+    path, split, quota, seed, k, hw, nkp, photometric, opts = job
     if q is not None:
         on_pair = lambda: q.put(1)  # noqa: E731 - progress from a pool worker
     return build_synth_shard(path, split, quota, seed, k, image_size=hw, num_keypoints=nkp, photometric=photometric,
-                             on_pair=on_pair,
+                             on_pair=on_pair, options=opts,
                              extra_attrs={"fingerprint": _job_fingerprint(job), "manifest": "../.complete"})
 
 
@@ -581,7 +804,7 @@ def _remove_stale(out: Path, keep: set[Path]) -> int:
     return removed
 
 
-def _summarise(out: Path, splits: dict[str, int], shards: list[Path]) -> dict:
+def _summarise(out: Path, splits: dict[str, int], shards: list[Path], opts: SynthOptions) -> dict:
     res: dict = {"splits": {}}
     for split in splits:
         n_p = n_i = 0
@@ -598,6 +821,8 @@ def _summarise(out: Path, splits: dict[str, int], shards: list[Path]) -> dict:
             "rotation_deg": {"min": float(rot.min()) if rot.size else None,
                              "median": float(np.median(rot)) if rot.size else None,
                              "max": float(rot.max()) if rot.size else None},
-            "photos": list(SPLIT_PHOTOS[split]),
+            "photos": list(opts.sources(split)[0]),
         }
+        if opts.textures != "photos":
+            res["splits"][split]["procedural_textures"] = len(opts.sources(split)[1])
     return res
