@@ -311,44 +311,49 @@ def test_bf16_autocast_forward_agrees_with_fp32():
 
 
 class _ShiftedMaps(nn.Module):
-    """Stand-in backbone: image 1's maps are image 0's shifted by (dx, dy) fine cells (one coarse cell per 4)."""
+    """Stand-in backbone: image 1's maps are image 0's shifted by (dx, dy) fine cells (one coarse cell per
+    ``stride / 4``)."""
 
-    def __init__(self, fine0, coarse0, dx, dy):
+    def __init__(self, fine0, coarse0, dx, dy, stride=16):
         super().__init__()
+        per = stride // 4
         self.coarse_dim, self.fine_dim = coarse0.shape[1], fine0.shape[1]
         self.maps = {0: {"fine": fine0, "coarse": coarse0},
                      1: {"fine": torch.roll(fine0, (dy, dx), (2, 3)),
-                         "coarse": torch.roll(coarse0, (dy // 4, dx // 4), (2, 3))}}
+                         "coarse": torch.roll(coarse0, (dy // per, dx // per), (2, 3))}}
 
     def forward(self, image):
         which = image[:, 0, 0, 0].long().tolist()  # the test's images are constant 0 or 1
         return {k: torch.cat([self.maps[i][k] for i in which]) for k in ("fine", "coarse")}
 
 
-def _shifted_problem(t):
-    """A 192 x 128 pair whose image-1 maps are image 0's shifted by (32, 16) px: two coarse cells right, one down.
+def _shifted_problem(t, stride=16):
+    """A 192 x 128 pair whose image-1 maps are image 0's shifted by (32, 16) px: at stride 16 two coarse cells
+    right, one down (stride 8: four right, two down).
 
-    Queries at fine cell centres (-6, +2) px off the centre of coarse cell (j, i), so their (bilinear) coarse
-    descriptor is closest to cell (j, i); the match is 2 cells right and 1 down, on the window's left edge.
-    Returns ``(net, fine0, q, truth, im0, im1)``.
+    Queries at fine cell centres (-(s - 1)/2 + 1.5, +2) px off the centre of coarse cell (j, i) (stride 16: (-6, 2),
+    stride 8: (-2, 2)), so their (bilinear) coarse descriptor is closest to cell (j, i); the match is on the
+    window's left edge. Returns ``(net, fine0, q, truth, im0, im1)``.
     """
     gen = torch.Generator().manual_seed(7)
     H, W, dx, dy = 128, 192, 8, 4
+    s, per = stride, stride // 4
     fine0 = F.normalize(torch.randn(1, 64, H // 4, W // 4, generator=gen), dim=1)
-    coarse0 = F.normalize(torch.randn(1, 128, H // 16, W // 16, generator=gen), dim=1)
-    net = _net(temperature=t)
-    net.net = _ShiftedMaps(fine0, coarse0, dx, dy)
-    j, i = torch.meshgrid(torch.arange(W // 16 - 2), torch.arange(H // 16 - 1), indexing="xy")
-    q = torch.stack([16.0 * j + 1.5, 16.0 * i + 9.5], -1).reshape(1, -1, 2)
+    coarse0 = F.normalize(torch.randn(1, 128, H // s, W // s, generator=gen), dim=1)
+    net = _net(temperature=t, coarse_stride=stride)
+    net.net = _ShiftedMaps(fine0, coarse0, dx, dy, stride)
+    j, i = torch.meshgrid(torch.arange(W // s - dx // per), torch.arange(H // s - dy // per), indexing="xy")
+    q = torch.stack([s * j + 1.5, s * i + (s - 1) / 2 + 2], -1).reshape(1, -1, 2).float()
     truth = q + torch.tensor([4.0 * dx, 4.0 * dy])
     return net, fine0, q, truth, torch.zeros(1, 3, H, W), torch.ones(1, 3, H, W)
 
 
-def test_coarse_to_fine_finds_a_constructed_match():
-    net, _, q, truth, im0, im1 = _shifted_problem(0.01)
+@pytest.mark.parametrize("stride", [16, 8])
+def test_coarse_to_fine_finds_a_constructed_match(stride):
+    net, _, q, truth, im0, im1 = _shifted_problem(0.01, stride)
     m = net.match(im0, im1, q)
     torch.testing.assert_close(m["xy1"], truth)
-    torch.testing.assert_close(m["xy1_c"], torch.floor(truth / 16) * 16 + 7.5)
+    torch.testing.assert_close(m["xy1_c"], torch.floor(truth / stride) * stride + (stride - 1) / 2)
     out = net(im0, im1, q)
     torch.testing.assert_close(out["xy1_f"], truth, atol=0.05, rtol=0)
     torch.testing.assert_close(out["xy0_f_cycle"], q, atol=0.05, rtol=0)
@@ -508,3 +513,67 @@ def test_from_config_reads_the_reference_switches():
     for key in ("model.matching.cycle='loop'", "model.decoder='heavy'", "model.test_fine_search='everywhere'",
                 "model.matching.window=reference"):
         assert key in str(exc.value), key
+
+
+# ------------------------------------------------------------------------------------------- coarse stride 8
+def test_stride8_shapes_any_size_and_same_weights():
+    net8, net16 = _net(coarse_stride=8).eval(), _net().eval()
+    f = net8.features(torch.randn(2, 3, 64, 96))
+    assert f["coarse"].shape == (2, 16, 8, 12) and f["fine"].shape == (2, 8, 16, 24)
+    img = torch.randn(1, 3, 50, 70)
+    f = net8.features(img)
+    assert f["coarse"].shape[-2:] == (7, 9) and f["fine"].shape[-2:] == (13, 18)  # ceil(H/8), ceil(H/4)
+    padded = net8.features(F.pad(img, (0, 72 - 70, 0, 56 - 50)))  # padded to a multiple of 8 only
+    torch.testing.assert_close(f["coarse"], padded["coarse"])
+    torch.testing.assert_close(f["fine"], padded["fine"][..., :13, :18])
+    # ImageNet-compatible: the same parameters (names and shapes) as at stride 16, so weights load as they are
+    s8, s16 = net8.state_dict(), net16.state_dict()
+    assert {k: v.shape for k, v in s8.items()} == {k: v.shape for k, v in s16.items()}
+    net8.load_state_dict(s16)
+    out = net8(img, torch.randn(1, 3, 50, 70), _queries(1, 10, 50, 70))
+    assert out["xy1_c"].shape == (1, 10, 2) and torch.isfinite(out["xy1_f"]).all()
+    with pytest.raises(ValueError, match="coarse_stride"):
+        _net(coarse_stride=4)
+
+
+def test_dilate_layer_equals_torchvision_replace_stride_with_dilation():
+    """torchvision refuses dilation for BasicBlock (ResNet-18/34); on Bottleneck (ResNet-50) our dilate_layer is
+    exactly its replace_stride_with_dilation for layer3."""
+    from capslight.models.backbone import dilate_layer
+
+    with pytest.raises(NotImplementedError):
+        torchvision.models.resnet18(replace_stride_with_dilation=[False, True, False])
+    ref = torchvision.models.resnet50(replace_stride_with_dilation=[False, True, False]).eval()
+    ours = torchvision.models.resnet50().eval()
+    ours.load_state_dict(ref.state_dict())
+    dilate_layer(ours.layer3)
+    for (n, a), (_, b) in zip(ref.layer3.named_modules(), ours.layer3.named_modules(), strict=True):
+        if isinstance(a, nn.Conv2d):
+            assert (a.stride, a.dilation, a.padding) == (b.stride, b.dilation, b.padding), n
+    x = torch.randn(1, 512, 8, 10)
+    with torch.no_grad():
+        torch.testing.assert_close(ours.layer3(x), ref.layer3(x), rtol=0, atol=0)
+        assert ref.layer3(x).shape[-2:] == (8, 10)
+
+
+def test_stride8_describe_samples_the_right_cells():
+    """Hand-computed: coarse cell (i, j) of a stride-8 map is centred on pixel (8 j + 3.5, 8 i + 3.5); a point
+    between two cell centres gets the mean of their (one-hot) descriptors."""
+    net = _net(coarse_stride=8)
+    h, w = 4, 6  # a 32 x 48 image
+    coarse = torch.eye(h * w).T.reshape(1, h * w, h, w)  # cell (i, j) holds the one-hot e_{6 i + j}
+    fine = torch.eye(4 * h * 4 * w).T.reshape(1, 16 * h * w, 4 * h, 4 * w)
+    feats = {"coarse": coarse, "fine": fine}
+    xy = torch.tensor([[[8 * 2 + 3.5, 8 * 1 + 3.5], [8 * 2 + 7.5, 8 * 3 + 3.5], [0.0, 0.0]]])
+    d = net.describe(feats, xy, (32, 48), levels=("coarse",))
+    want = torch.zeros(3, h * w)
+    want[0, 6 * 1 + 2] = 1.0
+    want[1, 6 * 3 + 2] = want[1, 6 * 3 + 3] = 0.5 ** 0.5  # halfway between cells (3, 2) and (3, 3)
+    want[2, 0] = 1.0  # pixel (0, 0) lies in cell (0, 0), up-left of its centre: clamped to it (border)
+    torch.testing.assert_close(d[0], want)
+    both = net.describe(feats, xy[:, :1], (32, 48))  # pixel (19.5, 11.5)
+    fine_want = torch.zeros(16 * h * w)
+    for i in (2, 3):  # stride 4: fine coordinate ((19.5 - 1.5) / 4, (11.5 - 1.5) / 4) = (4.5, 2.5)
+        for j in (4, 5):
+            fine_want[24 * i + j] = 0.5  # four equal bilinear weights, then unit norm
+    torch.testing.assert_close(both[0, 0], torch.cat([want[0], fine_want]) / 2 ** 0.5)

@@ -13,9 +13,16 @@ Two decoders (``model.decoder``):
   up-sampling keeps capslight's ``align_corners=False`` (the pixel convention; the authors use ``True``). For
   ResNet-50 the widths are the same as ``light``'s; for ResNet-18/34 they are wider.
 
-**Any image size.** The input is zero-padded at the bottom and right to a multiple of 16 (zero is the ImageNet
-mean after normalisation), and each map is cropped back to ``ceil(H / stride) x ceil(W / stride)`` cells: the
-cells that overlap the real image. Because the padding is only bottom/right, cell ``(i, j)`` of a stride-``s``
+**Coarse stride** (``model.coarse_stride``): 16 (the paper: ``layer3``'s output) or 8, for small training images
+(a 240x320 image has a 15x20 coarse map at 16, 30x40 at 8): ``layer3`` then keeps ``layer2``'s resolution, its
+stride-2 convolutions become stride 1 and the 3x3 convolutions of its later blocks dilation 2 (what torchvision's
+``replace_stride_with_dilation`` does; torchvision refuses it for the BasicBlock of ResNet-18/34, so
+:func:`dilate_layer` does it for every block type). The weights are unchanged in shape (ImageNet weights load as
+they are); the decoder's ``layer3`` -> ``layer2`` up-sampling is then the identity.
+
+**Any image size.** The input is zero-padded at the bottom and right to a multiple of the coarse stride (zero is the
+ImageNet mean after normalisation), and each map is cropped back to ``ceil(H / stride) x ceil(W / stride)`` cells:
+the cells that overlap the real image. Because the padding is only bottom/right, cell ``(i, j)`` of a stride-``s``
 map is still centred on pixel ``(s*j + (s-1)/2, s*i + (s-1)/2)`` (the convention of
 :mod:`capslight.geometry`). For an image whose sides are multiples of 16 (every training image) nothing is
 padded and a map has exactly ``H/s x W/s`` cells. For other sizes a map of ``h`` cells covers ``h * s >= H``
@@ -33,9 +40,11 @@ import torch.nn.functional as F
 import torchvision
 from torch import nn
 
-__all__ = ["ResUNet", "COARSE_STRIDE", "FINE_STRIDE", "DECODERS", "covered_hw", "load_resnet_weights"]
+__all__ = ["ResUNet", "COARSE_STRIDE", "COARSE_STRIDES", "FINE_STRIDE", "DECODERS", "covered_hw", "dilate_layer",
+           "load_resnet_weights"]
 
-COARSE_STRIDE = 16
+COARSE_STRIDE = 16  # the default (the paper's)
+COARSE_STRIDES = (16, 8)
 FINE_STRIDE = 4
 # Channels of (layer1, layer2, layer3) of the torchvision ResNets.
 _CHANNELS = {"resnet18": (64, 128, 256), "resnet34": (64, 128, 256), "resnet50": (256, 512, 1024)}
@@ -48,6 +57,21 @@ _REFERENCE_WIDTHS = (256, 512)  # the authors' decoder widths at stride 4 and st
 def covered_hw(fmap: torch.Tensor, stride: int) -> tuple[int, int]:
     """Pixel extent ``(h * stride, w * stride)`` that a ``(B, C, h, w)`` map of the given stride addresses."""
     return int(fmap.shape[-2]) * stride, int(fmap.shape[-1]) * stride
+
+
+def dilate_layer(layer: nn.Sequential, dilation: int = 2) -> None:
+    """Turn a ResNet stage's stride 2 into dilation, in place (torchvision's ``replace_stride_with_dilation``).
+
+    The first block keeps dilation 1 with its stride-2 convolutions (3x3 and the 1x1 down-sampling) set to stride 1;
+    every 3x3 convolution of the later blocks gets dilation and padding ``dilation``. Parameters are untouched.
+    """
+    for m in layer[0].modules():
+        if isinstance(m, nn.Conv2d) and m.stride == (2, 2):
+            m.stride = (1, 1)
+    for block in list(layer)[1:]:
+        for m in block.modules():
+            if isinstance(m, nn.Conv2d) and m.kernel_size == (3, 3):
+                m.dilation, m.padding = (dilation, dilation), (dilation, dilation)
 
 
 class _ConvBNReLU(nn.Sequential):
@@ -111,7 +135,7 @@ def load_resnet_weights(resnet: nn.Module, name: str, weights: str | None) -> No
 
 
 class ResUNet(nn.Module):
-    """ResNet (truncated after layer3) + U-Net style decoder giving the coarse (1/16) and fine (1/4) maps.
+    """ResNet (truncated after layer3) + U-Net style decoder giving the coarse (1/16 or 1/8) and fine (1/4) maps.
 
     Args:
         name: ``resnet18`` | ``resnet34`` | ``resnet50``.
@@ -120,11 +144,15 @@ class ResUNet(nn.Module):
         with_coarse: False drops the coarse head (single-scale ablation ``no_c2f``): no unused parameter.
         channels_last: run the backbone in channels-last memory format (weights and input).
         decoder: ``light`` | ``reference`` (see the module docstring).
+        coarse_stride: 16 | 8 (``layer3`` dilated, see the module docstring).
     """
 
     def __init__(self, name: str = "resnet18", weights: str | None = None, coarse_dim: int = 128,
-                 fine_dim: int = 128, with_coarse: bool = True, channels_last: bool = False, decoder: str = "light"):
+                 fine_dim: int = 128, with_coarse: bool = True, channels_last: bool = False, decoder: str = "light",
+                 coarse_stride: int = COARSE_STRIDE):
         super().__init__()
+        if coarse_stride not in COARSE_STRIDES:
+            raise ValueError(f"model.coarse_stride={coarse_stride} is not one of {COARSE_STRIDES}")
         if name not in _CHANNELS:
             raise ValueError(f"model.backbone.name={name!r} is not one of {tuple(_CHANNELS)}")
         if decoder not in DECODERS:
@@ -133,6 +161,9 @@ class ResUNet(nn.Module):
             raise ValueError(f"model.backbone coarse_dim={coarse_dim} and fine_dim={fine_dim} must be > 0")
         resnet = torchvision.models.get_model(name, weights=None)
         load_resnet_weights(resnet, name, weights)
+        if coarse_stride == 8:
+            dilate_layer(resnet.layer3)
+        self.coarse_stride = int(coarse_stride)
         c1, c2, c3 = _CHANNELS[name]
         self.stem = nn.Sequential(resnet.conv1, resnet.bn1, resnet.relu, resnet.maxpool)
         self.layer1, self.layer2, self.layer3 = resnet.layer1, resnet.layer2, resnet.layer3
@@ -161,20 +192,23 @@ class ResUNet(nn.Module):
     @staticmethod
     def _up(x: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
         # align_corners=False keeps the "cell = pixel area" convention across strides.
+        if x.shape[-2:] == like.shape[-2:]:  # layer3 at stride 8 (coarse_stride 8): nothing to up-sample
+            return x
         return F.interpolate(x, size=like.shape[-2:], mode="bilinear", align_corners=False)
 
     def forward(self, image: torch.Tensor) -> dict[str, torch.Tensor]:
-        """``image (B, 3, H, W)`` -> ``{"coarse": (B, Cc, h16, w16), "fine": (B, Cf, h4, w4)}``.
+        """``image (B, 3, H, W)`` -> ``{"coarse": (B, Cc, hc, wc), "fine": (B, Cf, h4, w4)}``.
 
-        ``h_s = ceil(H / s)``, ``w_s = ceil(W / s)``. Raw (not normalised) maps; no ``"coarse"`` without
-        the coarse head.
+        ``h_s = ceil(H / s)``, ``w_s = ceil(W / s)``, ``hc = h_s`` for the coarse stride ``s`` (16 or 8). Raw (not
+        normalised) maps; no ``"coarse"`` without the coarse head.
         """
         if image.ndim != 4 or image.shape[1] != 3:
             raise ValueError(f"image must be (B, 3, H, W); got {tuple(image.shape)}")
         h, w = image.shape[-2:]
-        if h < COARSE_STRIDE or w < COARSE_STRIDE:
-            raise ValueError(f"image is {w}x{h}, smaller than the coarse stride {COARSE_STRIDE}")
-        ph, pw = math.ceil(h / COARSE_STRIDE) * COARSE_STRIDE, math.ceil(w / COARSE_STRIDE) * COARSE_STRIDE
+        cs = self.coarse_stride
+        if h < cs or w < cs:
+            raise ValueError(f"image is {w}x{h}, smaller than the coarse stride {cs}")
+        ph, pw = math.ceil(h / cs) * cs, math.ceil(w / cs) * cs
         x = F.pad(image, (0, pw - w, 0, ph - h)) if (ph, pw) != (h, w) else image
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last)
@@ -190,5 +224,5 @@ class ResUNet(nn.Module):
         fh, fw = math.ceil(h / FINE_STRIDE), math.ceil(w / FINE_STRIDE)
         out = {"fine": self.fine_head(y)[..., :fh, :fw].contiguous()}
         if self.coarse_head is not None:
-            out["coarse"] = self.coarse_head(x3).contiguous()  # ceil(H/16) cells: nothing to crop
+            out["coarse"] = self.coarse_head(x3).contiguous()  # ceil(H/s) cells: nothing to crop
         return out

@@ -37,12 +37,11 @@ from torch import nn
 
 from capslight.config import cfg_get
 from capslight.geometry import check_points_inside, sample_at_pixels
-from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE, ResUNet, covered_hw
+from capslight.models.backbone import COARSE_STRIDE, COARSE_STRIDES, FINE_STRIDE, ResUNet, covered_hw
 from capslight.models.matching import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResult
 
 __all__ = ["CAPSNet", "DESCRIPTOR_LEVELS", "descriptor_levels", "CYCLES", "PAIR_BATCHNORM", "TEST_FINE_SEARCH"]
 
-_STRIDES = {"coarse": COARSE_STRIDE, "fine": FINE_STRIDE}
 DESCRIPTOR_LEVELS = ("coarse", "fine")  # the order of the concatenated test-time descriptor
 
 
@@ -84,6 +83,9 @@ class CAPSNet(nn.Module):
             statistics over both) | ``separate``: two passes, statistics per image (the authors').
         test_fine_search: test-time fine nearest neighbour in the ``window`` around the coarse peak | over the
             ``full`` fine map (the authors').
+        coarse_stride: 16 (the paper) | 8 (``layer3`` dilated: a coarse map twice as fine, for small images).
+            Every pixel conversion of the coarse level (sampling, coarse matches, the fine window's centre)
+            follows it; :attr:`strides` gives both levels'.
     """
 
     def __init__(self, backbone: str = "resnet18", weights: str | None = None, coarse_dim: int = 128,
@@ -92,8 +94,11 @@ class CAPSNet(nn.Module):
                  channels_last: bool = False, window_impl: str = "auto",
                  window_dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS, normalize: bool = True,
                  std_mode: str = "total_px", cycle: str = "capslight", window: str = "grid",
-                 decoder: str = "light", pair_batchnorm: str = "joint", test_fine_search: str = "window"):
+                 decoder: str = "light", pair_batchnorm: str = "joint", test_fine_search: str = "window",
+                 coarse_stride: int = COARSE_STRIDE):
         super().__init__()
+        if coarse_stride not in COARSE_STRIDES:
+            raise ValueError(f"model.coarse_stride={coarse_stride} is not one of {COARSE_STRIDES}")
         if window_center not in ("argmax", "expectation"):
             raise ValueError(f"model.matching.window_center={window_center!r} is not argmax|expectation")
         if not 0 < window_frac <= 1:
@@ -105,7 +110,9 @@ class CAPSNet(nn.Module):
         if test_fine_search not in TEST_FINE_SEARCH:
             raise ValueError(f"model.test_fine_search={test_fine_search!r} is not one of {TEST_FINE_SEARCH}")
         self.net = ResUNet(backbone, weights, coarse_dim, fine_dim, with_coarse=coarse_to_fine,
-                           channels_last=channels_last, decoder=decoder)
+                           channels_last=channels_last, decoder=decoder, coarse_stride=coarse_stride)
+        self.coarse_stride = int(coarse_stride)
+        self.strides = {"coarse": self.coarse_stride, "fine": FINE_STRIDE}  # pixels per cell of each level
         self.matcher = Matcher(similarity, temperature, window_impl, window_dense_max_elems, std_mode=std_mode,
                                window=window, window_frac=window_frac)
         self.window_frac = float(window_frac)
@@ -134,6 +141,7 @@ class CAPSNet(nn.Module):
             cycle=cfg_get(m, "cycle", "capslight"), window=cfg_get(m, "window", "grid"),
             decoder=cfg_get(cfg, "decoder", "light"), pair_batchnorm=cfg_get(cfg, "pair_batchnorm", "joint"),
             test_fine_search=cfg_get(cfg, "test_fine_search", "window"),
+            coarse_stride=int(cfg_get(cfg, "coarse_stride", COARSE_STRIDE)),
         )
 
     @property
@@ -145,8 +153,9 @@ class CAPSNet(nn.Module):
     def features(self, image: torch.Tensor) -> dict[str, torch.Tensor]:
         """``image (B, 3, H, W)`` -> float32 maps, unit-norm per location (raw with ``normalize=False``).
 
-        ``{"coarse": (B, Cc, H/16, W/16), "fine": (B, Cf, H/4, W/4)}`` (sides rounded up when ``H, W`` are
-        not multiples of 16, see :mod:`capslight.models.backbone`); no ``"coarse"`` without the coarse level.
+        ``{"coarse": (B, Cc, H/s, W/s), "fine": (B, Cf, H/4, W/4)}`` (``s``: the coarse stride; sides rounded up
+        when ``H, W`` are not multiples of 16, see :mod:`capslight.models.backbone`); no ``"coarse"`` without the
+        coarse level.
         """
         maps = self.net(image)
         if not self.normalize:
@@ -157,7 +166,7 @@ class CAPSNet(nn.Module):
     def _sample(self, fmap: torch.Tensor, xy: torch.Tensor, level: str, unit: bool | None = None) -> torch.Tensor:
         """Descriptors ``(B, N, C)`` bilinearly sampled at pixel coords ``xy`` of the level's map, L2-normalised
         when ``unit`` (default: ``self.normalize``)."""
-        d = sample_at_pixels(fmap, xy, covered_hw(fmap, _STRIDES[level]))
+        d = sample_at_pixels(fmap, xy, covered_hw(fmap, self.strides[level]))
         return F.normalize(d, dim=-1) if (self.normalize if unit is None else unit) else d
 
     def describe(self, feats: dict[str, torch.Tensor], xy: torch.Tensor, image_hw: tuple[int, int],
@@ -184,9 +193,9 @@ class CAPSNet(nn.Module):
         for name, im in (("image0", image0), ("image1", image1)):
             if im.ndim != 4 or im.shape[1] != 3:
                 raise ValueError(f"{name} must be (B, 3, H, W); got {tuple(im.shape)}")
-            if min(im.shape[-2:]) < COARSE_STRIDE:
+            if min(im.shape[-2:]) < self.coarse_stride:
                 raise ValueError(f"{name} is {im.shape[-1]}x{im.shape[-2]}, smaller than the stride "
-                                 f"{COARSE_STRIDE}")
+                                 f"{self.coarse_stride}")
         if query0.ndim != 3 or query0.shape[-1] != 2:
             raise ValueError(f"query0 must be (B, N, 2); got {tuple(query0.shape)}")
         if not image0.shape[0] == image1.shape[0] == query0.shape[0]:
@@ -224,8 +233,9 @@ class CAPSNet(nn.Module):
                               query0: torch.Tensor) -> dict[str, Any]:
         """The matching part of :meth:`forward` on precomputed :meth:`features` maps (differentiable in them).
 
-        ``feats0``/``feats1``: ``{"coarse": (B, Cc, h16, w16), "fine": (B, Cf, h4, w4)}`` (no ``"coarse"``
-        without the coarse level); ``query0 (B, N, 2)`` pixels of image 0. Returns the keys of :meth:`forward`.
+        ``feats0``/``feats1``: ``{"coarse": (B, Cc, hc, wc), "fine": (B, Cf, h4, w4)}`` (coarse stride ``s``: ``hc =
+        ceil(H / s)``; no ``"coarse"`` without the coarse level); ``query0 (B, N, 2)`` pixels of image 0. Returns
+        the keys of :meth:`forward`.
         """
         f0, f1 = feats0["fine"], feats1["fine"]
         check_points_inside("query0", query0, covered_hw(f0, FINE_STRIDE))
@@ -236,12 +246,12 @@ class CAPSNet(nn.Module):
             bwd = self.matcher.full(self._sample(f1, fwd.xy, "fine"), f0, FINE_STRIDE)
         else:
             c0, c1 = feats0["coarse"], feats1["coarse"]
-            fwd_c = self.matcher.full(self._sample(c0, query0, "coarse"), c1, COARSE_STRIDE)
+            fwd_c = self.matcher.full(self._sample(c0, query0, "coarse"), c1, self.coarse_stride)
             center1 = self._center(fwd_c)
             # capslight: the cycle starts at the (differentiable) coarse expectation; reference: at the window
             # centre, the coarse peak.
             start1 = fwd_c.xy if self.cycle == "capslight" else center1
-            bwd_c = self.matcher.full(self._sample(c1, start1, "coarse"), c0, COARSE_STRIDE)
+            bwd_c = self.matcher.full(self._sample(c1, start1, "coarse"), c0, self.coarse_stride)
             fwd = self.matcher.window(d0_f, f1, center1, FINE_STRIDE)
             # reference: the backward window is centred on the query, so it always contains the cycle's target.
             center0 = self._center(bwd_c) if self.cycle == "capslight" else query0.detach()
@@ -268,7 +278,7 @@ class CAPSNet(nn.Module):
         out: dict[str, torch.Tensor] = {}
         if "coarse" in feats0 and "coarse" in feats1 and self.coarse_to_fine:
             m_c = self.matcher.full(self._sample(feats0["coarse"], query0, "coarse"), feats1["coarse"],
-                                    COARSE_STRIDE)
+                                    self.coarse_stride)
             out["xy1_c"] = m_c.peak_xy
             if self.test_fine_search == "window":
                 m = self.matcher.window(d0_f, f1, self._center(m_c), FINE_STRIDE)

@@ -218,8 +218,9 @@ def window_size(fine_hw: tuple[int, int], window_frac: float) -> int:
     upwards), at least 2, at most ``min(h, w)``.
 
     Even, because the window is placed at a coarse cell centre (the coarse argmax): a stride-16 cell is centred
-    between two stride-4 cells (fine coordinate ``4 j + 1.5``), where an even block of fine cells is centred
-    exactly, while an odd one has to round the tie and sits half a fine cell (2 px) down and to the right.
+    between two stride-4 cells (fine coordinate ``4 j + 1.5``; a stride-8 cell at ``2 j + 0.5``), where an even
+    block of fine cells is centred exactly, while an odd one has to round the tie and sits half a fine cell (2 px)
+    down and to the right.
     """
     if not 0 < window_frac <= 1:
         raise ValueError(f"window_frac={window_frac} must be in (0, 1]")
