@@ -61,6 +61,9 @@ class ModelConfig:
     decoder: str = "light"  # light | reference (conv+bias+BN+ELU, up-sample then 3x3 conv, BN+ELU heads)
     pair_batchnorm: str = "joint"  # joint: one backbone pass over both images | separate: one pass per image
     test_fine_search: str = "window"  # test-time fine NN: window (around the coarse NN) | full (whole fine map)
+    # 16 (the paper: layer3) | 8 (layer3 dilated instead of strided, same weights): a 30x40 instead of 15x20 coarse
+    # map at 240x320, for small training images (issue 10)
+    coarse_stride: int = 16
 
 
 @dataclass
@@ -308,6 +311,11 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
     if c.model.matching.window_dense_max_elems < 0:
         errors.append(f"model.matching.window_dense_max_elems={c.model.matching.window_dense_max_elems} must be "
                       ">= 0")
+    if c.model.coarse_stride not in (16, 8):
+        errors.append(f"model.coarse_stride={c.model.coarse_stride} is not one of 16|8")
+    elif c.model.coarse_stride != 16 and cfg_get(c.supervision.terms, "triplet") is not None:
+        # losses/terms.py samples the triplet term's coarse map at the fixed stride 16
+        errors.append(f"model.coarse_stride={c.model.coarse_stride}: the triplet term supports only stride 16")
     errors += _supervision_errors(c.supervision, c.ablation)
     errors += _reference_switch_errors(c)
     if c.optim.lr <= 0:
