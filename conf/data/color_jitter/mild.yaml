@@ -1,0 +1,12 @@
+# @package data
+# A milder photometric jitter than the paper's (brightness/contrast/saturation 1, hue 0.4: the schema default,
+# which halved what a 500-step CPU run learns on the embedded data, see conf/data/synth.yaml). Turns the jitter on:
+#   capslight-train +data/color_jitter=mild
+# (issue 10 lever; not measured yet)
+augment: true
+color_jitter:
+  brightness: 0.3
+  contrast: 0.3
+  saturation: 0.3
+  hue: 0.05
+  p: 0.8
