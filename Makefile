@@ -47,6 +47,11 @@ test-slow: setup ## Run only the slow tests
 bench: setup ## Speed and memory benchmarks (JSON + markdown under experiments/bench/)
 	$(PY) -m capslight.perf $(ARGS)
 
+mutate: setup ## Mutation testing (mutmut; not in `make test`): MUTATE_BUDGET=1800 s, ARGS="capslight.geometry*" for one module
+	$(PY) -m pip install --quiet -e '.[mutate]'
+	-OMP_NUM_THREADS=1 timeout $(or $(MUTATE_BUDGET),1800) $(VENV)/bin/mutmut run --max-children 2 $(ARGS)
+	$(PY) tools/mutation_score.py
+
 lint: setup ## ruff check
 	$(VENV)/bin/ruff check src tests
 
@@ -54,4 +59,4 @@ clean: ## Remove the venv, generated data and run outputs
 	rm -rf $(VENV) outputs multirun data .pytest_cache build
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
 
-.PHONY: help setup data train ablate eval test test-slow bench lint clean
+.PHONY: help setup data train ablate eval test test-slow bench mutate lint clean

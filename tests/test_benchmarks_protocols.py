@@ -120,6 +120,11 @@ def test_pck_by_hand():
     gt = np.array([[0, 0], [0, 0], [0, 0]], np.float64)
     pred = np.array([[0, 0.5], [2, 0], [np.inf, 0]])
     np.testing.assert_allclose(pck_for_pair(pred, gt, [1, 2, 5]), [1 / 3, 2 / 3, 2 / 3])
+    # away from the origin (a sum instead of the difference would be far off): errors 0.5, 2, 3 (on the thresholds)
+    gt = np.array([[100, 50], [20, 30], [7, 7]], np.float64)
+    pred = gt + np.array([[0.5, 0], [0, -2], [3, 0]])
+    np.testing.assert_array_equal(pck_for_pair(pred, gt, [0.25, 2, 3]), [0, 2 / 3, 1])
+    assert pck_for_pair(np.zeros((0, 2)), np.zeros((0, 2)), [1, 2]).tolist() == [0, 0]
 
 
 # ------------------------------------------------------------------------------------------------ homography
