@@ -63,11 +63,14 @@ def test_fidelity_all_is_every_item_and_the_sweep_lists_each_once():
     assert sorted(p.stem for p in (CONF_DIR / "fidelity").glob("*.yaml")) == sorted([*REFERENCE_SWITCHES, "all",
                                                                                      "none"])
     cfg = _compose(["experiment=fidelity"], with_hydra=True)
-    jobs = cfg.hydra.sweeper.params["+fidelity"].split(",")
+    jobs = cfg.hydra.sweeper.params["fidelity"].split(",")
     assert sorted(jobs) == sorted([*REFERENCE_SWITCHES, "all", "none"]) and len(set(jobs)) == len(jobs)
     assert cfg.trainer.max_steps == 500
     for job in jobs:  # every job of the sweep composes and validates
-        validate(_compose(["experiment=fidelity", f"+fidelity={job}"]))
+        got = _compose(["experiment=fidelity", f"fidelity={job}"])
+        validate(got)
+        for k, v in (REFERENCE_SWITCHES.get(job, {}) if job != "all" else KEYS).items():
+            assert OmegaConf.select(got, k) == v, (job, k)
 
 
 def test_the_doc_names_every_switch():

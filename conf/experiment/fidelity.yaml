@@ -8,9 +8,11 @@
 #   capslight-train -m experiment=fidelity data.root=<synth>          # about 16 x 6-8 min on the 2-core CPU
 # The issue asks 1500 steps for the three largest effects: run those after the 500-step sweep with
 #   capslight-train -m experiment=fidelity trainer.max_steps=1500 trainer.val_check_interval=500 \
-#     'hydra.sweeper.params.+fidelity=none,<item1>,<item2>,<item3>'
+#     hydra.sweeper.params.fidelity=none,<item1>,<item2>,<item3>
 # (the baseline at 1500 steps too). Not run yet (the sweep is longer than the session that wrote it): see
 # docs/reference-differences.md for what has been measured.
+defaults:
+  - /fidelity: none  # the group each job sets (one job: experiment=fidelity fidelity=<item>)
 experiment_name: fidelity
 trainer:
   max_steps: 500
@@ -20,4 +22,4 @@ hydra:
     subdir: ${hydra.job.num}_${hydra.runtime.choices.fidelity}_s${seed}
   sweeper:
     params:
-      +fidelity: none,matching,std_mode,cycle_path,window,loss_masks,cycle_max,cycle_weights,weight_norm,std_floor,image_side,decoder,pair_batchnorm,query_pruning,test_fine_search,all
+      fidelity: none,matching,std_mode,cycle_path,window,loss_masks,cycle_max,cycle_weights,weight_norm,std_floor,image_side,decoder,pair_batchnorm,query_pruning,test_fine_search,all
