@@ -162,6 +162,19 @@ def test_angular_errors_by_hand():
     assert difficulty_of(61) == "other"
 
 
+def test_pose_errors_by_hand():
+    from capslight.benchmarks.metrics import pose_errors
+
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = _rot([0, 0, 1], 20), [2.0, 0, 0]
+    # the estimate: 5 degrees more about the same axis, t rotated by 30 degrees in the x-y plane (any scale)
+    eR, et = pose_errors(T, _rot([0, 0, 1], 25), 7 * np.array([np.cos(np.radians(30)), np.sin(np.radians(30)), 0]))
+    assert (eR, et) == (pytest.approx(5.0), pytest.approx(30.0))
+    assert pose_errors(T, np.eye(3), -T[:3, 3]) == (pytest.approx(20.0), pytest.approx(0.0))  # t up to sign
+    assert pose_errors(T, None, None) == (float("inf"), float("inf"))
+    assert pose_errors(T, np.eye(3), None) == (float("inf"), float("inf"))
+
+
 def test_pose_auc_by_hand():
     # errors 0, 5 out of 2 pairs: recall 0 -> 1/2 at e=0 (jump), 1 at 5. AUC@10 = (0.5*5 + 0.25*5... ) by trapezoid:
     # points (0,0),(0,0.5),(5,1),(10,1): area = 0 + (0.5+1)/2*5 + 1*5 = 8.75 -> 0.875
@@ -204,6 +217,33 @@ def test_warp_with_depth_by_hand():
     gt, valid = warp_with_depth(xy0, depth0, K, K, T, (100, 100))
     np.testing.assert_allclose(gt[0], [60, 50])
     assert valid.tolist() == [True, False, False]  # no depth; projects to x = 105, outside
+
+
+def test_warp_with_depth_occlusion_and_nearest_depth_by_hand():
+    K = np.array([[100.0, 0, 50], [0, 100, 50], [0, 0, 1]])
+    T = np.eye(4)
+    T[0, 3] = 0.2
+    depth0 = np.full((100, 100), 2.0, np.float32)
+    depth0[:, 31:] = 4.0  # a depth step between columns 30 and 31
+    # x = 30.4 takes the nearest pixel's depth (2.0: lands at 30.4 + 10), not a bilinear mix (2.8) across the edge
+    gt, valid = warp_with_depth(np.array([[30.4, 50.0]]), depth0, K, K, T, (100, 100))
+    np.testing.assert_allclose(gt, [[40.4, 50.0]])
+    assert valid.tolist() == [True]
+    # occlusion against depth1 (z1 = 2 at x = 60), tolerance 0.1 relative to the observed depth1:
+    # depth1 2.1: |0.1| <= 0.21 visible; 1.5: occluded; 1.81: |0.19| > 0.181 occluded (0.2 of z1 would pass)
+    xy0 = np.array([[50.0, 50.0]])
+    for d1, visible in ((2.1, True), (1.5, False), (1.81, False), (2.0, True)):
+        depth1 = np.full((100, 100), d1, np.float32)
+        gt, valid = warp_with_depth(xy0, np.full((100, 100), 2.0, np.float32), K, K, T, (100, 100), depth1)
+        assert valid.tolist() == [visible], d1
+        if visible:
+            np.testing.assert_allclose(gt, [[60.0, 50.0]])
+        else:
+            assert np.isnan(gt).all()
+    # a looser tolerance lets the 1.81 one through
+    _, valid = warp_with_depth(xy0, np.full((100, 100), 2.0, np.float32), K, K, T, (100, 100),
+                               np.full((100, 100), 1.81, np.float32), depth_tolerance=0.2)
+    assert valid.tolist() == [True]
 
 
 # ------------------------------------------------------------------------------------------------ bad input
