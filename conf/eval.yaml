@@ -4,6 +4,7 @@ defaults:
   - eval_schema
   - benchmark: hpatches
   - method: sift
+  - matcher: mnn  # mnn | ratio | lightglue (method=disk|aliked)
   - _self_
 
 hydra:

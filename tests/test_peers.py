@@ -292,3 +292,55 @@ def test_match_features_is_the_one_call(synth_pair):
     assert np.array_equal(ratio.indices, mutual_nn_match(f0["descriptors"], f1["descriptors"], ratio=0.8).indices)
     lg = match_features(f0, f1, {"name": "lightglue"}, m)
     assert isinstance(lg, ScoredMatches) and len(lg) > 50
+
+
+@pytest.fixture(scope="module")
+def synth_hpatches(synth_view, tmp_path_factory):
+    """An HPatches-layout sequence (v_synth) of the rendered view under five known homographies."""
+    root = tmp_path_factory.mktemp("synth_hp")
+    d = root / "v_synth"
+    d.mkdir()
+    cv2.imwrite(str(d / "1.ppm"), synth_view[..., ::-1])
+    c = np.array([159.5, 119.5])
+    for k in range(2, 7):
+        th, s = np.radians(4.0 * k), 1.0 - 0.03 * k
+        A = s * np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+        H = np.eye(3)
+        H[:2, :2], H[:2, 2], H[2, :2] = A, c - A @ c, (1e-4 * k, -5e-5 * k)
+        cv2.imwrite(str(d / f"{k}.ppm"), cv2.warpPerspective(synth_view, H, (320, 240))[..., ::-1])
+        np.savetxt(d / f"H_1_{k}", H)
+    return root
+
+
+def test_eval_cli_matcher_group(synth_hpatches, tmp_path):
+    """capslight-eval's matcher group: method=aliked matcher=lightglue through the hpatches benchmark, the default
+    matcher unchanged, and the mismatches named."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    from capslight.benchmarks.cli import CONF_DIR, run_eval
+    from capslight.benchmarks.config import validate
+
+    base = ["benchmark=hpatches", f"benchmark.root={synth_hpatches}", "method=aliked", "method.max_keypoints=128",
+            "plots=false", "progress=false", f"cache.dir={tmp_path / 'cache'}"]
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        lg = compose("eval", overrides=[*base, "matcher=lightglue"])
+        mnn = compose("eval", overrides=base)
+        wrong = compose("eval", overrides=[*base, "matcher=lightglue", "method=sift"])
+        double = compose("eval", overrides=[*base, "matcher=ratio", "method.ratio=0.8"])
+    assert mnn.matcher.name == "mnn"
+    results = {}
+    for name, cfg in (("lightglue", lg), ("mnn", mnn)):
+        with open_dict(cfg):
+            cfg.output_dir = str(tmp_path / name)
+        results[name] = run_eval(cfg)["aliked"]
+        assert f"matcher: {name}" in (tmp_path / name / "results.md").read_text()
+    # measured: MMA@3 0.97 (lightglue) / 0.89 (mnn) on these pairs at 128 keypoints
+    assert results["lightglue"]["mma"]["overall"][2] > 0.8
+    assert results["mnn"]["mma"]["overall"][2] > 0.6
+    with open_dict(wrong):
+        wrong.output_dir = str(tmp_path / "wrong")
+    with pytest.raises(ValueError, match="method 'sift' has no LightGlue weights"):
+        run_eval(wrong)
+    with pytest.raises(ValueError, match="method.ratio / method.max_distance apply to matcher=mnn"):
+        validate(double)

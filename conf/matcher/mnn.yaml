@@ -1,8 +1,5 @@
-# Mutual nearest neighbours of the descriptors (L2; Hamming for ORB): the paper's protocols.
+# Mutual nearest neighbours of the descriptors (L2; Hamming for ORB): the paper's protocols. Its ratio test and
+# distance cap are method.ratio / method.max_distance (null: off).
 defaults:
-  - mnn_schema  # capslight.features.matchers.MNNMatcherConfig: the typed fields and their defaults
+  - mnn_schema  # capslight.features.matchers.MNNMatcherConfig
   - _self_
-
-mutual: true
-ratio: null
-max_distance: null

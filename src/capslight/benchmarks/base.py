@@ -75,15 +75,16 @@ class RunContext:
 
 
 def sequence_matches(seq, method: Method, cache, match_kwargs: dict) -> tuple[list[dict], dict[int, np.ndarray]]:
-    """The features of the six images of an HPatches-layout ``seq`` and the mutual-NN matches ``(M, 2)`` of each
-    pair (1, k), ``{k: matches}`` for k = 2..6, through ``cache`` (entries keyed by the image files' content)."""
-    from capslight.features.matching import mutual_nn_match
+    """The features of the six images of an HPatches-layout ``seq`` and the matches ``(M, 2)`` of each pair
+    (1, k), ``{k: matches}`` for k = 2..6 (``match_kwargs``: :func:`~capslight.features.matchers.match_features`),
+    through ``cache`` (entries keyed by the image files' content)."""
+    from capslight.features.matchers import match_features
     from capslight.image import read_image
 
     feats = [cache.features(f"{seq.name}/{i + 1}", lambda p=p: method.extract(read_image(p)), source=p)
              for i, p in enumerate(seq.image_paths)]
-    matches = {k: cache.matches(f"{seq.name}/1_{k}", lambda k=k: mutual_nn_match(
-        feats[0]["descriptors"], feats[k - 1]["descriptors"], **match_kwargs).indices,
+    matches = {k: cache.matches(f"{seq.name}/1_{k}", lambda k=k: match_features(
+        feats[0], feats[k - 1], match_kwargs, method).indices,
         source=(seq.image_paths[0], seq.image_paths[k - 1])) for k in range(2, 7)}
     return feats, matches
 
@@ -218,13 +219,13 @@ def match_figure(root: str, method: Method, match_kwargs: dict, out_dir: Path) -
 
     from capslight.benchmarks.datasets import list_sequences, load_sequence
     from capslight.benchmarks.metrics import warp_points
-    from capslight.features.matching import mutual_nn_match
+    from capslight.features.matchers import match_features
     from capslight.image import read_image
 
     seq = load_sequence(list_sequences(root)[0])
     im0, im1 = read_image(seq.image_paths[0]), read_image(seq.image_paths[1])
     f0, f1 = method.extract(im0), method.extract(im1)
-    m = mutual_nn_match(f0["descriptors"], f1["descriptors"], **match_kwargs).indices
+    m = match_features(f0, f1, match_kwargs, method).indices
     p0, p1 = f0["keypoints"][m[:, 0]], f1["keypoints"][m[:, 1]]
     ok = np.linalg.norm(warp_points(p0, seq.homographies[2]) - p1, axis=1) <= 3
     h = max(im0.shape[0], im1.shape[0])

@@ -59,6 +59,15 @@ def _jsonable(x):
     return x
 
 
+def _match_kwargs(cfg) -> dict:
+    """What the benchmarks match with (:func:`~capslight.features.matchers.match_features`): for ``matcher=mnn``
+    mutual NN with ``method.ratio`` / ``method.max_distance`` (the keys the prediction caches have always had),
+    otherwise the matcher's config by name."""
+    if cfg.matcher.name == "mnn":
+        return {"ratio": cfg.method.ratio, "max_distance": cfg.method.max_distance}
+    return OmegaConf.to_container(cfg.matcher, resolve=True)
+
+
 def run_eval(cfg: DictConfig) -> dict:
     """Run ``cfg.benchmark`` for every method; write results.json / results.md / plots; return the results."""
     validate(cfg)
@@ -66,14 +75,14 @@ def run_eval(cfg: DictConfig) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     bench = benchmark_class(cfg.benchmark.name)()
     bcfg = OmegaConf.to_object(cfg.benchmark)
-    ctx = RunContext(match_kwargs={"ratio": cfg.method.ratio, "max_distance": cfg.method.max_distance},
+    ctx = RunContext(match_kwargs=_match_kwargs(cfg),
                      cache_dir=cfg.cache.dir if cfg.cache.enabled else None, output_dir=out_dir, progress=cfg.progress)
     methods = build_methods(cfg)
     results = bench.run(bcfg, methods, ctx)
     table = bench.table(results)
     ransac = f"; ransac={bcfg.ransac} @ {bcfg.ransac_threshold_px} px" if hasattr(bcfg, "ransac") else ""
-    header = (f"# {bcfg.name} on {bcfg.root}\n\nmatcher: mutual NN, ratio={cfg.method.ratio}, "
-              f"max_distance={cfg.method.max_distance}{ransac}\n\n")
+    mk = ", ".join(f"{k}={v}" for k, v in ctx.match_kwargs.items() if k != "name")
+    header = f"# {bcfg.name} on {bcfg.root}\n\nmatcher: {cfg.matcher.name}, {mk}{ransac}\n\n"
     (out_dir / "results.md").write_text(header + table)
     payload = {"config": OmegaConf.to_container(cfg, resolve=True), "results": results}
     (out_dir / "results.json").write_text(json.dumps(_jsonable(payload), indent=1))

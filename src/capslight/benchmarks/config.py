@@ -47,6 +47,7 @@ class WandbConfig:
 class EvalConfig:
     benchmark: Any = MISSING  # the dataclass of the chosen benchmark (benchmark=<name>)
     method: MethodConfig = field(default_factory=MethodConfig)
+    matcher: Any = MISSING  # the dataclass of the chosen matcher (matcher=mnn|ratio|lightglue)
     # Evaluate several methods in one run (one table, one row each) with the same settings; null: method.name.
     methods: list[str] | None = None
     ckpt: str | None = None  # capslight checkpoint for method caps
@@ -62,6 +63,9 @@ def register_configs() -> None:
 
     cs = ConfigStore.instance()
     cs.store(name="eval_schema", node=EvalConfig)
+    from capslight.features.matchers import register_matcher_configs
+
+    register_matcher_configs()
     for name in benchmark_names():
         cs.store(group="benchmark", name=f"{name}_schema", node=benchmark_class(name).Config)
 
@@ -102,6 +106,9 @@ def validate(cfg) -> None:
         errors.append(f"method.max_keypoints={m.max_keypoints} must be > 0")
     if b.get("resize") is not None and b.resize <= 0:
         errors.append(f"benchmark.resize={b.resize} must be > 0 (or null: native size)")
+    if cfg.matcher.name != "mnn" and (m.ratio is not None or m.max_distance is not None):
+        errors.append(f"method.ratio / method.max_distance apply to matcher=mnn, not matcher={cfg.matcher.name} "
+                      f"(matcher=ratio matcher.ratio=R is the ratio test)")
     if m.ratio is not None and not 0 < m.ratio <= 1:
         errors.append(f"method.ratio={m.ratio} must be in (0, 1]")
     if errors:

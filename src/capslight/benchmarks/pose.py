@@ -26,7 +26,7 @@ from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import PoseSample, pose_samples
 from capslight.benchmarks.estimators import estimate_relative_pose
 from capslight.benchmarks.metrics import difficulty_of, pose_auc, pose_errors, rotation_error_deg
-from capslight.features.matching import mutual_nn_match
+from capslight.features.matchers import match_features
 
 __all__ = ["PoseConfig", "Pose", "evaluate_pose", "summarize_pose"]
 
@@ -60,8 +60,8 @@ def evaluate_pose(samples: list[PoseSample], method, *, backend: str = "opencv",
     per_pair = []
     for s, f0, f1 in tqdm(_iter_features(samples, method, cache), total=len(samples),
                           desc=f"pose/{method.name}", disable=not progress):
-        m = cache.matches(s.key, lambda f0=f0, f1=f1: mutual_nn_match(
-            f0["descriptors"], f1["descriptors"], **match_kwargs).indices, source=(s.source0, s.source1))
+        m = cache.matches(s.key, lambda f0=f0, f1=f1: match_features(f0, f1, match_kwargs, method).indices,
+                          source=(s.source0, s.source1))
         est = estimate_relative_pose(f0["keypoints"][m[:, 0]], f1["keypoints"][m[:, 1]], s.K0, s.K1,
                                      backend=backend, threshold_px=threshold_px,
                                      image_sizes=_sizes(f0, f1))

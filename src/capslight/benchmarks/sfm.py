@@ -24,7 +24,7 @@ from tqdm import tqdm
 from capslight.benchmarks.base import BenchmarkConfig, MethodBenchmark, markdown_table, register_benchmark
 from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.metrics import rotation_error_deg
-from capslight.features.matching import mutual_nn_match
+from capslight.features.matchers import match_features
 from capslight.image import list_images, read_image
 
 __all__ = ["SfmConfig", "Sfm", "run_sfm", "reconstruction_stats", "compare_to_gt"]
@@ -128,8 +128,8 @@ def run_sfm(image_dir: str | Path, method, *, work_dir: str | Path | None = None
             for n in names:
                 db.write_keypoints(ids[n], np.ascontiguousarray(feats[n]["keypoints"] + 0.5, np.float32))
             for a, b in tqdm(pairs, desc=f"sfm/{method.name} matching", disable=not progress):
-                m = cache.matches(f"{a}__{b}", lambda a=a, b=b: mutual_nn_match(
-                    feats[a]["descriptors"], feats[b]["descriptors"], **match_kwargs).indices,
+                m = cache.matches(f"{a}__{b}", lambda a=a, b=b: match_features(
+                    feats[a], feats[b], match_kwargs, method).indices,
                     source=(image_dir / a, image_dir / b))
                 db.write_matches(ids[a], ids[b], np.ascontiguousarray(m, np.uint32).reshape(-1, 2))
         pairs_path = work_dir / "pairs.txt"

@@ -54,10 +54,10 @@ class ScoredMatches(Matches):
 
 @dataclass
 class MNNMatcherConfig:
+    """Mutual NN; in ``capslight-eval`` its ratio test and distance cap are ``method.ratio`` and
+    ``method.max_distance`` (off in the paper's protocols), so this config has no fields of its own."""
+
     name: str = "mnn"
-    mutual: bool = True
-    ratio: float | None = None  # null: no ratio test (the paper's protocols)
-    max_distance: float | None = None
 
 
 @dataclass
