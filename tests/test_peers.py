@@ -344,3 +344,46 @@ def test_eval_cli_matcher_group(synth_hpatches, tmp_path):
         run_eval(wrong)
     with pytest.raises(ValueError, match="method.ratio / method.max_distance apply to matcher=mnn"):
         validate(double)
+
+
+def test_export_unique_locations_uncertainty_and_lightglue(synth_view, tmp_path):
+    """capslight-extract: an orientation-free descriptor at SIFT keypoints is written once per location, SIFT keeps
+    a location per orientation, keypoints carry hloc's ``uncertainty``, and LightGlue's matches come with its
+    confidences."""
+    import h5py
+
+    from capslight.features.export import export, unique_rows
+
+    images = tmp_path / "images"
+    images.mkdir()
+    cv2.imwrite(str(images / "a.png"), synth_view[..., ::-1])
+    cv2.imwrite(str(images / "b.png"), cv2.warpAffine(synth_view, np.float32([[1, 0, 6], [0, 1, -4]]),
+                                                     (320, 240))[..., ::-1])
+    sift_xy, _ = detect_keypoints(synth_view, "sift", 400)
+    n_loc = len(np.unique(np.round(sift_xy, 2), axis=0))
+    assert n_loc < len(sift_xy)  # OpenCV repeats locations (one per dominant orientation)
+    export(images, tmp_path / "sift.h5", build_method("sift", max_keypoints=400), names=["a.png"], progress=False)
+    export(images, tmp_path / "disk.h5", build_method("disk", detector="sift", max_keypoints=400), names=["a.png"],
+           progress=False)
+    with h5py.File(tmp_path / "sift.h5") as f, h5py.File(tmp_path / "disk.h5") as g:
+        assert f["a.png/keypoints"].shape == (len(sift_xy), 2)
+        assert g["a.png/keypoints"].shape == (n_loc, 2) and g["a.png/descriptors"].shape == (128, n_loc)
+        assert len(np.unique(g["a.png/keypoints"][()], axis=0)) == n_loc
+        assert f["a.png/keypoints"].attrs["uncertainty"] == 1.0 == g["a.png/keypoints"].attrs["uncertainty"]
+    feats = {"keypoints": np.float32([[1, 2], [1, 2], [3, 4]]), "scores": np.float32([3, 2, 1]),
+             "descriptors": np.float32([[1, 0], [1, 0], [0, 1]]), "image_hw": np.array([5, 5])}
+    assert unique_rows(feats)["scores"].tolist() == [3, 1]
+    assert unique_rows({**feats, "descriptors": np.float32([[1, 0], [0, 1], [0, 1]])})["scores"].tolist() == [3, 2, 1]
+
+    (tmp_path / "pairs.txt").write_text("a.png b.png\n")
+    out = export(images, tmp_path / "aliked.h5", AlikedMethod(max_keypoints=256, resize=160), progress=False,
+                 pairs_path=tmp_path / "pairs.txt", matches_path=tmp_path / "m.h5", match_kwargs={"name": "lightglue"})
+    assert out["num_pairs"] == 1
+    with h5py.File(tmp_path / "aliked.h5") as f, h5py.File(tmp_path / "m.h5") as m:
+        assert f["a.png/keypoints"].attrs["uncertainty"] == pytest.approx(2.0)  # 1 px at 160 px is 2 px at 320
+        m0, s0 = m["a.png/b.png/matches0"][()], m["a.png/b.png/matching_scores0"][()]
+        kp0, kp1 = f["a.png/keypoints"][()], f["b.png/keypoints"][()]
+        ok = m0 >= 0
+        assert ok.sum() > 50 and np.all((s0[ok] > 0) & (s0[ok] <= 1)) and np.all(s0[~ok] == 0)
+        err = np.linalg.norm(kp0[ok] + np.float32([6, -4]) - kp1[m0[ok]], axis=1)
+        assert np.mean(err <= 3) > 0.8

@@ -2,8 +2,15 @@
 
 features.h5: one group per image, named by its path relative to the image folder (``/`` makes nested groups, as
 hloc's ``extract_features`` does), with ``keypoints (N, 2)`` float32 (pixel centres at integers, hloc's
-convention; hloc adds 0.5 when importing into COLMAP), ``descriptors (D, N)``, ``scores (N,)``,
-``image_size (2,)`` = (W, H).
+convention; hloc adds 0.5 when importing into COLMAP) with the attribute ``uncertainty`` (hloc's: the detection
+noise, 1 px, times the mean factor from the extracted image to the stored one), ``descriptors (D, N)``,
+``scores (N,)``, ``image_size (2,)`` = (W, H), and ``scales (N,)`` / ``oris (N,)`` (degrees) where the method's
+features carry them (hloc's AdaLAM matcher reads them).
+
+Rows that repeat a location with the same descriptor are written once (:func:`unique_rows`): OpenCV's SIFT
+reports a location once per dominant orientation, so an orientation-free descriptor (CAPS, DISK, ALIKED, ...) at
+SIFT keypoints would give identical rows whose ties a matcher breaks at random. SIFT's own descriptors differ per
+orientation, so SIFT keeps all its keypoints, as hloc's and COLMAP's SIFT do.
 
 matches.h5: one group per pair named by hloc's ``names_to_pair``: each name with ``/`` replaced by ``-``,
 joined by the separator. Current hloc writes ``/`` (nested groups) and its ``find_pair`` also accepts the older
@@ -23,10 +30,10 @@ import h5py
 import numpy as np
 from tqdm import tqdm
 
-from capslight.features.matching import mutual_nn_match
-from capslight.image import list_images, read_image
+from capslight.features.matchers import match_features
+from capslight.image import list_images, read_image, resize_longer_side
 
-__all__ = ["names_to_pair", "read_image_pairs", "write_features", "write_matches", "export", "main"]
+__all__ = ["names_to_pair", "read_image_pairs", "unique_rows", "write_features", "write_matches", "export", "main"]
 
 
 def names_to_pair(name0: str, name1: str, separator: str = "/") -> str:
@@ -51,13 +58,37 @@ def read_image_pairs(path: str | Path) -> list[tuple[str, str]]:
     return pairs
 
 
-def write_features(path: str | Path, name: str, feats: dict[str, np.ndarray]) -> None:
+def unique_rows(feats: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``feats`` without the rows that repeat an earlier row's location (to 0.01 px) and descriptor; every
+    per-keypoint array (first dimension N) is subset alike, the first (strongest) row of each kept."""
+    xy = np.asarray(feats["keypoints"], np.float32).reshape(-1, 2)
+    n = len(xy)
+    if n < 2:
+        return feats
+    desc = np.asarray(feats["descriptors"]).reshape(n, -1)
+    loc = np.round(xy.astype(np.float64), 2)
+    # one key per (location, descriptor): rows equal in both are duplicates, equal locations alone are not
+    rows = np.concatenate([loc.view(np.uint8).reshape(n, -1), np.ascontiguousarray(desc).view(np.uint8).reshape(n, -1)],
+                          axis=1)
+    _, first = np.unique(rows, axis=0, return_index=True)
+    if len(first) == n:
+        return feats
+    keep = np.sort(first)
+    return {k: (v[keep] if isinstance(v, np.ndarray) and v.ndim >= 1 and len(v) == n and k != "image_hw" else v)
+            for k, v in feats.items()}
+
+
+def write_features(path: str | Path, name: str, feats: dict[str, np.ndarray], uncertainty: float = 1.0) -> None:
     """Add (or replace) one image's group in an hloc ``features.h5``."""
     with h5py.File(path, "a") as f:
         if name in f:
             del f[name]
         g = f.create_group(name)
         g.create_dataset("keypoints", data=np.asarray(feats["keypoints"], np.float32))
+        g["keypoints"].attrs["uncertainty"] = float(uncertainty)
+        for key in ("scales", "oris"):
+            if key in feats:
+                g.create_dataset(key, data=np.asarray(feats[key], np.float32))
         g.create_dataset("descriptors", data=np.ascontiguousarray(np.asarray(feats["descriptors"]).T))
         g.create_dataset("scores", data=np.asarray(feats["scores"], np.float32))
         h, w = (int(v) for v in feats["image_hw"])
@@ -120,8 +151,9 @@ def export(image_dir: str | Path, features_path: str | Path, method, *, names: l
     feats = {}
     with _partial(features_path) as tmp:
         for n in tqdm(names, desc=f"extract/{method.name}", disable=not progress):
-            feats[n] = method.extract(read_image(image_dir / n))
-            write_features(tmp, n, feats[n])
+            image = read_image(image_dir / n)
+            feats[n] = unique_rows(method.extract(image))
+            write_features(tmp, n, feats[n], _uncertainty(method, image))
     out = {"features": str(features_path), "num_images": len(names)}
     if pairs:
         with _partial(matches_path) as tmp:
@@ -129,10 +161,17 @@ def export(image_dir: str | Path, features_path: str | Path, method, *, names: l
                 for n in (a, b):
                     if n not in feats:
                         raise ValueError(f"{pairs_path}: pair ({a}, {b}) names {n!r}, which was not extracted")
-                m = mutual_nn_match(feats[a]["descriptors"], feats[b]["descriptors"], **dict(match_kwargs or {}))
+                m = match_features(feats[a], feats[b], match_kwargs, method)
                 write_matches(tmp, a, b, m.indices, m.scores(), len(feats[a]["keypoints"]), separator)
         out.update(matches=str(matches_path), num_pairs=len(pairs))
     return out
+
+
+def _uncertainty(method, image: np.ndarray) -> float:
+    # hloc's keypoint uncertainty: 1 px of detection noise in the extracted image, in the stored image's pixels
+    resize = getattr(getattr(method, "cfg", None), "resize", None)
+    sx, sy = resize_longer_side(image, resize)[1]
+    return float((1.0 / sx + 1.0 / sy) / 2.0)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -152,6 +191,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--pairs", default=None, help="hloc pairs list (name0 name1 per line)")
     ap.add_argument("--matches", default=None, help="matches.h5 to write (with --pairs)")
     ap.add_argument("--ratio", type=float, default=None, help="ratio test (default: none, mutual NN only)")
+    ap.add_argument("--matcher", default="mnn", choices=["mnn", "lightglue"],
+                    help="mutual NN (with --ratio) or LightGlue (--method disk|aliked; scores are its confidences)")
     ap.add_argument("--pair-separator", default="/", choices=["/", "_"],
                     help="hloc pair naming: '/' (current hloc) or '_' (names_to_pair_old)")
     a = ap.parse_args(argv)
@@ -164,7 +205,8 @@ def main(argv: list[str] | None = None) -> None:
     opts = {k: v for k, v in opts.items() if v is not None or k == "resize"}
     method = build_method(a.method, **opts)
     out = export(a.images, a.output, method, pairs_path=a.pairs, matches_path=a.matches,
-                 match_kwargs={"ratio": a.ratio}, separator=a.pair_separator)
+                 match_kwargs={"ratio": a.ratio} if a.matcher == "mnn" else {"name": a.matcher},
+                 separator=a.pair_separator)
     print(out)
 
 
