@@ -33,6 +33,8 @@ TINY = [
     "logger=csv",
     "evaluation.max_pairs=2",
     "evaluation.num_keypoints=128",
+    "evaluation.curve_pairs=2",
+    "evaluation.curve_num_keypoints=128",
 ]
 
 
@@ -120,6 +122,28 @@ def test_a_short_run_learns_and_saves_the_final_state(tmp_path, tiny_synth):
     assert final.keys() == got.keys() and all(torch.equal(final[k], got[k].cpu()) for k in final)
     best_sd = torch.load(best, map_location="cpu", weights_only=True)["state_dict"]
     assert any(not torch.equal(best_sd[k], ck["state_dict"][k]) for k in best_sd if "weight" in k)
+    # the learning curve: a point at step 0, every validation interval and the end, SIFT once, in every logger
+    curve = saved["learning_curve"]
+    assert [p["step"] for p in curve["points"]] == [0, 4, 8, 10]
+    png = tmp_path / "learning_curve.png"
+    assert png.stat().st_size > 0 and curve["png"] == str(png)
+    assert curve["points"][0]["fine_window_hit"] is None and 0 <= curve["points"][-1]["fine_window_hit"] <= 1
+    assert _csv_steps(tmp_path, "curve/caps_mma@3") == {p["step"]: pytest.approx(p["caps"]["mma@3"])
+                                                         for p in curve["points"]}
+    sift = _csv_steps(tmp_path, "curve/sift_mma@3")
+    assert sorted(sift) == [0, 4, 8, 10] and set(sift.values()) == {float(curve["sift"]["mma@3"])}
+    hits = _csv_steps(tmp_path, "train/fine_window_hit")
+    assert sorted(hits) == list(range(10)) and all(0 <= h <= 1 for h in hits.values())
+    val_hits = _csv_steps(tmp_path, "val/fine_window_hit")  # (Lightning logs the step-4 validation at step 3)
+    assert len(val_hits) == 2 and all(0 <= h <= 1 for h in val_hits.values())
+    # the curve's point is the evaluation protocol of the post-training evaluation on the val pairs
+    from capslight.benchmarks.shards import evaluate_shards
+    from capslight.features.caps_method import CapsMethod
+
+    direct = evaluate_shards(sorted((tiny_synth / "val").glob("*.h5")), {"caps": CapsMethod(caps=caps)},
+                             max_pairs=2, num_keypoints=128, thresholds=(1, 3, 5), progress=False)
+    assert direct["methods"]["caps"]["mma"] == pytest.approx([curve["points"][-1]["caps"][f"mma@{t}"]
+                                                              for t in (1, 3, 5)])
 
 
 def test_evaluation_has_coarse_and_fine_rows_by_default(tmp_path, tiny_synth):
@@ -184,6 +208,50 @@ def test_resume_matches_uninterrupted_run(tmp_path, tiny_synth):
     assert c["global_step"] == 6
     wc = _weights(tmp_path / "c/checkpoints/last.ckpt")
     assert any(not torch.equal(wa[k], wc[k]) for k in wa if wa[k].is_floating_point())
+
+
+def test_levers_on_resume_bit_identically_and_the_checkpoint_holds_the_ema(tmp_path, tiny_synth):
+    """EMA + warm-up/cosine + window curriculum: 6 steps equal 3 steps + a resume of 3 (the EMA, the trained
+    weights and the EMA's update count travel in the checkpoint); the checkpoint's net.* are the EMA, what
+    CAPS.from_checkpoint loads; the logged lr is the closed form."""
+    from capslight import CAPS
+    from capslight.training.levers import lr_factor
+
+    common = ["trainer.precision=32-true", "trainer.val_check_interval=100", "callbacks.every_n_train_steps=1",
+              "trainer.log_every_n_steps=1", "optim.lr=1e-3", "optim.ema_decay=0.9", "optim.schedule=cosine",
+              "optim.warmup_steps=2", "curriculum.window_frac_start=0.5", "curriculum.steps=4",
+              "evaluation.enabled=false", "trainer.max_steps=6"]
+    _train(tmp_path / "a", tiny_synth, common)
+    # stopped after the first epoch (4 batches), with the same max_steps: the cosine has the same horizon
+    assert _train(tmp_path / "b", tiny_synth, [*common, "trainer.max_epochs=1"])["global_step"] == 4
+    b_ckpt = tmp_path / "b/checkpoints/last.ckpt"
+    _train(tmp_path / "b2", tiny_synth, [*common, f"ckpt_path={b_ckpt}"])
+    a = torch.load(tmp_path / "a/checkpoints/last.ckpt", map_location="cpu", weights_only=True)
+    b = torch.load(tmp_path / "b2/checkpoints/last.ckpt", map_location="cpu", weights_only=True)
+    assert a["state_dict"].keys() == b["state_dict"].keys() and a["ema_updates"] == b["ema_updates"] == 6
+    for k in a["state_dict"]:
+        assert torch.equal(a["state_dict"][k], b["state_dict"][k]), k
+    sd = a["state_dict"]
+    net = {k for k in sd if k.startswith("net.")}
+    assert {"train_" + k for k in net} == {k for k in sd if k.startswith("train_net.")} and not any(
+        k.startswith("ema_net.") for k in sd)
+    assert any(not torch.equal(sd[k], sd["train_" + k]) for k in net if sd[k].is_floating_point())
+    caps = CAPS.from_checkpoint(tmp_path / "a/checkpoints/last.ckpt", device="cpu")
+    got = caps.net.state_dict()
+    assert all(torch.equal(sd["net." + k], v) for k, v in got.items())
+    o = _cfg(tmp_path / "x", tiny_synth, common).optim
+    lrs = _csv_steps(tmp_path / "a", "lr-Adam")
+    assert lrs == {s: pytest.approx(1e-3 * lr_factor(s, o, 6), rel=1e-6, abs=1e-12) for s in range(6)}
+    assert _csv_steps(tmp_path / "b2", "lr-Adam") == pytest.approx(lrs)
+    # a resume that lengthens the run follows the cosine of its own max_steps from the first resumed step
+    _train(tmp_path / "b3", tiny_synth, [*common, "trainer.max_steps=8", f"ckpt_path={b_ckpt}"])
+    lr8 = _csv_steps(tmp_path / "b3", "lr-Adam")
+    assert {s: lr8[s] for s in (4, 5, 6, 7)} == {s: pytest.approx(1e-3 * lr_factor(s, o, 8), rel=1e-6)
+                                                 for s in (4, 5, 6, 7)}
+    # a run without the EMA refuses to resume the EMA checkpoint (it would silently drop the average)
+    with pytest.raises(ValueError, match="optim.ema_decay=null"):
+        _train(tmp_path / "c", tiny_synth, [*common, "optim.ema_decay=null", "resume_allow_config_change=[optim]",
+                                            f"ckpt_path={b_ckpt}"])
 
 
 def test_resume_refuses_a_changed_config_and_never_writes_into_another_run(tmp_path, tiny_synth):

@@ -175,6 +175,22 @@ class OptimConfig:
     weight_decay: float = 0.0
     lr_step: int = 80_000  # StepLR step in optimizer steps (the reference halves every 80k iterations)
     lr_gamma: float = 0.5
+    # Training levers of issue 10, off by default (capslight.training.levers has the closed forms):
+    schedule: str = "step"  # step: x lr_gamma every lr_step steps | cosine: down to min_lr_frac * lr at max_steps
+    warmup_steps: int = 0  # linear warm-up: step s < warmup_steps runs at lr * (s + 1) / warmup_steps
+    min_lr_frac: float = 0.0  # schedule=cosine: the final lr as a fraction of lr
+    # null: off | d in (0, 1): an exponential moving average of the weights (decay min(d, (1 + k) / (10 + k)) at
+    # the k-th update), used for validation, the learning curve, the post-training evaluation and as the
+    # checkpoint's `net.*` weights (CAPS.from_checkpoint); the trained weights travel beside them for a resume.
+    ema_decay: float | None = None
+
+
+@dataclass
+class CurriculumConfig:
+    """A fine-window curriculum (issue 10): wide early, ``model.matching.window_frac`` (the paper's 1/8) later."""
+
+    window_frac_start: float | None = None  # null: off | the window_frac of step 0, linearly to the model's ...
+    steps: int = 0  # ... at this step (and after it); validation always uses the model's window_frac
 
 
 @dataclass
@@ -209,6 +225,12 @@ class LoggerConfig:
     figure_every_n_steps: int = 500  # correspondence/epipolar-line figure (paper Figs. 1-2)
 
 
+# `logger.name` -> the loggers it makes (capslight.training.builders builds them). A CSV copy of every metric
+# always, so results never depend on a dashboard.
+LOGGER_SETS: dict[str, tuple[str, ...]] = {
+    "wandb": ("wandb", "csv"), "tensorboard": ("tensorboard", "csv"), "csv": ("csv",), "none": ()}
+
+
 @dataclass
 class CallbacksConfig:
     checkpoint_monitor: str = "val/epipolar_px"
@@ -236,6 +258,12 @@ class EvalAfterTrainConfig:
     # also rows for the coarse-only and fine-only descriptors (caps[coarse], caps[fine]): what each level adds
     # (on by default: on a short CPU run the two levels are far from equally trained)
     per_level: bool = True
+    # The learning curve (training/curve.py): validation MMA at SIFT keypoints of the current (EMA) weights every
+    # N steps, with SIFT's value, logged as curve/* and drawn in learning_curve.png. null: the validation
+    # interval (when it is a step count; else the steps between validations); 0: off.
+    curve_every_n_steps: int | None = None
+    curve_pairs: int = 20  # the first pairs of the val split (with depth)
+    curve_num_keypoints: int = 512
 
 
 @dataclass
@@ -247,6 +275,7 @@ class TrainConfig:
     ablation: AblationConfig = field(default_factory=AblationConfig)
     data: DataConfig = field(default_factory=DataConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     callbacks: CallbacksConfig = field(default_factory=CallbacksConfig)
@@ -322,6 +351,7 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
         errors.append(f"optim.lr={c.optim.lr} must be > 0")
     if c.optim.lr_step <= 0 or not 0 < c.optim.lr_gamma <= 1:
         errors.append(f"optim.lr_step={c.optim.lr_step} must be > 0 and optim.lr_gamma={c.optim.lr_gamma} in (0, 1]")
+    errors += _lever_errors(c)
     size = list(c.data.image_size)
     if len(size) != 2:
         errors.append(f"data.image_size={size} must be [H, W] (two values: height, width)")
@@ -346,14 +376,46 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
         errors.append(f"data.sift_fraction={c.data.sift_fraction} must be in [0, 1]")
     if c.data.batch_size <= 0:
         errors.append(f"data.batch_size={c.data.batch_size} must be > 0")
-    if c.logger.name not in ("wandb", "csv", "tensorboard", "none"):
-        errors.append(f"logger.name={c.logger.name!r} is not wandb|csv|tensorboard|none")
+    if c.logger.name not in LOGGER_SETS:
+        errors.append(f"logger.name={c.logger.name!r} is not {'|'.join(LOGGER_SETS)}")
     fine_hw = (h // 4, w // 4)
     win = max(1, round(min(fine_hw) * c.model.matching.window_frac))
     if win > min(fine_hw):
         errors.append(f"fine window {win} is larger than the fine map {fine_hw}")
     if errors:
         raise ValueError("invalid config:\n  " + "\n  ".join(errors))
+
+
+def _lever_errors(c: Any) -> list[str]:
+    """The training levers of issue 10 (lr schedule, EMA, window curriculum) and the learning curve."""
+    errors = []
+    o = c.optim
+    if o.schedule not in ("step", "cosine"):
+        errors.append(f"optim.schedule={o.schedule!r} is not step|cosine")
+    elif o.schedule == "cosine" and c.trainer.max_steps < 1:
+        errors.append(f"optim.schedule=cosine decays to trainer.max_steps, which is {c.trainer.max_steps}: set it")
+    if o.warmup_steps < 0:
+        errors.append(f"optim.warmup_steps={o.warmup_steps} must be >= 0")
+    if not 0 <= o.min_lr_frac <= 1:
+        errors.append(f"optim.min_lr_frac={o.min_lr_frac} must be in [0, 1]")
+    if o.ema_decay is not None and not 0 < o.ema_decay < 1:
+        errors.append(f"optim.ema_decay={o.ema_decay} must be in (0, 1) or null")
+    cur = cfg_get(c, "curriculum")
+    if cur is not None and cur.window_frac_start is not None:
+        if not 0 < cur.window_frac_start <= 1:
+            errors.append(f"curriculum.window_frac_start={cur.window_frac_start} must be in (0, 1] or null")
+        if cur.steps < 1:
+            errors.append(f"curriculum.steps={cur.steps} must be >= 1 when curriculum.window_frac_start is set")
+        if not c.model.coarse_to_fine:
+            errors.append("curriculum.window_frac_start: a single-scale net (model.coarse_to_fine=false) has no "
+                          "fine window")
+    e = c.evaluation
+    if e.curve_every_n_steps is not None and e.curve_every_n_steps < 0:
+        errors.append(f"evaluation.curve_every_n_steps={e.curve_every_n_steps} must be >= 0 (0: off) or null")
+    if e.curve_pairs < 1 or e.curve_num_keypoints < 8:
+        errors.append(f"evaluation.curve_pairs={e.curve_pairs} must be >= 1 and evaluation.curve_num_keypoints="
+                      f"{e.curve_num_keypoints} >= 8")
+    return errors
 
 
 def _trainer_errors(t: Any) -> list[str]:
@@ -430,7 +492,8 @@ def _reference_switch_errors(c: Any) -> list[str]:
 
 __all__ = [
     "BackboneConfig", "MatchingConfig", "ModelConfig", "TermsConfig", "SupervisionConfig", "AblationConfig",
-    "DataConfig", "ColorJitterConfig", "OptimConfig", "TrainerConfig", "LoggerConfig", "CallbacksConfig", "PathsConfig",
+    "DataConfig", "ColorJitterConfig", "OptimConfig", "CurriculumConfig", "TrainerConfig", "LoggerConfig",
+    "CallbacksConfig", "PathsConfig",
     "EvalAfterTrainConfig", "TrainConfig", "cfg_get", "register_configs", "validate", "MISSING", "TERM_NAMES",
-    "conf_search_path",
+    "conf_search_path", "LOGGER_SETS",
 ]

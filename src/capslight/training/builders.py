@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from capslight.config import LOGGER_SETS  # `logger.name` -> the loggers it makes (one list, validate() checks it)
+
 __all__ = ["LOGGERS", "LOGGER_SETS", "CALLBACKS", "build_loggers", "build_callbacks"]
+
+log = logging.getLogger(__name__)
 
 
 def _run_name(cfg: DictConfig) -> str:
@@ -42,9 +47,6 @@ def _tensorboard(cfg: DictConfig, run_dir: Path, resumed_from: Path | None):
 
 LOGGERS: dict[str, Callable[[DictConfig, Path, Path | None], Any]] = {
     "wandb": _wandb, "csv": _csv, "tensorboard": _tensorboard}
-# `logger.name` -> the loggers it makes. A CSV copy of every metric always, so results never depend on a dashboard.
-LOGGER_SETS: dict[str, tuple[str, ...]] = {
-    "wandb": ("wandb", "csv"), "tensorboard": ("tensorboard", "csv"), "csv": ("csv",), "none": ()}
 
 
 def build_loggers(cfg: DictConfig, run_dir: Path, resumed_from: Path | None = None) -> list[Any]:
@@ -94,6 +96,28 @@ def _lr_monitor(cfg: DictConfig, run_dir: Path):
     return LearningRateMonitor(logging_interval="step")
 
 
+def _learning_curve(cfg: DictConfig, run_dir: Path):
+    import glob
+
+    from capslight.training.curve import LearningCurve
+
+    e = cfg.evaluation
+    return LearningCurve(sorted(glob.glob(cfg.data.val_shards)), run_dir / "learning_curve.png",
+                         e.curve_every_n_steps, num_pairs=e.curve_pairs, num_keypoints=e.curve_num_keypoints,
+                         title=f"{cfg.experiment_name}: {cfg.supervision.name}, {cfg.ablation.name}, seed {cfg.seed}")
+
+
+def _curve_enabled(cfg: DictConfig) -> bool:
+    import glob
+
+    if cfg.evaluation.curve_every_n_steps == 0 or cfg.trainer.fast_dev_run or not cfg.train:
+        return False
+    if not glob.glob(cfg.data.val_shards):
+        log.warning("no val shards match data.val_shards=%s: no learning curve", cfg.data.val_shards)
+        return False
+    return True
+
+
 def _always(cfg: DictConfig) -> bool:
     return True
 
@@ -101,6 +125,8 @@ def _always(cfg: DictConfig) -> bool:
 # (build, enabled): the callbacks of a run, in this order.
 CALLBACKS: dict[str, tuple[Callable[[DictConfig, Path], Any], Callable[[DictConfig], bool]]] = {
     "checkpoint": (_checkpoint, _always),
+    # before final_checkpoint: the curve's last point is in last.ckpt
+    "learning_curve": (_learning_curve, _curve_enabled),
     # last.ckpt = the state at the end of fit (ModelCheckpoint's save_last writes it only with a new best)
     "final_checkpoint": (_final_checkpoint, lambda cfg: cfg.callbacks.save_last),
     "figures": (_figures, _always),

@@ -24,10 +24,18 @@ class NonFiniteLossError(RuntimeError):
 
 
 class CAPSModule(L.LightningModule):
-    """Network + loss of ``cfg.supervision`` + Adam with step decay.
+    """Network + loss of ``cfg.supervision`` + Adam with step decay (or warm-up and cosine decay).
 
     ``cfg`` is the whole resolved training config; it is stored as plain containers in the checkpoint's
     ``hyper_parameters["cfg"]`` so that a weights-only ``torch.load`` can rebuild the network.
+
+    With ``optim.ema_decay`` the module keeps ``ema_net``, an exponential moving average of ``net``
+    (:mod:`capslight.training.levers`). The choice: the EMA is *the* model of the run. Validation (and so the
+    best-checkpoint choice), the learning curve and the post-training evaluation use it, and a checkpoint's
+    ``state_dict`` holds it as ``net.*`` (what ``CAPS.from_checkpoint`` and ``init_from`` read), with the weights the
+    optimizer trains beside it as ``train_net.*``; :meth:`on_load_checkpoint` swaps them back on a resume, which
+    continues both bit-identically. ``curriculum.window_frac_start`` widens the fine window of the training steps
+    (validation uses ``model.matching.window_frac``).
     """
 
     def __init__(self, cfg: DictConfig | dict):
@@ -45,12 +53,34 @@ class CAPSModule(L.LightningModule):
         self.nonfinite_total = 0
         self._nonfinite_run: list[str] = []
         self.max_consecutive_nonfinite = int(c.callbacks.max_consecutive_nonfinite)
+        self.ema_decay = c.optim.get("ema_decay")
+        self.ema_net = None
+        if self.ema_decay is not None:
+            import copy
+
+            self.ema_net = copy.deepcopy(self.net).requires_grad_(False)
+        self.ema_updates = 0  # the k of the EMA's decay warm-up (in the checkpoint: a resume continues it)
+        self._ema_restored = False
+        self._ema_seen_step = 0
+        self._window_hits = [0, 0]  # fine-window hits, queries since the learning curve last read them
+
+    @property
+    def eval_net(self) -> torch.nn.Module:
+        """The network validation and evaluation use: the EMA when there is one, else ``net``."""
+        return self.ema_net if self.ema_net is not None else self.net
+
+    def take_window_hit_rate(self) -> float | None:
+        """The fraction of training queries whose true match was inside the fine window since the last call."""
+        hit, n = self._window_hits
+        self._window_hits = [0, 0]
+        return hit / n if n else None
 
     def logged_metrics(self) -> set[str]:
         """Every metric name this module logs (``train/...``, ``val/...``), for checking a monitor up front."""
         loss = self._loss_keys
         val = {f"val/{k}" for k in loss} | {"val/epipolar_px"} | {f"val/pck@{t:g}px" for t in PCK_THRESHOLDS}
-        return {f"train/{k}" for k in loss} | {"train/nonfinite_steps"} | val
+        hits = {"train/fine_window_hit", "val/fine_window_hit"} if self.net.coarse_to_fine else set()
+        return {f"train/{k}" for k in loss} | {"train/nonfinite_steps"} | val | hits
 
     def check_monitor(self, monitor: str | None) -> None:
         """Raise ``ValueError`` naming ``callbacks.checkpoint_monitor`` when the module never logs ``monitor``."""
@@ -76,8 +106,84 @@ class CAPSModule(L.LightningModule):
         epoch_loop = self.trainer.fit_loop.epoch_loop
         if epoch_loop._batches_that_stepped != self.trainer.global_step:
             epoch_loop._batches_that_stepped = self.trainer.global_step
+        cur = self.c.get("curriculum")
+        if cur is not None and cur.window_frac_start is not None:
+            from capslight.training.levers import set_window_frac, window_frac_at
+
+            set_window_frac(self.net, window_frac_at(self.trainer.global_step, cur.window_frac_start,
+                                                     self.c.model.matching.window_frac, cur.steps))
+
+    def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:
+        # One EMA update per optimizer step (not per batch: gradient accumulation, skipped non-finite steps).
+        if self.ema_net is None or self.trainer.global_step == self._ema_seen_step:
+            return
+        from capslight.training.levers import ema_decay_at, ema_update
+
+        self._ema_seen_step = self.trainer.global_step
+        self.ema_updates += 1
+        ema_update(self.ema_net, self.net, ema_decay_at(self.ema_updates, self.ema_decay))
+
+    def on_fit_start(self) -> None:
+        self._ema_seen_step = self.trainer.global_step
+        if self.ema_net is not None and not self._ema_restored:
+            # the EMA starts at the weights training starts from (after init_from, which sets net's)
+            self.ema_net.load_state_dict(self.net.state_dict())
+
+    def on_validation_start(self) -> None:
+        from capslight.training.levers import set_window_frac
+
+        # validation (and the checkpoint it chooses) at the model's own window, whatever the curriculum
+        set_window_frac(self.eval_net, float(self.c.model.matching.window_frac))
+
+    # A checkpoint's net.* are the EMA weights (the run's model, class docstring); train_net.* the trained ones.
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        if self.ema_net is None:
+            return
+        sd = checkpoint["state_dict"]
+        for k in [k for k in sd if k.startswith("net.")]:
+            sd["train_" + k] = sd[k]
+            sd[k] = sd.pop("ema_" + k)
+        checkpoint["ema_updates"] = self.ema_updates
+
+    def load_state_dict(self, state_dict, strict: bool = True, **kwargs):
+        """Also reads the checkpoint layout of an EMA run (``net.*`` the EMA, ``train_net.*`` the trained
+        weights): into ``ema_net`` and ``net`` with an EMA, else its ``net.*`` (the run's model) into ``net``."""
+        if any(k.startswith("train_net.") for k in state_dict):
+            if self.ema_net is not None:
+                state_dict = {("ema_" + k if k.startswith("net.") else k[len("train_"):] if k.startswith(
+                    "train_net.") else k): v for k, v in state_dict.items()}
+            else:
+                state_dict = {k: v for k, v in state_dict.items() if not k.startswith("train_net.")}
+        return super().load_state_dict(state_dict, strict=strict, **kwargs)
+
+    def use_ema_weights(self) -> None:
+        """Put the EMA into ``net`` and drop the average (after training: evaluate and export the run's model)."""
+        if self.ema_net is not None:
+            self.net.load_state_dict(self.ema_net.state_dict())
+            self.ema_net = None
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        # (load_state_dict, which Lightning calls next, puts the two sets of weights where they belong)
+        sd = checkpoint["state_dict"]
+        if self.ema_net is None:
+            if any(k.startswith("train_net.") for k in sd):
+                raise ValueError("the checkpoint holds EMA weights (optim.ema_decay was set) but this run has "
+                                 "optim.ema_decay=null: resume with the checkpoint's optim.ema_decay")
+            return
+        if not any(k.startswith("train_net.") for k in sd):
+            raise ValueError(f"optim.ema_decay={self.ema_decay}: the checkpoint has no EMA weights (it was trained "
+                             "with optim.ema_decay=null); start the EMA with init_from=<checkpoint> instead")
+        self.ema_updates = int(checkpoint.get("ema_updates", 0))
+        self._ema_restored = True
 
     def on_train_start(self) -> None:
+        # A LambdaLR sets the lr only when it steps: after a resume the optimizer would run its first step at the
+        # lr the checkpoint saved, which was computed for the old run's trainer.max_steps (cosine). Set it for
+        # this run's schedule (the same value when nothing changed).
+        sched = self.lr_schedulers()
+        if isinstance(sched, torch.optim.lr_scheduler.LambdaLR):
+            for g, base, fn in zip(sched.optimizer.param_groups, sched.base_lrs, sched.lr_lambdas, strict=True):
+                g["lr"] = base * fn(sched.last_epoch)
         # Let a resumable train loader report the trainer's own progress (not its prefetch position) at save time.
         loaders = self.trainer.train_dataloader
         for dl in loaders if isinstance(loaders, list | tuple) else [loaders]:
@@ -116,6 +222,7 @@ class CAPSModule(L.LightningModule):
         for k, v in losses.items():
             self.log(f"train/{k}", v.detach().float(), batch_size=bs, prog_bar=(k == "total"))
         self.log("train/nonfinite_steps", float(self.nonfinite_total), batch_size=bs)
+        self._log_window_hits("train", batch, out, self.net, bs)
         # Kept for the figure callback; detached so the graph is freed.
         self._last_train = (batch, {"xy1_f": out["xy1_f"].detach()})
         return total
@@ -141,8 +248,24 @@ class CAPSModule(L.LightningModule):
             res["gt_err_px"] = (xy1 - batch["gt1"].float()).norm(dim=-1)[gmask]
         return res
 
+    def _log_window_hits(self, split: str, batch: dict[str, Any], out: dict[str, Any], net, bs: int) -> None:
+        """``<split>/fine_window_hit``: the fraction of queries with ground truth whose true match lies inside
+        the fine window searched (what limits the fine level: outside it the fine loss cannot find the match)."""
+        from capslight.training.levers import fine_window_hits
+
+        if "gt1" not in batch:
+            return
+        hits = fine_window_hits(out, batch["gt1"], batch["gt_mask"] & batch["query_mask"], net.matcher)
+        if hits is None or not hits.numel():
+            return
+        if split == "train":
+            self._window_hits[0] += int(hits.sum())
+            self._window_hits[1] += int(hits.numel())
+        self.log(f"{split}/fine_window_hit", hits.float().mean(), batch_size=bs, sync_dist=split == "val")
+
     def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
-        out = self(batch)
+        net = self.eval_net
+        out = net(batch["image0"], batch["image1"], batch["query0"])
         losses = self.loss_fn(out, batch)
         bs = batch["image0"].shape[0]
         for k, v in losses.items():
@@ -155,12 +278,20 @@ class CAPSModule(L.LightningModule):
             for t in PCK_THRESHOLDS:
                 self.log(f"val/pck@{t:g}px", (err["gt_err_px"] <= t).float().mean() * 100, batch_size=bs,
                          sync_dist=True)
+        self._log_window_hits("val", batch, out, net, bs)
         if batch_idx == 0:
             self._last_val = (batch, {"xy1_f": out["xy1_f"].detach()})
 
     # ------------------------------------------------------------------------------------------- optimisation
     def configure_optimizers(self):
         o = self.c.optim
-        opt = torch.optim.Adam(self.parameters(), lr=o.lr, weight_decay=o.weight_decay)
-        sched = torch.optim.lr_scheduler.StepLR(opt, step_size=o.lr_step, gamma=o.lr_gamma)
+        params = [p for n, p in self.named_parameters() if not n.startswith("ema_net.")]
+        opt = torch.optim.Adam(params, lr=o.lr, weight_decay=o.weight_decay)
+        if o.get("schedule", "step") == "step" and not o.get("warmup_steps", 0):
+            sched = torch.optim.lr_scheduler.StepLR(opt, step_size=o.lr_step, gamma=o.lr_gamma)
+        else:  # warm-up and/or cosine: the closed form of capslight.training.levers.lr_factor
+            from capslight.training.levers import lr_factor
+
+            max_steps = int(self.c.trainer.max_steps)
+            sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, o, max_steps))
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step", "frequency": 1}}

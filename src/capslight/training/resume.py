@@ -34,7 +34,8 @@ RESUME_FREE_KEYS = (
     "trainer.num_sanity_val_steps", "data.num_workers", "callbacks.save_on_signal", "callbacks.every_n_train_steps",
 )
 # What a run writes into its folder; a folder holding any of these belongs to another run.
-RUN_OUTPUTS = ("results.json", "results.md", "evaluation.json", "checkpoints", "csv", "tb", "wandb", "figures")
+RUN_OUTPUTS = ("results.json", "results.md", "evaluation.json", "checkpoints", "csv", "tb", "wandb", "figures",
+               "learning_curve.png")
 
 
 class CheckpointError(RuntimeError):

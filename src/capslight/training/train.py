@@ -101,6 +101,11 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     results["best_checkpoint"] = best or None
     last = run_dir / "checkpoints" / "last.ckpt"
     results["last_checkpoint"] = str(last) if last.is_file() else None
+    curve = next((cb for cb in callbacks if type(cb).__name__ == "LearningCurve"), None)
+    if curve is not None and curve.points:
+        results["learning_curve"] = {"png": str(curve.out_png), "sift": curve.sift, "points": curve.points,
+                                     "seconds": round(curve.seconds, 1)}
+    module.use_ema_weights()  # with optim.ema_decay: the EMA is the model evaluated (CAPSModule's docstring)
 
     # A run stopped by a signal is being pre-empted: save what it has and leave quickly (no evaluation).
     if cfg.evaluation.enabled and trainer.is_global_zero and not cfg.trainer.fast_dev_run and signum is None:
@@ -137,6 +142,8 @@ def _say_where(run_dir: Path, results: dict[str, Any]) -> None:
     lines.append(f"[capslight] results:       {run_dir / 'results.json'}")
     if (run_dir / "results.md").exists():
         lines.append(f"[capslight] table:         {run_dir / 'results.md'}")
+    if (run_dir / "learning_curve.png").exists():
+        lines.append(f"[capslight] learning curve: {run_dir / 'learning_curve.png'}")
     if (run_dir / "figures").exists():
         lines.append(f"[capslight] figures:       {run_dir / 'figures'}")
     if (run_dir / "wandb").exists():

@@ -1,0 +1,105 @@
+"""Training levers of issue 10, each off by default: the lr schedule (warm-up, cosine decay), an exponential moving
+average (EMA) of the weights, a fine-window curriculum; and the fine-window hit rate the run logs.
+
+The closed forms (``s`` the optimizer step, from 0; ``W = optim.warmup_steps``, ``T = trainer.max_steps``):
+
+* lr at step ``s`` = ``optim.lr * warmup(s) * decay(s)`` with ``warmup(s) = min(1, (s + 1) / W)`` (1 when
+  ``W = 0``) and ``decay(s) = lr_gamma ** (s // lr_step)`` (``schedule = step``) or, for ``schedule = cosine``,
+  ``m + (1 - m) (1 + cos(pi min(1, (s - W) / (T - W)))) / 2`` after the warm-up (1 during it; ``m =
+  optim.min_lr_frac``).
+* EMA after the k-th optimizer step (k = 1, 2, ...): ``e_k = d_k e_{k-1} + (1 - d_k) w_k``, ``e_0 = w_0`` (the
+  initial weights), ``d_k = min(optim.ema_decay, (1 + k) / (10 + k))`` (the usual warm-up of the decay, so that a
+  short run's average is not dominated by its random initial weights). Floating-point buffers (BatchNorm's running
+  statistics) are averaged the same way, integer ones (``num_batches_tracked``) copied.
+* window_frac at step ``s`` = ``start + (end - start) * min(1, s / curriculum.steps)`` with ``start =
+  curriculum.window_frac_start``, ``end = model.matching.window_frac``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+
+from capslight.geometry import image_to_feature
+from capslight.models.backbone import FINE_STRIDE
+from capslight.models.matching import window_origin, window_size
+
+__all__ = ["lr_factor", "ema_decay_at", "ema_update", "window_frac_at", "set_window_frac", "fine_window_hits"]
+
+
+def lr_factor(step: int, o: Any, max_steps: int) -> float:
+    """The lr multiplier at optimizer step ``step`` (module docstring) for an ``optim`` config ``o``."""
+    w = int(o.warmup_steps)
+    warm = min(1.0, (step + 1) / w) if w > 0 else 1.0
+    if o.schedule == "step":
+        return warm * o.lr_gamma ** (step // o.lr_step)
+    if step < w:
+        return warm
+    t = min(1.0, (step - w) / max(1, max_steps - w))
+    m = float(o.min_lr_frac)
+    return m + (1.0 - m) * 0.5 * (1.0 + math.cos(math.pi * t))
+
+
+def ema_decay_at(k: int, decay: float) -> float:
+    """The decay of the ``k``-th EMA update (k >= 1)."""
+    return min(float(decay), (1.0 + k) / (10.0 + k))
+
+
+@torch.no_grad()
+def ema_update(ema: torch.nn.Module, net: torch.nn.Module, decay: float) -> None:
+    """``ema <- decay * ema + (1 - decay) * net`` over parameters and floating-point buffers; other buffers
+    copied. The two modules have the same structure."""
+    e_state, n_state = ema.state_dict(keep_vars=True), net.state_dict(keep_vars=True)
+    for k, e in e_state.items():
+        n = n_state[k].detach()
+        if e.is_floating_point():
+            e.mul_(decay).add_(n.to(e.dtype), alpha=1.0 - decay)
+        else:
+            e.copy_(n)
+
+
+def window_frac_at(step: int, start: float | None, end: float, steps: int) -> float:
+    """The fine window fraction of the curriculum at ``step`` (``start`` None: no curriculum, ``end``)."""
+    if start is None:
+        return float(end)
+    return float(start) + (float(end) - float(start)) * min(1.0, step / max(1, steps))
+
+
+def set_window_frac(net: torch.nn.Module, frac: float) -> None:
+    """Make ``net`` (a ``CAPSNet``) search fine windows of ``frac`` of the fine map (the attribute its matcher
+    reads at every call; ``CAPSNet.window_frac`` mirrors it)."""
+    if not 0 < frac <= 1:
+        raise ValueError(f"window_frac={frac} must be in (0, 1]")
+    net.matcher.window_frac = float(frac)
+    net.window_frac = float(frac)
+
+
+@torch.no_grad()
+def fine_window_hits(out: dict[str, Any], gt1: torch.Tensor, mask: torch.Tensor, matcher: Any) -> torch.Tensor | None:
+    """Whether the true match ``gt1 (B, N, 2)`` of each query lies inside the fine window the network searched
+    (centred at ``out["center1_f"]``): ``(M,)`` bools for the ``mask (B, N)`` queries; None without a coarse level.
+
+    ``grid`` windows: the ``n x n`` cells from :func:`~capslight.models.matching.window_origin` (each cell covering
+    ``stride`` pixels around its centre); ``reference`` windows: ``+-window_frac * side * stride / 2`` around the
+    centre on each axis (the span of the authors' bilinear samples).
+    """
+    center = out.get("center1_f")
+    if center is None:
+        return None
+    hw = tuple(out["feats1"]["fine"].shape[-2:])
+    s = FINE_STRIDE
+    gt = gt1.float()
+    if getattr(matcher, "window_mode", "grid") == "reference":
+        f = matcher.window_frac
+        half = gt.new_tensor([f * hw[1] * s / 2, f * hw[0] * s / 2])
+        inside = ((gt - center.float()).abs() <= half).all(-1)
+    else:
+        n = window_size(hw, matcher.window_frac)
+        origin = window_origin(center, n, hw, s).float()
+        # cell u covers pixels [s u - 0.5, s u + s - 0.5): in cell units from the map's left/top edge, x maps to
+        # (x + 0.5) / s, inside the window when in [origin, origin + n)
+        uv = image_to_feature(gt, s) + 0.5
+        inside = ((uv >= origin) & (uv < origin + n)).all(-1)
+    return inside[mask]

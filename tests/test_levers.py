@@ -1,0 +1,157 @@
+"""The training levers of issue 10 against hand-computed values: the lr schedule, the EMA of the weights, the
+fine-window curriculum, the fine-window hit test (capslight.training.levers, CAPSModule)."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from capslight.config import register_configs, validate
+from capslight.models.matching import window_size
+from capslight.training.levers import (
+    ema_decay_at,
+    ema_update,
+    fine_window_hits,
+    lr_factor,
+    window_frac_at,
+)
+from tests.conftest import CONF_DIR
+
+register_configs()
+
+
+def _cfg(overrides):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="train",
+                       overrides=["logger=csv", "data.num_queries=32", "paths.output_dir=/tmp/unused", *overrides])
+
+
+def _lrs(overrides, n):
+    """The lr of optimizer steps 0..n of a CAPSModule built from the config (the scheduler stepped as Lightning
+    does, once per optimizer step)."""
+    from capslight.training.module import CAPSModule
+
+    cfg = _cfg(overrides)
+    validate(cfg)
+    conf = CAPSModule(cfg).configure_optimizers()
+    opt, sched = conf["optimizer"], conf["lr_scheduler"]["scheduler"]
+    out = []
+    for _ in range(n + 1):
+        out.append(opt.param_groups[0]["lr"])
+        opt.step()
+        sched.step()
+    return out, sched
+
+
+def test_default_schedule_is_the_step_decay():
+    lrs, sched = _lrs(["optim.lr_step=3"], 7)
+    assert type(sched).__name__ == "StepLR"
+    assert lrs == pytest.approx([1e-4] * 3 + [5e-5] * 3 + [2.5e-5] * 2, rel=1e-12)
+
+
+def test_warmup_and_cosine_match_the_closed_form():
+    lrs, _ = _lrs(["optim.lr=1e-3", "optim.schedule=cosine", "optim.warmup_steps=4", "trainer.max_steps=12"], 12)
+    # warm-up (s + 1) / 4, then (1 + cos(pi (s - 4) / 8)) / 2
+    hand = {0: 2.5e-4, 1: 5e-4, 2: 7.5e-4, 3: 1e-3, 4: 1e-3, 6: 1e-3 * (1 + math.sqrt(0.5)) / 2, 8: 5e-4,
+            10: 1e-3 * (1 - math.sqrt(0.5)) / 2, 12: 0.0}
+    for s, v in hand.items():
+        assert lrs[s] == pytest.approx(v, rel=1e-9, abs=1e-15), s
+    lrs, _ = _lrs(["optim.lr=1e-3", "optim.schedule=cosine", "optim.min_lr_frac=0.1", "trainer.max_steps=8"], 8)
+    assert [lrs[s] for s in (0, 4, 8)] == pytest.approx([1e-3, 5.5e-4, 1e-4], rel=1e-9)
+
+
+def test_warmup_with_the_step_decay():
+    lrs, _ = _lrs(["optim.lr=1e-3", "optim.warmup_steps=2", "optim.lr_step=5"], 10)
+    assert [lrs[s] for s in (0, 1, 4, 5, 9, 10)] == pytest.approx([5e-4, 1e-3, 1e-3, 5e-4, 5e-4, 2.5e-4], rel=1e-9)
+    o = SimpleNamespace(warmup_steps=0, schedule="step", lr_gamma=0.5, lr_step=5)
+    assert lr_factor(0, o, 10) == 1.0 and lr_factor(5, o, 10) == 0.5
+
+
+def test_ema_after_k_steps_is_the_hand_computed_average():
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(1, 1, bias=False), torch.nn.BatchNorm1d(1))
+    ema = torch.nn.Sequential(torch.nn.Linear(1, 1, bias=False), torch.nn.BatchNorm1d(1))
+    lin, bn = net[0].weight, net[1]
+    with torch.no_grad():
+        lin.fill_(1.0)
+    ema.load_state_dict(net.state_dict())  # e_0 = w_0
+    for k, w in enumerate((2.0, 4.0, 8.0), start=1):
+        with torch.no_grad():
+            lin.fill_(w)
+            bn.running_mean.fill_(10.0 * w)
+            bn.num_batches_tracked.fill_(k)
+        ema_update(ema, net, ema_decay_at(k, 0.5))
+    # d_1 = 2/11, d_2 = 3/12, d_3 = 4/13 (all below 0.5): e_1 = 2 - 2/11, e_2 = e_1/4 + 3, e_3 = 4/13 e_2 + 9/13 8
+    e1 = 2 - 2 / 11
+    e2 = e1 / 4 + 3
+    e3 = 4 / 13 * e2 + 9 / 13 * 8
+    assert ema[0].weight.item() == pytest.approx(e3, rel=1e-6)
+    # BatchNorm's running mean (running_mean = 10 w, from e_0 = 0) is averaged, num_batches_tracked copied
+    m1 = 2 / 11 * 0 + 9 / 11 * 20
+    m2 = m1 / 4 + 0.75 * 40
+    assert ema[1].running_mean.item() == pytest.approx(4 / 13 * m2 + 9 / 13 * 80, rel=1e-6)
+    assert ema[1].num_batches_tracked.item() == 3
+    assert ema_decay_at(10_000, 0.999) == 0.999 and ema_decay_at(1000, 0.999) == pytest.approx(1001 / 1010)
+    assert ema_decay_at(1, 0.999) == pytest.approx(2 / 11)
+
+
+def test_curriculum_window_at_given_steps():
+    # 240x320 input: a 60x80 fine map; from 1/2 to the paper's 1/8 over 100 steps
+    sizes = {s: window_size((60, 80), window_frac_at(s, 0.5, 0.125, 100)) for s in (0, 50, 100, 200)}
+    assert sizes == {0: 30, 50: 18, 100: 8, 200: 8}  # 30, 18.75 -> 18, 7.5 -> 8 (even sizes)
+    assert window_frac_at(7, None, 0.125, 100) == 0.125
+
+
+def test_the_module_sets_the_curriculum_window_and_validates_at_the_models():
+    from capslight.training.module import CAPSModule
+
+    cfg = _cfg(["curriculum.window_frac_start=0.5", "curriculum.steps=100"])
+    validate(cfg)
+    m = CAPSModule(cfg)
+    for step, frac in ((0, 0.5), (50, 0.3125), (100, 0.125), (150, 0.125)):
+        m._trainer = SimpleNamespace(global_step=step, fit_loop=SimpleNamespace(
+            epoch_loop=SimpleNamespace(_batches_that_stepped=step)))
+        m.on_train_batch_start(None, 0)
+        assert m.net.matcher.window_frac == pytest.approx(frac), step
+    m._trainer = SimpleNamespace(global_step=10, fit_loop=SimpleNamespace(
+        epoch_loop=SimpleNamespace(_batches_that_stepped=10)))
+    m.on_train_batch_start(None, 0)
+    m.on_validation_start()
+    assert m.net.matcher.window_frac == 0.125
+
+
+@pytest.mark.parametrize("override, needle", [
+    ("optim.schedule=linear", "optim.schedule='linear'"),
+    ("optim.ema_decay=1.0", "optim.ema_decay=1.0"),
+    ("curriculum.window_frac_start=0.5", "curriculum.steps=0"),
+    ("evaluation.curve_every_n_steps=-1", "evaluation.curve_every_n_steps=-1"),
+])
+def test_bad_lever_settings_are_named(override, needle):
+    with pytest.raises(ValueError, match=needle.replace(".", r"\.").replace("(", r"\(")):
+        validate(_cfg([override]))
+
+
+def test_fine_window_hits_by_hand():
+    fine = torch.zeros(1, 1, 60, 80)
+    # centre (166, 118): cells (166 - 1.5) / 4 - 3.5 = 37.625 -> col 38, (118 - 1.5) / 4 - 3.5 = 25.625 -> row 26;
+    # the 8x8 window covers pixels x in [151.5, 183.5), y in [103.5, 135.5)
+    out = {"center1_f": torch.tensor([[[166.0, 118.0]] * 4 + [[2.0, 2.0]] * 2]), "feats1": {"fine": fine}}
+    gt = torch.tensor([[[151.5, 110.0], [183.5, 110.0], [183.4, 135.4], [170.0, 103.4],
+                        # at the corner the window is shifted inside the map: pixels [-0.5, 31.5)
+                        [31.4, 31.4], [31.6, 0.0]]])
+    mask = torch.ones(1, 6, dtype=torch.bool)
+    grid = SimpleNamespace(window_mode="grid", window_frac=0.125)
+    assert fine_window_hits(out, gt, mask, grid).tolist() == [True, False, True, False, True, False]
+    mask[0, 0] = False
+    assert fine_window_hits(out, gt, mask, grid).tolist() == [False, True, False, True, False]
+    # reference windows: +-0.125 * 80 * 4 / 2 = 20 px in x, +-15 px in y around the centre, not shifted
+    ref = SimpleNamespace(window_mode="reference", window_frac=0.125)
+    gt = torch.tensor([[[186.0, 133.0], [186.1, 118.0], [146.0, 103.0], [166.0, 102.9], [22.0, 17.0],
+                        [-18.0, -13.0]]])
+    assert fine_window_hits(out, gt, torch.ones(1, 6, dtype=torch.bool), ref).tolist() == [
+        True, False, True, False, True, True]
+    assert fine_window_hits({"feats1": {"fine": fine}}, gt, mask, grid) is None  # no coarse level
