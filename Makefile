@@ -32,6 +32,9 @@ data: $(DATA)/.complete ## Build the embedded default dataset (synthetic pose pa
 train: setup data ## Train the default config on the embedded dataset, evaluate against SIFT, say where results are
 	$(VENV)/bin/capslight-train data.root=$(DATA) $(ARGS)
 
+train-long: setup data ## The long CPU recipe (experiment=train_long: ~75 min of training), learning curve and SIFT table
+	$(VENV)/bin/capslight-train experiment=train_long data.root=$(DATA) $(ARGS)
+
 ablate: setup data ## Hydra multirun over ablation x supervision on the embedded dataset, aggregated table + plot
 	$(VENV)/bin/capslight-train -m experiment=ablate data.root=$(DATA) $(ARGS)
 
@@ -59,4 +62,4 @@ clean: ## Remove the venv, generated data and run outputs
 	rm -rf $(VENV) outputs multirun data .pytest_cache build
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
 
-.PHONY: help setup data train ablate eval test test-slow bench mutate lint clean
+.PHONY: help setup data train train-long ablate eval test test-slow bench mutate lint clean

@@ -129,6 +129,30 @@ def test_paper_experiment():
     assert cfg.trainer.accelerator == "gpu"
 
 
+def test_train_long_composes_through_make_and_keeps_the_levers_off():
+    """`make train-long` runs `capslight-train experiment=train_long`; that job composes (`--cfg job`, the real
+    CLI) and is the default recipe with more steps and a denser learning curve (levers off until measured)."""
+    import subprocess
+    import sys
+
+    from tests.conftest import REPO_ROOT
+
+    dry = subprocess.run(["make", "-n", "train-long", "DATA=/tmp/unused"], cwd=REPO_ROOT, capture_output=True,
+                         text=True, check=True).stdout
+    (line,) = [ln for ln in dry.splitlines() if "capslight-train" in ln]
+    args = line.split("capslight-train", 1)[1].split()
+    assert "experiment=train_long" in args
+    job = subprocess.run([sys.executable, "-m", "capslight.training.train", *args, "--cfg", "job"], cwd=REPO_ROOT,
+                         capture_output=True, text=True)
+    assert job.returncode == 0, job.stderr[-2000:]
+    cfg = OmegaConf.create(job.stdout)
+    default = _compose([])
+    assert cfg.experiment_name == "train_long" and cfg.trainer.max_steps > default.trainer.max_steps
+    assert cfg.evaluation.curve_every_n_steps > 0
+    assert cfg.optim == default.optim and cfg.curriculum == default.curriculum and cfg.model == default.model
+    validate(_compose(["experiment=train_long"]))
+
+
 @pytest.mark.parametrize(
     "override, needle",
     [
