@@ -114,6 +114,19 @@ def test_mma_counting_by_hand():
 def test_warp_points_projective():
     H = np.array([[2, 0, 0], [0, 2, 0], [0, 0.01, 1]], np.float64)
     np.testing.assert_allclose(warp_points([[10, 100]], H), [[10.0, 100.0]])  # w = 2 -> (20, 200) / 2
+    # on the line at infinity (w = 0) and next to it (|w| < 1e-12: finite but meaningless): inf
+    out = warp_points([[10, -100], [10, -100 + 1e-11]], H)
+    assert np.isinf(out).all()
+
+
+def test_mma_uses_the_matched_pairs_of_both_images():
+    H = np.array([[1, 0, 10], [0, 1, 0], [0, 0, 1]], np.float64)
+    k0 = np.array([[0, 0], [5, 5]], np.float64)
+    k1 = np.array([[15, 5], [10, 0], [99, 99]], np.float64)
+    # k0[0] -> (10, 0) = k1[1]; k0[1] -> (15, 5) = k1[0]: crossed matches are right, straight ones wrong
+    np.testing.assert_array_equal(match_accuracy(k0, k1, np.array([[0, 1], [1, 0]]), H, [0.5]), [1.0])
+    np.testing.assert_array_equal(match_accuracy(k0, k1, np.array([[0, 0], [1, 1]]), H, [0.5]), [0.0])
+    np.testing.assert_array_equal(match_accuracy(k0, k1, np.array([[1, 0], [0, 2]]), H, [0.5]), [0.5])
 
 
 def test_pck_by_hand():
@@ -158,6 +171,11 @@ def test_angular_errors_by_hand():
     # the sign of t is unobservable from E: -t is as good as t
     assert translation_error_deg([1, 0, 0], [-1, 0, 0]) == pytest.approx(0.0)
     assert translation_error_deg([1, 0, 0], [-1, 0, 0], fold_sign=False) == pytest.approx(180.0)
+    assert translation_error_deg([3, 0, 0], [0, 0, 1e-3]) == pytest.approx(90.0)  # scales do not matter
+    assert translation_error_deg([1e-7, 0, 0], [0, 1e-7, 0]) == pytest.approx(90.0)
+    # no baseline on either side: the direction is undefined, a failure (inf), never a NaN
+    assert translation_error_deg([0, 0, 0], [1, 0, 0]) == float("inf")
+    assert translation_error_deg([1, 0, 0], [0, 0, 0]) == float("inf")
     assert difficulty_of(10) == "easy" and difficulty_of(15) == "moderate" and difficulty_of(60) == "hard"
     assert difficulty_of(61) == "other"
 

@@ -79,11 +79,11 @@ def rotation_error_deg(R_gt: np.ndarray, R: np.ndarray) -> float:
 def translation_error_deg(t_gt: np.ndarray, t: np.ndarray, fold_sign: bool = True) -> float:
     """Angle in degrees between translation directions; ``fold_sign`` maps e to ``min(e, 180 - e)``."""
     t_gt, t = np.asarray(t_gt, np.float64).ravel(), np.asarray(t, np.float64).ravel()
-    n = np.linalg.norm(t_gt) * np.linalg.norm(t)
-    if n < 1e-12:
+    n_gt, n = np.linalg.norm(t_gt), np.linalg.norm(t)
+    if n_gt < 1e-12 or n < 1e-12:
         # no baseline: the direction is undefined; count it as wrong rather than as a NaN
-        return float("inf") if np.linalg.norm(t) < 1e-12 or np.linalg.norm(t_gt) < 1e-12 else 0.0
-    e = float(np.degrees(np.arccos(np.clip(t_gt @ t / n, -1.0, 1.0))))
+        return float("inf")
+    e = float(np.degrees(np.arccos(np.clip((t_gt / n_gt) @ (t / n), -1.0, 1.0))))
     return min(e, 180.0 - e) if fold_sign else e
 
 
