@@ -154,11 +154,15 @@ def test_eval_config_requires_weights_for_superpoint():
 
     from capslight.benchmarks.config import EvalConfig, validate
     from capslight.benchmarks.hpatches import HPatchesConfig
+    from capslight.features.matchers import MNNMatcherConfig
 
     cfg = OmegaConf.structured(EvalConfig)
     cfg.benchmark = OmegaConf.structured(HPatchesConfig)
     cfg.benchmark.root = "/tmp"
     cfg.method.name, cfg.ckpt, cfg.method.detector = "caps", "x.ckpt", "superpoint"
+    with pytest.raises(ValueError, match=r"(?s)superpoint_weights.*matcher must be set \(matcher=mnn"):
+        validate(cfg)  # both named at once (a config built in code has no matcher until one is set)
+    cfg.matcher = OmegaConf.structured(MNNMatcherConfig)
     with pytest.raises(ValueError, match="superpoint_weights"):
         validate(cfg)
     cfg.method.superpoint_weights = "sp.pth"

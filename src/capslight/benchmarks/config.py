@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING
+from omegaconf import MISSING, OmegaConf
 
 __all__ = ["MethodConfig", "CacheConfig", "WandbConfig", "EvalConfig", "register_configs", "validate"]
 
@@ -106,7 +106,9 @@ def validate(cfg) -> None:
         errors.append(f"method.max_keypoints={m.max_keypoints} must be > 0")
     if b.get("resize") is not None and b.resize <= 0:
         errors.append(f"benchmark.resize={b.resize} must be > 0 (or null: native size)")
-    if cfg.matcher.name != "mnn" and (m.ratio is not None or m.max_distance is not None):
+    if OmegaConf.is_missing(cfg, "matcher"):  # a config built in code rather than composed from eval.yaml
+        errors.append("matcher must be set (matcher=mnn|ratio|lightglue; eval.yaml's default is mnn)")
+    elif cfg.matcher.name != "mnn" and (m.ratio is not None or m.max_distance is not None):
         errors.append(f"method.ratio / method.max_distance apply to matcher=mnn, not matcher={cfg.matcher.name} "
                       f"(matcher=ratio matcher.ratio=R is the ratio test)")
     if m.ratio is not None and not 0 < m.ratio <= 1:
