@@ -5,6 +5,7 @@ there, an HPatches pair resized to 320 px."""
 from __future__ import annotations
 
 import importlib.metadata
+import warnings
 
 import cv2
 import numpy as np
@@ -387,3 +388,115 @@ def test_export_unique_locations_uncertainty_and_lightglue(synth_view, tmp_path)
         assert ok.sum() > 50 and np.all((s0[ok] > 0) & (s0[ok] <= 1)) and np.all(s0[~ok] == 0)
         err = np.linalg.norm(kp0[ok] + np.float32([6, -4]) - kp1[m0[ok]], axis=1)
         assert np.mean(err <= 3) > 0.8
+
+
+def _wrap180(a):
+    return (np.asarray(a, np.float64) + 180.0) % 360.0 - 180.0
+
+
+@pytest.mark.parametrize("name", ["sift", "orb"])
+def test_scales_oris_rotate_with_the_image_and_scale_on_resize(name, synth_view):
+    """SIFT and ORB at their own keypoints carry hloc's ``scales`` (OpenCV's size / 2) and ``oris`` (degrees in
+    [-180, 180)): the image turned 90 deg clockwise turns every orientation by +90 deg (atan2(dy, dx) in image
+    axes, y down) and keeps the scales; with ``resize`` the scales come back in the given image's pixels."""
+    m = build_method(name, max_keypoints=None)
+    f = m.extract(synth_view)
+    assert f["scales"].shape == f["oris"].shape == (len(f["keypoints"]),) and f["oris"].dtype == np.float32
+    assert np.all(f["scales"] > 0) and np.all((f["oris"] >= -180) & (f["oris"] < 180))
+    g = m.extract(cv2.rotate(synth_view, cv2.ROTATE_90_CLOCKWISE))
+    h = synth_view.shape[0]
+    moved = np.stack([h - 1 - f["keypoints"][:, 1], f["keypoints"][:, 0]], axis=1)  # (x, y) -> (H - 1 - y, x)
+    d = np.linalg.norm(moved[:, None] - g["keypoints"][None], axis=2)
+    i, j = np.nonzero((d < 1.0) & (d == d.min(axis=1, keepdims=True)))
+    assert len(i) > 50
+    dori = np.abs(_wrap180(g["oris"][j] - f["oris"][i] - 90.0))
+    assert np.median(dori) < 1.0 and np.mean(dori < 5.0) > 0.7  # measured on a photo: median 1e-4 / 0.0 deg
+    assert np.median(g["scales"][j] / f["scales"][i]) == pytest.approx(1.0, abs=0.02)
+    small, _ = resize_longer_side(synth_view, 160)
+    ref, got = m.extract(small), build_method(name, max_keypoints=None, resize=160).extract(synth_view)
+    np.testing.assert_allclose(got["scales"], 2.0 * ref["scales"], rtol=1e-6)
+    np.testing.assert_array_equal(got["oris"], ref["oris"])
+    assert "scales" not in build_method(name, detector="harris", max_keypoints=100).extract(synth_view)
+
+
+def test_sift_scales_oris_are_pycolmaps(synth_view):
+    """At the locations OpenCV's SIFT and pycolmap's SIFT (what hloc's ``dog`` extractor writes: scale, and the
+    orientation in degrees) both find, ours agree with pycolmap's to a few degrees and percent."""
+    import pycolmap
+    from scipy.spatial import cKDTree
+
+    from capslight.image import to_gray
+
+    f = build_method("sift", max_keypoints=None).extract(synth_view)
+    with warnings.catch_warnings():  # pycolmap.Sift (what hloc calls) is deprecated in pycolmap 4
+        warnings.simplefilter("ignore", DeprecationWarning)
+        sift = pycolmap.Sift(device=pycolmap.Device.cpu)
+    kp, _ = sift.extract(to_gray(synth_view).astype(np.float32) / 255.0)
+    d, idx = cKDTree(kp[:, :2] - 0.5).query(f["keypoints"])  # COLMAP's origin is the corner of the pixel
+    ok = d < 0.5
+    assert ok.sum() > 30
+    dori = np.abs(_wrap180(f["oris"][ok] - np.rad2deg(kp[idx[ok], 3])))
+    assert np.median(dori) < 10.0  # measured: 2.9 deg on a photo (90 deg with OpenCV's angle negated)
+    assert np.median(f["scales"][ok] / kp[idx[ok], 2]) == pytest.approx(1.0, abs=0.05)
+
+
+def test_export_default_rootsift_writes_scales_oris(synth_view, tmp_path):
+    """capslight-extract without --method writes RootSIFT, with hloc's scales (times the resize factor) and
+    oris datasets, one per keypoint."""
+    import h5py
+
+    from capslight.features.export import main
+
+    images = tmp_path / "images"
+    images.mkdir()
+    cv2.imwrite(str(images / "a.png"), synth_view[..., ::-1])
+    cv2.imwrite(str(images / "b.png"), synth_view[::-1, :, ::-1])  # (the image folder needs two)
+    main(["--images", str(images), "--output", str(tmp_path / "f.h5"), "--max-keypoints", "300", "--resize", "160"])
+    ref = build_method("rootsift", max_keypoints=300, resize=160).extract(read_image(images / "a.png"))
+    with h5py.File(tmp_path / "f.h5") as f:
+        g = f["a.png"]
+        np.testing.assert_allclose(g["descriptors"][()].T, ref["descriptors"], atol=1e-6)
+        np.testing.assert_allclose(g["scales"][()], ref["scales"])
+        np.testing.assert_allclose(g["oris"][()], ref["oris"])
+        assert g["scales"].shape == g["oris"].shape == (len(g["keypoints"]),)
+
+
+def _sfm_cfg(root, out, *extra):
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    from capslight.benchmarks.cli import CONF_DIR
+
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["benchmark=sfm", f"benchmark.root={root}", "method=sift", "plots=false",
+                                         "progress=false", "cache.enabled=false", *extra])
+    with open_dict(cfg):
+        cfg.output_dir = str(out)
+    return cfg
+
+
+def test_sfm_seed_config_and_bad_seed(tmp_path):
+    """benchmark.seed defaults to 0 (a repeatable mapper); a negative seed is refused, naming the key."""
+    from capslight.benchmarks.sfm import run_sfm
+
+    assert _sfm_cfg(tmp_path, tmp_path / "o").benchmark.seed == 0
+    assert _sfm_cfg(tmp_path, tmp_path / "o", "benchmark.seed=null").benchmark.seed is None
+    with pytest.raises(ValueError, match="benchmark.seed=-1 must be >= 0"):
+        run_sfm(tmp_path, build_method("sift"), seed=-1)
+
+
+@pytest.mark.slow
+def test_sfm_benchmark_repeats_with_its_seed(shared_data, tmp_path):
+    """capslight-eval benchmark=sfm twice on the 10 sfm/sacre_coeur photos (640 px, 1024 SIFT keypoints) gives the
+    same reconstruction: registered images, points, observations, track length (unseeded, two runs gave 172 and
+    254 points; about a minute on 2 cores)."""
+    from capslight.benchmarks.cli import run_eval
+
+    src = shared_data / "sfm" / "sacre_coeur" / "images"
+    if not src.is_dir():
+        pytest.skip(f"shared data not found at {src}")
+    keys = ("registered_images", "points3D", "observations", "mean_track_length", "mean_reprojection_error")
+    runs = [run_eval(_sfm_cfg(src, tmp_path / f"run{i}", "benchmark.resize=640", "method.max_keypoints=1024"))["sift"]
+            for i in range(2)]
+    assert runs[0]["registered_images"] >= 3  # a real multi-view model, not a two-view one
+    assert [runs[0][k] for k in keys] == [runs[1][k] for k in keys]

@@ -5,4 +5,5 @@ defaults:
 
 min_num_matches: 15
 gt_model: null
+seed: 0  # COLMAP's random seed (verification RANSAC, mapper on one thread): repeatable numbers; null: random
 resize: null  # longer image side the methods see (LightGlue-style preprocessing); null: native size

@@ -91,14 +91,19 @@ def compare_to_gt(rec, gt_path: str | Path, max_center_error: float = 0.1) -> di
 
 def run_sfm(image_dir: str | Path, method, *, work_dir: str | Path | None = None, match_kwargs=None, cache=None,
             gt_model: str | Path | None = None, min_num_matches: int = 15, progress: bool = True,
-            num_threads: int = 2, camera_model: str = "SIMPLE_RADIAL") -> dict:
+            num_threads: int = 2, camera_model: str = "SIMPLE_RADIAL", seed: int | None = 0) -> dict:
     """Reconstruct ``image_dir`` with ``method``'s features; returns the stats dict (see the module docstring).
 
     ``work_dir`` keeps ``database.db`` and ``sparse/`` (default: a temporary folder, removed afterwards).
+    ``seed`` fixes COLMAP's random numbers (the verification RANSAC's ``random_seed`` and the mapper's
+    ``IncrementalPipelineOptions.random_seed``, which COLMAP hands to its mapper and triangulator) and maps on
+    one thread (``num_threads`` then applies to unseeded runs only), so the same matches give the same
+    reconstruction; ``None``: COLMAP's default, a new seed each run.
     """
     import pycolmap
 
-
+    if seed is not None and seed < 0:
+        raise ValueError(f"benchmark.seed={seed} must be >= 0 (or null: COLMAP's random seed)")
     image_dir = Path(image_dir)
     names = list_images(image_dir)
     cache = cache or NullCache()
@@ -134,9 +139,15 @@ def run_sfm(image_dir: str | Path, method, *, work_dir: str | Path | None = None
                 db.write_matches(ids[a], ids[b], np.ascontiguousarray(m, np.uint32).reshape(-1, 2))
         pairs_path = work_dir / "pairs.txt"
         pairs_path.write_text("".join(f"{a} {b}\n" for a, b in pairs))
-        pycolmap.verify_matches(db_path, pairs_path, pycolmap.TwoViewGeometryOptions())
+        vopts = pycolmap.TwoViewGeometryOptions()
         mopts = pycolmap.IncrementalPipelineOptions()
-        mopts.num_threads = num_threads
+        if seed is not None:
+            vopts.ransac.random_seed = seed
+            mopts.random_seed = seed
+        pycolmap.verify_matches(db_path, pairs_path, vopts)
+        # a seed alone does not repeat a multi-threaded mapper (measured on sfm/sacre_coeur: 2 threads gave 172
+        # and 254 points in two seeded runs, 1 thread 340 both times), so a seeded run maps on one thread
+        mopts.num_threads = 1 if seed is not None else num_threads
         mopts.min_num_matches = min_num_matches
         sparse = work_dir / "sparse"
         if sparse.exists():
@@ -163,6 +174,7 @@ class SfmConfig(BenchmarkConfig):
     name: str = "sfm"
     gt_model: str | None = None  # ground-truth COLMAP model to align to
     min_num_matches: int = 15  # COLMAP's mapper option
+    seed: int | None = 0  # COLMAP's random seed (verification RANSAC and mapper): repeatable numbers; null: random
 
 
 @register_benchmark
@@ -179,7 +191,7 @@ class Sfm(MethodBenchmark):
     def evaluate(self, cfg, method, ctx, cache, data):
         return run_sfm(data, method, work_dir=Path(ctx.output_dir) / f"sfm_{method.name}",
                        match_kwargs=ctx.match_kwargs, cache=cache, gt_model=cfg.gt_model,
-                       min_num_matches=cfg.min_num_matches, progress=ctx.progress)
+                       min_num_matches=cfg.min_num_matches, progress=ctx.progress, seed=cfg.seed)
 
     def table(self, results):
         head = ["method", "#registered", "#points3D", "#observations", "track length", "reproj. err (px)",

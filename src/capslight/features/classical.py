@@ -20,14 +20,23 @@ __all__ = ["SiftConfig", "SiftMethod", "RootSiftMethod", "OrbConfig", "OrbMethod
 
 def _own_keypoints(image: np.ndarray, detector: str, max_keypoints: int | None, extractor, dim: int, dtype):
     """OpenCV's keypoints of ``detector`` described by ``extractor`` (their own scale and orientation): ``(N, 2)``
-    xy, ``(N, dim)`` descriptors, ``(N,)`` responses; empty arrays when nothing is detected or kept."""
+    xy, ``(N, dim)`` descriptors, ``(N,)`` responses and the keypoint attributes ``{"scales": (N,), "oris": (N,)}``
+    hloc writes (:meth:`FeatureMethod._extract`); empty arrays when nothing is detected or kept.
+
+    ``scales`` is OpenCV's ``size / 2`` (for SIFT the blob's sigma, COLMAP's scale; hloc's ORB extractor does
+    the same); ``oris`` is OpenCV's ``angle`` in degrees wrapped to [-180, 180): the convention of the
+    orientation hloc's SIFT writes (pycolmap's, in degrees), which OpenCV's SIFT and ORB angles already follow
+    (checked against ``pycolmap.Sift`` in tests/test_peers.py)."""
     kps = detect_cv(image, detector, max_keypoints)
     desc = None
     if kps:
         kps, desc = extractor.compute(to_gray(image), kps)
     if not kps or desc is None:
-        return np.zeros((0, 2), np.float32), np.zeros((0, dim), dtype), np.zeros(0, np.float32)
-    return np.array([k.pt for k in kps], np.float32), desc, np.array([k.response for k in kps], np.float32)
+        return (np.zeros((0, 2), np.float32), np.zeros((0, dim), dtype), np.zeros(0, np.float32),
+                {"scales": np.zeros(0, np.float32), "oris": np.zeros(0, np.float32)})
+    oris = np.mod(np.array([k.angle for k in kps], np.float64) + 180.0, 360.0) - 180.0
+    attrs = {"scales": np.array([k.size / 2.0 for k in kps], np.float32), "oris": oris.astype(np.float32)}
+    return np.array([k.pt for k in kps], np.float32), desc, np.array([k.response for k in kps], np.float32), attrs
 
 
 @dataclass
@@ -49,10 +58,11 @@ class SiftMethod(FeatureMethod):
     def _extract(self, image):
         if self.cfg.detector != "sift":
             return super()._extract(image)
-        xy, desc, scores = _own_keypoints(image, "sift", self.cfg.max_keypoints, cv2.SIFT_create(), 128, np.float32)
+        xy, desc, scores, attrs = _own_keypoints(image, "sift", self.cfg.max_keypoints, cv2.SIFT_create(), 128,
+                                                 np.float32)
         desc = desc.astype(np.float32)
         desc = rootsift(desc) if self.cfg.root else desc / (np.linalg.norm(desc, axis=1, keepdims=True) + 1e-7)
-        return xy, desc, scores
+        return xy, desc, scores, attrs
 
     def _describe(self, image, xy):
         return sift_describe(image, xy, root=self.cfg.root)

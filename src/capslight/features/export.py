@@ -4,8 +4,11 @@ features.h5: one group per image, named by its path relative to the image folder
 hloc's ``extract_features`` does), with ``keypoints (N, 2)`` float32 (pixel centres at integers, hloc's
 convention; hloc adds 0.5 when importing into COLMAP) with the attribute ``uncertainty`` (hloc's: the detection
 noise, 1 px, times the mean factor from the extracted image to the stored one), ``descriptors (D, N)``,
-``scores (N,)``, ``image_size (2,)`` = (W, H), and ``scales (N,)`` / ``oris (N,)`` (degrees) where the method's
-features carry them (hloc's AdaLAM matcher reads them).
+``scores (N,)``, ``image_size (2,)`` = (W, H), and ``scales (N,)`` / ``oris (N,)`` where the method's features
+carry them (SIFT, RootSIFT and ORB at their own keypoints; hloc's AdaLAM matcher reads them): as hloc writes
+them, the scale is OpenCV's ``size / 2`` in the stored image's pixels (times the resize factor, as hloc scales
+it) and the orientation is in degrees, COLMAP's convention (``atan2(dy, dx)`` in image axes).
+The default method is RootSIFT (``--method``).
 
 Rows that repeat a location with the same descriptor are written once (:func:`unique_rows`): OpenCV's SIFT
 reports a location once per dominant orientation, so an orientation-free descriptor (CAPS, DISK, ALIKED, ...) at
@@ -180,7 +183,10 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="capslight-extract", description=__doc__.split("\n\n")[0])
     ap.add_argument("--images", required=True, help="image folder (group names are paths relative to it)")
     ap.add_argument("--output", required=True, help="features.h5 to write")
-    ap.add_argument("--method", default="caps", choices=method_names())
+    # RootSIFT by default: in hloc's reconstruction of the 10 sfm/sacre_coeur photos it registered all 10 more
+    # often than SIFT (issue 13); CAPS is --method caps --ckpt PATH
+    ap.add_argument("--method", default="rootsift", choices=method_names(),
+                    help="feature method (default: rootsift)")
     ap.add_argument("--ckpt", default=None, help="capslight checkpoint (method caps)")
     ap.add_argument("--detector", default=None,
                     help="keypoint detector (sift, orb, harris, ...; default: the method's own, sift for caps)")

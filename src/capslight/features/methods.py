@@ -1,7 +1,8 @@
 """Feature methods: ONE interface for CAPS, the classical baselines and learned peers, and a registry of them.
 
 A method (the :class:`Method` protocol) has
-  * ``extract(image) -> {"keypoints": (N, 2) f32, "descriptors": (N, D), "scores": (N,) f32, "image_hw": (2,)}``,
+  * ``extract(image) -> {"keypoints": (N, 2) f32, "descriptors": (N, D), "scores": (N,) f32, "image_hw": (2,)}``
+    (plus ``scales`` / ``oris`` (N,) f32 for keypoints that have them: SIFT and ORB at their own keypoints),
   * ``describe(image, keypoints (N, 2)) -> (N, D)``: descriptors at given points, one row per point, in order,
   * ``dense(image, stride) -> (xy (M, 2), descriptors (M, D))`` for the dense PCK protocol,
   * ``name``, ``binary`` (Hamming matching) and ``config()`` (a JSON-able dict; it keys the prediction cache).
@@ -31,11 +32,13 @@ from capslight.keypoints import DETECTORS, detect_keypoints, grid_points
 from capslight.registry import Registry
 
 __all__ = ["Method", "FeatureMethod", "MethodConfig", "register_method", "method_class", "method_names",
-           "build_method", "fingerprint", "file_fingerprint", "METHOD_MODULES", "METHODS"]
+           "build_method", "fingerprint", "file_fingerprint", "METHOD_MODULES", "METHODS", "KEYPOINT_ATTRS"]
 
 # Modules whose import registers methods (a new method file adds its module here).
 METHOD_MODULES = ["capslight.features.classical", "capslight.features.caps_method", "capslight.features.learned"]
 METHODS = Registry("method", METHOD_MODULES)
+# Per-keypoint attributes a method may return beside its keypoints (hloc's features.h5 names: AdaLAM reads them)
+KEYPOINT_ATTRS = ("scales", "oris")
 
 
 class Method(Protocol):
@@ -119,7 +122,10 @@ class FeatureMethod:
 
     Subclasses set ``Config`` and implement ``_describe(image, xy)``; they may override ``_extract(image)`` (their
     own detector's keypoints with their own orientation, e.g. SIFT at SIFT keypoints) and ``_dense``. The
-    underscored methods see the resized image and keypoints in its coordinates.
+    underscored methods see the resized image and keypoints in its coordinates. ``_extract`` returns
+    ``(xy, descriptors, scores)`` or, for keypoints that have a scale and orientation, ``(xy, descriptors, scores,
+    {"scales": (N,) px, "oris": (N,) degrees})`` (:data:`KEYPOINT_ATTRS`, hloc's names and units), which
+    ``extract`` returns as extra keys of the features dict, scales in the given image's pixels.
     """
 
     Config: ClassVar[type] = MethodConfig
@@ -141,8 +147,16 @@ class FeatureMethod:
     # ------------------------------------------------------------------ the interface
     def extract(self, image: np.ndarray) -> dict[str, np.ndarray]:
         im, s = resize_longer_side(image, self.cfg.resize)
-        xy, desc, scores = self._extract(im)
-        return features_dict(image, scale_points(xy, (1.0 / s[0], 1.0 / s[1])), desc, scores)
+        xy, desc, scores, *attrs = self._extract(im)
+        feats = features_dict(image, scale_points(xy, (1.0 / s[0], 1.0 / s[1])), desc, scores)
+        for key, v in (attrs[0] if attrs else {}).items():
+            if key not in KEYPOINT_ATTRS:
+                raise ValueError(f"method {self.name!r}: keypoint attribute {key!r} is not one of {KEYPOINT_ATTRS}")
+            v = np.asarray(v, np.float32)
+            # a scale in pixels grows with the image back to the given size (hloc: times the mean factor);
+            # an orientation stays (exact for the aspect-preserving resize)
+            feats[key] = v * np.float32((1.0 / s[0] + 1.0 / s[1]) / 2.0) if key == "scales" else v
+        return feats
 
     def describe(self, image: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
         im, s = resize_longer_side(image, self.cfg.resize)
