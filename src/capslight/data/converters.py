@@ -43,6 +43,7 @@ from capslight.geometry import relative_pose
 from capslight.keypoints.sift import detect_sift
 
 __all__ = [
+    "covisible_pairs",
     "ImageRecord",
     "load_image_record",
     "write_pair_shards",
@@ -364,6 +365,35 @@ def convert_megadepth(
 
 
 # -- COLMAP ----------------------------------------------------------------------------------------------------------
+def covisible_pairs(
+    points: dict[int, set[int]],
+    R_w2c: dict[int, np.ndarray],
+    min_shared: int = 30,
+    min_rotation_deg: float = 0.0,
+    max_rotation_deg: float | None = None,
+) -> list[dict]:
+    """Image pairs of an SfM model that share at least ``min_shared`` 3D points, relative rotation in the range.
+
+    ``points[i]``: the 3D point ids image ``i`` observes; ``R_w2c[i]``: its world-to-camera rotation ``(3, 3)``.
+    Returns dicts ``{"a", "b" (image ids, a < b), "shared", "overlap" (shared / the fewer points of the two),
+    "rotation_deg"}``, most shared first (ties by ids), so a caller's cut keeps the best-connected pairs.
+    """
+    ids = sorted(points)
+    cand = []
+    for n, a in enumerate(ids):
+        for b in ids[n + 1 :]:
+            shared = len(points[a] & points[b])
+            if shared < max(1, min_shared):
+                continue
+            rot = rotation_angle_deg(R_w2c[b] @ R_w2c[a].T)
+            if rot < min_rotation_deg or (max_rotation_deg is not None and rot > max_rotation_deg):
+                continue
+            cand.append({"a": a, "b": b, "shared": shared, "rotation_deg": rot,
+                         "overlap": shared / max(1, min(len(points[a]), len(points[b])))})
+    cand.sort(key=lambda c: (-c["shared"], c["a"], c["b"]))
+    return cand
+
+
 def convert_colmap(
     model: str | Path,
     images: str | Path,
@@ -408,21 +438,11 @@ def convert_colmap(
         T[:3, :] = np.asarray(im.cam_from_world().matrix(), np.float64)
         cams[iid] = {"name": im.name, "K": K, "T_w2c": T}
         pts[iid] = {int(p.point3D_id) for p in im.points2D if p.has_point3D()}
-    ids = sorted(cams)
-    cand = []
-    for i, a in enumerate(ids):
-        for b in ids[i + 1 :]:
-            shared = len(pts[a] & pts[b])
-            if shared < max(1, min_shared):
-                continue
-            R = cams[b]["T_w2c"][:3, :3] @ cams[a]["T_w2c"][:3, :3].T
-            if max_rotation_deg is not None and rotation_angle_deg(R) > max_rotation_deg:
-                continue
-            cand.append((shared, a, b, shared / max(1, min(len(pts[a]), len(pts[b])))))
-    cand.sort(key=lambda c: (-c[0], c[1], c[2]))
+    cand = covisible_pairs(pts, {i: c["T_w2c"][:3, :3] for i, c in cams.items()}, min_shared,
+                           max_rotation_deg=max_rotation_deg)
     if max_pairs is not None:
         cand = cand[:max_pairs]
-    pairs = [(str(a), str(b), ov) for _, a, b, ov in cand]
+    pairs = [(str(c["a"]), str(c["b"]), c["overlap"]) for c in cand]
 
     def load(key: str) -> ImageRecord:
         c = cams[int(key)]

@@ -37,8 +37,8 @@ import cv2
 import h5py
 import numpy as np
 
-from capslight.data.converters import ImageRecord, load_image_record, write_pair_shards
-from capslight.data.shards import ShardReader, rotation_angle_deg
+from capslight.data.converters import ImageRecord, covisible_pairs, load_image_record, write_pair_shards
+from capslight.data.shards import ShardReader
 
 __all__ = [
     "IMAGE_EXTENSIONS",
@@ -266,19 +266,8 @@ def select_pairs(
     "rotation_deg"}``, most shared first.
     """
     ids = sorted(imgs)
-    sets = {i: set(imgs[i].point_ids.tolist()) for i in ids}
-    cand = []
-    for n, a in enumerate(ids):
-        for b in ids[n + 1 :]:
-            shared = len(sets[a] & sets[b])
-            if shared < max(1, min_shared):
-                continue
-            rot = rotation_angle_deg(imgs[b].T_w2c[:3, :3] @ imgs[a].T_w2c[:3, :3].T)
-            if rot < min_rotation_deg or (max_rotation_deg is not None and rot > max_rotation_deg):
-                continue
-            cand.append({"a": a, "b": b, "shared": shared, "rotation_deg": rot,
-                         "overlap": shared / max(1, min(len(sets[a]), len(sets[b])))})
-    cand.sort(key=lambda c: (-c["shared"], c["a"], c["b"]))
+    cand = covisible_pairs({i: set(imgs[i].point_ids.tolist()) for i in ids},
+                           {i: imgs[i].T_w2c[:3, :3] for i in ids}, min_shared, min_rotation_deg, max_rotation_deg)
     if pairs_per_image is None:
         return cand
     keep: set[tuple[int, int]] = set()
