@@ -42,7 +42,7 @@ eval: setup ## Evaluate: make eval ARGS="benchmark=hpatches benchmark.root=../sh
 	$(VENV)/bin/capslight-eval $(ARGS)
 
 test: setup ## Run the test suite (fast tests; slow ones with `make test-slow`)
-	$(PY) -m pytest -m "not slow and not gpu" -q $(ARGS)
+	$(PY) -m pytest -m "not slow and not gpu" -q --durations=15 $(ARGS)
 
 test-slow: setup ## Run only the slow tests
 	$(PY) -m pytest -m "slow" -q $(ARGS)

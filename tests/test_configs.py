@@ -137,7 +137,7 @@ def test_train_long_composes_through_make_and_keeps_the_levers_off():
 
     from tests.conftest import REPO_ROOT
 
-    dry = subprocess.run(["make", "-n", "train-long", "DATA=/tmp/unused"], cwd=REPO_ROOT, capture_output=True,
+    dry = subprocess.run(["make", "-n", "train-long", "DATA=/tmp/unused", "ARGS="], cwd=REPO_ROOT, capture_output=True,
                          text=True, check=True).stdout
     (line,) = [ln for ln in dry.splitlines() if "capslight-train" in ln]
     args = line.split("capslight-train", 1)[1].split()
