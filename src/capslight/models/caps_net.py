@@ -37,7 +37,7 @@ from torch import nn
 
 from capslight.config import cfg_get
 from capslight.geometry import check_points_inside, sample_at_pixels
-from capslight.models.backbone import COARSE_STRIDE, COARSE_STRIDES, FINE_STRIDE, ResUNet, covered_hw
+from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE, ResUNet, covered_hw
 from capslight.models.matching import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResult
 
 __all__ = ["CAPSNet", "DESCRIPTOR_LEVELS", "descriptor_levels", "CYCLES", "PAIR_BATCHNORM", "TEST_FINE_SEARCH"]
@@ -97,18 +97,15 @@ class CAPSNet(nn.Module):
                  decoder: str = "light", pair_batchnorm: str = "joint", test_fine_search: str = "window",
                  coarse_stride: int = COARSE_STRIDE):
         super().__init__()
-        if coarse_stride not in COARSE_STRIDES:
-            raise ValueError(f"model.coarse_stride={coarse_stride} is not one of {COARSE_STRIDES}")
-        if window_center not in ("argmax", "expectation"):
-            raise ValueError(f"model.matching.window_center={window_center!r} is not argmax|expectation")
+        # (the backbone checks its own arguments, coarse_stride included)
+        for key, value, allowed in (("model.matching.window_center", window_center, ("argmax", "expectation")),
+                                    ("model.matching.cycle", cycle, CYCLES),
+                                    ("model.pair_batchnorm", pair_batchnorm, PAIR_BATCHNORM),
+                                    ("model.test_fine_search", test_fine_search, TEST_FINE_SEARCH)):
+            if value not in allowed:
+                raise ValueError(f"{key}={value!r} is not one of {allowed}")
         if not 0 < window_frac <= 1:
             raise ValueError(f"model.matching.window_frac={window_frac} must be in (0, 1]")
-        if cycle not in CYCLES:
-            raise ValueError(f"model.matching.cycle={cycle!r} is not one of {CYCLES}")
-        if pair_batchnorm not in PAIR_BATCHNORM:
-            raise ValueError(f"model.pair_batchnorm={pair_batchnorm!r} is not one of {PAIR_BATCHNORM}")
-        if test_fine_search not in TEST_FINE_SEARCH:
-            raise ValueError(f"model.test_fine_search={test_fine_search!r} is not one of {TEST_FINE_SEARCH}")
         self.net = ResUNet(backbone, weights, coarse_dim, fine_dim, with_coarse=coarse_to_fine,
                            channels_last=channels_last, decoder=decoder, coarse_stride=coarse_stride)
         self.coarse_stride = int(coarse_stride)
