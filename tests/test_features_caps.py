@@ -252,6 +252,24 @@ def test_export_cli_writes_hloc_files(tiny_hpatches, tmp_path):
         assert (err < 3).mean() > 0.6
 
 
+def test_export_of_one_image_works_and_an_empty_folder_is_named(tiny_hpatches, tmp_path):
+    import shutil
+
+    from capslight.features.export import main
+
+    one = tmp_path / "one"
+    one.mkdir()
+    shutil.copy(tiny_hpatches / "v_tex" / "1.ppm", one / "1.ppm")
+    main(["--images", str(one), "--output", str(tmp_path / "f.h5"), "--method", "sift", "--max-keypoints", "50"])
+    with h5py.File(tmp_path / "f.h5") as f:
+        assert set(f) == {"1.ppm"} and 0 < f["1.ppm/keypoints"].shape[0] <= 50
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(ValueError, match=f"at least 1 image.*{empty}; found 0"):
+        main(["--images", str(empty), "--output", str(tmp_path / "g.h5"), "--method", "sift"])
+    assert not (tmp_path / "g.h5").exists()
+
+
 def test_export_without_ckpt_suggests_the_flag(tiny_hpatches, tmp_path, capsys):
     from capslight.features.export import main
 

@@ -43,15 +43,17 @@ def read_image(path: str | Path) -> np.ndarray:
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
-def list_images(image_dir: str | Path) -> list[str]:
-    """Relative paths (posix) of the images (:data:`IMAGE_EXTS`) under ``image_dir``, sorted; at least two."""
+def list_images(image_dir: str | Path, min_count: int = 1, purpose: str = "") -> list[str]:
+    """Relative paths (posix) of the images (:data:`IMAGE_EXTS`) under ``image_dir``, sorted; at least
+    ``min_count`` of them (``purpose`` says why in the error, e.g. ``"SfM"``)."""
     image_dir = Path(image_dir)
     if not image_dir.is_dir():
         raise ValueError(f"image folder not found: {image_dir}")
     names = sorted(p.relative_to(image_dir).as_posix() for p in image_dir.rglob("*")
                    if p.suffix.lower() in IMAGE_EXTS and p.is_file())
-    if len(names) < 2:
-        raise ValueError(f"SfM needs at least 2 images in {image_dir}; found {len(names)}")
+    if len(names) < min_count:
+        raise ValueError(f"{purpose + ' needs' if purpose else 'need'} at least {min_count} image(s) "
+                         f"({', '.join(IMAGE_EXTS)}) in {image_dir}; found {len(names)}")
     return names
 
 

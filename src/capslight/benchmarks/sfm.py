@@ -105,7 +105,7 @@ def run_sfm(image_dir: str | Path, method, *, work_dir: str | Path | None = None
     if seed is not None and seed < 0:
         raise ValueError(f"benchmark.seed={seed} must be >= 0 (or null: COLMAP's random seed)")
     image_dir = Path(image_dir)
-    names = list_images(image_dir)
+    names = list_images(image_dir, min_count=2, purpose="SfM")
     cache = cache or NullCache()
     match_kwargs = dict(match_kwargs or {})
     tmp = None
