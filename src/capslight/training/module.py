@@ -71,7 +71,7 @@ class CAPSModule(L.LightningModule):
 
     def take_window_hit_rate(self) -> float | None:
         """The fraction of training queries whose true match was inside the fine window since the last call."""
-        hit, n = self._window_hits
+        hit, n = (int(v) for v in self._window_hits)  # the one host sync, once per curve point
         self._window_hits = [0, 0]
         return hit / n if n else None
 
@@ -258,9 +258,9 @@ class CAPSModule(L.LightningModule):
         hits = fine_window_hits(out, batch["gt1"], batch["gt_mask"] & batch["query_mask"], net.matcher)
         if hits is None or not hits.numel():
             return
-        if split == "train":
-            self._window_hits[0] += int(hits.sum())
-            self._window_hits[1] += int(hits.numel())
+        if split == "train":  # summed on the device: no host sync in the training step
+            self._window_hits[0] = self._window_hits[0] + hits.sum()
+            self._window_hits[1] += hits.numel()
         self.log(f"{split}/fine_window_hit", hits.float().mean(), batch_size=bs, sync_dist=split == "val")
 
     def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
