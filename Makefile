@@ -29,11 +29,26 @@ $(DATA)/.complete: | $(STAMP)
 
 data: $(DATA)/.complete ## Build the embedded default dataset (synthetic pose pairs) if absent
 
+# The training sets of issue 10's synth_* levers (conf/lever/): the default build with one generator lever each.
+$(DATA)_geometric/.complete: | $(STAMP)
+	$(VENV)/bin/capslight-data synth out=$(DATA)_geometric inplane_deg=30 scale_range=0.8,1.25
+
+$(DATA)_textures/.complete: | $(STAMP)
+	$(VENV)/bin/capslight-data synth out=$(DATA)_textures textures=mixed pairs_per_scene=4
+
+data-levers: data $(DATA)_geometric/.complete $(DATA)_textures/.complete ## Build the datasets of the synth_* training levers (issue 10)
+
 train: setup data ## Train the default config on the embedded dataset, evaluate against SIFT, say where results are
 	$(VENV)/bin/capslight-train data.root=$(DATA) $(ARGS)
 
 train-long: setup data ## The long CPU recipe (experiment=train_long: ~75 min of training), learning curve and SIFT table
 	$(VENV)/bin/capslight-train experiment=train_long data.root=$(DATA) $(ARGS)
+
+levers: setup data-levers ## Issue 10's lever sweep: one training lever at a time vs the CPU default, aggregated table
+	$(VENV)/bin/capslight-train -m experiment=levers data.root=$(DATA) $(ARGS)
+
+fidelity: setup data ## Issue 9's sweep: one switch toward the authors' implementation at a time, aggregated table
+	$(VENV)/bin/capslight-train -m experiment=fidelity data.root=$(DATA) $(ARGS)
 
 ablate: setup data ## Hydra multirun over ablation x supervision on the embedded dataset, aggregated table + plot
 	$(VENV)/bin/capslight-train -m experiment=ablate data.root=$(DATA) $(ARGS)
@@ -62,4 +77,4 @@ clean: ## Remove the venv, generated data and run outputs
 	rm -rf $(VENV) outputs multirun data .pytest_cache build
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
 
-.PHONY: help setup data train train-long ablate eval test test-slow bench mutate lint clean
+.PHONY: help setup data data-levers train train-long levers fidelity ablate eval test test-slow bench mutate lint clean

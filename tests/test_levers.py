@@ -155,3 +155,61 @@ def test_fine_window_hits_by_hand():
     assert fine_window_hits(out, gt, torch.ones(1, 6, dtype=torch.bool), ref).tolist() == [
         True, False, True, False, True, True]
     assert fine_window_hits({"feats1": {"fine": fine}}, gt, mask, grid) is None  # no coarse level
+
+
+# The lever group (conf/lever/) behind experiment=levers: each file changes exactly the keys its name says, and
+# the sweep lists every file once, so the lever table's rows are what they claim to be.
+LEVER_KEYS = {
+    "none": {},
+    "lr_3e-4": {"optim.lr": 3e-4},
+    "cosine": {"optim.schedule": "cosine", "optim.warmup_steps": 50},
+    "ema": {"optim.ema_decay": 0.99},
+    "curriculum": {"curriculum.window_frac_start": 0.5, "curriculum.steps": 250},
+    "stride8": {"model.coarse_stride": 8},
+    "jitter_mild": {"data.augment": True, "data.color_jitter.brightness": 0.3, "data.color_jitter.contrast": 0.3,
+                    "data.color_jitter.saturation": 0.3, "data.color_jitter.hue": 0.05, "data.color_jitter.p": 0.8},
+    "queries_1000": {"data.num_queries": 1000},
+    "synth_geometric": {"data.train_shards": "data/synth_geometric/train/*.h5"},
+    "synth_textures": {"data.train_shards": "data/synth_textures/train/*.h5"},
+}
+
+
+def _flat(cfg) -> dict:
+    from omegaconf import OmegaConf
+
+    out = {}
+
+    def walk(node, prefix):
+        for k, v in node.items():
+            if isinstance(v, dict):
+                walk(v, f"{prefix}{k}.")
+            else:
+                out[f"{prefix}{k}"] = v
+    walk(OmegaConf.to_container(cfg, resolve=True), "")
+    return out
+
+
+def _plain(overrides):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="train", overrides=["paths.output_dir=/tmp/unused", *overrides])
+
+
+@pytest.mark.parametrize("lever", sorted(LEVER_KEYS))
+def test_each_lever_changes_exactly_its_keys(lever):
+    base = _flat(_plain(["data.root=data/synth"]))
+    cfg = _plain(["data.root=data/synth", f"+lever={lever}"])
+    validate(cfg)
+    got = _flat(cfg)
+    assert {k: got[k] for k in got if got[k] != base.get(k)} == pytest.approx(LEVER_KEYS[lever]), lever
+    # the synth_* levers train elsewhere but are validated and tested on the same pairs as every other row
+    assert got["data.val_shards"] == "data/synth/val/*.h5" and got["data.test_shards"] == "data/synth/test/*.h5"
+
+
+def test_the_lever_sweep_lists_each_lever_once_and_its_baseline_is_the_fidelity_baseline():
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        sweep = compose(config_name="train", overrides=["experiment=levers"], return_hydra_config=True)
+    jobs = sweep.hydra.sweeper.params["lever"].split(",")
+    assert sorted(jobs) == sorted(p.stem for p in (CONF_DIR / "lever").glob("*.yaml")) == sorted(LEVER_KEYS)
+    assert len(set(jobs)) == len(jobs)
+    levers, fidelity = (_flat(_plain([f"experiment={e}"])) for e in ("levers", "fidelity"))
+    assert {k for k in levers if levers[k] != fidelity.get(k)} == {"experiment_name"}
