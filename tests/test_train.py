@@ -414,7 +414,7 @@ def test_multirun_jobs_have_own_dirs_and_an_aggregated_table(tmp_path, tiny_synt
     sups = {json.loads((j / "results.json").read_text())["config"]["supervision"]["name"] for j in jobs}
     assert sups == {"pose", "gt_l2"}
     table = (sweep / "summary.md").read_text()
-    assert "| pose |" in table and "| gt_l2 |" in table and "caps/mma@3 [%]" in table
+    assert "| pose |" in table and "| gt_l2 |" in table and "| MMA@3 [%] |" in table and "| sift |" in table
     assert (sweep / "summary.csv").is_file() and (sweep / "mma_curves.png").is_file()
 
 

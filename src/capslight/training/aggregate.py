@@ -1,4 +1,5 @@
-"""Aggregation of a Hydra multirun (``make ablate``): one table (markdown + CSV) and an MMA-vs-threshold plot.
+"""Aggregation of a Hydra multirun (`make ablate`, `make fidelity`, `make levers`): one table (markdown + CSV)
+and an MMA-vs-threshold plot.
 
 Registered as a Hydra callback in ``conf/hydra/default.yaml``; also usable by hand:
 ``python -m capslight.training.aggregate experiments/ablate/<time>``.
@@ -15,6 +16,10 @@ from typing import Any
 
 from hydra.experimental.callback import Callback
 from omegaconf import OmegaConf
+
+# Overrides that do not make a variant: their own columns, or where a job starts (a resumed 1500-step job of a
+# 500-step sweep is the same variant).
+NOT_VARIANT = ("supervision", "ablation", "ckpt_path", "resume_allow_config_change")
 
 
 def collect(sweep_dir: Path) -> list[dict[str, Any]]:
@@ -38,7 +43,7 @@ def collect(sweep_dir: Path) -> list[dict[str, Any]]:
     common = set.intersection(*[set(r["overrides"]) for r in rows]) if rows else set()
     for r in rows:
         r["variant"] = " ".join(o.lstrip("+") for o in r.pop("overrides") if o not in common
-                                and o.split("=")[0].lstrip("+") not in ("supervision", "ablation")) or "-"
+                                and o.split("=")[0].lstrip("+") not in NOT_VARIANT) or "-"
     return rows
 
 
@@ -62,24 +67,10 @@ def aggregate(sweep_dir: str | Path) -> Path | None:
         for r in rows:
             w.writerow({k: r.get(k, "") for k in w.fieldnames})
 
-    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
-    for r in rows:
-        groups.setdefault((r["supervision"], r["ablation"], r["variant"]), []).append(r)
-    shown = [k for k in metric_keys if k.split("/", 1)[1] in ("mma@1", "mma@3", "mma@5", "auc@10")]
-    shown = shown or metric_keys
-    lines = ["| supervision | ablation | variant | seeds | " + " | ".join(f"{k} [%]" for k in shown) + " |",
-             "|---|---|---|---|" + "---|" * len(shown)]
-    for (sup, abl, var), rs in sorted(groups.items()):
-        cells = []
-        for k in shown:
-            vals = [100 * float(r[k]) for r in rs if r.get(k) not in (None, "")]  # fractions -> %
-            if not vals:
-                cells.append("-")
-            elif len(vals) == 1:
-                cells.append(f"{vals[0]:.1f}")
-            else:
-                cells.append(f"{statistics.mean(vals):.1f} ± {statistics.stdev(vals):.1f}")
-        lines.append(f"| {sup} | {abl} | {var} | {len(rs)} | " + " | ".join(cells) + " |")
+    groups: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
+    for r in rows:  # a variant at another run length (a 1500-step rerun) is its own group
+        groups.setdefault((r["supervision"], r["ablation"], r["variant"], str(r["steps"])), []).append(r)
+    lines = table(groups)
     md = sweep_dir / "summary.md"
     md.write_text("\n".join(lines) + "\n")
     _plot(groups, sweep_dir / "mma_curves.png")
@@ -89,7 +80,66 @@ def aggregate(sweep_dir: str | Path) -> Path | None:
     return md
 
 
-def _plot(groups: dict[tuple[str, str, str], list[dict[str, Any]]], path: Path) -> None:
+SHOWN = ("mma@1", "mma@3", "mma@5", "auc@10")
+BASELINE_VARIANTS = ("-", "fidelity=none", "lever=none")  # the row every delta is taken against
+
+
+def _cell(rs: list[dict[str, Any]], key: str) -> tuple[str, float | None]:
+    vals = [100 * float(r[key]) for r in rs if r.get(key) not in (None, "")]  # fractions -> %
+    if not vals:
+        return "-", None
+    mean = statistics.mean(vals)
+    return (f"{mean:.1f}" if len(vals) == 1 else f"{mean:.1f} ± {statistics.stdev(vals):.1f}"), mean
+
+
+def table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]]) -> list[str]:
+    """The sweep's markdown table, long form: one row per variant and descriptor (``caps``, and ``caps[coarse]`` /
+    ``caps[fine]`` when the jobs evaluated each level), then SIFT once (every job scores it on the same pairs and
+    keypoints; one row per distinct value otherwise). Means over seeds (± the std with several); "Δ MMA@3" is
+    against the baseline variant of the same supervision/ablation/steps (``none`` of experiment=fidelity or
+    experiment=levers) when the sweep has one; "s/step" is the fit's wall time per step (validation and learning
+    curve included)."""
+    prefixes = sorted({k.split("/", 1)[0] for rs in groups.values() for r in rs for k in r
+                       if "/" in k and not k.startswith("sift/")}, key=lambda p: (p != "caps", p))
+    base = {}
+    for (sup, abl, var, steps), rs in groups.items():
+        if var in BASELINE_VARIANTS:
+            base[(sup, abl, steps)] = rs
+    lines = ["| supervision | ablation | variant | steps | seeds | descriptor | "
+             + " | ".join(f"{k.upper().replace('AUC', 'pose AUC')} [%]" for k in SHOWN)
+             + " | Δ MMA@3 | s/step |",
+             "|---|---|---|---|---|---|" + "---|" * len(SHOWN) + "---|---|"]
+    def order(kv):  # supervision, ablation, run length, the baseline first, then the variants by name
+        (sup, abl, var, steps), _ = kv
+        return sup, abl, int(steps) if steps.isdigit() else -1, var not in BASELINE_VARIANTS, var
+
+    for (sup, abl, var, steps), rs in sorted(groups.items(), key=order):
+        secs = [float(r["train_s"]) / int(r["steps"]) for r in rs if r.get("train_s") and r.get("steps")]
+        per_step = f"{statistics.mean(secs):.2f}" if secs else "-"
+        ref = base.get((sup, abl, steps))
+        for prefix in prefixes:
+            if not any(r.get(f"{prefix}/mma@3") not in (None, "") for r in rs):
+                continue
+            cells = [_cell(rs, f"{prefix}/{k}")[0] for k in SHOWN]
+            _, mine = _cell(rs, f"{prefix}/mma@3")
+            _, theirs = _cell(ref, f"{prefix}/mma@3") if ref is not None and ref is not rs else ("-", None)
+            delta = f"{mine - theirs:+.1f}" if mine is not None and theirs is not None else "-"
+            lines.append(f"| {sup} | {abl} | {var} | {steps} | {len(rs)} | {prefix} | " + " | ".join(cells)
+                         + f" | {delta} | {per_step} |")
+    sift = {}
+    for rs in groups.values():
+        for r in rs:
+            row = tuple(_cell([r], f"sift/{k}")[0] for k in SHOWN)
+            if row != ("-",) * len(SHOWN):
+                sift.setdefault(row, 0)
+                sift[row] += 1
+    for row, n in sift.items():
+        lines.append(f"| - | - | SIFT ({n} job{'s' if n > 1 else ''}) | - | - | sift | " + " | ".join(row)
+                     + " | - | - |")
+    return lines
+
+
+def _plot(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]], path: Path) -> None:
     """MMA against the pixel threshold, one curve per variant (like the paper's Fig. 6), plus SIFT as reference."""
     import matplotlib
 
@@ -106,11 +156,13 @@ def _plot(groups: dict[tuple[str, str, str], list[dict[str, Any]]], path: Path) 
         return xs, [statistics.mean(pts[x]) for x in xs]
 
     fig, ax = plt.subplots(figsize=(5, 4))
-    for (sup, abl, var), rs in sorted(groups.items()):
+    steps_differ = len({k[3] for k in groups}) > 1
+    for (sup, abl, var, steps), rs in sorted(groups.items()):
         xs, ys = curve(rs, "caps")
         if xs:
             ax.plot(xs, ys, marker="o", ls="-" if sup in ("gt_l2", "triplet") else "--",
-                    label=f"{sup} / {abl}" + ("" if var == "-" else f" / {var}"))
+                    label=f"{sup} / {abl}" + ("" if var == "-" else f" / {var}")
+                    + (f" / {steps} steps" if steps_differ else ""))
     xs, ys = curve([r for rs in groups.values() for r in rs], "sift")
     if xs:
         ax.plot(xs, ys, color="k", lw=1, label="SIFT")

@@ -1,0 +1,43 @@
+"""The sweep table (capslight.training.aggregate) from real results.json files: long form, one row per variant and
+descriptor level, SIFT once, deltas against the sweep's baseline, time per step."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from capslight.training.aggregate import aggregate
+
+
+def _job(sweep: Path, name: str, overrides: list[str], caps3: float, coarse3: float, steps=500, train_s=500.0,
+         sift3=0.349):
+    d = sweep / name
+    (d / ".hydra").mkdir(parents=True)
+    (d / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
+    flat = {"caps/mma@1": caps3 / 2, "caps/mma@3": caps3, "caps/mma@5": caps3 * 1.2, "caps/auc@10": 0.05,
+            "caps[coarse]/mma@3": coarse3, "sift/mma@1": 0.277, "sift/mma@3": sift3, "sift/mma@5": 0.37,
+            "sift/auc@10": 0.215}
+    (d / "results.json").write_text(json.dumps({
+        "config": {"supervision": {"name": "pose"}, "ablation": {"name": "none"}, "seed": 0},
+        "global_step": steps, "train_seconds": train_s, "evaluation": {"flat": flat}}))
+
+
+def test_the_table_has_a_row_per_level_deltas_against_none_and_sift_once(tmp_path):
+    sweep = tmp_path / "sweep"
+    _job(sweep, "none_s0", ["fidelity=none", "trainer.max_steps=500"], 0.148, 0.045)
+    _job(sweep, "window_s0", ["fidelity=window", "trainer.max_steps=500"], 0.160, 0.040, train_s=1000.0)
+    # a 1500-step job resumed from the 500-step one: the checkpoint path is not part of the variant
+    _job(sweep, "none_s0_1500", ["fidelity=none", "trainer.max_steps=500", "ckpt_path=/x/last.ckpt"], 0.2, 0.1,
+         steps=1500)
+    md = aggregate(sweep)
+    lines = md.read_text().splitlines()
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in lines[2:]]
+    by = {(r[2], r[3], r[5]): r for r in rows}
+    assert by[("fidelity=window", "500", "caps")][6:] == ["8.0", "16.0", "19.2", "5.0", "+1.2", "2.00"]
+    assert by[("fidelity=window", "500", "caps[coarse]")][10] == "-0.5"
+    assert by[("fidelity=none", "500", "caps")][10] == "-"  # the baseline itself
+    assert by[("fidelity=none", "1500", "caps")][7] == "20.0"  # its own steps, no delta across run lengths
+    assert by[("fidelity=none", "1500", "caps")][10] == "-"
+    sift = [r for r in rows if r[5] == "sift"]
+    assert len(sift) == 1 and sift[0][2] == "SIFT (3 jobs)" and sift[0][7] == "34.9"
+    assert (sweep / "summary.csv").is_file() and (sweep / "mma_curves.png").is_file()
