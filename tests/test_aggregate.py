@@ -41,3 +41,24 @@ def test_the_table_has_a_row_per_level_deltas_against_none_and_sift_once(tmp_pat
     sift = [r for r in rows if r[5] == "sift"]
     assert len(sift) == 1 and sift[0][2] == "SIFT (3 jobs)" and sift[0][7] == "34.9"
     assert (sweep / "summary.csv").is_file() and (sweep / "mma_curves.png").is_file()
+    assert (sweep / "deltas.png").is_file()
+
+
+def test_two_sweeps_into_one_table_and_a_bad_folder_is_named(tmp_path):
+    import pytest
+
+    from capslight.training.aggregate import main
+
+    _job(tmp_path / "s500", "none_s0", ["lever=none"], 0.15, 0.05)
+    _job(tmp_path / "s500", "ema_s0", ["lever=ema"], 0.17, 0.05)
+    _job(tmp_path / "s500", "none_s1", ["lever=none", "seed=1"], 0.13, 0.05)  # a second seed of the baseline
+    _job(tmp_path / "s1500", "ema_s0", ["lever=ema", "ckpt_path=/a/last.ckpt"], 0.25, 0.1, steps=1500)
+    main([str(tmp_path / "s500"), str(tmp_path / "s1500"), "--out", str(tmp_path / "out")])
+    rows = [line for line in (tmp_path / "out" / "summary.md").read_text().splitlines() if "| caps |" in line]
+    assert [r.split("|")[3].strip() + "@" + r.split("|")[4].strip() for r in rows] == \
+        ["lever=none@500", "lever=ema@500", "lever=ema@1500"]
+    assert "| 2 | caps | 7.0 ± 0.7 | 14.0 ± 1.4 |" in rows[0]  # the two seeds: mean ± std
+    assert "| +3.0 |" in rows[1]  # against the seeds' mean
+    assert not list((tmp_path / "s500").glob("summary.*"))  # the sources are left as they were
+    with pytest.raises(SystemExit, match="nope: not a folder"):
+        main([str(tmp_path / "s500"), str(tmp_path / "nope")])

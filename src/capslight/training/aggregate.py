@@ -17,9 +17,9 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import OmegaConf
 
-# Overrides that do not make a variant: their own columns, or where a job starts (a resumed 1500-step job of a
-# 500-step sweep is the same variant).
-NOT_VARIANT = ("supervision", "ablation", "ckpt_path", "resume_allow_config_change")
+# Overrides that do not make a variant: their own columns (seeds are averaged, run lengths kept apart), or where a
+# job starts (a 1500-step job resumed from a 500-step one is the same variant).
+NOT_VARIANT = ("supervision", "ablation", "seed", "trainer.max_steps", "ckpt_path", "resume_allow_config_change")
 
 
 def collect(sweep_dir: Path) -> list[dict[str, Any]]:
@@ -38,8 +38,13 @@ def collect(sweep_dir: Path) -> list[dict[str, Any]]:
             "overrides": _job_overrides(res.parent),
             **{k: v for k, v in flat.items()},
         })
-    # variant: the job's overrides that the jobs do not share (besides supervision/ablation, their own columns),
-    # e.g. +fidelity=window in experiment=fidelity; "-" when the sweep is only supervision x ablation
+    return rows
+
+
+def name_variants(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """variant: the job's overrides that the jobs do not all share (besides NOT_VARIANT), e.g. fidelity=window in
+    experiment=fidelity; "-" when the sweep is only supervision x ablation. Over every row at once, so that jobs
+    from several sweep folders (a 500-step sweep and its 1500-step reruns) are named alike."""
     common = set.intersection(*[set(r["overrides"]) for r in rows]) if rows else set()
     for r in rows:
         r["variant"] = " ".join(o.lstrip("+") for o in r.pop("overrides") if o not in common
@@ -52,13 +57,17 @@ def _job_overrides(job_dir: Path) -> list[str]:
     return [str(o) for o in OmegaConf.to_container(OmegaConf.load(p))] if p.is_file() else []
 
 
-def aggregate(sweep_dir: str | Path) -> Path | None:
-    """Write ``summary.md``, ``summary.csv`` and ``mma_curves.png`` into ``sweep_dir``; returns the markdown path."""
+def aggregate(sweep_dir: str | Path, more: tuple[str | Path, ...] = (), out: str | Path | None = None) -> Path | None:
+    """Write ``summary.md``, ``summary.csv``, ``mma_curves.png`` and (with a baseline variant) ``deltas.png`` into
+    ``out`` (default ``sweep_dir``) from the jobs of ``sweep_dir`` and of the ``more`` sweeps (e.g. the 1500-step
+    reruns beside a 500-step sweep); returns the markdown path."""
     sweep_dir = Path(sweep_dir)
-    rows = collect(sweep_dir)
+    rows = name_variants([r for d in (sweep_dir, *map(Path, more)) for r in collect(d)])
     if not rows:
         print(f"[capslight] no results.json under {sweep_dir}: nothing to aggregate", flush=True)
         return None
+    sweep_dir = Path(out) if out is not None else sweep_dir
+    sweep_dir.mkdir(parents=True, exist_ok=True)
     metric_keys = sorted({k for r in rows for k in r if "/" in k})
     with open(sweep_dir / "summary.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=["job", "supervision", "ablation", "variant", "seed", "steps", "train_s",
@@ -74,6 +83,7 @@ def aggregate(sweep_dir: str | Path) -> Path | None:
     md = sweep_dir / "summary.md"
     md.write_text("\n".join(lines) + "\n")
     _plot(groups, sweep_dir / "mma_curves.png")
+    _plot_deltas(groups, sweep_dir / "deltas.png")
     print("\n".join(lines), flush=True)
     print(f"[capslight] sweep summary: {md} , {sweep_dir / 'summary.csv'} , {sweep_dir / 'mma_curves.png'}",
           flush=True)
@@ -175,6 +185,48 @@ def _plot(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]], path: P
     plt.close(fig)
 
 
+def _plot_deltas(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]], path: Path) -> None:
+    """MMA@3 of each variant minus its baseline's (same supervision/ablation/steps), one bar per descriptor level:
+    which switch or lever moves what. Nothing is drawn for a sweep without a baseline variant."""
+    base = {(s, a, n): rs for (s, a, v, n), rs in groups.items() if v in BASELINE_VARIANTS}
+    bars = []
+    for (sup, abl, var, steps), rs in sorted(groups.items(), key=lambda kv: (int(kv[0][3]) if kv[0][3].isdigit()
+                                                                            else -1, kv[0][2])):
+        ref = base.get((sup, abl, steps))
+        if ref is None or var in BASELINE_VARIANTS:
+            continue
+        label = var.split("=", 1)[-1] + ("" if len({k[3] for k in groups}) == 1 else f" ({steps})")
+        deltas = {}
+        for prefix in ("caps", "caps[coarse]", "caps[fine]"):
+            _, mine = _cell(rs, f"{prefix}/mma@3")
+            _, theirs = _cell(ref, f"{prefix}/mma@3")
+            if mine is not None and theirs is not None:
+                deltas[prefix] = mine - theirs
+        bars.append((label, deltas))
+    if not bars:
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 0.35 * len(bars) + 1.2))
+    prefixes = [p for p in ("caps", "caps[coarse]", "caps[fine]") if any(p in d for _, d in bars)]
+    h = 0.8 / len(prefixes)
+    for j, prefix in enumerate(prefixes):
+        ys = [i + (j - (len(prefixes) - 1) / 2) * h for i in range(len(bars))]
+        ax.barh(ys, [d.get(prefix, 0.0) for _, d in bars], height=h, label=prefix)
+    ax.set_yticks(range(len(bars)), [b[0] for b in bars], fontsize=7)
+    ax.invert_yaxis()
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_xlabel("MMA@3 minus the baseline's [points]")
+    ax.grid(axis="x", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 class AggregateResults(Callback):
     """Hydra callback: aggregate the sweep when a multirun ends."""
 
@@ -182,5 +234,21 @@ class AggregateResults(Callback):
         aggregate(Path(config.hydra.sweep.dir))
 
 
+def main(argv: list[str]) -> None:
+    """``python -m capslight.training.aggregate SWEEP_DIR [MORE_SWEEP_DIRS ...] [--out DIR]``"""
+    out = None
+    if "--out" in argv:
+        i = argv.index("--out")
+        if i + 1 >= len(argv):
+            raise SystemExit("--out needs a folder")
+        out, argv = argv[i + 1], argv[:i] + argv[i + 2:]
+    if not argv:
+        raise SystemExit(main.__doc__)
+    for d in argv:
+        if not Path(d).is_dir():
+            raise SystemExit(f"{d}: not a folder (a sweep folder with <job>/results.json)")
+    aggregate(argv[0], tuple(argv[1:]), out)
+
+
 if __name__ == "__main__":
-    aggregate(sys.argv[1])
+    main(sys.argv[1:])
