@@ -10,7 +10,7 @@ from capslight.training.aggregate import aggregate
 
 
 def _job(sweep: Path, name: str, overrides: list[str], caps3: float, coarse3: float, steps=500, train_s=500.0,
-         sift3=0.349):
+         sift3=0.349, **extra):
     d = sweep / name
     (d / ".hydra").mkdir(parents=True)
     (d / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
@@ -19,7 +19,7 @@ def _job(sweep: Path, name: str, overrides: list[str], caps3: float, coarse3: fl
             "sift/auc@10": 0.215}
     (d / "results.json").write_text(json.dumps({
         "config": {"supervision": {"name": "pose"}, "ablation": {"name": "none"}, "seed": 0},
-        "global_step": steps, "train_seconds": train_s, "evaluation": {"flat": flat}}))
+        "global_step": steps, "train_seconds": train_s, "evaluation": {"flat": flat}, **extra}))
 
 
 def test_the_table_has_a_row_per_level_deltas_against_none_and_sift_once(tmp_path):
@@ -28,7 +28,10 @@ def test_the_table_has_a_row_per_level_deltas_against_none_and_sift_once(tmp_pat
     _job(sweep, "window_s0", ["fidelity=window", "trainer.max_steps=500"], 0.160, 0.040, train_s=1000.0)
     # a 1500-step job resumed from the 500-step one: the checkpoint path is not part of the variant
     _job(sweep, "none_s0_1500", ["fidelity=none", "trainer.max_steps=500", "ckpt_path=/x/last.ckpt"], 0.2, 0.1,
-         steps=1500)
+         steps=1500, train_s=2000.0, resumed_from="/x/last.ckpt", start_step=500)
+    # resumed before start_step was recorded, from a checkpoint that is gone: no time per step rather than a wrong one
+    _job(sweep, "window_s0_1500", ["fidelity=window", "ckpt_path=/gone/last.ckpt"], 0.2, 0.1, steps=1500,
+         resumed_from="/gone/last.ckpt")
     md = aggregate(sweep)
     lines = md.read_text().splitlines()
     rows = [[c.strip() for c in line.strip("|").split("|")] for line in lines[2:]]
@@ -38,8 +41,10 @@ def test_the_table_has_a_row_per_level_deltas_against_none_and_sift_once(tmp_pat
     assert by[("fidelity=none", "500", "caps")][10] == "-"  # the baseline itself
     assert by[("fidelity=none", "1500", "caps")][7] == "20.0"  # its own steps, no delta across run lengths
     assert by[("fidelity=none", "1500", "caps")][10] == "-"
+    assert by[("fidelity=none", "1500", "caps")][11] == "2.00"  # 2000 s over the 1000 steps this job ran
+    assert by[("fidelity=window", "1500", "caps")][11] == "-"
     sift = [r for r in rows if r[5] == "sift"]
-    assert len(sift) == 1 and sift[0][2] == "SIFT (3 jobs)" and sift[0][7] == "34.9"
+    assert len(sift) == 1 and sift[0][2] == "SIFT (4 jobs)" and sift[0][7] == "34.9"
     assert (sweep / "summary.csv").is_file() and (sweep / "mma_curves.png").is_file()
     assert (sweep / "deltas.png").is_file()
 

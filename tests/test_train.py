@@ -87,6 +87,7 @@ def test_fast_dev_run(tmp_path, tiny_synth, override):
     assert {k.split("/")[-1] for k in m if k.startswith("train/fine/")} == terms
     saved = json.loads((tmp_path / "results.json").read_text())
     assert saved["global_step"] == 1 and saved["partial"] is False and saved["resumed_from"] is None
+    assert saved["start_step"] == 0
 
 
 def test_a_short_run_learns_and_saves_the_final_state(tmp_path, tiny_synth):
@@ -278,6 +279,7 @@ def test_resume_refuses_a_changed_config_and_never_writes_into_another_run(tmp_p
     res = _train(runs / "second", tiny_synth, [*common, *changed,
                                                "resume_allow_config_change=[supervision,data.num_queries]"])
     assert res["global_step"] == 3 and res["resumed_from"] == str(runs / "first/checkpoints/last.ckpt")
+    assert res["start_step"] == 2  # train_seconds covers steps 2..3 (the sweep table's time per step)
     assert json.loads((runs / "second/results.json").read_text())["config"]["supervision"]["name"] == "gt_l2"
     assert {p.name: p.read_bytes() for p in [runs / "first/results.json", runs / "first/csv/metrics.csv",
                                               runs / "first/csv/hparams.yaml"]} == before

@@ -35,10 +35,27 @@ def collect(sweep_dir: Path) -> list[dict[str, Any]]:
             "seed": c["seed"],
             "steps": r.get("global_step"),
             "train_s": r.get("train_seconds"),
+            "steps_run": _steps_run(r),
             "overrides": _job_overrides(res.parent),
             **{k: v for k, v in flat.items()},
         })
     return rows
+
+
+def _steps_run(r: dict[str, Any]) -> int | None:
+    """The steps ``train_seconds`` covers: a resumed job ran from its checkpoint's step (``start_step``; results
+    written before it was recorded: the step stored in ``resumed_from``, when that file is still there)."""
+    if r.get("global_step") is None:
+        return None
+    start = r.get("start_step")
+    if start is None and r.get("resumed_from"):
+        try:
+            import torch
+
+            start = torch.load(r["resumed_from"], map_location="cpu", weights_only=True, mmap=True)["global_step"]
+        except Exception:  # gone or unreadable: no time per step rather than a wrong one
+            return None
+    return int(r["global_step"]) - int(start or 0) or None
 
 
 def name_variants(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -70,8 +87,8 @@ def aggregate(sweep_dir: str | Path, more: tuple[str | Path, ...] = (), out: str
     sweep_dir.mkdir(parents=True, exist_ok=True)
     metric_keys = sorted({k for r in rows for k in r if "/" in k})
     with open(sweep_dir / "summary.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["job", "supervision", "ablation", "variant", "seed", "steps", "train_s",
-                                          *metric_keys])
+        w = csv.DictWriter(f, fieldnames=["job", "supervision", "ablation", "variant", "seed", "steps", "steps_run",
+                                          "train_s", *metric_keys])
         w.writeheader()
         for r in rows:
             w.writerow({k: r.get(k, "") for k in w.fieldnames})
@@ -124,7 +141,7 @@ def table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]]) -> list
         return sup, abl, int(steps) if steps.isdigit() else -1, var not in BASELINE_VARIANTS, var
 
     for (sup, abl, var, steps), rs in sorted(groups.items(), key=order):
-        secs = [float(r["train_s"]) / int(r["steps"]) for r in rs if r.get("train_s") and r.get("steps")]
+        secs = [float(r["train_s"]) / int(r["steps_run"]) for r in rs if r.get("train_s") and r.get("steps_run")]
         per_step = f"{statistics.mean(secs):.2f}" if secs else "-"
         ref = base.get((sup, abl, steps))
         for prefix in prefixes:

@@ -75,6 +75,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         use_distributed_sampler=False,  # the train sampler shards across ranks itself (resumable order)
     )
     results: dict[str, Any] = {"run_dir": str(run_dir), "resumed_from": str(ckpt) if ckpt else None,
+                               # the step this process started at: train_seconds covers global_step - start_step
+                               "start_step": int(stored.get("global_step", 0)) if stored is not None else 0,
                                "config": OmegaConf.to_container(cfg, resolve=True)}
     t0 = time.time()
     if cfg.train:
