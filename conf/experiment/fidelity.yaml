@@ -5,12 +5,14 @@
 # test split (MMA@1/3/5 and pose AUC@10, with the caps[coarse] and caps[fine] rows). The summary table, CSV and
 # plot come from the sweep aggregation (capslight.training.aggregate, one row per variant) in
 # experiments/fidelity/<time>/.
-#   capslight-train -m experiment=fidelity data.root=<synth>          # about 16 x 6-8 min on the 2-core CPU
-# The issue asks 1500 steps for the three largest effects: run those after the 500-step sweep with
-#   capslight-train -m experiment=fidelity trainer.max_steps=1500 trainer.val_check_interval=500 \
-#     hydra.sweeper.params.fidelity=none,<item1>,<item2>,<item3>
-# (the baseline at 1500 steps too). Not run yet (the sweep is longer than the session that wrote it): see
-# docs/reference-differences.md for what has been measured.
+#   capslight-train -m experiment=fidelity data.root=<synth>   # make fidelity; 16 jobs, 8-10 min each at one thread
+#                                                              # (decoder ~20 min, all ~28 min)
+# The three largest effects at 1500 steps: resume their 500-step jobs (the schedule is constant, so that continues
+# the same run), e.g.
+#   capslight-train -m experiment=fidelity hydra.sweeper.params.fidelity=<item> trainer.max_steps=1500 \
+#     ckpt_path=<sweep>/<item>_s0/checkpoints/last.ckpt hydra.sweep.dir=<sweep>_1500
+# and aggregate both: python -m capslight.training.aggregate <sweep> <sweep>_1500 --out <dir>.
+# Measured (commit a19512b): README "Faithful to the authors' code", experiments/fidelity/2026-12-15/.
 defaults:
   - /fidelity: none  # the group each job sets (one job: experiment=fidelity fidelity=<item>)
 experiment_name: fidelity
