@@ -17,6 +17,22 @@ os.environ.setdefault("WANDB_SILENT", "true")
 os.environ.setdefault("HYDRA_FULL_ERROR", "1")
 
 
+def flat_config(cfg) -> dict:
+    """A composed config as ``{"a.b.c": value}`` (resolved), for comparing two compositions key by key."""
+    from omegaconf import OmegaConf
+
+    out = {}
+
+    def walk(node, prefix):
+        for k, v in node.items():
+            if isinstance(v, dict):
+                walk(v, f"{prefix}{k}.")
+            else:
+                out[f"{prefix}{k}"] = v
+    walk(OmegaConf.to_container(cfg, resolve=True), "")
+    return out
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """Path of ../shared/data; skips the test, naming the path, when it is absent."""

@@ -9,7 +9,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from capslight.config import REFERENCE_SWITCHES, register_configs, validate
-from tests.conftest import CONF_DIR, REPO_ROOT
+from tests.conftest import CONF_DIR, REPO_ROOT, flat_config
 
 register_configs()
 KEYS = {k: v for item in REFERENCE_SWITCHES.values() for k, v in item.items()}
@@ -20,18 +20,6 @@ def _compose(overrides, with_hydra=False):
         return compose(config_name="train", overrides=["paths.output_dir=/tmp/capslight-test", *overrides],
                        return_hydra_config=with_hydra)
 
-
-def _flat(cfg) -> dict:
-    out = {}
-
-    def walk(node, prefix):
-        for k, v in node.items():
-            if isinstance(v, dict):
-                walk(v, f"{prefix}{k}.")
-            else:
-                out[f"{prefix}{k}"] = v
-    walk(OmegaConf.to_container(cfg, resolve=True), "")
-    return out
 
 
 def test_caps_paper_sets_every_switch_to_the_reference():
@@ -48,8 +36,8 @@ def test_caps_paper_sets_every_switch_to_the_reference():
 
 @pytest.mark.parametrize("item", sorted(REFERENCE_SWITCHES))
 def test_each_fidelity_item_flips_exactly_its_switches(item):
-    base = _flat(_compose([]))
-    got = _flat(_compose([f"+fidelity={item}"]))
+    base = flat_config(_compose([]))
+    got = flat_config(_compose([f"+fidelity={item}"]))
     changed = {k for k in got if got[k] != base.get(k)}
     # loss_masks also ties supervision.fine_mask_frac to the window fraction (0.125 either way by default)
     assert changed - {"supervision.fine_mask_frac"} == set(REFERENCE_SWITCHES[item]), item
@@ -58,7 +46,7 @@ def test_each_fidelity_item_flips_exactly_its_switches(item):
 
 
 def test_fidelity_all_is_every_item_and_the_sweep_lists_each_once():
-    base, every = _flat(_compose([])), _flat(_compose(["+fidelity=all"]))
+    base, every = flat_config(_compose([])), flat_config(_compose(["+fidelity=all"]))
     assert {k for k in every if every[k] != base.get(k)} == set(KEYS)
     assert sorted(p.stem for p in (CONF_DIR / "fidelity").glob("*.yaml")) == sorted([*REFERENCE_SWITCHES, "all",
                                                                                      "none"])

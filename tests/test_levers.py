@@ -19,7 +19,7 @@ from capslight.training.levers import (
     lr_factor,
     window_frac_at,
 )
-from tests.conftest import CONF_DIR
+from tests.conftest import CONF_DIR, flat_config
 
 register_configs()
 
@@ -174,20 +174,6 @@ LEVER_KEYS = {
 }
 
 
-def _flat(cfg) -> dict:
-    from omegaconf import OmegaConf
-
-    out = {}
-
-    def walk(node, prefix):
-        for k, v in node.items():
-            if isinstance(v, dict):
-                walk(v, f"{prefix}{k}.")
-            else:
-                out[f"{prefix}{k}"] = v
-    walk(OmegaConf.to_container(cfg, resolve=True), "")
-    return out
-
 
 def _plain(overrides):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
@@ -196,10 +182,10 @@ def _plain(overrides):
 
 @pytest.mark.parametrize("lever", sorted(LEVER_KEYS))
 def test_each_lever_changes_exactly_its_keys(lever):
-    base = _flat(_plain(["data.root=data/synth"]))
+    base = flat_config(_plain(["data.root=data/synth"]))
     cfg = _plain(["data.root=data/synth", f"+lever={lever}"])
     validate(cfg)
-    got = _flat(cfg)
+    got = flat_config(cfg)
     assert {k: got[k] for k in got if got[k] != base.get(k)} == pytest.approx(LEVER_KEYS[lever]), lever
     # the synth_* levers train elsewhere but are validated and tested on the same pairs as every other row
     assert got["data.val_shards"] == "data/synth/val/*.h5" and got["data.test_shards"] == "data/synth/test/*.h5"
@@ -211,5 +197,5 @@ def test_the_lever_sweep_lists_each_lever_once_and_its_baseline_is_the_fidelity_
     jobs = sweep.hydra.sweeper.params["lever"].split(",")
     assert sorted(jobs) == sorted(p.stem for p in (CONF_DIR / "lever").glob("*.yaml")) == sorted(LEVER_KEYS)
     assert len(set(jobs)) == len(jobs)
-    levers, fidelity = (_flat(_plain([f"experiment={e}"])) for e in ("levers", "fidelity"))
+    levers, fidelity = (flat_config(_plain([f"experiment={e}"])) for e in ("levers", "fidelity"))
     assert {k for k in levers if levers[k] != fidelity.get(k)} == {"experiment_name"}
