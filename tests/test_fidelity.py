@@ -8,11 +8,13 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from capslight.config import REFERENCE_SWITCHES, register_configs, validate
+from capslight.config import (CAPSLIGHT_VALUES, DEFAULT_IS_REFERENCE, REFERENCE_SWITCHES, register_configs,
+                              validate)
 from tests.conftest import CONF_DIR, REPO_ROOT, flat_config
 
 register_configs()
 KEYS = {k: v for item in REFERENCE_SWITCHES.values() for k, v in item.items()}
+NOW_DEFAULT = {k for item in DEFAULT_IS_REFERENCE for k in REFERENCE_SWITCHES[item]}
 
 
 def _compose(overrides, with_hydra=False):
@@ -28,7 +30,10 @@ def test_caps_paper_sets_every_switch_to_the_reference():
     default = _compose([])
     for key, ref in KEYS.items():
         assert OmegaConf.select(cfg, key) == ref, key
-        assert OmegaConf.select(default, key) != ref, f"{key}: the default is already the reference value"
+        if key in NOW_DEFAULT:  # the sweep's winners are the default
+            assert OmegaConf.select(default, key) == ref, f"{key}: DEFAULT_IS_REFERENCE names it, the default differs"
+        else:
+            assert OmegaConf.select(default, key) != ref, f"{key}: the default is already the reference value"
     # the reference masks' fine threshold follows the window (the authors use their window_size)
     assert cfg.supervision.fine_mask_frac == cfg.model.matching.window_frac == 0.125
     assert cfg.model.matching.window_center == "argmax" and cfg.supervision.terms.cycle == 0.1
@@ -36,8 +41,9 @@ def test_caps_paper_sets_every_switch_to_the_reference():
 
 @pytest.mark.parametrize("item", sorted(REFERENCE_SWITCHES))
 def test_each_fidelity_item_flips_exactly_its_switches(item):
-    base = flat_config(_compose([]))
-    got = flat_config(_compose([f"+fidelity={item}"]))
+    # from the sweep's baseline (the CPU default it was measured from), each item is a real change
+    base = flat_config(_compose(["experiment=fidelity"]))
+    got = flat_config(_compose(["experiment=fidelity", f"fidelity={item}"]))
     changed = {k for k in got if got[k] != base.get(k)}
     # loss_masks also ties supervision.fine_mask_frac to the window fraction (0.125 either way by default)
     assert changed - {"supervision.fine_mask_frac"} == set(REFERENCE_SWITCHES[item]), item
@@ -46,7 +52,8 @@ def test_each_fidelity_item_flips_exactly_its_switches(item):
 
 
 def test_fidelity_all_is_every_item_and_the_sweep_lists_each_once():
-    base, every = flat_config(_compose([])), flat_config(_compose(["+fidelity=all"]))
+    base = flat_config(_compose(["experiment=fidelity"]))
+    every = flat_config(_compose(["experiment=fidelity", "fidelity=all"]))
     assert {k for k in every if every[k] != base.get(k)} == set(KEYS)
     assert sorted(p.stem for p in (CONF_DIR / "fidelity").glob("*.yaml")) == sorted([*REFERENCE_SWITCHES, "all",
                                                                                      "none"])
@@ -65,3 +72,16 @@ def test_the_doc_names_every_switch():
     doc = (REPO_ROOT / "docs" / "reference-differences.md").read_text()
     missing = [k for k in KEYS if f"`{k}`" not in doc]
     assert not missing, f"docs/reference-differences.md does not document {missing}"
+
+
+def test_the_sweep_baseline_is_the_default_with_capslight_values_on_the_winners():
+    """experiment=fidelity's and experiment=levers' baseline differ from today's default exactly on the switches that
+    the sweep made the default (and on the run length), so their committed tables stay reproducible."""
+    assert set(CAPSLIGHT_VALUES) == NOW_DEFAULT
+    default = flat_config(_compose([]))
+    for exp in ("fidelity", "levers"):
+        base = flat_config(_compose([f"experiment={exp}"]))
+        changed = {k for k in base if base[k] != default.get(k)}
+        assert changed - {"experiment_name", "trainer.max_steps", "trainer.val_check_interval"} == NOW_DEFAULT, exp
+        for k, v in CAPSLIGHT_VALUES.items():
+            assert base[k] == v and default[k] != v, (exp, k)

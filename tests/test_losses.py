@@ -78,9 +78,10 @@ def _random_pose_inputs(b=3, n=50):
 def test_default_pose_loss_is_the_papers_sum_bit_for_bit():
     """total = sum_l (1.0 * epipolar_l + 0.1 * cycle_l), with the fine level's coarse mask, computed here from the
     level functions: exactly (not approximately) what the term registry sums, so the weighted-terms design kept
-    the numbers of the hand-written pose loss it replaced (checked against the old code's values too)."""
+    the numbers of the hand-written pose loss it replaced (checked against the old code's values too). The level
+    functions normalise the 1/sigma weights per pair, hence weight_norm=pair (batch-wide: its own tests)."""
     batch, out = _random_pose_inputs()
-    res = build_loss(SupervisionConfig())(out, batch)
+    res = build_loss(SupervisionConfig(weight_norm="pair"))(out, batch)
     q, Fm, qm = batch["query0"], batch["F"], batch["query_mask"]
     d_c = epipolar_distance(out["center1_f"], Fm, q)
     fine_mask = qm & (d_c <= 32.0)
@@ -174,7 +175,8 @@ def test_batch_equals_loop():
     xy1 = x1 + 4 * torch.randn(x1.shape, generator=gen)
     out = _outputs(batch, xy1, torch.randn(x1.shape, generator=gen), torch.rand(3, 10, generator=gen) + 0.1)
     out["center1_f"] = out["center1_f"] + 40 * torch.randn(x1.shape, generator=gen)  # some fail the coarse mask
-    loss = build_loss(SupervisionConfig(name="pose_gt", terms=POSE_GT))
+    # per-pair weights: the batch is then the mean of its pairs (batch-wide weights mix pairs on purpose)
+    loss = build_loss(SupervisionConfig(name="pose_gt", terms=POSE_GT, weight_norm="pair"))
     full = loss(out, batch)
 
     def pick(d, b):

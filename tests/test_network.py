@@ -486,8 +486,8 @@ def test_from_config_reads_the_reference_switches():
 
     cfg = OmegaConf.structured(ModelConfig)
     assert (cfg.matching.normalize, cfg.matching.std_mode, cfg.matching.cycle, cfg.matching.window, cfg.decoder,
-            cfg.pair_batchnorm, cfg.test_fine_search) == (True, "total_px", "capslight", "grid", "light", "joint",
-                                                          "window")
+            cfg.pair_batchnorm, cfg.test_fine_search) == (True, "total_px", "reference", "grid", "light", "separate",
+                                                          "window")  # DEFAULT_IS_REFERENCE: cycle, pair_batchnorm
     cfg.backbone.coarse_dim, cfg.backbone.fine_dim = 8, 8
     cfg.matching.normalize, cfg.matching.temperature = False, 1.0
     cfg.matching.std_mode, cfg.matching.cycle, cfg.matching.window = "reference", "reference", "reference"

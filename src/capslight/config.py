@@ -45,10 +45,13 @@ class MatchingConfig:
     # little faster), lowmem beyond (2000 queries: 214 MiB dense vs 69 MiB lowmem, same time).
     window_impl: str = "auto"
     window_dense_max_elems: int = 5_000_000
-    # Switches toward the authors' implementation (docs/reference-differences.md); defaults are capslight's.
+    # Switches toward the authors' implementation (docs/reference-differences.md); the defaults are capslight's
+    # except where issue 9's sweep measured the authors' value better (DEFAULT_IS_REFERENCE).
     normalize: bool = True  # L2-normalise descriptors before matching (reference: false, with temperature 1)
     std_mode: str = "total_px"  # total_px: sqrt(var_x + var_y) px | reference: sqrt(var_x) + sqrt(var_y), normalised
-    cycle: str = "capslight"  # capslight | reference: coarse cycle from the coarse peak, fine cycle window on the query
+    # reference (the default since issue 9's sweep): the coarse cycle from the coarse peak, the fine cycle window
+    # on the query | capslight: from the coarse expectation, window at the coarse backward argmax
+    cycle: str = "reference"
     window: str = "grid"  # grid: n x n cells (n even) | reference: int(f h) x int(f w) bilinear samples, zero padding
 
 
@@ -59,7 +62,9 @@ class ModelConfig:
     coarse_to_fine: bool = True  # false: single-scale (ablation no_c2f): the fine map searched over the whole image
     channels_last: bool = True  # memory format of the backbone (about 3x faster with bf16 on CPU)
     decoder: str = "light"  # light | reference (conv+bias+BN+ELU, up-sample then 3x3 conv, BN+ELU heads)
-    pair_batchnorm: str = "joint"  # joint: one backbone pass over both images | separate: one pass per image
+    # separate (the authors', the default since issue 9's sweep): one backbone pass per image, so BatchNorm
+    # statistics are per image | joint: one pass over both images
+    pair_batchnorm: str = "separate"
     test_fine_search: str = "window"  # test-time fine NN: window (around the coarse NN) | full (whole fine map)
     # 16 (the paper: layer3) | 8 (layer3 dilated instead of strided, same weights): a 30x40 instead of 15x20 coarse
     # map at 240x320, for small training images (issue 10)
@@ -99,13 +104,15 @@ class SupervisionConfig:
     triplet_neg_radius_px: float = 16.0  # negatives are mined outside this radius of the true match
     triplet_num_neg: int = 1
     # Switches toward the authors' implementation (issue 9 items 6-11, docs/reference-differences.md,
-    # capslight.losses.terms); the defaults are capslight's. One cycle weight (terms.cycle) serves both levels, as
+    # capslight.losses.terms); the defaults are capslight's except DEFAULT_IS_REFERENCE's. One cycle weight (terms.cycle) serves both levels, as
     # in the authors' code (its w_cycle_fine option is read nowhere).
     masks: str = "capslight"  # capslight (coarse_mask_px above) | reference (the authors' masks of every pose term)
     fine_mask_frac: float = 0.125  # masks=reference: fine loss needs the coarse expectation < this * shorter side
     cycle_max_px: float | None = None  # cycle distances >= this (pixels) count 0 (the authors: 40); null: no limit
     cycle_weights: str = "epipolar"  # epipolar: the epipolar term's 1/sigma | reference: 1/(sigma * sigma_cycle)
-    weight_norm: str = "pair"  # pair: 1/sigma weights sum to 1 per pair | batch: over the whole batch (authors')
+    # batch (the authors', the default since issue 9's sweep): 1/sigma weights sum to 1 over the whole batch |
+    # pair: per pair, then the pairs averaged
+    weight_norm: str = "batch"
     std_floor: float = 1e-3  # sigma clamped at this before 1/sigma (the authors: 1e-10)
     scale_by_image_side: bool = False  # divide every pixel term by the longer image side (the authors)
 
@@ -129,6 +136,18 @@ REFERENCE_SWITCHES: dict[str, dict[str, Any]] = {
     "pair_batchnorm": {"model.pair_batchnorm": "separate"},  # 14
     "query_pruning": {"data.query_pruning": "reference"},  # 15
     "test_fine_search": {"model.test_fine_search": "full"},  # 16
+}
+
+# The items whose authors' value is the default: issue 9's sweep (README "Faithful to the authors' code") found each
+# of them no worse alone and the four together better than capslight's values, over three seeds each. The sweep's
+# baseline (conf/experiment/fidelity.yaml, levers.yaml) keeps their capslight values, CAPSLIGHT_VALUES, so that the
+# measured tables reproduce.
+DEFAULT_IS_REFERENCE: tuple[str, ...] = ("cycle_path", "weight_norm", "pair_batchnorm", "query_pruning")
+CAPSLIGHT_VALUES: dict[str, Any] = {
+    "model.matching.cycle": "capslight",
+    "supervision.weight_norm": "pair",
+    "model.pair_batchnorm": "joint",
+    "data.query_pruning": "exact",
 }
 
 
@@ -166,7 +185,9 @@ class DataConfig:
     max_val_pairs: int | None = None
     max_rotation_deg: float | None = None  # drop pairs with a larger relative rotation (MegaDepth: 80)
     depth_rel_tol: float = 0.05  # ground truth from depth: max relative depth disagreement in view 1 (occlusion)
-    query_pruning: str = "exact"  # exact (epipolar line crosses image 1) | reference (the authors' loose test)
+    # reference (the authors' loose corner/diagonal and depth-range test; the default since issue 9's sweep) |
+    # exact (the epipolar line crosses image 1)
+    query_pruning: str = "reference"
 
 
 @dataclass
