@@ -53,6 +53,24 @@ fidelity: setup data ## Issue 9's sweep: one switch toward the authors' implemen
 ablate: setup data ## Hydra multirun over ablation x supervision on the embedded dataset, aggregated table + plot
 	$(VENV)/bin/capslight-train -m experiment=ablate data.root=$(DATA) $(ARGS)
 
+# CAPS against SIFT on the real sets of ../shared/data, with the settings of the README's peers table (640 px, 1024
+# keypoints, mutual NN): HPatches-layout MMA (homography/), relative pose AUC (both Strecha scenes of pose/).
+REAL   ?= ../shared/data
+CKPT   ?=
+eval-real: setup ## CAPS vs SIFT on ../shared/data: make eval-real CKPT=run/checkpoints/last.ckpt [OUT=dir] [REAL=dir]
+	@test -n "$(CKPT)" || { echo "error: eval-real needs CKPT=path/to/a/capslight/checkpoint.ckpt"; exit 2; }
+	@test -f "$(CKPT)" || { echo "error: CKPT=$(CKPT) is not a file"; exit 2; }
+	@test -d "$(REAL)/homography" -a -d "$(REAL)/pose" || { echo "error: $(REAL)/homography or $(REAL)/pose not found (REAL=...)"; exit 2; }
+	$(eval OUT ?= $(abspath $(dir $(CKPT))..)/eval_real)
+	$(VENV)/bin/capslight-eval benchmark=hpatches benchmark.root=$(REAL)/homography benchmark.resize=640 \
+	  benchmark.max_keypoints=1024 'methods=[caps,sift]' ckpt=$(CKPT) output_dir=$(OUT)/hpatches
+	for scene in strecha_fountain_p11 strecha_herz_jesus_p8; do \
+	  $(VENV)/bin/capslight-eval benchmark=pose benchmark.root=$(REAL)/pose/$$scene benchmark.resize=640 \
+	    benchmark.max_keypoints=1024 'methods=[caps,sift]' ckpt=$(CKPT) output_dir=$(OUT)/pose_$$scene || exit 1; \
+	done
+	cat $(OUT)/hpatches/results.md $(OUT)/pose_*/results.md > $(OUT)/summary.md
+	@echo "[capslight] CAPS vs SIFT on $(REAL): $(OUT)/summary.md"
+
 eval: setup ## Evaluate: make eval ARGS="benchmark=hpatches benchmark.root=../shared/data/homography method=sift"
 	$(VENV)/bin/capslight-eval $(ARGS)
 
@@ -77,4 +95,4 @@ clean: ## Remove the venv, generated data and run outputs
 	rm -rf $(VENV) outputs multirun data .pytest_cache build
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
 
-.PHONY: help setup data data-levers train train-long levers fidelity ablate eval test test-slow bench mutate lint clean
+.PHONY: help setup data data-levers train train-long levers fidelity ablate eval eval-real test test-slow bench mutate lint clean

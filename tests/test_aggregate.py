@@ -67,3 +67,21 @@ def test_two_sweeps_into_one_table_and_a_bad_folder_is_named(tmp_path):
     assert not list((tmp_path / "s500").glob("summary.*"))  # the sources are left as they were
     with pytest.raises(SystemExit, match="nope: not a folder"):
         main([str(tmp_path / "s500"), str(tmp_path / "nope")])
+
+
+def test_the_compact_table_has_one_row_per_variant_and_length(tmp_path):
+    sweep = tmp_path / "sweep"
+    _job(sweep, "none_s0", ["lever=none"], 0.15, 0.05)
+    _job(sweep, "none_s1", ["lever=none", "seed=1"], 0.13, 0.07)
+    _job(sweep, "stride8_s0", ["lever=stride8"], 0.20, 0.10, train_s=850.0)
+    _job(sweep, "stride8_1500", ["lever=stride8", "ckpt_path=/a/last.ckpt"], 0.25, 0.12, steps=1500)
+    aggregate(sweep)
+    rows = [[c.strip() for c in line.strip("|").split("|")]
+            for line in (sweep / "summary_compact.md").read_text().splitlines()[2:]]
+    assert [r[:3] for r in rows] == [["lever=none", "500", "2"], ["lever=stride8", "500", "1"],
+                                     ["lever=stride8", "1500", "1"], ["SIFT (same pairs and keypoints)", "-", "-"]]
+    # MMA@1/3/5, AUC@10, delta against the two seeds' mean (14.0), coarse 10.0 against 6.0, no fine rows, s/step
+    assert rows[1][3:] == ["10.0", "20.0", "24.0", "5.0", "+6.0", "10.0 (+4.0)", "- (-)", "1.70"]
+    assert rows[0][4] == "14.0 ± 1.4" and rows[0][7] == "-"
+    assert rows[2][7] == "-"  # no 1500-step baseline: no delta
+    assert rows[3][3:7] == ["27.7", "34.9", "37.0", "21.5"]

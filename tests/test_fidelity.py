@@ -8,8 +8,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from capslight.config import (CAPSLIGHT_VALUES, DEFAULT_IS_REFERENCE, REFERENCE_SWITCHES, register_configs,
-                              validate)
+from capslight.config import CAPSLIGHT_VALUES, DEFAULT_IS_REFERENCE, REFERENCE_SWITCHES, register_configs, validate
 from tests.conftest import CONF_DIR, REPO_ROOT, flat_config
 
 register_configs()

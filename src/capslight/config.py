@@ -104,8 +104,8 @@ class SupervisionConfig:
     triplet_neg_radius_px: float = 16.0  # negatives are mined outside this radius of the true match
     triplet_num_neg: int = 1
     # Switches toward the authors' implementation (issue 9 items 6-11, docs/reference-differences.md,
-    # capslight.losses.terms); the defaults are capslight's except DEFAULT_IS_REFERENCE's. One cycle weight (terms.cycle) serves both levels, as
-    # in the authors' code (its w_cycle_fine option is read nowhere).
+    # capslight.losses.terms); the defaults are capslight's except DEFAULT_IS_REFERENCE's. One cycle weight
+    # (terms.cycle) serves both levels, as in the authors' code (its w_cycle_fine option is read nowhere).
     masks: str = "capslight"  # capslight (coarse_mask_px above) | reference (the authors' masks of every pose term)
     fine_mask_frac: float = 0.125  # masks=reference: fine loss needs the coarse expectation < this * shorter side
     cycle_max_px: float | None = None  # cycle distances >= this (pixels) count 0 (the authors: 40); null: no limit

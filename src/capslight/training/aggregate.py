@@ -75,9 +75,9 @@ def _job_overrides(job_dir: Path) -> list[str]:
 
 
 def aggregate(sweep_dir: str | Path, more: tuple[str | Path, ...] = (), out: str | Path | None = None) -> Path | None:
-    """Write ``summary.md``, ``summary.csv``, ``mma_curves.png`` and (with a baseline variant) ``deltas.png`` into
-    ``out`` (default ``sweep_dir``) from the jobs of ``sweep_dir`` and of the ``more`` sweeps (e.g. the 1500-step
-    reruns beside a 500-step sweep); returns the markdown path."""
+    """Write ``summary.md``, ``summary_compact.md``, ``summary.csv``, ``mma_curves.png`` and (with a baseline
+    variant) ``deltas.png`` into ``out`` (default ``sweep_dir``) from the jobs of ``sweep_dir`` and of the ``more``
+    sweeps (e.g. the 1500-step reruns beside a 500-step sweep); returns the markdown path."""
     sweep_dir = Path(sweep_dir)
     rows = name_variants([r for d in (sweep_dir, *map(Path, more)) for r in collect(d)])
     if not rows:
@@ -99,6 +99,7 @@ def aggregate(sweep_dir: str | Path, more: tuple[str | Path, ...] = (), out: str
     lines = table(groups)
     md = sweep_dir / "summary.md"
     md.write_text("\n".join(lines) + "\n")
+    (sweep_dir / "summary_compact.md").write_text("\n".join(compact_table(groups)) + "\n")
     _plot(groups, sweep_dir / "mma_curves.png")
     _plot_deltas(groups, sweep_dir / "deltas.png")
     print("\n".join(lines), flush=True)
@@ -163,6 +164,37 @@ def table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]]) -> list
     for row, n in sift.items():
         lines.append(f"| - | - | SIFT ({n} job{'s' if n > 1 else ''}) | - | - | sift | " + " | ".join(row)
                      + " | - | - |")
+    return lines
+
+
+def compact_table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]]) -> list[str]:
+    """The README's form of the sweep table: one row per variant and run length (``table`` has one per level),
+    MMA@1/3/5 and pose AUC@10 of the coarse ‖ fine descriptor, Δ MMA@3 against the baseline of the same run length,
+    each level's MMA@3 with its Δ, and s/step; SIFT last (its first value: every job scores the same pairs)."""
+    def delta(rs, ref, key):
+        _, mine = _cell(rs, key)
+        _, theirs = _cell(ref, key) if ref is not None and ref is not rs else ("-", None)
+        return f"{mine - theirs:+.1f}" if mine is not None and theirs is not None else "-"
+
+    base = {(sup, abl, steps): rs for (sup, abl, var, steps), rs in groups.items() if var in BASELINE_VARIANTS}
+    several = len({(sup, abl) for sup, abl, _, _ in groups}) > 1  # name supervision/ablation only when they vary
+    lines = ["| variant | steps | seeds | MMA@1 | MMA@3 | MMA@5 | pose AUC@10 | Δ MMA@3 | coarse MMA@3 (Δ) "
+             "| fine MMA@3 (Δ) | s/step |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    key = lambda kv: (int(kv[0][3]) if kv[0][3].isdigit() else -1, kv[0][0], kv[0][1],  # noqa: E731
+                      kv[0][2] not in BASELINE_VARIANTS, kv[0][2])
+    for (sup, abl, var, steps), rs in sorted(groups.items(), key=key):
+        ref = base.get((sup, abl, steps))
+        secs = [float(r["train_s"]) / int(r["steps_run"]) for r in rs if r.get("train_s") and r.get("steps_run")]
+        name = (f"{sup}/{abl} " if several else "") + var
+        levels = [f"{_cell(rs, f'{lvl}/mma@3')[0]} ({delta(rs, ref, f'{lvl}/mma@3')})"
+                  for lvl in ("caps[coarse]", "caps[fine]")]
+        per_step = f"{statistics.mean(secs):.2f}" if secs else "-"
+        lines.append(f"| {name} | {steps} | {len(rs)} | " + " | ".join(_cell(rs, f"caps/{k}")[0] for k in SHOWN)
+                     + f" | {delta(rs, ref, 'caps/mma@3')} | " + " | ".join(levels) + f" | {per_step} |")
+    first = next((r for rs in groups.values() for r in rs if r.get("sift/mma@3") not in (None, "")), None)
+    if first is not None:
+        lines.append("| SIFT (same pairs and keypoints) | - | - | " + " | ".join(_cell([first], f"sift/{k}")[0]
+                                                                         for k in SHOWN) + " | - | - | - | - |")
     return lines
 
 
