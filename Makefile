@@ -38,8 +38,8 @@ $(DATA)_textures/.complete: | $(STAMP)
 
 data-levers: data $(DATA)_geometric/.complete $(DATA)_textures/.complete ## Build the datasets of the synth_* training levers (issue 10)
 
-train: setup data ## Train the default config on the embedded dataset, evaluate against SIFT, say where results are
-	$(VENV)/bin/capslight-train data.root=$(DATA) $(ARGS)
+train: setup data ## Train the CPU recipe (experiment=cpu_default) on the embedded dataset, evaluate against SIFT, say where results are
+	$(VENV)/bin/capslight-train experiment=cpu_default data.root=$(DATA) $(ARGS)
 
 train-long: setup data ## The long CPU recipe (experiment=train_long: ~75 min of training), learning curve and SIFT table
 	$(VENV)/bin/capslight-train experiment=train_long data.root=$(DATA) $(ARGS)

@@ -129,28 +129,41 @@ def test_paper_experiment():
     assert cfg.trainer.accelerator == "gpu"
 
 
-def test_train_long_composes_through_make_and_keeps_the_levers_off():
-    """`make train-long` runs `capslight-train experiment=train_long`; that job composes (`--cfg job`, the real
-    CLI) and is the default recipe with more steps and a denser learning curve (levers off until measured)."""
+def _make_job(target):
+    """The config `make <target>` trains: its capslight-train line (`make -n`), composed by the real CLI."""
     import subprocess
     import sys
 
     from tests.conftest import REPO_ROOT
 
-    dry = subprocess.run(["make", "-n", "train-long", "DATA=/tmp/unused", "ARGS="], cwd=REPO_ROOT, capture_output=True,
+    dry = subprocess.run(["make", "-n", target, "DATA=/tmp/unused", "ARGS="], cwd=REPO_ROOT, capture_output=True,
                          text=True, check=True).stdout
     (line,) = [ln for ln in dry.splitlines() if "capslight-train" in ln]
     args = line.split("capslight-train", 1)[1].split()
-    assert "experiment=train_long" in args
     job = subprocess.run([sys.executable, "-m", "capslight.training.train", *args, "--cfg", "job"], cwd=REPO_ROOT,
                          capture_output=True, text=True)
     assert job.returncode == 0, job.stderr[-2000:]
-    cfg = OmegaConf.create(job.stdout)
-    default = _compose([])
-    assert cfg.experiment_name == "train_long" and cfg.trainer.max_steps > default.trainer.max_steps
-    assert cfg.evaluation.curve_every_n_steps > 0
-    assert cfg.optim == default.optim and cfg.curriculum == default.curriculum and cfg.model == default.model
+    return args, OmegaConf.create(job.stdout)
+
+
+def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
+    """`make train` runs experiment=cpu_default and `make train-long` experiment=train_long: the same model, data,
+    optimiser and supervision (the CPU default plus stride-8 coarse features, issue 10), the long one with more
+    steps and a denser learning curve; the levers measured worse alone stay off."""
+    args, short = _make_job("train")
+    assert "experiment=cpu_default" in args
+    args, long = _make_job("train-long")
+    assert "experiment=train_long" in args
+    assert short.experiment_name == "cpu_default" and long.experiment_name == "train_long"
+    for key in ("model", "data", "optim", "curriculum", "supervision", "ablation"):
+        assert long[key] == short[key], key
+    assert long.trainer.max_steps > short.trainer.max_steps and long.evaluation.curve_every_n_steps > 0
+    assert short.model.coarse_stride == 8
+    default = _compose([])  # the schema's defaults: stride 16 (the paper's), so every other experiment keeps it
+    assert default.model.coarse_stride == 16 and short.optim == default.optim
+    assert short.curriculum == default.curriculum
     validate(_compose(["experiment=train_long"]))
+    validate(_compose(["experiment=cpu_default"]))
 
 
 @pytest.mark.parametrize(

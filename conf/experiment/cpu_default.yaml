@@ -1,3 +1,11 @@
 # @package _global_
-# What `make train` runs: the embedded dataset on a 2-core CPU.
+# What `make train` runs: the embedded dataset on a 2-core CPU, sized for at most 20 min in all on a fresh clone
+# (README "What make train gives"). The schema's defaults (which carry issue 9's four winning switches) plus the one
+# training lever of issue 10 measured better at the same step count: coarse features at stride 8
+# (conf/lever/stride8.yaml). `make train-long` (experiment=train_long) is this recipe, longer.
 experiment_name: cpu_default
+model:
+  coarse_stride: 8
+trainer:
+  max_steps: 1000
+  val_check_interval: 250
