@@ -85,3 +85,21 @@ def test_the_compact_table_has_one_row_per_variant_and_length(tmp_path):
     assert rows[0][4] == "14.0 ± 1.4" and rows[0][7] == "-"
     assert rows[2][7] == "-"  # no 1500-step baseline: no delta
     assert rows[3][3:7] == ["27.7", "34.9", "37.0", "21.5"]
+
+
+def test_deltas_against_a_named_baseline_from_another_sweep(tmp_path):
+    """The lever table takes its baseline from the fidelity sweep's `none` jobs (the same config): --baseline names
+    that variant; a name that is no variant is refused, listing the variants."""
+    import pytest
+
+    from capslight.training.aggregate import main
+
+    _job(tmp_path / "fid", "none_s0", ["fidelity=none", "experiment=fidelity"], 0.18, 0.05)
+    _job(tmp_path / "lev", "ema_s0", ["lever=ema", "experiment=levers"], 0.20, 0.05)
+    main([str(tmp_path / "fid"), str(tmp_path / "lev"), "--out", str(tmp_path / "out"),
+          "--baseline", "fidelity=none experiment=fidelity"])
+    rows = (tmp_path / "out" / "summary_compact.md").read_text().splitlines()
+    assert rows[2].startswith("| fidelity=none experiment=fidelity | 500 | 1 |")  # the baseline first
+    assert rows[3].startswith("| lever=ema experiment=levers | 500 | 1 |") and "| +2.0 |" in rows[3]
+    with pytest.raises(SystemExit, match="is none of the variants"):
+        main([str(tmp_path / "lev"), "--out", str(tmp_path / "out2"), "--baseline", "lever=none"])

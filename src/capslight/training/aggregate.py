@@ -74,10 +74,13 @@ def _job_overrides(job_dir: Path) -> list[str]:
     return [str(o) for o in OmegaConf.to_container(OmegaConf.load(p))] if p.is_file() else []
 
 
-def aggregate(sweep_dir: str | Path, more: tuple[str | Path, ...] = (), out: str | Path | None = None) -> Path | None:
+def aggregate(sweep_dir: str | Path, more: tuple[str | Path, ...] = (), out: str | Path | None = None,
+              baseline: str | None = None) -> Path | None:
     """Write ``summary.md``, ``summary_compact.md``, ``summary.csv``, ``mma_curves.png`` and (with a baseline
     variant) ``deltas.png`` into ``out`` (default ``sweep_dir``) from the jobs of ``sweep_dir`` and of the ``more``
-    sweeps (e.g. the 1500-step reruns beside a 500-step sweep); returns the markdown path."""
+    sweeps (e.g. the 1500-step reruns beside a 500-step sweep); returns the markdown path. ``baseline``: the variant
+    every delta is taken against (default: any of BASELINE_VARIANTS), e.g. another sweep's baseline job whose
+    config is the same."""
     sweep_dir = Path(sweep_dir)
     rows = name_variants([r for d in (sweep_dir, *map(Path, more)) for r in collect(d)])
     if not rows:
@@ -96,12 +99,15 @@ def aggregate(sweep_dir: str | Path, more: tuple[str | Path, ...] = (), out: str
     groups: dict[tuple[str, str, str, str], list[dict[str, Any]]] = {}
     for r in rows:  # a variant at another run length (a 1500-step rerun) is its own group
         groups.setdefault((r["supervision"], r["ablation"], r["variant"], str(r["steps"])), []).append(r)
-    lines = table(groups)
+    baselines = (baseline,) if baseline else BASELINE_VARIANTS
+    if baseline and not any(var == baseline for _, _, var, _ in groups):
+        raise SystemExit(f"--baseline {baseline!r} is none of the variants: {sorted({v for _, _, v, _ in groups})}")
+    lines = table(groups, baselines)
     md = sweep_dir / "summary.md"
     md.write_text("\n".join(lines) + "\n")
-    (sweep_dir / "summary_compact.md").write_text("\n".join(compact_table(groups)) + "\n")
+    (sweep_dir / "summary_compact.md").write_text("\n".join(compact_table(groups, baselines)) + "\n")
     _plot(groups, sweep_dir / "mma_curves.png")
-    _plot_deltas(groups, sweep_dir / "deltas.png")
+    _plot_deltas(groups, sweep_dir / "deltas.png", baselines)
     print("\n".join(lines), flush=True)
     print(f"[capslight] sweep summary: {md} , {sweep_dir / 'summary.csv'} , {sweep_dir / 'mma_curves.png'}",
           flush=True)
@@ -120,7 +126,8 @@ def _cell(rs: list[dict[str, Any]], key: str) -> tuple[str, float | None]:
     return (f"{mean:.1f}" if len(vals) == 1 else f"{mean:.1f} ± {statistics.stdev(vals):.1f}"), mean
 
 
-def table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]]) -> list[str]:
+def table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]],
+          baselines: tuple[str, ...] = BASELINE_VARIANTS) -> list[str]:
     """The sweep's markdown table, long form: one row per variant and descriptor (``caps``, and ``caps[coarse]`` /
     ``caps[fine]`` when the jobs evaluated each level), then SIFT once (every job scores it on the same pairs and
     keypoints; one row per distinct value otherwise). Means over seeds (± the std with several); "Δ MMA@3" is
@@ -131,7 +138,7 @@ def table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]]) -> list
                        if "/" in k and not k.startswith("sift/")}, key=lambda p: (p != "caps", p))
     base = {}
     for (sup, abl, var, steps), rs in groups.items():
-        if var in BASELINE_VARIANTS:
+        if var in baselines:
             base[(sup, abl, steps)] = rs
     lines = ["| supervision | ablation | variant | steps | seeds | descriptor | "
              + " | ".join(f"{k.upper().replace('AUC', 'pose AUC')} [%]" for k in SHOWN)
@@ -139,7 +146,7 @@ def table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]]) -> list
              "|---|---|---|---|---|---|" + "---|" * len(SHOWN) + "---|---|"]
     def order(kv):  # supervision, ablation, run length, the baseline first, then the variants by name
         (sup, abl, var, steps), _ = kv
-        return sup, abl, int(steps) if steps.isdigit() else -1, var not in BASELINE_VARIANTS, var
+        return sup, abl, int(steps) if steps.isdigit() else -1, var not in baselines, var
 
     for (sup, abl, var, steps), rs in sorted(groups.items(), key=order):
         secs = [float(r["train_s"]) / int(r["steps_run"]) for r in rs if r.get("train_s") and r.get("steps_run")]
@@ -167,7 +174,8 @@ def table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]]) -> list
     return lines
 
 
-def compact_table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]]) -> list[str]:
+def compact_table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]],
+                  baselines: tuple[str, ...] = BASELINE_VARIANTS) -> list[str]:
     """The README's form of the sweep table: one row per variant and run length (``table`` has one per level),
     MMA@1/3/5 and pose AUC@10 of the coarse ‖ fine descriptor, Δ MMA@3 against the baseline of the same run length,
     each level's MMA@3 with its Δ, and s/step; SIFT last (its first value: every job scores the same pairs)."""
@@ -176,12 +184,12 @@ def compact_table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]])
         _, theirs = _cell(ref, key) if ref is not None and ref is not rs else ("-", None)
         return f"{mine - theirs:+.1f}" if mine is not None and theirs is not None else "-"
 
-    base = {(sup, abl, steps): rs for (sup, abl, var, steps), rs in groups.items() if var in BASELINE_VARIANTS}
+    base = {(sup, abl, steps): rs for (sup, abl, var, steps), rs in groups.items() if var in baselines}
     several = len({(sup, abl) for sup, abl, _, _ in groups}) > 1  # name supervision/ablation only when they vary
     lines = ["| variant | steps | seeds | MMA@1 | MMA@3 | MMA@5 | pose AUC@10 | Δ MMA@3 | coarse MMA@3 (Δ) "
              "| fine MMA@3 (Δ) | s/step |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     key = lambda kv: (int(kv[0][3]) if kv[0][3].isdigit() else -1, kv[0][0], kv[0][1],  # noqa: E731
-                      kv[0][2] not in BASELINE_VARIANTS, kv[0][2])
+                      kv[0][2] not in baselines, kv[0][2])
     for (sup, abl, var, steps), rs in sorted(groups.items(), key=key):
         ref = base.get((sup, abl, steps))
         secs = [float(r["train_s"]) / int(r["steps_run"]) for r in rs if r.get("train_s") and r.get("steps_run")]
@@ -234,15 +242,16 @@ def _plot(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]], path: P
     plt.close(fig)
 
 
-def _plot_deltas(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]], path: Path) -> None:
+def _plot_deltas(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]], path: Path,
+                 baselines: tuple[str, ...] = BASELINE_VARIANTS) -> None:
     """MMA@3 of each variant minus its baseline's (same supervision/ablation/steps), one bar per descriptor level:
     which switch or lever moves what. Nothing is drawn for a sweep without a baseline variant."""
-    base = {(s, a, n): rs for (s, a, v, n), rs in groups.items() if v in BASELINE_VARIANTS}
+    base = {(s, a, n): rs for (s, a, v, n), rs in groups.items() if v in baselines}
     bars = []
     for (sup, abl, var, steps), rs in sorted(groups.items(), key=lambda kv: (int(kv[0][3]) if kv[0][3].isdigit()
                                                                             else -1, kv[0][2])):
         ref = base.get((sup, abl, steps))
-        if ref is None or var in BASELINE_VARIANTS:
+        if ref is None or var in baselines:
             continue
         label = var.split("=", 1)[-1] + ("" if len({k[3] for k in groups}) == 1 else f" ({steps})")
         deltas = {}
@@ -284,19 +293,21 @@ class AggregateResults(Callback):
 
 
 def main(argv: list[str]) -> None:
-    """``python -m capslight.training.aggregate SWEEP_DIR [MORE_SWEEP_DIRS ...] [--out DIR]``"""
-    out = None
-    if "--out" in argv:
-        i = argv.index("--out")
-        if i + 1 >= len(argv):
-            raise SystemExit("--out needs a folder")
-        out, argv = argv[i + 1], argv[:i] + argv[i + 2:]
+    """``python -m capslight.training.aggregate SWEEP_DIR [MORE_SWEEP_DIRS ...] [--out DIR] [--baseline VARIANT]``"""
+    opts = {}
+    for flag, what in (("--out", "a folder"), ("--baseline", "a variant, as the table names it")):
+        if flag in argv:
+            i = argv.index(flag)
+            if i + 1 >= len(argv):
+                raise SystemExit(f"{flag} needs {what}")
+            opts[flag], argv = argv[i + 1], argv[:i] + argv[i + 2:]
+    out = opts.get("--out")
     if not argv:
         raise SystemExit(main.__doc__)
     for d in argv:
         if not Path(d).is_dir():
             raise SystemExit(f"{d}: not a folder (a sweep folder with <job>/results.json)")
-    aggregate(argv[0], tuple(argv[1:]), out)
+    aggregate(argv[0], tuple(argv[1:]), out, opts.get("--baseline"))
 
 
 if __name__ == "__main__":
