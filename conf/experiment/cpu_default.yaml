@@ -7,5 +7,5 @@ experiment_name: cpu_default
 model:
   coarse_stride: 8
 trainer:
-  max_steps: 1000
-  val_check_interval: 250
+  max_steps: 800
+  val_check_interval: 200
