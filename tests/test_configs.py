@@ -213,3 +213,22 @@ def test_cluster_launcher_composes():
     assert cfg.hydra.launcher._target_.endswith("SlurmLauncher")
     subdir = OmegaConf.to_container(cfg.hydra.sweep, resolve=False)["subdir"]
     assert subdir == "${hydra.job.num}_${supervision.name}_${ablation.name}_s${seed}"
+
+
+@pytest.mark.parametrize("args, needle", [
+    ([], "eval-real needs CKPT="),
+    (["CKPT=/nonexistent/last.ckpt"], "CKPT=/nonexistent/last.ckpt is not a file"),
+    (["CKPT=pyproject.toml", "REAL=/nonexistent"], "/nonexistent/homography"),
+])
+def test_make_eval_real_names_what_is_missing(args, needle):
+    """`make eval-real` stops before any evaluation, naming the missing checkpoint or data folder."""
+    import subprocess
+
+    from tests.conftest import REPO_ROOT
+
+    stamp = REPO_ROOT / ".venv" / ".installed"
+    if not stamp.is_file() or stamp.stat().st_mtime < (REPO_ROOT / "pyproject.toml").stat().st_mtime:
+        pytest.skip("needs an up-to-date .venv (make setup): the target depends on it and would install first")
+    run = subprocess.run(["make", "--no-print-directory", "eval-real", *args], cwd=REPO_ROOT, capture_output=True,
+                         text=True)
+    assert run.returncode != 0 and needle in run.stdout + run.stderr, run.stdout + run.stderr
