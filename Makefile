@@ -57,16 +57,17 @@ ablate: setup data ## Hydra multirun over ablation x supervision on the embedded
 # keypoints, mutual NN): HPatches-layout MMA (homography/), relative pose AUC (both Strecha scenes of pose/).
 REAL   ?= ../shared/data
 CKPT   ?=
+EVAL_REAL_ARGS = benchmark.resize=640 benchmark.max_keypoints=1024 'methods=[caps,sift]' ckpt=$(CKPT)
 eval-real: setup ## CAPS vs SIFT on ../shared/data: make eval-real CKPT=run/checkpoints/last.ckpt [OUT=dir] [REAL=dir]
 	@test -n "$(CKPT)" || { echo "error: eval-real needs CKPT=path/to/a/capslight/checkpoint.ckpt"; exit 2; }
 	@test -f "$(CKPT)" || { echo "error: CKPT=$(CKPT) is not a file"; exit 2; }
 	@test -d "$(REAL)/homography" -a -d "$(REAL)/pose" || { echo "error: $(REAL)/homography or $(REAL)/pose not found (REAL=...)"; exit 2; }
 	$(eval OUT ?= $(abspath $(dir $(CKPT))..)/eval_real)
-	$(VENV)/bin/capslight-eval benchmark=hpatches benchmark.root=$(REAL)/homography benchmark.resize=640 \
-	  benchmark.max_keypoints=1024 'methods=[caps,sift]' ckpt=$(CKPT) output_dir=$(OUT)/hpatches
+	$(VENV)/bin/capslight-eval benchmark=hpatches benchmark.root=$(REAL)/homography $(EVAL_REAL_ARGS) \
+	  output_dir=$(OUT)/hpatches
 	for scene in strecha_fountain_p11 strecha_herz_jesus_p8; do \
-	  $(VENV)/bin/capslight-eval benchmark=pose benchmark.root=$(REAL)/pose/$$scene benchmark.resize=640 \
-	    benchmark.max_keypoints=1024 'methods=[caps,sift]' ckpt=$(CKPT) output_dir=$(OUT)/pose_$$scene || exit 1; \
+	  $(VENV)/bin/capslight-eval benchmark=pose benchmark.root=$(REAL)/pose/$$scene $(EVAL_REAL_ARGS) \
+	    output_dir=$(OUT)/pose_$$scene || exit 1; \
 	done
 	cat $(OUT)/hpatches/results.md $(OUT)/pose_*/results.md > $(OUT)/summary.md
 	@echo "[capslight] CAPS vs SIFT on $(REAL): $(OUT)/summary.md"

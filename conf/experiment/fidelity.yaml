@@ -14,19 +14,8 @@
 # and aggregate both: python -m capslight.training.aggregate <sweep> <sweep>_1500 --out <dir>.
 # Measured (commit a19512b): README "Faithful to the authors' code", experiments/fidelity/2026-12-15/.
 defaults:
-  - _self_
+  - /sweep_baseline: a19512b  # the CPU default the sweep was measured from
   - /fidelity: none  # the group each job sets (one job: experiment=fidelity fidelity=<item>)
-# The sweep's baseline is the CPU default it was measured from (commit a19512b): capslight's values on the four
-# switches that the sweep then made the default (capslight.config.DEFAULT_IS_REFERENCE / CAPSLIGHT_VALUES), so the
-# table reproduces. _self_ comes first so that each job's item overrides this baseline.
-model:
-  pair_batchnorm: joint
-  matching:
-    cycle: capslight
-supervision:
-  weight_norm: pair
-data:
-  query_pruning: exact
 experiment_name: fidelity
 trainer:
   max_steps: 500

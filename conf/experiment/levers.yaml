@@ -6,19 +6,8 @@
 # 1500-step rows: trainer.max_steps=1500 (or resume a 500-step job: ckpt_path=<job>/checkpoints/last.ckpt, which
 # continues bit-identically for the levers whose schedule does not depend on max_steps).
 defaults:
-  - _self_
+  - /sweep_baseline: a19512b  # the CPU default the sweep was measured from
   - /lever: none
-# The sweep's baseline is the CPU default it was measured from (commit a19512b): capslight's values on the four
-# switches that the sweep then made the default (capslight.config.DEFAULT_IS_REFERENCE / CAPSLIGHT_VALUES), so the
-# table reproduces. _self_ comes first so that each job's item overrides this baseline.
-model:
-  pair_batchnorm: joint
-  matching:
-    cycle: capslight
-supervision:
-  weight_norm: pair
-data:
-  query_pruning: exact
 experiment_name: levers
 trainer:
   max_steps: 500

@@ -139,9 +139,9 @@ REFERENCE_SWITCHES: dict[str, dict[str, Any]] = {
 }
 
 # The items whose authors' value is the default: issue 9's sweep (README "Faithful to the authors' code") found each
-# of them no worse alone and the four together better than capslight's values, over three seeds each. The sweep's
-# baseline (conf/experiment/fidelity.yaml, levers.yaml) keeps their capslight values, CAPSLIGHT_VALUES, so that the
-# measured tables reproduce.
+# of them no worse alone and the four together better than capslight's values, over three seeds each. The sweeps'
+# baseline (conf/sweep_baseline/a19512b.yaml, used by experiment=fidelity and experiment=levers) keeps their
+# capslight values, CAPSLIGHT_VALUES, so that the measured tables reproduce.
 DEFAULT_IS_REFERENCE: tuple[str, ...] = ("cycle_path", "weight_norm", "pair_batchnorm", "query_pruning")
 CAPSLIGHT_VALUES: dict[str, Any] = {
     "model.matching.cycle": "capslight",

@@ -126,6 +126,31 @@ def _cell(rs: list[dict[str, Any]], key: str) -> tuple[str, float | None]:
     return (f"{mean:.1f}" if len(vals) == 1 else f"{mean:.1f} ± {statistics.stdev(vals):.1f}"), mean
 
 
+def _baselines_by_run(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]],
+                      baselines: tuple[str, ...]) -> dict[tuple[str, str, str], list[dict[str, Any]]]:
+    """(supervision, ablation, steps) -> the jobs of the baseline variant there: what each delta is taken against."""
+    return {(sup, abl, steps): rs for (sup, abl, var, steps), rs in groups.items() if var in baselines}
+
+
+def _delta(rs: list[dict[str, Any]], ref: list[dict[str, Any]] | None, key: str) -> float | None:
+    """Mean of ``key`` over ``rs`` minus the baseline's, in points; None without a baseline (or for the baseline)."""
+    if ref is None or ref is rs:
+        return None
+    _, mine = _cell(rs, key)
+    _, theirs = _cell(ref, key)
+    return mine - theirs if mine is not None and theirs is not None else None
+
+
+def _fmt_delta(d: float | None) -> str:
+    return "-" if d is None else f"{d:+.1f}"
+
+
+def _per_step(rs: list[dict[str, Any]]) -> str:
+    """The jobs' mean wall time per step they ran (validation and learning curve included)."""
+    secs = [float(r["train_s"]) / int(r["steps_run"]) for r in rs if r.get("train_s") and r.get("steps_run")]
+    return f"{statistics.mean(secs):.2f}" if secs else "-"
+
+
 def table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]],
           baselines: tuple[str, ...] = BASELINE_VARIANTS) -> list[str]:
     """The sweep's markdown table, long form: one row per variant and descriptor (``caps``, and ``caps[coarse]`` /
@@ -136,10 +161,7 @@ def table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]],
     curve included)."""
     prefixes = sorted({k.split("/", 1)[0] for rs in groups.values() for r in rs for k in r
                        if "/" in k and not k.startswith("sift/")}, key=lambda p: (p != "caps", p))
-    base = {}
-    for (sup, abl, var, steps), rs in groups.items():
-        if var in baselines:
-            base[(sup, abl, steps)] = rs
+    base = _baselines_by_run(groups, baselines)
     lines = ["| supervision | ablation | variant | steps | seeds | descriptor | "
              + " | ".join(f"{k.upper().replace('AUC', 'pose AUC')} [%]" for k in SHOWN)
              + " | Δ MMA@3 | s/step |",
@@ -149,16 +171,13 @@ def table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]],
         return sup, abl, int(steps) if steps.isdigit() else -1, var not in baselines, var
 
     for (sup, abl, var, steps), rs in sorted(groups.items(), key=order):
-        secs = [float(r["train_s"]) / int(r["steps_run"]) for r in rs if r.get("train_s") and r.get("steps_run")]
-        per_step = f"{statistics.mean(secs):.2f}" if secs else "-"
+        per_step = _per_step(rs)
         ref = base.get((sup, abl, steps))
         for prefix in prefixes:
             if not any(r.get(f"{prefix}/mma@3") not in (None, "") for r in rs):
                 continue
             cells = [_cell(rs, f"{prefix}/{k}")[0] for k in SHOWN]
-            _, mine = _cell(rs, f"{prefix}/mma@3")
-            _, theirs = _cell(ref, f"{prefix}/mma@3") if ref is not None and ref is not rs else ("-", None)
-            delta = f"{mine - theirs:+.1f}" if mine is not None and theirs is not None else "-"
+            delta = _fmt_delta(_delta(rs, ref, f"{prefix}/mma@3"))
             lines.append(f"| {sup} | {abl} | {var} | {steps} | {len(rs)} | {prefix} | " + " | ".join(cells)
                          + f" | {delta} | {per_step} |")
     sift = {}
@@ -179,12 +198,7 @@ def compact_table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]],
     """The README's form of the sweep table: one row per variant and run length (``table`` has one per level),
     MMA@1/3/5 and pose AUC@10 of the coarse ‖ fine descriptor, Δ MMA@3 against the baseline of the same run length,
     each level's MMA@3 with its Δ, and s/step; SIFT last (its first value: every job scores the same pairs)."""
-    def delta(rs, ref, key):
-        _, mine = _cell(rs, key)
-        _, theirs = _cell(ref, key) if ref is not None and ref is not rs else ("-", None)
-        return f"{mine - theirs:+.1f}" if mine is not None and theirs is not None else "-"
-
-    base = {(sup, abl, steps): rs for (sup, abl, var, steps), rs in groups.items() if var in baselines}
+    base = _baselines_by_run(groups, baselines)
     several = len({(sup, abl) for sup, abl, _, _ in groups}) > 1  # name supervision/ablation only when they vary
     lines = ["| variant | steps | seeds | MMA@1 | MMA@3 | MMA@5 | pose AUC@10 | Δ MMA@3 | coarse MMA@3 (Δ) "
              "| fine MMA@3 (Δ) | s/step |", "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -192,13 +206,12 @@ def compact_table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]],
                       kv[0][2] not in baselines, kv[0][2])
     for (sup, abl, var, steps), rs in sorted(groups.items(), key=key):
         ref = base.get((sup, abl, steps))
-        secs = [float(r["train_s"]) / int(r["steps_run"]) for r in rs if r.get("train_s") and r.get("steps_run")]
         name = (f"{sup}/{abl} " if several else "") + var
-        levels = [f"{_cell(rs, f'{lvl}/mma@3')[0]} ({delta(rs, ref, f'{lvl}/mma@3')})"
+        levels = [f"{_cell(rs, f'{lvl}/mma@3')[0]} ({_fmt_delta(_delta(rs, ref, f'{lvl}/mma@3'))})"
                   for lvl in ("caps[coarse]", "caps[fine]")]
-        per_step = f"{statistics.mean(secs):.2f}" if secs else "-"
         lines.append(f"| {name} | {steps} | {len(rs)} | " + " | ".join(_cell(rs, f"caps/{k}")[0] for k in SHOWN)
-                     + f" | {delta(rs, ref, 'caps/mma@3')} | " + " | ".join(levels) + f" | {per_step} |")
+                     + f" | {_fmt_delta(_delta(rs, ref, 'caps/mma@3'))} | " + " | ".join(levels)
+                     + f" | {_per_step(rs)} |")
     first = next((r for rs in groups.values() for r in rs if r.get("sift/mma@3") not in (None, "")), None)
     if first is not None:
         lines.append("| SIFT (same pairs and keypoints) | - | - | " + " | ".join(_cell([first], f"sift/{k}")[0]
@@ -246,7 +259,7 @@ def _plot_deltas(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]], 
                  baselines: tuple[str, ...] = BASELINE_VARIANTS) -> None:
     """MMA@3 of each variant minus its baseline's (same supervision/ablation/steps), one bar per descriptor level:
     which switch or lever moves what. Nothing is drawn for a sweep without a baseline variant."""
-    base = {(s, a, n): rs for (s, a, v, n), rs in groups.items() if v in baselines}
+    base = _baselines_by_run(groups, baselines)
     bars = []
     for (sup, abl, var, steps), rs in sorted(groups.items(), key=lambda kv: (int(kv[0][3]) if kv[0][3].isdigit()
                                                                             else -1, kv[0][2])):
@@ -254,12 +267,8 @@ def _plot_deltas(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]], 
         if ref is None or var in baselines:
             continue
         label = var.split("=", 1)[-1] + ("" if len({k[3] for k in groups}) == 1 else f" ({steps})")
-        deltas = {}
-        for prefix in ("caps", "caps[coarse]", "caps[fine]"):
-            _, mine = _cell(rs, f"{prefix}/mma@3")
-            _, theirs = _cell(ref, f"{prefix}/mma@3")
-            if mine is not None and theirs is not None:
-                deltas[prefix] = mine - theirs
+        deltas = {prefix: d for prefix in ("caps", "caps[coarse]", "caps[fine]")
+                  if (d := _delta(rs, ref, f"{prefix}/mma@3")) is not None}
         bars.append((label, deltas))
     if not bars:
         return
