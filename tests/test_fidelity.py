@@ -84,3 +84,27 @@ def test_the_sweep_baseline_is_the_default_with_capslight_values_on_the_winners(
         assert changed - {"experiment_name", "trainer.max_steps", "trainer.val_check_interval"} == NOW_DEFAULT, exp
         for k, v in CAPSLIGHT_VALUES.items():
             assert base[k] == v and default[k] != v, (exp, k)
+
+
+def test_the_plain_modules_default_to_the_schema_on_the_winners():
+    """A user who builds the modules by hand (``CAPSNet()``, ``CAPSLoss()``, ``PosePairDataset(...)``) or from a
+    partial config gets what a run's strict config gives on the four switches the sweep made the default, not the
+    values it replaced."""
+    import inspect
+
+    from capslight.config import DataConfig, ModelConfig, SupervisionConfig
+    from capslight.data.dataset import PosePairDataset
+    from capslight.losses import CAPSLoss
+    from capslight.models import CAPSNet
+
+    schema = {"model.matching.cycle": ModelConfig().matching.cycle, "model.pair_batchnorm": ModelConfig().pair_batchnorm,
+              "supervision.weight_norm": SupervisionConfig().weight_norm,
+              "data.query_pruning": DataConfig().query_pruning}
+    assert set(schema) == set(CAPSLIGHT_VALUES)
+    net, partial = CAPSNet(), CAPSNet.from_config({})
+    built = {"model.matching.cycle": (net.cycle, partial.cycle),
+             "model.pair_batchnorm": (net.pair_batchnorm, partial.pair_batchnorm),
+             "supervision.weight_norm": (CAPSLoss().switches.weight_norm, CAPSLoss.from_config({}).switches.weight_norm),
+             "data.query_pruning": (inspect.signature(PosePairDataset).parameters["query_pruning"].default,) * 2}
+    for key, values in built.items():
+        assert values == (schema[key], schema[key]) and schema[key] != CAPSLIGHT_VALUES[key], key

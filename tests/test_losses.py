@@ -414,7 +414,7 @@ def test_batch_weight_normalisation_by_hand():
     std = torch.tensor([[1.0, 1.0], [2.0, 2.0]], dtype=torch.float64)
     d = [[1.0, 3.0], [5.0, 7.0]]
     out = _offset_outputs(batch, x1, d_c=d, d_f=d, cyc_err=[[0.0, 0.0], [0.0, 0.0]], std=std)
-    pair = CAPSLoss(coarse_mask_px=None)(out, batch)
+    pair = CAPSLoss(coarse_mask_px=None, weight_norm="pair")(out, batch)
     torch.testing.assert_close(pair["fine/epipolar"], torch.tensor(4.0, dtype=torch.float64))  # mean(2, 6)
     got = CAPSLoss(coarse_mask_px=None, weight_norm="batch")(out, batch)
     # 1/sigma over the batch: (1 + 3 + 0.5 * 5 + 0.5 * 7) / 3, times the authors' 1 / (1 + 1e-8)
@@ -431,7 +431,7 @@ def test_batch_weight_normalisation_by_hand():
     one = {k: v[1:] for k, v in out.items()}
     b1 = {k: v[1:] for k, v in batch.items()}
     torch.testing.assert_close(CAPSLoss(coarse_mask_px=None, weight_norm="batch")(one, b1)["fine/epipolar"],
-                               CAPSLoss(coarse_mask_px=None)(one, b1)["fine/epipolar"], rtol=1e-7, atol=0)
+                               CAPSLoss(coarse_mask_px=None, weight_norm="pair")(one, b1)["fine/epipolar"], rtol=1e-7, atol=0)
 
 
 def test_std_floor_sets_the_largest_weight():

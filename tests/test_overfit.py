@@ -82,14 +82,16 @@ def test_tiny_net_overfits_one_pose_pair():
     # window_frac 1/3 on the 24x32 fine map gives the paper's 8-cell window (two coarse cells wide, as at
     # 240x320 with 1/8); the default 1/8 would give a 3-cell window narrower than one coarse cell here.
     net = CAPSNet(coarse_dim=32, fine_dim=32, window_frac=1 / 3, channels_last=False)
-    hist, out = _fit(batch, net, SupervisionConfig(), steps=15)
+    hist, out = _fit(batch, net, SupervisionConfig(), steps=30)
     first, last = hist[0], hist[-1]
     for key in ("coarse/epipolar", "fine/epipolar", "epipolar_px_f"):
         assert last[key] < 0.1 * first[key], (key, first[key], last[key])
-    # the predictions approach the true matches too (epipolar + cycle; the data has no gt in the loss)
-    gt_err = (out["xy1_f"] - batch["gt1"]).norm(dim=-1).mean()
+    # the predictions approach the true matches too (epipolar + cycle; the data has no gt in the loss). The median:
+    # with the default cycle (model.matching.cycle=reference: the fine cycle's window sits on the query) a few
+    # queries still slide along their epipolar lines after 30 steps, which a mean would weigh as much as the rest.
+    gt_err = (out["xy1_f"] - batch["gt1"]).norm(dim=-1).median()
     gt_err0 = 30.0  # a random net predicts near the image centre: tens of pixels off
-    assert gt_err < gt_err0 / 3
+    assert gt_err < gt_err0 / 6
 
 
 @pytest.mark.slow

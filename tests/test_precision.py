@@ -86,14 +86,17 @@ def test_bf16_matches_fp32(mode, pair):
     assert float((1 - (d32 * d16).sum(-1)).max()) <= TOL_DESC_COS
     assert torch.allclose(d16.norm(dim=-1), torch.ones(1, N), atol=1e-4)
 
-    for key in ("xy1_c", "xy0_c_cycle"):
-        err = (o32[key] - o16[key]).norm(dim=-1)
-        assert float(err.max()) <= TOL_COARSE_PX, (key, float(err.max()))
+    err = (o32["xy1_c"] - o16["xy1_c"]).norm(dim=-1)
+    assert float(err.max()) <= TOL_COARSE_PX, ("xy1_c", float(err.max()))
     rel = (o32["std1_c"] - o16["std1_c"]).abs() / o32["std1_c"]
     assert float(rel.max()) <= TOL_STD_REL
 
     agree = (o32["center1_f"] == o16["center1_f"]).all(-1)
     assert float(agree.float().mean()) >= MIN_CENTER_AGREEMENT
+    # The default cycle (model.matching.cycle=reference) starts at the coarse peak, a discrete choice: where bf16
+    # moves the peak by a cell the cycle moves with it, so it is compared where the two peaks agree.
+    err = (o32["xy0_c_cycle"] - o16["xy0_c_cycle"]).norm(dim=-1)[agree]
+    assert float(err.max()) <= TOL_COARSE_PX, ("xy0_c_cycle", float(err.max()))
     fine_err = (o32["xy1_f"] - o16["xy1_f"]).norm(dim=-1)[agree]
     assert float(fine_err.max()) <= TOL_FINE_PX, float(fine_err.max())
     std_rel = ((o32["std1_f"] - o16["std1_f"]).abs() / o32["std1_f"])[agree]

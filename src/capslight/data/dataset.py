@@ -229,7 +229,7 @@ class PosePairDataset(Dataset):
         depth_rel_tol: float = 0.05,
         max_bad_fraction: float = 0.01,
         num_sift: int = 1024,
-        query_pruning: str = "exact",
+        query_pruning: str = "reference",
     ):
         if query_pruning not in QUERY_PRUNING:
             raise ValueError(f"data.query_pruning={query_pruning!r} must be one of {QUERY_PRUNING}")

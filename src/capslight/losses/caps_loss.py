@@ -88,7 +88,7 @@ class CAPSLoss(nn.Module):
                  fine_weight: float = 1.0, coarse_mask_px: float | None = 32.0, triplet_margin: float = 1.0,
                  triplet_neg_radius_px: float = 16.0, triplet_num_neg: int = 1, masks: str = "capslight",
                  fine_mask_frac: float = 0.125, cycle_max_px: float | None = None, cycle_weights: str = "epipolar",
-                 weight_norm: str = "pair", std_floor: float = STD_FLOOR, scale_by_image_side: bool = False,
+                 weight_norm: str = "batch", std_floor: float = STD_FLOOR, scale_by_image_side: bool = False,
                  drop_terms: Iterable[str] = ()):
         super().__init__()
         self.terms = term_weights(DEFAULT_TERMS if terms is None else terms, drop_terms)

@@ -93,8 +93,8 @@ class CAPSNet(nn.Module):
                  window_frac: float = 0.125, window_center: str = "argmax", coarse_to_fine: bool = True,
                  channels_last: bool = False, window_impl: str = "auto",
                  window_dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS, normalize: bool = True,
-                 std_mode: str = "total_px", cycle: str = "capslight", window: str = "grid",
-                 decoder: str = "light", pair_batchnorm: str = "joint", test_fine_search: str = "window",
+                 std_mode: str = "total_px", cycle: str = "reference", window: str = "grid",
+                 decoder: str = "light", pair_batchnorm: str = "separate", test_fine_search: str = "window",
                  coarse_stride: int = COARSE_STRIDE):
         super().__init__()
         # (the backbone checks its own arguments, coarse_stride included)
@@ -135,8 +135,8 @@ class CAPSNet(nn.Module):
             window_impl=cfg_get(m, "window_impl", "auto"),
             window_dense_max_elems=int(cfg_get(m, "window_dense_max_elems", WINDOW_DENSE_MAX_ELEMS)),
             normalize=bool(cfg_get(m, "normalize", True)), std_mode=cfg_get(m, "std_mode", "total_px"),
-            cycle=cfg_get(m, "cycle", "capslight"), window=cfg_get(m, "window", "grid"),
-            decoder=cfg_get(cfg, "decoder", "light"), pair_batchnorm=cfg_get(cfg, "pair_batchnorm", "joint"),
+            cycle=cfg_get(m, "cycle", "reference"), window=cfg_get(m, "window", "grid"),
+            decoder=cfg_get(cfg, "decoder", "light"), pair_batchnorm=cfg_get(cfg, "pair_batchnorm", "separate"),
             test_fine_search=cfg_get(cfg, "test_fine_search", "window"),
             coarse_stride=int(cfg_get(cfg, "coarse_stride", COARSE_STRIDE)),
         )
