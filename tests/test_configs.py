@@ -148,8 +148,9 @@ def _make_job(target):
 
 def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     """`make train` runs experiment=cpu_default and `make train-long` experiment=train_long: the same model, data,
-    optimiser and supervision (the CPU default plus stride-8 coarse features, issue 10), the long one with more
-    steps and a denser learning curve; the levers measured worse alone stay off."""
+    optimiser and supervision (the CPU default plus issue 10's two winning levers, stride-8 coarse features and an
+    EMA of the weights), the long one with more steps and a denser learning curve; the levers measured worse stay
+    off."""
     args, short = _make_job("train")
     assert "experiment=cpu_default" in args
     args, long = _make_job("train-long")
@@ -160,7 +161,10 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     assert long.trainer.max_steps > short.trainer.max_steps and long.evaluation.curve_every_n_steps > 0
     assert short.model.coarse_stride == 8
     default = _compose([])  # the schema's defaults: stride 16 (the paper's), so every other experiment keeps it
-    assert default.model.coarse_stride == 16 and short.optim == default.optim
+    assert default.model.coarse_stride == 16 and default.optim.ema_decay is None  # the EMA is off by default
+    assert short.optim.ema_decay == 0.99
+    assert {k: v for k, v in short.optim.items() if k != "ema_decay"} == {
+        k: v for k, v in default.optim.items() if k != "ema_decay"}
     assert short.curriculum == default.curriculum
     validate(_compose(["experiment=train_long"]))
     validate(_compose(["experiment=cpu_default"]))

@@ -1,11 +1,14 @@
 # @package _global_
 # What `make train` runs: the embedded dataset on a 2-core CPU, sized for at most 20 min in all on a fresh clone
-# (README "What make train gives"). The schema's defaults (which carry issue 9's four winning switches) plus the one
-# training lever of issue 10 measured better at the same step count: coarse features at stride 8
-# (conf/lever/stride8.yaml). `make train-long` (experiment=train_long) is this recipe, longer.
+# (README "What make train gives"). The schema's defaults (which carry issue 9's four winning switches) plus the two
+# training levers of issue 10 that won: coarse features at stride 8 (conf/lever/stride8.yaml) and an EMA of the
+# weights (conf/lever/ema.yaml: it pays from ~1500 steps on). `make train-long` (experiment=train_long) is this
+# recipe, longer.
 experiment_name: cpu_default
 model:
   coarse_stride: 8
+optim:
+  ema_decay: 0.99
 trainer:
-  max_steps: 800
+  max_steps: 1200
   val_check_interval: 200
