@@ -41,7 +41,7 @@ data-levers: data $(DATA)_geometric/.complete $(DATA)_textures/.complete ## Buil
 train: setup data ## Train the CPU recipe (experiment=cpu_default) on the embedded dataset, evaluate against SIFT, say where results are
 	$(VENV)/bin/capslight-train experiment=cpu_default data.root=$(DATA) $(ARGS)
 
-train-long: setup data ## The long CPU recipe (experiment=train_long: ~75 min of training), learning curve and SIFT table
+train-long: setup data ## The long CPU recipe (experiment=train_long: 3500 steps, ~43 min of training on 2 cores), learning curve and SIFT table
 	$(VENV)/bin/capslight-train experiment=train_long data.root=$(DATA) $(ARGS)
 
 levers: setup data-levers ## Issue 10's lever sweep: one training lever at a time vs the CPU default, aggregated table
