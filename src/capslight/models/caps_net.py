@@ -28,6 +28,7 @@ matched over the whole fine map. Keys follow ``docs/contracts.md`` ("Network out
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import Any
 
@@ -124,21 +125,21 @@ class CAPSNet(nn.Module):
     def from_config(cls, cfg: Any) -> CAPSNet:
         """Build from ``cfg.model`` (a :class:`~capslight.config.ModelConfig`, a DictConfig or a dict)."""
         bb, m = cfg_get(cfg, "backbone", {}), cfg_get(cfg, "matching", {})
+        params = inspect.signature(cls.__init__).parameters
+
+        def get(node: Any, key: str, arg: str | None = None) -> Any:  # a key absent from cfg: the constructor's default
+            return cfg_get(node, key, params[arg or key].default)
+
         return cls(
-            backbone=cfg_get(bb, "name", "resnet18"), weights=cfg_get(bb, "weights", None),
-            coarse_dim=int(cfg_get(bb, "coarse_dim", 128)), fine_dim=int(cfg_get(bb, "fine_dim", 128)),
-            similarity=cfg_get(m, "similarity", "correlation"), temperature=float(cfg_get(m, "temperature", 0.1)),
-            window_frac=float(cfg_get(m, "window_frac", 0.125)),
-            window_center=cfg_get(m, "window_center", "argmax"),
-            coarse_to_fine=bool(cfg_get(cfg, "coarse_to_fine", True)),
-            channels_last=bool(cfg_get(cfg, "channels_last", False)),
-            window_impl=cfg_get(m, "window_impl", "auto"),
-            window_dense_max_elems=int(cfg_get(m, "window_dense_max_elems", WINDOW_DENSE_MAX_ELEMS)),
-            normalize=bool(cfg_get(m, "normalize", True)), std_mode=cfg_get(m, "std_mode", "total_px"),
-            cycle=cfg_get(m, "cycle", "reference"), window=cfg_get(m, "window", "grid"),
-            decoder=cfg_get(cfg, "decoder", "light"), pair_batchnorm=cfg_get(cfg, "pair_batchnorm", "separate"),
-            test_fine_search=cfg_get(cfg, "test_fine_search", "window"),
-            coarse_stride=int(cfg_get(cfg, "coarse_stride", COARSE_STRIDE)),
+            backbone=get(bb, "name", "backbone"), weights=get(bb, "weights"),
+            coarse_dim=int(get(bb, "coarse_dim")), fine_dim=int(get(bb, "fine_dim")),
+            similarity=get(m, "similarity"), temperature=float(get(m, "temperature")),
+            window_frac=float(get(m, "window_frac")), window_center=get(m, "window_center"),
+            coarse_to_fine=bool(get(cfg, "coarse_to_fine")), channels_last=bool(get(cfg, "channels_last")),
+            window_impl=get(m, "window_impl"), window_dense_max_elems=int(get(m, "window_dense_max_elems")),
+            normalize=bool(get(m, "normalize")), std_mode=get(m, "std_mode"), cycle=get(m, "cycle"),
+            window=get(m, "window"), decoder=get(cfg, "decoder"), pair_batchnorm=get(cfg, "pair_batchnorm"),
+            test_fine_search=get(cfg, "test_fine_search"), coarse_stride=int(get(cfg, "coarse_stride")),
         )
 
     @property
