@@ -92,19 +92,18 @@ def test_the_plain_modules_default_to_the_schema_on_the_winners():
     values it replaced."""
     import inspect
 
-    from capslight.config import DataConfig, ModelConfig, SupervisionConfig
     from capslight.data.dataset import PosePairDataset
     from capslight.losses import CAPSLoss
     from capslight.models import CAPSNet
 
-    schema = {"model.matching.cycle": ModelConfig().matching.cycle, "model.pair_batchnorm": ModelConfig().pair_batchnorm,
-              "supervision.weight_norm": SupervisionConfig().weight_norm,
-              "data.query_pruning": DataConfig().query_pruning}
-    assert set(schema) == set(CAPSLIGHT_VALUES)
+    schema = flat_config(_compose([]))
     net, partial = CAPSNet(), CAPSNet.from_config({})
+    pruning = inspect.signature(PosePairDataset).parameters["query_pruning"].default
     built = {"model.matching.cycle": (net.cycle, partial.cycle),
              "model.pair_batchnorm": (net.pair_batchnorm, partial.pair_batchnorm),
-             "supervision.weight_norm": (CAPSLoss().switches.weight_norm, CAPSLoss.from_config({}).switches.weight_norm),
-             "data.query_pruning": (inspect.signature(PosePairDataset).parameters["query_pruning"].default,) * 2}
+             "supervision.weight_norm": (CAPSLoss().switches.weight_norm,
+                                         CAPSLoss.from_config({}).switches.weight_norm),
+             "data.query_pruning": (pruning, pruning)}
+    assert set(built) == set(CAPSLIGHT_VALUES)
     for key, values in built.items():
         assert values == (schema[key], schema[key]) and schema[key] != CAPSLIGHT_VALUES[key], key

@@ -430,8 +430,9 @@ def test_batch_weight_normalisation_by_hand():
     # one pair: the batch normalisation is the pair's, up to the eps
     one = {k: v[1:] for k, v in out.items()}
     b1 = {k: v[1:] for k, v in batch.items()}
-    torch.testing.assert_close(CAPSLoss(coarse_mask_px=None, weight_norm="batch")(one, b1)["fine/epipolar"],
-                               CAPSLoss(coarse_mask_px=None, weight_norm="pair")(one, b1)["fine/epipolar"], rtol=1e-7, atol=0)
+    by_batch = CAPSLoss(coarse_mask_px=None, weight_norm="batch")(one, b1)["fine/epipolar"]
+    by_pair = CAPSLoss(coarse_mask_px=None, weight_norm="pair")(one, b1)["fine/epipolar"]
+    torch.testing.assert_close(by_batch, by_pair, rtol=1e-7, atol=0)
 
 
 def test_std_floor_sets_the_largest_weight():
