@@ -1,16 +1,15 @@
 # @package _global_
 # `make train-long` (issue 10): the long CPU recipe, 3500 steps: ~43 min of training on the quiet 2-core CPU (the
 # issue allows 75, but more steps overfit the embedded data: README "Toward SIFT").
-# `make train`'s recipe (experiment=cpu_default: the CPU default with issue 9's four winning switches, plus issue
-# 10's two winning levers, stride-8 coarse features and an EMA of the weights), for 2.9x its steps, with a denser
-# learning curve. The levers measured worse (lr 3e-4, the fine-window curriculum, rotated/zoomed training pairs in
-# the long run too) stay off; README "Toward SIFT" has the tables and the long run's curve, experiments/train_long/
-# its files.
+# `make train`'s recipe (experiment=cpu_default, composed first: the CPU default with issue 9's four winning
+# switches plus issue 10's two winning levers, stride-8 coarse features and an EMA of the weights), for 2.9x its
+# steps, with a denser learning curve. The levers measured worse (lr 3e-4, the fine-window curriculum, rotated/zoomed
+# training pairs in the long run too) stay off; README "Toward SIFT" has the tables and the long run's curve,
+# experiments/train_long/ its files.
+defaults:
+  - cpu_default
+  - _self_
 experiment_name: train_long
-model:
-  coarse_stride: 8
-optim:
-  ema_decay: 0.99
 trainer:
   max_steps: 3500
   val_check_interval: 500
