@@ -151,7 +151,9 @@ def test_synthetic_batch_follows_the_contract():
 def test_options():
     c = perf.resolve_config(["--quick", "device=cpu"])
     assert c.preset == "quick" and c.backbones == ["resnet18"] and c.sizes == [[240, 320]] and c.batches == [2]
-    assert c.num_queries == 500 and c.precision == "bf16"
+    from capslight.training.precision import cpu_has_fast_bf16
+
+    assert c.num_queries == 500 and c.precision == ("bf16" if cpu_has_fast_bf16() else "fp32")  # auto, on a CPU
     f = perf.resolve_config(["preset=full", "device=cpu", "backbones=[resnet50]"])
     assert f.backbones == ["resnet50"] and f.batches == [2, 6] and [480, 640] in f.sizes
     with pytest.raises(ValueError, match="no_such_key"):

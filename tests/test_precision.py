@@ -106,8 +106,8 @@ def test_bf16_matches_fp32(mode, pair):
             assert torch.isfinite(out[key]).all(), key
 
 
-def test_bf16_channels_last_on_by_default_on_cpu():
-    """The CPU trainer config uses bf16-mixed and the model config channels_last (the README measures why)."""
+def test_precision_is_auto_and_channels_last_on_by_default():
+    """The trainer configs ask for precision=auto (resolved per machine, below) and the model for channels_last."""
     from pathlib import Path
 
     from omegaconf import OmegaConf
@@ -117,7 +117,49 @@ def test_bf16_channels_last_on_by_default_on_cpu():
     conf = Path(__file__).resolve().parents[1] / "conf"
 
     assert ModelConfig().channels_last is True
-    assert TrainerConfig().precision == "bf16-mixed"
-    cpu = OmegaConf.load(conf / "trainer" / "cpu.yaml")
-    assert cpu.precision == "bf16-mixed"
+    assert TrainerConfig().precision == "auto"
+    for name in ("cpu", "gpu", "ddp"):
+        assert OmegaConf.load(conf / "trainer" / f"{name}.yaml").precision == "auto", name
     assert OmegaConf.load(conf / "model" / "caps.yaml").channels_last is True
+
+
+@pytest.mark.parametrize(("bf16", "amx", "want"), [(False, False, "32-true"), (True, False, "bf16-mixed"),
+                                                   (False, True, "bf16-mixed"), (True, True, "bf16-mixed")])
+def test_auto_precision_on_a_cpu_follows_its_native_bf16(monkeypatch, bf16, amx, want):
+    """precision=auto on a CPU: bf16-mixed only with AVX512-BF16 or AMX (an AVX2-only CPU measured bf16 slower)."""
+    from capslight.training import precision as P
+
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: bf16, raising=False)
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: amx, raising=False)
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    got, why = P.resolve_precision("auto", "cpu")
+    assert got == want and why.startswith("auto")
+    assert P.resolve_precision("auto", "auto")[0] == want  # no GPU: Lightning's auto accelerator is the CPU
+    assert P.cpu_has_fast_bf16() is (bf16 or amx)
+
+
+def test_auto_precision_without_the_private_probes_is_fp32(monkeypatch):
+    from capslight.training import precision as P
+
+    for name in ("_is_avx512_bf16_supported", "_is_amx_tile_supported"):
+        monkeypatch.delattr(torch.cpu, name, raising=False)
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    assert P.cpu_has_fast_bf16() is False
+    assert P.resolve_precision("auto", "cpu")[0] == "32-true"
+
+
+@pytest.mark.parametrize(("bf16_gpu", "want"), [(True, "bf16-mixed"), (False, "16-mixed")])
+def test_auto_precision_on_cuda(monkeypatch, bf16_gpu, want):
+    from capslight.training import precision as P
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "is_bf16_supported", lambda *a, **k: bf16_gpu)
+    assert P.resolve_precision("auto", "gpu")[0] == want
+    assert P.resolve_precision("auto", "auto")[0] == want
+
+
+@pytest.mark.parametrize("value", ["32-true", "bf16-mixed", "16-mixed", "64-true"])
+def test_an_explicit_precision_passes_through(value):
+    from capslight.training.precision import resolve_precision
+
+    assert resolve_precision(value, "cpu") == (value, "set in the config")

@@ -102,7 +102,7 @@ def test_a_short_run_learns_and_saves_the_final_state(tmp_path, tiny_synth):
                                         "trainer.log_every_n_steps=1", "trainer.precision=32-true",
                                         "data.augment=false"])
     saved = json.loads((tmp_path / "results.json").read_text())
-    assert saved["global_step"] == 10 and saved["partial"] is False
+    assert saved["global_step"] == 10 and saved["partial"] is False and saved["precision"] == "32-true"
     flat = saved["evaluation"]["flat"]
     assert {"caps/mma@3", "sift/mma@3"} <= set(flat)
     assert all(math.isfinite(v) for v in flat.values()) and 0 <= flat["caps/mma@3"] <= 100
@@ -155,6 +155,10 @@ def test_evaluation_has_coarse_and_fine_rows_by_default(tmp_path, tiny_synth):
     ev = json.loads((tmp_path / "evaluation.json").read_text())
     assert set(ev["methods"]) == {"caps", "caps[coarse]", "caps[fine]", "sift"}
     assert res["global_step"] == 1
+    # the default trainer.precision=auto reached Lightning resolved for this machine, and results.json says which
+    from capslight.training.precision import resolve_precision
+
+    assert res["precision"] == resolve_precision("auto", "cpu")[0] in ("32-true", "bf16-mixed")
     # the rows come from slicing one forward's descriptor: they equal extracting each level on its own
     from capslight.benchmarks.shards import evaluate_shards
     from capslight.features.caps import CAPS

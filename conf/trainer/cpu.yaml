@@ -1,8 +1,9 @@
-# Sized for a 2-core CPU: bf16 autocast + channels_last (about 3x on the backbone); ResNet-18, batch 4 at
-# 240x320 runs about 1.35 s/step here, so 500 steps (~2 passes over the 1000 embedded pairs) take ~11 min.
+# Sized for a 2-core CPU. precision=auto: bf16 autocast where the CPU has native bf16 (AVX512-BF16/AMX: with
+# channels_last about 2.4x faster on the backbone's forward + backward), fp32 elsewhere (on an AVX2-only CPU bf16 is
+# several times slower): capslight.training.precision, README "Precision by machine".
 accelerator: auto
 devices: 1
-precision: bf16-mixed
+precision: auto
 max_steps: 500
 val_check_interval: 200
 limit_val_batches: 8

@@ -3,4 +3,4 @@ accelerator: auto
 devices: auto
 num_nodes: 1
 strategy: ddp
-precision: bf16-mixed
+precision: auto  # bf16-mixed on Ampere and later, 16-mixed on older GPUs (capslight.training.precision)

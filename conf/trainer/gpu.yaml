@@ -1,6 +1,6 @@
 accelerator: gpu
 devices: 1
-precision: bf16-mixed
+precision: auto  # bf16-mixed on Ampere and later, 16-mixed on older GPUs (capslight.training.precision)
 max_steps: 200000
 val_check_interval: 5000
 limit_val_batches: 50

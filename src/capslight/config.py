@@ -220,7 +220,9 @@ class TrainerConfig:
     devices: Any = "auto"
     num_nodes: int = 1
     strategy: str = "auto"
-    precision: str = "bf16-mixed"
+    # auto: bf16-mixed where the hardware has fast bf16 (CUDA with bf16, a CPU with AVX-512), else fp16 (older
+    # CUDA) or fp32 (capslight.training.precision); any Lightning precision string is passed through
+    precision: str = "auto"
     max_steps: int = 2000
     max_epochs: int = -1
     val_check_interval: Any = 500

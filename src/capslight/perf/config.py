@@ -16,7 +16,7 @@ class BenchConfig:
 
     preset: str = "auto"  # auto (quick on CPU, full on CUDA) | quick | full | minimal
     device: str = "auto"  # auto | cpu | cuda
-    precision: str = "auto"  # auto (bf16) | bf16 | fp32: autocast dtype of the train/extract rows
+    precision: str = "auto"  # auto (bf16 where native: capslight.training.precision) | bf16 | fp32: train/extract rows
     channels_last: bool = True  # memory format of the backbone in the train/extract rows
     compile: bool = False  # torch.compile the backbone (CUDA; very slow to compile on a CPU)
     backbones: list[str] | None = None
@@ -95,8 +95,10 @@ def resolve_config(argv: list[str]) -> BenchConfig:
     for k, v in PRESETS[c.preset].items():
         if getattr(c, k) is None:
             setattr(c, k, v)
-    if c.precision == "auto":
-        c.precision = "bf16"
+    if c.precision == "auto":  # as trainer.precision=auto: bf16 only where the hardware has it natively
+        from capslight.training.precision import cpu_has_fast_bf16
+
+        c.precision = "bf16" if c.device == "cuda" or cpu_has_fast_bf16() else "fp32"
     if c.precision not in ("bf16", "fp32"):
         raise ValueError(f"precision={c.precision!r} is not auto|bf16|fp32")
     bad = [s for s in c.sections if s not in SECTIONS]

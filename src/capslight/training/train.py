@@ -23,6 +23,7 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from capslight.config import conf_search_path, register_configs, validate
+from capslight.training.precision import resolve_precision
 from capslight.training.builders import build_callbacks, build_loggers
 from capslight.training.resume import (
     carry_metric_history,
@@ -69,14 +70,18 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     if ckpt is not None:
         carry_metric_history(ckpt, int(stored.get("global_step", 0)), loggers)
     callbacks = build_callbacks(cfg, run_dir)
+    trainer_kwargs = OmegaConf.to_container(cfg.trainer, resolve=True)
+    trainer_kwargs["precision"], why = resolve_precision(trainer_kwargs["precision"], trainer_kwargs["accelerator"])
+    log.info("precision %s (%s)", trainer_kwargs["precision"], why)
     trainer = L.Trainer(
-        **OmegaConf.to_container(cfg.trainer, resolve=True),
+        **trainer_kwargs,
         default_root_dir=str(run_dir), logger=loggers or False, callbacks=callbacks,
         use_distributed_sampler=False,  # the train sampler shards across ranks itself (resumable order)
     )
     results: dict[str, Any] = {"run_dir": str(run_dir), "resumed_from": str(ckpt) if ckpt else None,
                                # the step this process started at: train_seconds covers global_step - start_step
                                "start_step": int(stored.get("global_step", 0)) if stored is not None else 0,
+                               "precision": trainer_kwargs["precision"],
                                "config": OmegaConf.to_container(cfg, resolve=True)}
     t0 = time.time()
     if cfg.train:
