@@ -318,6 +318,32 @@ def test_checkpoint_errors_name_the_file_and_a_pickle_never_runs(tmp_path, tiny_
         _train(tmp_path / "r3", tiny_synth, [f"ckpt_path={cut}"])
 
 
+def test_a_time_budget_ends_the_run_evaluates_it_and_says_so(tmp_path, tiny_synth, capsys):
+    """trainer.max_time stops a run that has far more steps than the budget allows: it is a finished run of fewer
+    steps (not partial), validated at the stop, evaluated, and results.json and the summary say that the budget
+    ended it; a resume with the same budget (the Timer's elapsed time is in the checkpoint) stops at once, one
+    without a budget goes on."""
+    res = _train(tmp_path / "a", tiny_synth, ["trainer.max_steps=100000", "trainer.max_time=00:00:00:04",
+                                              "trainer.val_check_interval=1000", "trainer.precision=32-true"])
+    saved = json.loads((tmp_path / "a" / "results.json").read_text())
+    assert saved["stopped_by"] == "max_time" and saved["partial"] is False and saved["max_time"] == "00:00:00:04"
+    assert 0 < saved["global_step"] < 100000 and res["global_step"] == saved["global_step"]
+    assert "caps/mma@3" in saved["evaluation"]["flat"]
+    (best,) = (tmp_path / "a" / "checkpoints").glob("best-*.ckpt")  # the stop was validated, not only step 1000
+    assert best.name == f"best-{saved['global_step']}.ckpt"
+    out = capsys.readouterr().out
+    assert f"TIME BUDGET:   trainer.max_time=00:00:00:04 reached at step {saved['global_step']} of 100000" in out
+    last = tmp_path / "a" / "checkpoints" / "last.ckpt"
+    again = _train(tmp_path / "b", tiny_synth, ["trainer.max_steps=100000", "trainer.max_time=00:00:00:04",
+                                                "trainer.val_check_interval=1000", "trainer.precision=32-true",
+                                                f"ckpt_path={last}", "evaluation.enabled=false"])
+    assert again["stopped_by"] == "max_time" and again["global_step"] == saved["global_step"]
+    on = _train(tmp_path / "c", tiny_synth, [f"trainer.max_steps={saved['global_step'] + 2}",
+                                             "trainer.val_check_interval=1000", "trainer.precision=32-true",
+                                             f"ckpt_path={last}", "evaluation.enabled=false"])
+    assert on["stopped_by"] is None and on["partial"] is False and on["global_step"] == saved["global_step"] + 2
+
+
 def test_checkpoint_loads_weights_only_and_rebuilds_the_net(tmp_path, tiny_synth):
     _train(tmp_path, tiny_synth, ["trainer.max_steps=2", "evaluation.enabled=false", "trainer.precision=32-true"])
     ck = torch.load(tmp_path / "checkpoints/last.ckpt", map_location="cpu", weights_only=True)
@@ -440,6 +466,8 @@ def test_ddp_two_cpu_processes(tmp_path, tiny_synth):
     ("callbacks.checkpoint_monitor=val/epipolar_pix",
      r"callbacks\.checkpoint_monitor='val/epipolar_pix' is not a metric this run logs \(did you mean val/epipolar_px"),
     ("trainer.val_check_interval=0", r"trainer\.val_check_interval=0"),
+    ("trainer.max_time=15min", r"trainer\.max_time='15min' must be DD:HH:MM:SS"),
+    ("trainer.max_time=00:00:00:00", r"trainer\.max_time='00:00:00:00' must be DD:HH:MM:SS .* positive"),
 ])
 def test_bad_config_fails_before_reading_data(tmp_path, override, needle):
     from capslight.training.train import train

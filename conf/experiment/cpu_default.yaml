@@ -12,3 +12,7 @@ optim:
 trainer:
   max_steps: 1200
   val_check_interval: 200
+  # The 20-minute bound of `make train` on any 2-core CPU: the Xeon this recipe was sized on reaches the 1200 steps
+  # in ~14.5 min; a slower CPU stops at the step it reaches, is evaluated, and says so (README "What make train
+  # gives"). trainer.max_time=null runs every step.
+  max_time: "00:00:15:30"

@@ -13,5 +13,6 @@ experiment_name: train_long
 trainer:
   max_steps: 3500
   val_check_interval: 500
+  max_time: "00:01:15:00"  # the issue's 75 min of training; the Xeon needs ~43 (a slower CPU stops earlier)
 evaluation:
   curve_every_n_steps: 250

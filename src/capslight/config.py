@@ -224,6 +224,10 @@ class TrainerConfig:
     # CUDA) or fp32 (capslight.training.precision); any Lightning precision string is passed through
     precision: str = "auto"
     max_steps: int = 2000
+    # a wall-clock budget for the training loop, "DD:HH:MM:SS" (Lightning's Timer; validation and the learning curve
+    # count, the evaluation after it does not): the run stops at the step it reaches, evaluates, and results.json
+    # says `stopped_by: max_time`. null: none
+    max_time: str | None = None
     max_epochs: int = -1
     val_check_interval: Any = 500
     check_val_every_n_epoch: int | None = None
@@ -458,7 +462,20 @@ def _trainer_errors(t: Any) -> list[str]:
         errors.append(f"trainer.check_val_every_n_epoch={t.check_val_every_n_epoch} must be >= 1 or null")
     if t.gradient_clip_val is not None and t.gradient_clip_val < 0:
         errors.append(f"trainer.gradient_clip_val={t.gradient_clip_val} must be >= 0 or null")
+    if t.max_time is not None and max_time_seconds(t.max_time) is None:
+        errors.append(f"trainer.max_time={t.max_time!r} must be DD:HH:MM:SS (e.g. 00:00:15:30) with a positive "
+                      "total, or null")
     return errors
+
+
+def max_time_seconds(value: Any) -> float | None:
+    """Seconds of a ``trainer.max_time`` string ``DD:HH:MM:SS`` (Lightning's format); None when it is not one."""
+    parts = str(value).split(":")
+    if len(parts) != 4 or not all(p.isdigit() for p in parts):
+        return None
+    d, h, m, sec = (int(p) for p in parts)
+    total = ((d * 24 + h) * 60 + m) * 60 + sec
+    return float(total) if total > 0 else None
 
 
 def _supervision_errors(sup: Any, ablation: Any) -> list[str]:
@@ -518,5 +535,5 @@ __all__ = [
     "DataConfig", "ColorJitterConfig", "OptimConfig", "CurriculumConfig", "TrainerConfig", "LoggerConfig",
     "CallbacksConfig", "PathsConfig",
     "EvalAfterTrainConfig", "TrainConfig", "cfg_get", "register_configs", "validate", "MISSING", "TERM_NAMES",
-    "conf_search_path", "LOGGER_SETS",
+    "conf_search_path", "LOGGER_SETS", "max_time_seconds",
 ]

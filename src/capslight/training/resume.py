@@ -24,12 +24,14 @@ __all__ = ["CheckpointError", "ResumeConfigError", "RunDirError", "resolve_ckpt_
            "config_differences", "check_resume_config", "check_run_dir_is_new", "carry_metric_history",
            "RESUME_FREE_KEYS", "RUN_OUTPUTS"]
 
-# Keys a resumed run may change without asking: where and how long it runs, what it logs and evaluates. Anything
+# Keys a resumed run may change without asking: where, how long and in which precision it runs (trainer.precision:
+# `auto` resolves per machine, and a run moved to another machine may resume), what it logs and evaluates. Anything
 # else (model, loss, data, optimiser, seed, ...) changes what the checkpoint's run was training, so a resume with
 # a difference there is refused unless `resume_allow_config_change` lists the key (or a prefix of it).
 RESUME_FREE_KEYS = (
     "ckpt_path", "resume_allow_config_change", "init_from", "paths", "task_name", "train", "optimized_metric", "logger",
-    "evaluation", "trainer.max_steps", "trainer.max_epochs", "trainer.val_check_interval",
+    "evaluation", "trainer.max_steps", "trainer.max_time", "trainer.max_epochs", "trainer.val_check_interval",
+    "trainer.precision",
     "trainer.limit_val_batches", "trainer.log_every_n_steps", "trainer.enable_progress_bar",
     "trainer.num_sanity_val_steps", "data.num_workers", "callbacks.save_on_signal", "callbacks.every_n_train_steps",
 )

@@ -97,9 +97,14 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     results["global_step"] = int(trainer.global_step)
     signum = next((cb.received for cb in callbacks if getattr(cb, "received", None) is not None), None)
     max_steps = int(cfg.trainer.max_steps)
-    results["stopped_by"] = signal.Signals(signum).name if signum else None
+    short = max_steps > 0 and trainer.global_step < max_steps
+    # The recipe's time budget ended it (trainer.max_time, Lightning's Timer): a finished run of fewer steps, not a
+    # pre-empted one; it is evaluated like any other and says so.
+    out_of_time = bool(cfg.train) and signum is None and short and _timer_ran_out(trainer)
+    results["stopped_by"] = signal.Signals(signum).name if signum else ("max_time" if out_of_time else None)
+    results["max_time"] = cfg.trainer.max_time
     results["partial"] = bool(cfg.train) and not cfg.trainer.fast_dev_run and (
-        signum is not None or (max_steps > 0 and trainer.global_step < max_steps))
+        signum is not None or (short and not out_of_time))
     results["train_metrics"] = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
     results["nonfinite_steps"] = module.nonfinite_total
     best = None
@@ -135,8 +140,22 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     return results
 
 
+def _timer_ran_out(trainer: Any) -> bool:
+    """True when Lightning's Timer (``trainer.max_time``) stopped the fit."""
+    from lightning.pytorch.callbacks import Timer
+
+    timer = next((cb for cb in trainer.callbacks if isinstance(cb, Timer)), None)
+    left = timer.time_remaining() if timer is not None else None
+    return left is not None and left <= 0
+
+
 def _say_where(run_dir: Path, results: dict[str, Any]) -> None:
     lines = [f"\n[capslight] run directory: {run_dir}"]
+    if results.get("stopped_by") == "max_time":
+        steps = results["config"]["trainer"]["max_steps"]
+        lines.append(f"[capslight] TIME BUDGET:   trainer.max_time={results['max_time']} reached at step "
+                     f"{results['global_step']} of {steps} (this machine is slower than the one the recipe was "
+                     "sized for: README \"What make train gives\"); trainer.max_time=null runs every step")
     if results.get("partial"):
         lines.append(f"[capslight] PARTIAL run:   stopped at step {results['global_step']}"
                      + (f" by {results['stopped_by']}" if results.get("stopped_by") else ""))
