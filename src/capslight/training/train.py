@@ -23,8 +23,8 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from capslight.config import conf_search_path, register_configs, validate
-from capslight.training.precision import resolve_precision
 from capslight.training.builders import build_callbacks, build_loggers
+from capslight.training.precision import resolve_precision
 from capslight.training.resume import (
     carry_metric_history,
     check_resume_config,
