@@ -36,7 +36,11 @@ $(DATA)_geometric/.complete: | $(STAMP)
 $(DATA)_textures/.complete: | $(STAMP)
 	$(VENV)/bin/capslight-data synth out=$(DATA)_textures textures=mixed pairs_per_scene=4
 
-data-levers: data $(DATA)_geometric/.complete $(DATA)_textures/.complete ## Build the datasets of the synth_* training levers (issue 10)
+# synth_large: 4x the training pairs, the photographs and the procedural bank, <= 4 pairs a scene; train split only
+$(DATA)_large/.complete: | $(STAMP)
+	$(VENV)/bin/capslight-data synth out=$(DATA)_large pairs=4000 textures=mixed pairs_per_scene=4 splits=train
+
+data-levers: data $(DATA)_geometric/.complete $(DATA)_textures/.complete $(DATA)_large/.complete ## Build the datasets of the synth_* training levers (issue 10)
 
 train: setup data ## Train the CPU recipe (experiment=cpu_default) on the embedded dataset, evaluate against SIFT, say where results are
 	$(VENV)/bin/capslight-train experiment=cpu_default data.root=$(DATA) $(ARGS)

@@ -251,6 +251,21 @@ def test_cli_bad_textures_exits_naming_it(tmp_path, capsys):
     assert data_main(["synth", f"out={tmp_path / 'x'}", "scale_range=2"]) == 2
 
 
+def test_cli_builds_only_the_splits_it_is_asked_for(tmp_path, capsys):
+    """`splits=train` (the synth_large lever's build) writes the train split alone; an unknown split name exits 1
+    naming it, before anything is written."""
+    out = tmp_path / "large"
+    assert data_main(["synth", f"out={out}", "pairs=4", "pairs_per_shard=4", "splits=train", "workers=1",
+                      "keypoints=64"]) == 0
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["train"]
+    assert len(list((out / "train").glob("*.h5"))) == 1
+    assert set(json.loads((out / ".complete").read_text())["splits"]) == {"train"}
+    bad = tmp_path / "bad"
+    assert data_main(["synth", f"out={bad}", "pairs=4", "splits=train,tset"]) == 1
+    assert "splits: unknown split(s) ['tset']" in capsys.readouterr().err
+    assert not bad.exists()
+
+
 def test_procedural_textures_deterministic_disjoint_and_textured():
     """Every bank texture is a pure function of its name; the splits' banks are disjoint; a 240 x 320 view of
     each (a random crop, resized) gives SIFT enough keypoints."""

@@ -171,6 +171,7 @@ LEVER_KEYS = {
     "queries_1000": {"data.num_queries": 1000},
     "synth_geometric": {"data.train_shards": "data/synth_geometric/train/*.h5"},
     "synth_textures": {"data.train_shards": "data/synth_textures/train/*.h5"},
+    "synth_large": {"data.train_shards": "data/synth_large/train/*.h5"},
 }
 
 

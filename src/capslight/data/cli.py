@@ -4,9 +4,11 @@ Subcommands and their keys (defaults in brackets):
 
 * ``synth out=DIR [pairs=1000 seed=0 height=240 width=320 pairs_per_shard=250 keypoints=1024 workers=2
   photometric=true val_pairs=pairs/10 test_pairs=pairs/10 inplane_deg=0 scale_range=1,1 textures=photos
-  pairs_per_scene=None]`` (the last four: the generator levers of ``capslight.data.synth.SynthOptions``, off by
-  default: in-plane roll up to +-inplane_deg per view, focal-length factor in scale_range=lo,hi per view,
-  textures=photos|procedural|mixed, at most pairs_per_scene pairs per rendered scene)
+  pairs_per_scene=None splits=train,val,test]`` (inplane_deg to pairs_per_scene: the generator levers of
+  ``capslight.data.synth.SynthOptions``, off by default: in-plane roll up to +-inplane_deg per view, focal-length
+  factor in scale_range=lo,hi per view, textures=photos|procedural|mixed, at most pairs_per_scene pairs per rendered
+  scene; splits: which splits to build, e.g. ``splits=train`` for a training set whose runs validate and test on
+  another build)
 * ``megadepth root=DIR out=DIR [max_size=None max_rotation_deg=80 keypoints=1024 pairs_per_shard=1000
   scenes=None pixel_offset=0.5]`` (``scenes`` comma-separated)
 * ``colmap model=DIR images=DIR out=DIR [scene=None min_shared=50 max_pairs=None max_size=None keypoints=1024
@@ -47,6 +49,13 @@ def _opt(t: Callable[[str], Any]) -> Callable[[str], Any]:
     return lambda v: None if v.lower() in ("none", "null", "") else t(v)
 
 
+def _names(v: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in v.split(",") if n.strip())
+    if not names:
+        raise ValueError(f"not a comma-separated list of names: {v!r}")
+    return names
+
+
 def _range(v: str) -> tuple[float, float]:
     parts = v.split(",")
     if len(parts) != 2:
@@ -59,7 +68,7 @@ SPECS: dict[str, dict[str, tuple[Callable[[str], Any], Any]]] = {
               "width": (int, 320), "pairs_per_shard": (int, 250), "keypoints": (int, 1024), "workers": (int, 2),
               "photometric": (_bool, True), "val_pairs": (_opt(int), None), "test_pairs": (_opt(int), None),
               "inplane_deg": (float, 0.0), "scale_range": (_range, (1.0, 1.0)), "textures": (str, "photos"),
-              "pairs_per_scene": (_opt(int), None)},
+              "pairs_per_scene": (_opt(int), None), "splits": (_names, ("train", "val", "test"))},
     "megadepth": {"root": (str, _REQ), "out": (str, _REQ), "max_size": (_opt(int), None),
                   "max_rotation_deg": (_opt(float), 80.0), "keypoints": (int, 1024),
                   "pairs_per_shard": (int, 1000), "scenes": (_opt(str), None), "pixel_offset": (float, 0.5)},
@@ -174,7 +183,11 @@ def run(cmd: str, a: dict) -> int:
         from capslight.data.synth import SynthOptions, build_synth_dataset
 
         small = max(a["pairs"] // 10, 8)
-        splits = {"train": a["pairs"], "val": a["val_pairs"] or small, "test": a["test_pairs"] or small}
+        counts = {"train": a["pairs"], "val": a["val_pairs"] or small, "test": a["test_pairs"] or small}
+        unknown = [n for n in a["splits"] if n not in counts]
+        if unknown:
+            raise ValueError(f"splits: unknown split(s) {unknown} (known: {', '.join(counts)})")
+        splits = {n: counts[n] for n in a["splits"]}
         opts = SynthOptions(max_inplane_deg=a["inplane_deg"], scale_range=a["scale_range"], textures=a["textures"],
                             max_pairs_per_scene=a["pairs_per_scene"])  # ValueError (exit 1) names a bad one
         s = build_synth_dataset(a["out"], seed=a["seed"], image_size=(a["height"], a["width"]), splits=splits,
