@@ -73,6 +73,11 @@ def test_minimal_bench_has_every_row(minimal_result):
 
     names = {t["target"] for t in result["targets"]}
     assert any("20%" in n for n in names) and any("1.1x" in n for n in names) and any("linear" in n for n in names)
+    from capslight.training.precision import cpu_has_fast_bf16
+
+    (auto,) = [t for t in result["targets"] if t["target"].startswith("precision=auto")]
+    assert auto["value"].startswith(f"auto: {'bf16' if cpu_has_fast_bf16() else 'fp32'};")
+    assert {r["auto_picks"] for r in prec} == {"bf16" if cpu_has_fast_bf16() else "fp32"}
     assert all(isinstance(t["met"], bool) for t in result["targets"])
 
     md = (out / "cpu-minimal.md").read_text()

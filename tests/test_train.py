@@ -318,22 +318,25 @@ def test_checkpoint_errors_name_the_file_and_a_pickle_never_runs(tmp_path, tiny_
         _train(tmp_path / "r3", tiny_synth, [f"ckpt_path={cut}"])
 
 
-def test_a_time_budget_ends_the_run_evaluates_it_and_says_so(tmp_path, tiny_synth, capsys):
+def test_a_time_budget_ends_the_run_evaluates_it_and_says_so(tmp_path, tiny_synth):
     """trainer.max_time stops a run that has far more steps than the budget allows: it is a finished run of fewer
     steps (not partial), validated at the stop, evaluated, and results.json and the summary say that the budget
     ended it; a resume with the same budget (the Timer's elapsed time is in the checkpoint) stops at once, one
     without a budget goes on."""
-    res = _train(tmp_path / "a", tiny_synth, ["trainer.max_steps=100000", "trainer.max_time=00:00:00:04",
-                                              "trainer.val_check_interval=1000", "trainer.precision=32-true"])
-    saved = json.loads((tmp_path / "a" / "results.json").read_text())
+    run = tmp_path / "a"
+    p = _cli([f"hydra.run.dir={run}", f"data.root={tiny_synth}", *TINY, "trainer.max_steps=100000",
+              "trainer.max_time=00:00:00:04", "trainer.val_check_interval=1000", "trainer.precision=32-true"],
+             cwd=tmp_path)
+    out, _ = p.communicate(timeout=300)
+    assert p.returncode == 0, out[-3000:]  # `make train` goes on to say where the results are
+    saved = json.loads((run / "results.json").read_text())
     assert saved["stopped_by"] == "max_time" and saved["partial"] is False and saved["max_time"] == "00:00:00:04"
-    assert 0 < saved["global_step"] < 100000 and res["global_step"] == saved["global_step"]
+    assert 0 < saved["global_step"] < 100000
     assert "caps/mma@3" in saved["evaluation"]["flat"]
-    (best,) = (tmp_path / "a" / "checkpoints").glob("best-*.ckpt")  # the stop was validated, not only step 1000
+    (best,) = (run / "checkpoints").glob("best-*.ckpt")  # the stop was validated, not only step 1000
     assert best.name == f"best-{saved['global_step']}.ckpt"
-    out = capsys.readouterr().out
     assert f"TIME BUDGET:   trainer.max_time=00:00:00:04 reached at step {saved['global_step']} of 100000" in out
-    last = tmp_path / "a" / "checkpoints" / "last.ckpt"
+    last = run / "checkpoints" / "last.ckpt"
     again = _train(tmp_path / "b", tiny_synth, ["trainer.max_steps=100000", "trainer.max_time=00:00:00:04",
                                                 "trainer.val_check_interval=1000", "trainer.precision=32-true",
                                                 f"ckpt_path={last}", "evaluation.enabled=false"])

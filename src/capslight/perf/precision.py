@@ -45,8 +45,12 @@ def section_precision(cfg: BenchConfig, log: Callable[[str], None]) -> list[dict
                          "dense_fwd_s": t_fwd, "backbone_fwd_bwd_cpu_s": tt["cpu_median_s"],
                          "dense_fwd_cpu_s": tf["cpu_median_s"]})
             log(f"precision {prec} channels_last={cl}: fwd+bwd {t_train:.3f}s, fwd {t_fwd:.3f}s")
+    from capslight.training.precision import cpu_has_fast_bf16
+
+    auto = "bf16" if cfg.device == "cuda" or cpu_has_fast_bf16() else "fp32"  # what trainer.precision=auto picks
     ref = rows[0]
     for r in rows:
+        r["auto_picks"] = auto
         r["speedup_fwd_bwd"] = ref["backbone_fwd_bwd_s"] / r["backbone_fwd_bwd_s"]
         r["speedup_fwd"] = ref["dense_fwd_s"] / r["dense_fwd_s"]
     return rows

@@ -32,11 +32,14 @@ def evaluate_targets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         out.append({"target": f"{n_big}-query step fits where a {n_small}-query straightforward step did",
                     "value": f"{m_big:.1f} MiB vs {m_small:.1f} MiB", "met": bool(m_big <= m_small)})
     prec = {(r["precision"], r["channels_last"]): r for r in rows if r["section"] == "precision"}
-    if ("bf16", True) in prec:
-        r = prec[("bf16", True)]
-        out.append({"target": "bf16 + channels_last helps the backbone (about 3x)",
-                    "value": f"x{r['speedup_fwd_bwd']:.2f} fwd+bwd, x{r['speedup_fwd']:.2f} fwd vs fp32 NCHW",
-                    "met": bool(r["speedup_fwd_bwd"] > 1.0)})
+    if ("bf16", True) in prec and ("fp32", True) in prec:
+        r, f = prec[("bf16", True)], prec[("fp32", True)]
+        gain = f["backbone_fwd_bwd_s"] / r["backbone_fwd_bwd_s"]  # bf16 vs fp32, both channels_last (the default)
+        auto = r.get("auto_picks")
+        out.append({"target": "precision=auto picks the faster of bf16 and fp32 for training (channels_last)",
+                    "value": f"auto: {auto}; bf16 x{gain:.2f} fwd+bwd vs fp32 (x{r['speedup_fwd_bwd']:.2f} fwd+bwd, "
+                             f"x{r['speedup_fwd']:.2f} fwd vs fp32 NCHW)",
+                    "met": bool((auto == "bf16") == (gain > 1.0))})
     ex = [r for r in rows if r["section"] == "extract"]
     if ex:
         r = ex[0]

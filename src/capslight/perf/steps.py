@@ -132,7 +132,7 @@ def worker_train(spec: dict[str, Any]) -> dict[str, Any]:
     with PeakMemory(dev) as mem:
         timing = time_fn(fn, iters, 0, dev)
     res = {**timing, "peak_mem_mb": mem.peak_mb, "mem_method": mem.method}
-    if part == "step" and prec == "bf16":
+    if part == "step":  # the weights stay finite after the timed steps (bf16 or fp32)
         res["finite"] = bool(all(torch.isfinite(p).all() for p in net.parameters()))
     return res
 

@@ -183,7 +183,7 @@ def _say_where(run_dir: Path, results: dict[str, Any]) -> None:
 @hydra.main(version_base="1.3", config_path=conf_search_path(), config_name="train")
 def _hydra_main(cfg: DictConfig) -> float | None:
     results = train(cfg)
-    if results.get("stopped_by"):
+    if results.get("stopped_by") in signal.Signals.__members__:  # not "max_time": the budget ends a run normally
         # 128 + signal, the shell's convention (SIGTERM 143: SLURM requeues; SIGINT 130); stops a sweep too
         raise SystemExit(128 + int(signal.Signals[results["stopped_by"]]))
     # The value a Hydra sweeper optimises (`optimized_metric`, a key of the evaluation's flat metrics).
