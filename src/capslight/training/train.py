@@ -154,8 +154,8 @@ def _say_where(run_dir: Path, results: dict[str, Any]) -> None:
     if results.get("stopped_by") == "max_time":
         steps = results["config"]["trainer"]["max_steps"]
         lines.append(f"[capslight] TIME BUDGET:   trainer.max_time={results['max_time']} reached at step "
-                     f"{results['global_step']} of {steps} (this machine is slower than the one the recipe was "
-                     "sized for: README \"What make train gives\"); trainer.max_time=null runs every step")
+                     f"{results['global_step']} of {steps}, evaluated there (a CPU slower than the one a recipe "
+                     "was sized for: README \"What make train gives\"); trainer.max_time=null runs every step")
     if results.get("partial"):
         lines.append(f"[capslight] PARTIAL run:   stopped at step {results['global_step']}"
                      + (f" by {results['stopped_by']}" if results.get("stopped_by") else ""))
