@@ -220,8 +220,8 @@ class TrainerConfig:
     devices: Any = "auto"
     num_nodes: int = 1
     strategy: str = "auto"
-    # auto: bf16-mixed where the hardware has fast bf16 (CUDA with bf16, a CPU with AVX-512), else fp16 (older
-    # CUDA) or fp32 (capslight.training.precision); any Lightning precision string is passed through
+    # auto: bf16-mixed where the hardware has native bf16 (CUDA with bf16, a CPU with AVX512-BF16 or AMX), else
+    # fp16 (older CUDA) or fp32 (capslight.training.precision); any Lightning precision string is passed through
     precision: str = "auto"
     max_steps: int = 2000
     # a wall-clock budget for the training loop, "DD:HH:MM:SS" (Lightning's Timer; validation and the learning curve

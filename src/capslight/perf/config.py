@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["BenchConfig", "PRESETS", "SECTIONS", "resolve_config"]
+__all__ = ["BenchConfig", "PRESETS", "SECTIONS", "auto_precision", "resolve_config"]
 
 SECTIONS = ("train", "precision", "queries", "extract", "mnn", "loader")
 
@@ -55,6 +55,14 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
+def auto_precision(device: str) -> str:
+    """``precision=auto`` of the bench: ``bf16`` on CUDA and on a CPU with native bf16, else ``fp32`` (the CPU rule
+    of ``trainer.precision=auto``, :func:`capslight.training.precision.cpu_has_fast_bf16`)."""
+    from capslight.training.precision import cpu_has_fast_bf16
+
+    return "bf16" if device == "cuda" or cpu_has_fast_bf16() else "fp32"
+
+
 def resolve_config(argv: list[str]) -> BenchConfig:
     """Parse ``key=value`` overrides (and ``--quick`` / ``--full``) into a :class:`BenchConfig` with presets filled.
 
@@ -95,10 +103,8 @@ def resolve_config(argv: list[str]) -> BenchConfig:
     for k, v in PRESETS[c.preset].items():
         if getattr(c, k) is None:
             setattr(c, k, v)
-    if c.precision == "auto":  # as trainer.precision=auto: bf16 only where the hardware has it natively
-        from capslight.training.precision import cpu_has_fast_bf16
-
-        c.precision = "bf16" if c.device == "cuda" or cpu_has_fast_bf16() else "fp32"
+    if c.precision == "auto":
+        c.precision = auto_precision(c.device)
     if c.precision not in ("bf16", "fp32"):
         raise ValueError(f"precision={c.precision!r} is not auto|bf16|fp32")
     bad = [s for s in c.sections if s not in SECTIONS]

@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from capslight.perf.config import BenchConfig
+from capslight.perf.config import BenchConfig, auto_precision
 from capslight.perf.measure import autocast, time_fn
 from capslight.perf.steps import build_net, synthetic_batch
 from capslight.perf.worker import make_spec
@@ -45,9 +45,7 @@ def section_precision(cfg: BenchConfig, log: Callable[[str], None]) -> list[dict
                          "dense_fwd_s": t_fwd, "backbone_fwd_bwd_cpu_s": tt["cpu_median_s"],
                          "dense_fwd_cpu_s": tf["cpu_median_s"]})
             log(f"precision {prec} channels_last={cl}: fwd+bwd {t_train:.3f}s, fwd {t_fwd:.3f}s")
-    from capslight.training.precision import cpu_has_fast_bf16
-
-    auto = "bf16" if cfg.device == "cuda" or cpu_has_fast_bf16() else "fp32"  # what trainer.precision=auto picks
+    auto = auto_precision(cfg.device)  # what precision=auto picks here (cfg.precision may have been set by hand)
     ref = rows[0]
     for r in rows:
         r["auto_picks"] = auto
