@@ -166,6 +166,7 @@ LEVER_KEYS = {
     "ema": {"optim.ema_decay": 0.99},
     "curriculum": {"curriculum.window_frac_start": 0.5, "curriculum.steps": 250},
     "stride8": {"model.coarse_stride": 8},
+    "stride8_decoder": {"model.coarse_stride": 8, "model.coarse_source": "decoder"},
     "jitter_mild": {"data.augment": True, "data.color_jitter.brightness": 0.3, "data.color_jitter.contrast": 0.3,
                     "data.color_jitter.saturation": 0.3, "data.color_jitter.hue": 0.05, "data.color_jitter.p": 0.8},
     "queries_1000": {"data.num_queries": 1000},

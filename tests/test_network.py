@@ -536,6 +536,61 @@ def test_stride8_shapes_any_size_and_same_weights():
         _net(coarse_stride=4)
 
 
+@pytest.mark.parametrize("decoder", ["light", "reference"])
+def test_stride8_from_the_decoder_keeps_layer3_strided_and_any_size(decoder):
+    """coarse_source=decoder: a stride-8 coarse map read from the decoder's stride-8 stage, layer3 not dilated."""
+    net = _net(coarse_stride=8, coarse_source="decoder", decoder=decoder).eval()
+    dilated = _net(coarse_stride=8, decoder=decoder).eval()
+    convs = [m for m in net.net.layer3.modules() if isinstance(m, nn.Conv2d)]
+    assert all(m.dilation == (1, 1) for m in convs) and any(m.stride == (2, 2) for m in convs)
+    assert not any(m.stride == (2, 2) for m in dilated.net.layer3.modules() if isinstance(m, nn.Conv2d))
+    f = net.features(torch.randn(2, 3, 64, 96))
+    assert f["coarse"].shape == (2, 16, 8, 12) and f["fine"].shape == (2, 8, 16, 24)
+    img = torch.randn(1, 3, 50, 70)
+    f = net.features(img)
+    assert f["coarse"].shape[-2:] == (7, 9) and f["fine"].shape[-2:] == (13, 18)  # ceil(H/8), ceil(H/4)
+    # padded internally to layer3's multiple of 16, so the same image padded by hand gives the same cells
+    padded = net.features(F.pad(img, (0, 72 - 70, 0, 56 - 50)))
+    torch.testing.assert_close(f["coarse"], padded["coarse"][..., :7, :9])
+    torch.testing.assert_close(f["fine"], padded["fine"][..., :13, :18])
+    # only the coarse head differs from the layer3 source's parameters: it reads the decoder's stride-8 width
+    s_dec, s_l3 = net.state_dict(), dilated.state_dict()
+    diff = {k for k in s_dec if s_dec[k].shape != s_l3[k].shape}
+    assert diff and all(k.startswith("net.coarse_head.") for k in diff)
+    assert set(s_dec) == set(s_l3)
+    # the coarse loss reaches layer3 through the decoder
+    net.train()
+    out = net(img, torch.randn(1, 3, 50, 70), _queries(1, 10, 50, 70))
+    out["xy1_c"].sum().backward()
+    assert net.net.layer3[0].conv1.weight.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="coarse_source=decoder needs model.coarse_stride=8"):
+        _net(coarse_source="decoder")
+    with pytest.raises(ValueError, match="model.coarse_source='layer4'"):
+        _net(coarse_stride=8, coarse_source="layer4")
+    from capslight.config import TrainConfig, validate
+
+    tc = OmegaConf.structured(TrainConfig)
+    tc.model.coarse_source = "decoder"  # at the default stride 16
+    with pytest.raises(ValueError, match=r"model.coarse_source=decoder needs model.coarse_stride=8 \(got 16\)"):
+        validate(tc)
+
+
+def test_stride8_from_the_decoder_costs_fewer_multiply_adds_than_dilated():
+    """The point of the decoder source: layer3 runs on a quarter of the cells (counted, not timed)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    def flops(net):
+        with FlopCounterMode(display=False) as fc, torch.no_grad():
+            net.features(torch.randn(1, 3, 240, 320))
+        return fc.get_total_flops()
+
+    kw = dict(coarse_dim=128, fine_dim=128)
+    dec = flops(CAPSNet(coarse_stride=8, coarse_source="decoder", **kw).eval())
+    dil = flops(CAPSNet(coarse_stride=8, **kw).eval())
+    s16 = flops(CAPSNet(**kw).eval())
+    assert dec < 0.75 * dil and dec < 1.05 * s16
+
+
 def test_dilate_layer_equals_torchvision_replace_stride_with_dilation():
     """torchvision refuses dilation for BasicBlock (ResNet-18/34); on Bottleneck (ResNet-50) our dilate_layer is
     exactly its replace_stride_with_dilation for layer3."""

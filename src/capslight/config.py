@@ -69,6 +69,9 @@ class ModelConfig:
     # 16 (the paper: layer3) | 8 (layer3 dilated instead of strided, same weights): a 30x40 instead of 15x20 coarse
     # map at 240x320, for small training images (issue 10)
     coarse_stride: int = 16
+    # at stride 8, what the coarse head reads: layer3 (dilated) | decoder (the decoder's stride-8 map; layer3 keeps
+    # stride 16, so a training step costs about what stride 16's does)
+    coarse_source: str = "layer3"
 
 
 @dataclass
@@ -372,6 +375,10 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
     elif c.model.coarse_stride != 16 and cfg_get(c.supervision.terms, "triplet") is not None:
         # losses/terms.py samples the triplet term's coarse map at the fixed stride 16
         errors.append(f"model.coarse_stride={c.model.coarse_stride}: the triplet term supports only stride 16")
+    if c.model.coarse_source not in ("layer3", "decoder"):
+        errors.append(f"model.coarse_source={c.model.coarse_source!r} is not one of layer3|decoder")
+    elif c.model.coarse_source == "decoder" and c.model.coarse_stride != 8:
+        errors.append(f"model.coarse_source=decoder needs model.coarse_stride=8 (got {c.model.coarse_stride})")
     errors += _supervision_errors(c.supervision, c.ablation)
     errors += _reference_switch_errors(c)
     if c.optim.lr <= 0:

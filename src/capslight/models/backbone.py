@@ -20,8 +20,15 @@ stride-2 convolutions become stride 1 and the 3x3 convolutions of its later bloc
 :func:`dilate_layer` does it for every block type). The weights are unchanged in shape (ImageNet weights load as
 they are); the decoder's ``layer3`` -> ``layer2`` up-sampling is then the identity.
 
-**Any image size.** The input is zero-padded at the bottom and right to a multiple of the coarse stride (zero is the
-ImageNet mean after normalisation), and each map is cropped back to ``ceil(H / stride) x ceil(W / stride)`` cells:
+**Coarse source** (``model.coarse_source``, stride 8 only): ``layer3`` (the above) or ``decoder``: ``layer3`` keeps
+its stride 16 and the coarse head reads the decoder's stride-8 map instead (the ``fuse2`` output: ``layer3``
+up-sampled and fused with ``layer2``, which the fine branch computes anyway). Dilating ``layer3`` runs its
+convolutions on 4x the cells, the largest cost of a stride-8 training step on a CPU; the decoder source keeps the
+step close to stride 16's. Its coarse head reads ``layer2``'s width (``light``) or 512 channels (``reference``),
+so its weights are not interchangeable with the ``layer3`` source's.
+
+**Any image size.** The input is zero-padded at the bottom and right to a multiple of ``layer3``'s stride (16, or 8
+when dilated; zero is the ImageNet mean after normalisation), and each map is cropped back to ``ceil(H / stride) x ceil(W / stride)`` cells:
 the cells that overlap the real image. Because the padding is only bottom/right, cell ``(i, j)`` of a stride-``s``
 map is still centred on pixel ``(s*j + (s-1)/2, s*i + (s-1)/2)`` (the convention of
 :mod:`capslight.geometry`). For an image whose sides are multiples of 16 (every training image) nothing is
@@ -40,11 +47,12 @@ import torch.nn.functional as F
 import torchvision
 from torch import nn
 
-__all__ = ["ResUNet", "COARSE_STRIDE", "COARSE_STRIDES", "FINE_STRIDE", "DECODERS", "covered_hw", "dilate_layer",
-           "load_resnet_weights"]
+__all__ = ["ResUNet", "COARSE_STRIDE", "COARSE_STRIDES", "COARSE_SOURCES", "FINE_STRIDE", "DECODERS", "covered_hw",
+           "dilate_layer", "load_resnet_weights"]
 
 COARSE_STRIDE = 16  # the default (the paper's)
 COARSE_STRIDES = (16, 8)
+COARSE_SOURCES = ("layer3", "decoder")  # what the coarse head reads at stride 8 (module docstring)
 FINE_STRIDE = 4
 # Channels of (layer1, layer2, layer3) of the torchvision ResNets.
 _CHANNELS = {"resnet18": (64, 128, 256), "resnet34": (64, 128, 256), "resnet50": (256, 512, 1024)}
@@ -145,14 +153,20 @@ class ResUNet(nn.Module):
         channels_last: run the backbone in channels-last memory format (weights and input).
         decoder: ``light`` | ``reference`` (see the module docstring).
         coarse_stride: 16 | 8 (``layer3`` dilated, see the module docstring).
+        coarse_source: ``layer3`` | ``decoder`` (stride 8 only: the decoder's stride-8 map, ``layer3`` not dilated).
     """
 
     def __init__(self, name: str = "resnet18", weights: str | None = None, coarse_dim: int = 128,
                  fine_dim: int = 128, with_coarse: bool = True, channels_last: bool = False, decoder: str = "light",
-                 coarse_stride: int = COARSE_STRIDE):
+                 coarse_stride: int = COARSE_STRIDE, coarse_source: str = "layer3"):
         super().__init__()
         if coarse_stride not in COARSE_STRIDES:
             raise ValueError(f"model.coarse_stride={coarse_stride} is not one of {COARSE_STRIDES}")
+        if coarse_source not in COARSE_SOURCES:
+            raise ValueError(f"model.coarse_source={coarse_source!r} is not one of {COARSE_SOURCES}")
+        if coarse_source == "decoder" and coarse_stride != 8:
+            raise ValueError(f"model.coarse_source=decoder needs model.coarse_stride=8 (got {coarse_stride}): the "
+                             "decoder's coarse map is its stride-8 stage")
         if name not in _CHANNELS:
             raise ValueError(f"model.backbone.name={name!r} is not one of {tuple(_CHANNELS)}")
         if decoder not in DECODERS:
@@ -161,15 +175,19 @@ class ResUNet(nn.Module):
             raise ValueError(f"model.backbone coarse_dim={coarse_dim} and fine_dim={fine_dim} must be > 0")
         resnet = torchvision.models.get_model(name, weights=None)
         load_resnet_weights(resnet, name, weights)
-        if coarse_stride == 8:
+        if coarse_stride == 8 and coarse_source == "layer3":
             dilate_layer(resnet.layer3)
         self.coarse_stride = int(coarse_stride)
+        self.coarse_source = coarse_source
+        # the input is padded to a multiple of layer3's stride (16, or 8 when dilated)
+        self.pad_multiple = 8 if (coarse_stride == 8 and coarse_source == "layer3") else 16
         c1, c2, c3 = _CHANNELS[name]
+        from_decoder = coarse_source == "decoder"
         self.stem = nn.Sequential(resnet.conv1, resnet.bn1, resnet.relu, resnet.maxpool)
         self.layer1, self.layer2, self.layer3 = resnet.layer1, resnet.layer2, resnet.layer3
         self.decoder = decoder
         if decoder == "light":
-            self.coarse_head = nn.Conv2d(c3, coarse_dim, 1) if with_coarse else None
+            self.coarse_head = nn.Conv2d(c2 if from_decoder else c3, coarse_dim, 1) if with_coarse else None
             self.up3 = _ConvBNReLU(c3, c2)
             self.fuse2 = _ConvBNReLU(2 * c2, c2)
             self.up2 = _ConvBNReLU(c2, c1)
@@ -177,7 +195,7 @@ class ResUNet(nn.Module):
             self.fine_head = nn.Conv2d(c1, fine_dim, 1)
         else:
             d1, d2 = _REFERENCE_WIDTHS
-            self.coarse_head = _ConvBNELU(c3, coarse_dim, 1) if with_coarse else None
+            self.coarse_head = _ConvBNELU(d2 if from_decoder else c3, coarse_dim, 1) if with_coarse else None
             self.up3 = _ConvBNELU(c3, d2)
             self.fuse2 = _ConvBNELU(c2 + d2, d2)
             self.up2 = _ConvBNELU(d2, d1)
@@ -208,7 +226,8 @@ class ResUNet(nn.Module):
         cs = self.coarse_stride
         if h < cs or w < cs:
             raise ValueError(f"image is {w}x{h}, smaller than the coarse stride {cs}")
-        ph, pw = math.ceil(h / cs) * cs, math.ceil(w / cs) * cs
+        m = self.pad_multiple
+        ph, pw = math.ceil(h / m) * m, math.ceil(w / m) * m
         x = F.pad(image, (0, pw - w, 0, ph - h)) if (ph, pw) != (h, w) else image
         if self.channels_last:
             x = x.contiguous(memory_format=torch.channels_last)
@@ -216,13 +235,14 @@ class ResUNet(nn.Module):
         x2 = self.layer2(x1)
         x3 = self.layer3(x2)
         if self.decoder == "light":
-            y = self.fuse2(torch.cat([self._up(self.up3(x3), x2), x2], 1))  # reduce channels, then up-sample
-            y = self.fuse1(torch.cat([self._up(self.up2(y), x1), x1], 1))
+            y2 = self.fuse2(torch.cat([self._up(self.up3(x3), x2), x2], 1))  # reduce channels, then up-sample
+            y = self.fuse1(torch.cat([self._up(self.up2(y2), x1), x1], 1))
         else:
-            y = self.fuse2(torch.cat([x2, self.up3(self._up(x3, x2))], 1))  # up-sample, then convolve
-            y = self.fuse1(torch.cat([x1, self.up2(self._up(y, x1))], 1))
+            y2 = self.fuse2(torch.cat([x2, self.up3(self._up(x3, x2))], 1))  # up-sample, then convolve
+            y = self.fuse1(torch.cat([x1, self.up2(self._up(y2, x1))], 1))
         fh, fw = math.ceil(h / FINE_STRIDE), math.ceil(w / FINE_STRIDE)
         out = {"fine": self.fine_head(y)[..., :fh, :fw].contiguous()}
         if self.coarse_head is not None:
-            out["coarse"] = self.coarse_head(x3).contiguous()  # ceil(H/s) cells: nothing to crop
+            ch, cw = math.ceil(h / cs), math.ceil(w / cs)  # padded to 16 at stride 8 (decoder source): crop
+            out["coarse"] = self.coarse_head(y2 if self.coarse_source == "decoder" else x3)[..., :ch, :cw].contiguous()
         return out

@@ -87,6 +87,8 @@ class CAPSNet(nn.Module):
         coarse_stride: 16 (the paper) | 8 (``layer3`` dilated: a coarse map twice as fine, for small images).
             Every pixel conversion of the coarse level (sampling, coarse matches, the fine window's centre)
             follows it; :attr:`strides` gives both levels'.
+        coarse_source: ``layer3`` | ``decoder``: at stride 8, what the coarse head reads (``layer3`` dilated, or
+            the decoder's stride-8 map with ``layer3`` strided; :mod:`capslight.models.backbone`).
     """
 
     def __init__(self, backbone: str = "resnet18", weights: str | None = None, coarse_dim: int = 128,
@@ -96,7 +98,7 @@ class CAPSNet(nn.Module):
                  window_dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS, normalize: bool = True,
                  std_mode: str = "total_px", cycle: str = "reference", window: str = "grid",
                  decoder: str = "light", pair_batchnorm: str = "separate", test_fine_search: str = "window",
-                 coarse_stride: int = COARSE_STRIDE):
+                 coarse_stride: int = COARSE_STRIDE, coarse_source: str = "layer3"):
         super().__init__()
         # (the backbone checks its own arguments, coarse_stride included)
         for key, value, allowed in (("model.matching.window_center", window_center, ("argmax", "expectation")),
@@ -108,7 +110,8 @@ class CAPSNet(nn.Module):
         if not 0 < window_frac <= 1:
             raise ValueError(f"model.matching.window_frac={window_frac} must be in (0, 1]")
         self.net = ResUNet(backbone, weights, coarse_dim, fine_dim, with_coarse=coarse_to_fine,
-                           channels_last=channels_last, decoder=decoder, coarse_stride=coarse_stride)
+                           channels_last=channels_last, decoder=decoder, coarse_stride=coarse_stride,
+                           coarse_source=coarse_source)
         self.coarse_stride = int(coarse_stride)
         self.strides = {"coarse": self.coarse_stride, "fine": FINE_STRIDE}  # pixels per cell of each level
         self.matcher = Matcher(similarity, temperature, window_impl, window_dense_max_elems, std_mode=std_mode,
@@ -140,6 +143,7 @@ class CAPSNet(nn.Module):
             normalize=bool(get(m, "normalize")), std_mode=get(m, "std_mode"), cycle=get(m, "cycle"),
             window=get(m, "window"), decoder=get(cfg, "decoder"), pair_batchnorm=get(cfg, "pair_batchnorm"),
             test_fine_search=get(cfg, "test_fine_search"), coarse_stride=int(get(cfg, "coarse_stride")),
+            coarse_source=get(cfg, "coarse_source"),
         )
 
     @property
