@@ -28,12 +28,12 @@ step close to stride 16's. Its coarse head reads ``layer2``'s width (``light``) 
 so its weights are not interchangeable with the ``layer3`` source's.
 
 **Any image size.** The input is zero-padded at the bottom and right to a multiple of ``layer3``'s stride (16, or 8
-when dilated; zero is the ImageNet mean after normalisation), and each map is cropped back to ``ceil(H / stride) x ceil(W / stride)`` cells:
-the cells that overlap the real image. Because the padding is only bottom/right, cell ``(i, j)`` of a stride-``s``
-map is still centred on pixel ``(s*j + (s-1)/2, s*i + (s-1)/2)`` (the convention of
-:mod:`capslight.geometry`). For an image whose sides are multiples of 16 (every training image) nothing is
-padded and a map has exactly ``H/s x W/s`` cells. For other sizes a map of ``h`` cells covers ``h * s >= H``
-pixels, so sample it with ``image_hw = (h * s, w * s)`` (:func:`covered_hw`), which is what
+when dilated; zero is the ImageNet mean after normalisation), and each map is cropped back to ``ceil(H / stride) x
+ceil(W / stride)`` cells: the cells that overlap the real image. Because the padding is only bottom/right, cell
+``(i, j)`` of a stride-``s`` map is still centred on pixel ``(s*j + (s-1)/2, s*i + (s-1)/2)`` (the convention of
+:mod:`capslight.geometry`). For an image whose sides are multiples of 16 (every training image) nothing is padded
+and a map has exactly ``H/s x W/s`` cells. For other sizes a map of ``h`` cells covers ``h * s >= H`` pixels, so
+sample it with ``image_hw = (h * s, w * s)`` (:func:`covered_hw`), which is what
 :class:`~capslight.models.caps_net.CAPSNet` does.
 """
 
