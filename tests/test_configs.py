@@ -156,8 +156,12 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     args, long = _make_job("train-long")
     assert "experiment=train_long" in args
     assert short.experiment_name == "cpu_default" and long.experiment_name == "train_long"
-    for key in ("model", "data", "optim", "curriculum", "supervision", "ablation"):
+    for key in ("model", "optim", "curriculum", "supervision", "ablation"):
         assert long[key] == short[key], key
+    # make train's batch of 2 won per second of CPU on short runs; the long run keeps the batch it was measured at
+    assert short.data.batch_size == 2 and long.data.batch_size == 4
+    assert {k: v for k, v in long.data.items() if k != "batch_size"} == {
+        k: v for k, v in short.data.items() if k != "batch_size"}
     assert long.trainer.max_steps > short.trainer.max_steps and long.evaluation.curve_every_n_steps > 0
     assert short.model.coarse_stride == 8
     # time budgets (trainer.max_time): make train's 20 min in all, train-long's 75 min of training

@@ -2,17 +2,21 @@
 # What `make train` runs: the embedded dataset on a 2-core CPU, sized for at most 20 min in all on a fresh clone
 # (README "What make train gives"). The schema's defaults (which carry issue 9's four winning switches) plus the two
 # training levers of issue 10 that won: coarse features at stride 8 (conf/lever/stride8.yaml) and an EMA of the
-# weights (conf/lever/ema.yaml: it pays from ~1500 steps on). `make train-long` (experiment=train_long) is this
-# recipe, longer.
+# weights (conf/lever/ema.yaml: it pays from ~1500 steps on), at batch 2. `make train-long` (experiment=train_long)
+# is this recipe at its measured batch 4, longer.
 experiment_name: cpu_default
 model:
   coarse_stride: 8
 optim:
   ema_decay: 0.99
+data:
+  # 2 pairs a step, twice the steps: more updates for the same images, which won at equal wall-clock time on the
+  # AVX2 machine (README "Toward SIFT", "Per second of CPU")
+  batch_size: 2
 trainer:
-  max_steps: 1200
-  val_check_interval: 200
-  # The 20-minute bound of `make train` on any 2-core CPU: the Xeon this recipe was sized on reaches the 1200 steps
-  # in ~14.5 min; a slower CPU stops at the step it reaches, is evaluated, and says so (README "What make train
-  # gives"). trainer.max_time=null runs every step.
+  max_steps: 2400
+  val_check_interval: 400
+  # The 20-minute bound of `make train` on any 2-core CPU: the Xeon the batch-4 recipe was sized on reached its
+  # 1200 steps (the images of these 2400) in ~14.5 min; a slower CPU stops at the step it reaches, is evaluated, and
+  # says so (README "What make train gives"). trainer.max_time=null runs every step.
   max_time: "00:00:15:30"

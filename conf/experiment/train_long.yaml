@@ -2,14 +2,17 @@
 # `make train-long` (issue 10): the long CPU recipe, 3500 steps: ~43 min of training on the quiet 2-core CPU (the
 # issue allows 75, but more steps overfit the embedded data: README "Toward SIFT").
 # `make train`'s recipe (experiment=cpu_default, composed first: the CPU default with issue 9's four winning
-# switches plus issue 10's two winning levers, stride-8 coarse features and an EMA of the weights), for 2.9x its
-# steps, with a denser learning curve. The levers measured worse (lr 3e-4, the fine-window curriculum, rotated/zoomed
+# switches plus issue 10's two winning levers, stride-8 coarse features and an EMA of the weights) at the batch of 4
+# pairs it was measured at (make train's 2 won per second on short runs; not measured long), 3500 steps, with a
+# denser learning curve. The levers measured worse (lr 3e-4, the fine-window curriculum, rotated/zoomed
 # training pairs in the long run too) stay off; README "Toward SIFT" has the tables and the long run's curve,
 # experiments/train_long/ its files.
 defaults:
   - cpu_default
   - _self_
 experiment_name: train_long
+data:
+  batch_size: 4  # what the long runs were measured at (make train's batch 2 is not measured long)
 trainer:
   max_steps: 3500
   val_check_interval: 500
