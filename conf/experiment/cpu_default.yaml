@@ -16,7 +16,7 @@ data:
 trainer:
   max_steps: 2400
   val_check_interval: 400
-  # The 20-minute bound of `make train` on any 2-core CPU: the Xeon the batch-4 recipe was sized on reached its
-  # 1200 steps (the images of these 2400) in ~14.5 min; a slower CPU stops at the step it reaches, is evaluated, and
-  # says so (README "What make train gives"). trainer.max_time=null runs every step.
-  max_time: "00:00:15:30"
+  # The 20-minute bound of `make train` on any 2-core CPU, set-up, data and evaluation included: on a slow CPU those
+  # take ~6.5 min (README "What make train gives"). A CPU that cannot reach max_steps in it stops at the step it
+  # reaches, is evaluated, and says so. trainer.max_time=null runs every step.
+  max_time: "00:00:13:00"
