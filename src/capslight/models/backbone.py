@@ -175,12 +175,12 @@ class ResUNet(nn.Module):
             raise ValueError(f"model.backbone coarse_dim={coarse_dim} and fine_dim={fine_dim} must be > 0")
         resnet = torchvision.models.get_model(name, weights=None)
         load_resnet_weights(resnet, name, weights)
-        if coarse_stride == 8 and coarse_source == "layer3":
+        dilated = coarse_stride == 8 and coarse_source == "layer3"
+        if dilated:
             dilate_layer(resnet.layer3)
         self.coarse_stride = int(coarse_stride)
         self.coarse_source = coarse_source
-        # the input is padded to a multiple of layer3's stride (16, or 8 when dilated)
-        self.pad_multiple = 8 if (coarse_stride == 8 and coarse_source == "layer3") else 16
+        self.pad_multiple = 8 if dilated else 16  # the input is padded to a multiple of layer3's stride
         c1, c2, c3 = _CHANNELS[name]
         from_decoder = coarse_source == "decoder"
         self.stem = nn.Sequential(resnet.conv1, resnet.bn1, resnet.relu, resnet.maxpool)
