@@ -228,6 +228,33 @@ def test_shards_eval_caps_vs_sift(tiny_synth, tiny_net):
     assert res["methods"]["sift"]["mma"][2] > 0.3
     md = format_markdown(res)
     assert "| caps |" in md and "| sift |" in md
+    # the RANSACs run on threads beside the extraction; each is seeded, so the thread count changes nothing
+    for workers in (1, 3):
+        again = evaluate_shards(shards, {"caps": CapsMethod(caps=CAPS(tiny_net, device="cpu")), "sift": SiftMethod()},
+                                max_pairs=3, num_keypoints=256, progress=False, pose_workers=workers)
+        assert again["flat"] == res["flat"], workers
+
+
+def test_shards_eval_level_rows_cost_no_forward_pass(tiny_synth, tiny_net, monkeypatch):
+    """``make train``'s three CAPS rows (coarse || fine and each level) run the network once per image, and each
+    level row equals extracting that level alone."""
+    from capslight.benchmarks.shards import evaluate_shards
+
+    caps = CAPS(tiny_net, device="cpu")
+    calls = []
+    features = tiny_net.features
+    monkeypatch.setattr(tiny_net, "features", lambda x: calls.append(x.shape) or features(x))
+    method = CapsMethod(caps=caps)
+    rows = {"caps": method, "caps[coarse]": method.level("coarse"), "caps[fine]": method.level("fine")}
+    shards = sorted((tiny_synth / "test").glob("*.h5"))
+    res = evaluate_shards(shards, rows, max_pairs=3, num_keypoints=128, progress=False)
+    assert res["num_pairs"] == 3 and len(calls) == 2 * 3  # two images a pair, one pass each
+    monkeypatch.undo()
+    alone = evaluate_shards(shards, {f"caps[{lv}]": CapsMethod(caps=caps, levels=[lv]) for lv in ("coarse", "fine")},
+                            max_pairs=3, num_keypoints=128, progress=False)
+    for name, r in alone["methods"].items():
+        assert r["mma"] == pytest.approx(res["methods"][name]["mma"]), name
+        assert r["num_matches"] == res["methods"][name]["num_matches"], name
 
 
 def test_export_cli_writes_hloc_files(tiny_hpatches, tmp_path):

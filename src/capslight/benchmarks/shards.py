@@ -12,7 +12,9 @@ Methods are :class:`~capslight.features.methods.Method` objects; only their ``de
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,8 +36,12 @@ __all__ = ["ShardsConfig", "Shards", "evaluate_shards", "format_markdown"]
 
 def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max_pairs: int | None = None,
                     num_keypoints: int = 1024, thresholds: Sequence[float] = (1.0, 3.0, 5.0), *,
-                    pose_threshold_px: float = 1.0, progress: bool = True) -> dict:
+                    pose_threshold_px: float = 1.0, progress: bool = True, pose_workers: int | None = None) -> dict:
     """Compare methods' descriptors on shard pairs with depth (see the module docstring).
+
+    The relative poses (one RANSAC per pair and method, most of the evaluation's time) run on ``pose_workers``
+    threads (default: the CPUs this process may use) beside the descriptor extraction; each RANSAC is seeded, so
+    the result does not depend on the number of threads.
 
     Returns ``{"num_pairs", "thresholds", "methods": {name: {"mma": [T], "num_matches", "num_valid_matches",
     "pose": {"acc_R@5", ..., "auc@5", ...}}}, "flat": {"<name>/mma@<t>": ..., ...}}``. Pairs without depth in
@@ -55,36 +61,42 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
         todo += [(r, i) for i in range(len(r))]
     if max_pairs is not None:
         todo = todo[:max_pairs]
-    for r, i in tqdm(todo, desc="shards eval", disable=not progress):
-        p = r.pair(i)
-        j0, j1 = p["image0"], p["image1"]
-        depth0 = r.depth(j0)
-        if depth0 is None:
-            skipped += 1
-            continue
-        im0, im1 = r.image(j0), r.image(j1)
-        c0, c1 = r.camera(j0), r.camera(j1)
-        T = relative_pose(c0["T_w2c"], c1["T_w2c"])
-        k0, k1 = sift.detect(im0)[0], sift.detect(im1)[0]
-        gt1, valid = warp_with_depth(k0, depth0, c0["K"], c1["K"], T, im1.shape[:2], r.depth(j1))
-        n_pairs += 1
-        for name, method in methods.items():
-            d0 = np.asarray(method.describe(im0, k0), np.float32)
-            d1 = np.asarray(method.describe(im1, k1), np.float32)
-            if d0.shape[0] != len(k0) or d1.shape[0] != len(k1):
-                raise ValueError(f"method {name!r} returned {d0.shape[0]}/{d1.shape[0]} descriptors for "
-                                 f"{len(k0)}/{len(k1)} keypoints")
-            m = mutual_nn_match(d0, d1).indices
-            ok = valid[m[:, 0]]
-            err = np.linalg.norm(gt1[m[ok, 0]] - k1[m[ok, 1]], axis=1)
-            a = acc[name]
-            a["correct"].append([(err <= t).mean() if len(err) else 0.0 for t in thresholds])
-            a["matches"].append(len(m))
-            a["valid"].append(int(ok.sum()))
-            est = estimate_relative_pose(k0[m[:, 0]], k1[m[:, 1]], c0["K"], c1["K"], threshold_px=pose_threshold_px)
+    poses = []  # (method, T_0to1, the RANSAC's future), in pair order
+    workers = max(1, pose_workers or len(os.sched_getaffinity(0)))
+    with ThreadPoolExecutor(workers) as pool:  # OpenCV's RANSAC releases the GIL
+        for r, i in tqdm(todo, desc="shards eval", disable=not progress):
+            p = r.pair(i)
+            j0, j1 = p["image0"], p["image1"]
+            depth0 = r.depth(j0)
+            if depth0 is None:
+                skipped += 1
+                continue
+            im0, im1 = r.image(j0), r.image(j1)
+            c0, c1 = r.camera(j0), r.camera(j1)
+            T = relative_pose(c0["T_w2c"], c1["T_w2c"])
+            k0, k1 = sift.detect(im0)[0], sift.detect(im1)[0]
+            gt1, valid = warp_with_depth(k0, depth0, c0["K"], c1["K"], T, im1.shape[:2], r.depth(j1))
+            n_pairs += 1
+            for name, method in methods.items():
+                d0 = np.asarray(method.describe(im0, k0), np.float32)
+                d1 = np.asarray(method.describe(im1, k1), np.float32)
+                if d0.shape[0] != len(k0) or d1.shape[0] != len(k1):
+                    raise ValueError(f"method {name!r} returned {d0.shape[0]}/{d1.shape[0]} descriptors for "
+                                     f"{len(k0)}/{len(k1)} keypoints")
+                m = mutual_nn_match(d0, d1).indices
+                ok = valid[m[:, 0]]
+                err = np.linalg.norm(gt1[m[ok, 0]] - k1[m[ok, 1]], axis=1)
+                a = acc[name]
+                a["correct"].append([(err <= t).mean() if len(err) else 0.0 for t in thresholds])
+                a["matches"].append(len(m))
+                a["valid"].append(int(ok.sum()))
+                poses.append((name, T, pool.submit(estimate_relative_pose, k0[m[:, 0]], k1[m[:, 1]], c0["K"], c1["K"],
+                                                   threshold_px=pose_threshold_px)))
+        for name, T, future in poses:
+            est = future.result()
             eR, et = pose_errors(T, *(est[:2] if est is not None else (None, None)))
-            a["err_R"].append(eR)
-            a["err_t"].append(et)
+            acc[name]["err_R"].append(eR)
+            acc[name]["err_t"].append(et)
     out: dict = {"num_pairs": n_pairs, "skipped_no_depth": skipped, "thresholds": thresholds,
                  "num_keypoints": num_keypoints, "methods": {}, "flat": {}}
     for name, a in acc.items():

@@ -42,17 +42,22 @@ class CapsMethod(FeatureMethod):
 
             caps = CAPS.from_checkpoint(cfg.ckpt, device=cfg.device)
         self.caps = caps
-        self._last: tuple | None = None  # (image, keypoints, descriptors) of the last describe call
+        # (image, keypoints, descriptors) of the most recent describe calls, newest last
+        self._recent: list[tuple] = []
+
+    # The shards benchmark hands every method the same image and keypoint arrays, image 0 then image 1 of a pair,
+    # and the level views repeat both calls: remembering two calls (holding the arrays keeps their identities from
+    # being reused) lets the level views cost no forward pass.
+    _MEMO_SIZE = 2
 
     def _describe(self, image, xy):
-        # The shards benchmark hands every method the same image and keypoint arrays: remember the last call
-        # (holding the arrays keeps their identities from being reused) so that level views cost no forward.
-        if self._last is not None and self._last[0] is image and self._last[1] is xy:
-            return self._last[2]
+        for im, pts, desc in self._recent:
+            if im is image and pts is xy:
+                return desc
         # the default passes levels=None: both levels, or the fine one alone for a net without the coarse level
         levels = None if self.levels == DESCRIPTOR_LEVELS else self.levels
         desc = self.caps.extract(image, keypoints=np.asarray(xy, np.float32), levels=levels)["descriptors"]
-        self._last = (image, xy, desc)
+        self._recent = [*self._recent[1 - self._MEMO_SIZE:], (image, xy, desc)]
         return desc
 
     def describe(self, image, keypoints):
