@@ -84,6 +84,7 @@ def test_minimal_bench_has_every_row(minimal_result):
     for sec in perf.SECTIONS:
         assert f"## {sec}" in md
     assert m["cpu"] in md and "## targets" in md
+    assert f"coarse stride {cfg['coarse_stride']}," in md
 
 
 @pytest.mark.parametrize("impl", ["naive", "lowmem"])
@@ -169,3 +170,25 @@ def test_options():
         perf.resolve_config(["preset=huge", "device=cpu"])
     with pytest.raises(ValueError, match="multiples of 16"):
         perf.resolve_config(["sizes=[[100,100]]", "device=cpu"])
+
+
+def test_networks_are_make_trains_unless_told():
+    """The network rows measure `make train`'s network (experiment=cpu_default: a stride-8 coarse map) by default,
+    the paper's stride 16 on request, and nothing else."""
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    from capslight.perf.steps import build_net
+    from capslight.perf.worker import make_spec
+
+    recipe = OmegaConf.load(Path(__file__).parents[1] / "conf/experiment/cpu_default.yaml")
+    for argv, stride in (([], recipe.model.coarse_stride), (["coarse_stride=16"], 16)):
+        c = perf.resolve_config(["preset=minimal", "device=cpu", *argv])
+        assert c.coarse_stride == stride
+        net = build_net(make_spec(c, backbone="resnet18", device="cpu")).eval()
+        with torch.no_grad():
+            coarse = net.features(torch.zeros(1, 3, 64, 96))["coarse"]
+        assert coarse.shape[-2:] == (64 // stride, 96 // stride)
+    with pytest.raises(ValueError, match="coarse_stride=12"):
+        perf.resolve_config(["coarse_stride=12", "device=cpu"])

@@ -18,6 +18,9 @@ class BenchConfig:
     device: str = "auto"  # auto | cpu | cuda
     precision: str = "auto"  # auto (bf16 where native: capslight.training.precision) | bf16 | fp32: train/extract rows
     channels_last: bool = True  # memory format of the backbone in the train/extract rows
+    # the coarse map's stride in every network row: 8 is `make train`'s recipe (experiment=cpu_default), 16 the
+    # paper's and the schema default's
+    coarse_stride: int = 8
     compile: bool = False  # torch.compile the backbone (CUDA; very slow to compile on a CPU)
     backbones: list[str] | None = None
     sizes: list[list[int]] | None = None  # [[H, W], ...]
@@ -107,6 +110,8 @@ def resolve_config(argv: list[str]) -> BenchConfig:
         c.precision = auto_precision(c.device)
     if c.precision not in ("bf16", "fp32"):
         raise ValueError(f"precision={c.precision!r} is not auto|bf16|fp32")
+    if c.coarse_stride not in (8, 16):
+        raise ValueError(f"coarse_stride={c.coarse_stride} is not 8 or 16 (model.coarse_stride)")
     bad = [s for s in c.sections if s not in SECTIONS]
     if bad:
         raise ValueError(f"sections: unknown {bad} (known: {SECTIONS})")

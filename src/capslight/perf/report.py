@@ -79,7 +79,8 @@ def to_markdown(result: dict[str, Any]) -> str:
              f"- machine: {m['device_name']} ({m['cpu_count']} CPUs, {m['torch_threads']} torch threads, "
              f"{m['cpu_capability']}), torch {m['torch']}, python {m['python']}",
              f"- load average at start / end: {m.get('loadavg_start')} / {m.get('loadavg_end')}",
-             f"- precision {c['precision']}, channels_last {c['channels_last']}, compile {c['compile']}; "
+             f"- precision {c['precision']}, channels_last {c['channels_last']}, coarse stride "
+             f"{c['coarse_stride']}, compile {c['compile']}; "
              f"median of {c['iters']} after {c['warmup']} warm-up; times in seconds, memory in MiB "
              f"({result.get('memory_method')})", ""]
     for sec in SECTIONS:
