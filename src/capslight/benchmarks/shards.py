@@ -12,13 +12,13 @@ Methods are :class:`~capslight.features.methods.Method` objects; only their ``de
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from capslight.benchmarks.base import BenchmarkConfig, register_benchmark
@@ -40,8 +40,8 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
     """Compare methods' descriptors on shard pairs with depth (see the module docstring).
 
     The relative poses (one RANSAC per pair and method, most of the evaluation's time) run on ``pose_workers``
-    threads (default: the CPUs this process may use) beside the descriptor extraction; each RANSAC is seeded, so
-    the result does not depend on the number of threads.
+    threads beside the descriptor extraction (default: torch's intra-op thread count, so ``OMP_NUM_THREADS=1``
+    keeps a job on one core); each RANSAC is seeded, so the result does not depend on the number of threads.
 
     Returns ``{"num_pairs", "thresholds", "methods": {name: {"mma": [T], "num_matches", "num_valid_matches",
     "pose": {"acc_R@5", ..., "auc@5", ...}}}, "flat": {"<name>/mma@<t>": ..., ...}}``. Pairs without depth in
@@ -62,7 +62,7 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
     if max_pairs is not None:
         todo = todo[:max_pairs]
     poses = []  # (method, T_0to1, the RANSAC's future), in pair order
-    workers = max(1, pose_workers or len(os.sched_getaffinity(0)))
+    workers = max(1, pose_workers or torch.get_num_threads())
     with ThreadPoolExecutor(workers) as pool:  # OpenCV's RANSAC releases the GIL
         for r, i in tqdm(todo, desc="shards eval", disable=not progress):
             p = r.pair(i)
