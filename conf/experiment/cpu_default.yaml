@@ -16,7 +16,7 @@ data:
 trainer:
   max_steps: 2400
   val_check_interval: 400
-  # The 20-minute bound of `make train` on any 2-core CPU, set-up, data and evaluation included: on a slow CPU those
-  # take ~6 min (README "What make train gives"). A CPU that cannot reach max_steps in it stops at the step it
-  # reaches, is evaluated, and says so. trainer.max_time=null runs every step.
+  # The 20-minute bound of `make train` on any 2-core CPU, set-up, data and evaluation included (their measured
+  # share: README "What make train gives"). A CPU that cannot reach max_steps in it stops at the step it reaches,
+  # is evaluated, and says so. trainer.max_time=null runs every step.
   max_time: "00:00:14:00"
