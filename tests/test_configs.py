@@ -158,10 +158,14 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     assert short.experiment_name == "cpu_default" and long.experiment_name == "train_long"
     for key in ("model", "optim", "curriculum", "supervision", "ablation"):
         assert long[key] == short[key], key
-    # make train's batch of 2 won per second of CPU on short runs; the long run keeps the batch it was measured at
+    # make train's batch of 2 at 192x256 won per second of CPU on short runs; the long run keeps the batch and the
+    # resolution it was measured at (the schema's 240x320, the embedded data's stored size)
     assert short.data.batch_size == 2 and long.data.batch_size == 4
-    assert {k: v for k, v in long.data.items() if k != "batch_size"} == {
-        k: v for k, v in short.data.items() if k != "batch_size"}
+    assert list(short.data.image_size) == [192, 256] and list(long.data.image_size) == [240, 320]
+    assert list(_compose([]).data.image_size) == [240, 320]
+    per_run = ("batch_size", "image_size")
+    assert {k: v for k, v in long.data.items() if k not in per_run} == {
+        k: v for k, v in short.data.items() if k not in per_run}
     assert long.trainer.max_steps > short.trainer.max_steps and long.evaluation.curve_every_n_steps > 0
     assert short.model.coarse_stride == 8
     # time budgets (trainer.max_time): make train's 20 min in all, train-long's 75 min of training

@@ -2,8 +2,8 @@
 # What `make train` runs: the embedded dataset on a 2-core CPU, sized for at most 20 min in all on a fresh clone
 # (README "What make train gives"). The schema's defaults (which carry issue 9's four winning switches) plus the two
 # training levers of issue 10 that won: coarse features at stride 8 (conf/lever/stride8.yaml) and an EMA of the
-# weights (conf/lever/ema.yaml: it pays from ~1500 steps on), at batch 2. `make train-long` (experiment=train_long)
-# is this recipe at its measured batch 4, longer.
+# weights (conf/lever/ema.yaml: it pays from ~1500 steps on), at batch 2 and 192x256. `make train-long`
+# (experiment=train_long) is this recipe at its measured batch 4 and 240x320, longer.
 experiment_name: cpu_default
 model:
   coarse_stride: 8
@@ -13,6 +13,10 @@ data:
   # 2 pairs a step, twice the steps: more updates for the same images, which won at equal wall-clock time on the
   # AVX2 machine (README "Toward SIFT", "Per second of CPU")
   batch_size: 2
+  # Training (and validation) images at 192x256: a step costs 2/3 of a 240x320 one, and the extra steps won at equal
+  # wall-clock time (README "Per second of CPU"); the network is fully convolutional, and the test split and the
+  # learning curve are scored at their stored 240x320
+  image_size: [192, 256]
 trainer:
   max_steps: 2400
   val_check_interval: 400

@@ -3,8 +3,8 @@
 # issue allows 75, but more steps overfit the embedded data: README "Toward SIFT").
 # `make train`'s recipe (experiment=cpu_default, composed first: the CPU default with issue 9's four winning
 # switches plus issue 10's two winning levers, stride-8 coarse features and an EMA of the weights) at the batch of 4
-# pairs it was measured at (make train's 2 won per second on short runs; not measured long), 3500 steps, with a
-# denser learning curve. The levers measured worse (lr 3e-4, the fine-window curriculum, rotated/zoomed
+# pairs and the 240x320 it was measured at (make train's batch 2 at 192x256 won per second on short runs; not
+# measured long), 3500 steps, with a denser learning curve. The levers measured worse (lr 3e-4, the fine-window curriculum, rotated/zoomed
 # training pairs in the long run too) stay off; README "Toward SIFT" has the tables and the long run's curve,
 # experiments/train_long/ its files.
 defaults:
@@ -12,7 +12,10 @@ defaults:
   - _self_
 experiment_name: train_long
 data:
-  batch_size: 4  # what the long runs were measured at (make train's batch 2 is not measured long)
+  # what the long runs were measured at (make train's batch 2 and 192x256 won per second on short runs; neither is
+  # measured long)
+  batch_size: 4
+  image_size: [240, 320]
 trainer:
   max_steps: 3500
   val_check_interval: 500
