@@ -159,7 +159,9 @@ def test_evaluation_has_coarse_and_fine_rows_by_default(tmp_path, tiny_synth):
     from capslight.training.precision import resolve_precision
 
     assert res["precision"] == resolve_precision("auto", "cpu")[0] in ("32-true", "bf16-mixed")
-    # the rows come from slicing one forward's descriptor: they equal extracting each level on its own
+    # the rows come from slicing one forward's descriptor: they equal extracting each level on its own; and the run
+    # trained at TINY's 96x128 while the shards store 240x320, so equality with this direct evaluation of the stored
+    # images is also what make train's 192x256 recipe relies on: the test split is scored at its stored size
     from capslight.benchmarks.shards import evaluate_shards
     from capslight.features.caps import CAPS
     from capslight.features.caps_method import CapsMethod
