@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,13 +43,11 @@ class CapsMethod(FeatureMethod):
 
             caps = CAPS.from_checkpoint(cfg.ckpt, device=cfg.device)
         self.caps = caps
-        # (image, keypoints, descriptors) of the most recent describe calls, newest last
-        self._recent: list[tuple] = []
-
-    # The shards benchmark hands every method the same image and keypoint arrays, image 0 then image 1 of a pair,
-    # and the level views repeat both calls: remembering two calls (holding the arrays keeps their identities from
-    # being reused) lets the level views cost no forward pass.
-    _MEMO_SIZE = 2
+        # (image, keypoints, descriptors) of the last two describe calls. The shards benchmark hands every method the
+        # same image and keypoint arrays, image 0 then image 1 of a pair, and the level views repeat both calls:
+        # remembering two calls (holding the arrays keeps their identities from being reused) lets the level views
+        # cost no forward pass.
+        self._recent: deque[tuple] = deque(maxlen=2)
 
     def _describe(self, image, xy):
         for im, pts, desc in self._recent:
@@ -57,7 +56,7 @@ class CapsMethod(FeatureMethod):
         # the default passes levels=None: both levels, or the fine one alone for a net without the coarse level
         levels = None if self.levels == DESCRIPTOR_LEVELS else self.levels
         desc = self.caps.extract(image, keypoints=np.asarray(xy, np.float32), levels=levels)["descriptors"]
-        self._recent = [*self._recent[1 - self._MEMO_SIZE:], (image, xy, desc)]
+        self._recent.append((image, xy, desc))
         return desc
 
     def describe(self, image, keypoints):
