@@ -110,8 +110,10 @@ def resolve_config(argv: list[str]) -> BenchConfig:
         c.precision = auto_precision(c.device)
     if c.precision not in ("bf16", "fp32"):
         raise ValueError(f"precision={c.precision!r} is not auto|bf16|fp32")
-    if c.coarse_stride not in (8, 16):
-        raise ValueError(f"coarse_stride={c.coarse_stride} is not 8 or 16 (model.coarse_stride)")
+    from capslight.models.backbone import COARSE_STRIDES  # the network's own list (imported here: it loads torch)
+
+    if c.coarse_stride not in COARSE_STRIDES:
+        raise ValueError(f"coarse_stride={c.coarse_stride} is not one of {COARSE_STRIDES} (model.coarse_stride)")
     bad = [s for s in c.sections if s not in SECTIONS]
     if bad:
         raise ValueError(f"sections: unknown {bad} (known: {SECTIONS})")
