@@ -4,9 +4,9 @@
 # `make train`'s recipe (experiment=cpu_default, composed first: the CPU default with issue 9's four winning
 # switches plus issue 10's two winning levers, stride-8 coarse features and an EMA of the weights) at the batch of 4
 # pairs and the 240x320 it was measured at (make train's batch 2 at 192x256 won per second on short runs; not
-# measured long), 3500 steps, with a denser learning curve. The levers measured worse (lr 3e-4, the fine-window curriculum, rotated/zoomed
-# training pairs in the long run too) stay off; README "Toward SIFT" has the tables and the long run's curve,
-# experiments/train_long/ its files.
+# measured long), 3500 steps, with a denser learning curve. The levers measured worse (lr 3e-4, the fine-window
+# curriculum, rotated/zoomed training pairs in the long run too) stay off; README "Toward SIFT" has the tables and
+# the long run's curve, experiments/train_long/ its files.
 defaults:
   - cpu_default
   - _self_
