@@ -162,7 +162,6 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     # resolution it was measured at (the schema's 240x320, the embedded data's stored size)
     assert short.data.batch_size == 2 and long.data.batch_size == 4
     assert list(short.data.image_size) == [192, 256] and list(long.data.image_size) == [240, 320]
-    assert list(_compose([]).data.image_size) == [240, 320]
     per_run = ("batch_size", "image_size")
     assert {k: v for k, v in long.data.items() if k not in per_run} == {
         k: v for k, v in short.data.items() if k not in per_run}
@@ -172,6 +171,7 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     assert max_time_seconds(short.trainer.max_time) == 840 and max_time_seconds(long.trainer.max_time) == 4500
     default = _compose([])  # the schema's defaults: stride 16 (the paper's), so every other experiment keeps it
     assert default.model.coarse_stride == 16 and default.optim.ema_decay is None  # the EMA is off by default
+    assert list(default.data.image_size) == [240, 320]
     assert short.optim.ema_decay == 0.99
     assert {k: v for k, v in short.optim.items() if k != "ema_decay"} == {
         k: v for k, v in default.optim.items() if k != "ema_decay"}
