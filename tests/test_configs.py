@@ -172,6 +172,8 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     default = _compose([])  # the schema's defaults: stride 16 (the paper's), so every other experiment keeps it
     assert default.model.coarse_stride == 16 and default.optim.ema_decay is None  # the EMA is off by default
     assert list(default.data.image_size) == [240, 320]
+    # the test-time descriptor: make train leans on the fine level, the schema keeps the paper's equal halves
+    assert short.model.descriptor_coarse_weight == 0.75 and default.model.descriptor_coarse_weight == 1.0
     assert short.optim.ema_decay == 0.99
     assert {k: v for k, v in short.optim.items() if k != "ema_decay"} == {
         k: v for k, v in default.optim.items() if k != "ema_decay"}
@@ -201,6 +203,7 @@ def test_misspelt_override_fails_naming_it(override, needle):
         ("model.backbone.name=resnet99", "model.backbone.name"),
         ("optim.lr=-1e-4", "optim.lr"),
         ("model.matching.window_frac=1.5", "window_frac"),
+        ("model.descriptor_coarse_weight=0", r"model.descriptor_coarse_weight=0.0 must be a finite number > 0"),
         ("data.image_size=[250,320]", "data.image_size"),
         ("data.image_size=[64]", r"data.image_size=[64] must be [H, W]"),
         ("data.color_jitter.hue=2", r"data.color_jitter.hue=2.0 must be in [0, 0.5]"),

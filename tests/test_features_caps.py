@@ -110,6 +110,37 @@ def test_extract_levels(tiny_net):
         CAPS(tiny_net, device="cpu", levels=("coarse", "fnie"))
 
 
+def test_coarse_weight_from_the_checkpoint_an_override_and_the_level_views(tmp_path, tiny_net):
+    """The checkpoint's ``model.descriptor_coarse_weight`` is the default of CAPS and of the eval method; a method's
+    ``coarse_weight`` overrides it without touching a shared CAPS, enters the cache key, and the level views still
+    give each unit level."""
+    im = _texture(64, 96, 3)
+    kp = np.array([[1, 2], [50.5, 30.25], [95, 63]], np.float32)
+    base = CAPS(tiny_net, device="cpu")
+    coarse = base.extract(im, keypoints=kp, levels=["coarse"])["descriptors"]
+    fine = base.extract(im, keypoints=kp, levels=["fine"])["descriptors"]
+    want = np.concatenate([0.5 * coarse, fine], 1) / np.sqrt(1.25)
+    sd = {f"net.{k}": v for k, v in tiny_net.state_dict().items()}
+    model = {**MODEL_CFG, "descriptor_coarse_weight": 0.5}
+    torch.save({"state_dict": sd, "hyper_parameters": {"cfg": {"model": model}}}, tmp_path / "w.ckpt")
+    from_ckpt = CAPS.from_checkpoint(tmp_path / "w.ckpt", device="cpu")
+    assert from_ckpt.descriptor_coarse_weight == 0.5
+    np.testing.assert_allclose(from_ckpt.extract(im, keypoints=kp)["descriptors"], want, atol=1e-6)
+    np.testing.assert_allclose(CAPS(tiny_net, device="cpu", coarse_weight=0.5).extract(im, keypoints=kp)["descriptors"],
+                               want, atol=1e-6)
+    method = CapsMethod(caps=base, coarse_weight=0.5)
+    assert base.coarse_weight is None and base.descriptor_coarse_weight == 1.0  # the shared CAPS is left alone
+    np.testing.assert_allclose(method.describe(im, kp), want, atol=1e-6)
+    np.testing.assert_allclose(method.level("coarse").describe(im, kp), coarse, atol=1e-6)
+    np.testing.assert_allclose(method.level("fine").describe(im, kp), fine, atol=1e-6)
+    assert method._config()["coarse_weight"] == 0.5 and "coarse_weight" not in CapsMethod(caps=base)._config()
+    for bad in (0, -0.5, float("nan")):
+        with pytest.raises(ValueError, match="coarse_weight"):
+            CapsMethod(caps=base, coarse_weight=bad)
+        with pytest.raises(ValueError, match="coarse_weight"):
+            CAPS(tiny_net, device="cpu", coarse_weight=bad)
+
+
 def test_from_checkpoint_weights_only(tmp_path, tiny_net):
     ckpt = {"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
             "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}
@@ -197,10 +228,24 @@ def test_cli_method_levels_run_and_get_their_own_cache(tiny_hpatches, tiny_net, 
     assert len(list((tmp_path / "cache" / "hpatches").glob("caps-*"))) == 2
     assert results["[fine]"]["num_matches"] != results["[coarse,fine]"]["num_matches"]
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=[
+            "benchmark=hpatches", f"benchmark.root={tiny_hpatches}", "method=caps", "method.coarse_weight=0.5",
+            f"ckpt={tmp_path / 'm.ckpt'}", f"cache.dir={tmp_path / 'cache'}", "progress=false", "plots=false",
+            "method.max_keypoints=200"])
+    with open_dict(cfg):
+        cfg.output_dir = str(tmp_path / "weighted")
+    weighted = run_eval(cfg)["caps"]
+    assert len(list((tmp_path / "cache" / "hpatches").glob("caps-*"))) == 3  # the weight is part of the key too
+    assert weighted["mma"] != results["[coarse,fine]"]["mma"]
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
         bad = compose("eval", overrides=[f"benchmark.root={tiny_hpatches}", "method=caps", "method.levels=[fnie]",
                                          f"ckpt={tmp_path / 'm.ckpt'}"])
+        bad_weight = compose("eval", overrides=[f"benchmark.root={tiny_hpatches}", "method=caps",
+                                                "method.coarse_weight=0", f"ckpt={tmp_path / 'm.ckpt'}"])
     with pytest.raises(ValueError, match="method.levels"):
         run_eval(bad)
+    with pytest.raises(ValueError, match="method.coarse_weight=0"):
+        run_eval(bad_weight)
 
 
 def test_pck_dense(tiny_hpatches, tiny_net):
@@ -257,6 +302,30 @@ def test_shards_eval_level_rows_cost_no_forward_pass(tiny_synth, tiny_net, monke
         assert r["num_matches"] == res["methods"][name]["num_matches"], name
 
 
+def test_a_weighted_descriptor_adds_the_papers_row_at_no_forward_pass(tiny_synth, tiny_net, monkeypatch):
+    """Under a coarse weight other than 1, the post-training evaluation adds ``caps[w=1]`` (the paper's
+    concatenation): a view of the same descriptor that scores what a separate weight-1 method scores."""
+    from capslight.benchmarks.shards import evaluate_shards
+    from capslight.training.evaluate import _caps_methods
+
+    assert set(_caps_methods(CAPS(tiny_net, device="cpu"), per_level=True)) == {"caps", "caps[coarse]", "caps[fine]"}
+    rows = _caps_methods(CAPS(tiny_net, device="cpu", coarse_weight=0.5), per_level=True)
+    assert set(rows) == {"caps", "caps[coarse]", "caps[fine]", "caps[w=1]"}
+    calls = []
+    features = tiny_net.features
+    monkeypatch.setattr(tiny_net, "features", lambda x: calls.append(x.shape) or features(x))
+    shards = sorted((tiny_synth / "test").glob("*.h5"))
+    res = evaluate_shards(shards, rows, max_pairs=3, num_keypoints=128, progress=False)
+    assert len(calls) == 2 * 3
+    monkeypatch.undo()
+    paper = evaluate_shards(shards, {"caps": CapsMethod(caps=CAPS(tiny_net, device="cpu"))}, max_pairs=3,
+                            num_keypoints=128, progress=False)["methods"]["caps"]
+    assert res["methods"]["caps[w=1]"]["mma"] == pytest.approx(paper["mma"])
+    assert res["methods"]["caps[w=1]"]["num_matches"] == paper["num_matches"]
+    with pytest.raises(ValueError, match="coarse_weight"):
+        CapsMethod(caps=CAPS(tiny_net, device="cpu")).reweighted(0.0)
+
+
 def test_export_cli_writes_hloc_files(tiny_hpatches, tmp_path):
     from capslight.features.export import main
 
@@ -304,6 +373,10 @@ def test_export_without_ckpt_suggests_the_flag(tiny_hpatches, tmp_path, capsys):
         main(["--images", str(tiny_hpatches / "v_tex"), "--output", str(tmp_path / "f.h5"), "--method", "caps"])
     err = capsys.readouterr().err
     assert "--method caps needs --ckpt PATH" in err and "ckpt=<" not in err
+    with pytest.raises(SystemExit):
+        main(["--images", str(tiny_hpatches / "v_tex"), "--output", str(tmp_path / "f.h5"), "--method", "sift",
+              "--coarse-weight", "0.5"])
+    assert "--coarse-weight applies to --method caps, not sift" in capsys.readouterr().err
     assert not (tmp_path / "f.h5").exists()
 
 

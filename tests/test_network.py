@@ -15,6 +15,7 @@ from torch import nn
 from capslight.config import ModelConfig
 from capslight.geometry import feature_to_image, sample_at_pixels
 from capslight.models import CAPSNet
+from capslight.models.caps_net import level_scales
 
 C2F_KEYS = {"xy1_c", "std1_c", "xy0_c_cycle", "std0_c_cycle", "center1_f", "xy1_f", "std1_f", "xy0_f_cycle",
             "std0_f_cycle", "feats0", "feats1"}
@@ -225,6 +226,46 @@ def test_describe_levels_pick_one_unit_level():
             net.describe(f, xy, (64, 96), levels=bad)
     with pytest.raises(ValueError, match="no \\['coarse'\\]"):
         net.describe({"fine": f["fine"]}, xy, (64, 96), levels=("coarse",))
+
+
+def test_describe_coarse_weight_scales_the_levels_before_the_norm():
+    """``[w c, f] / sqrt(w^2 + 1)``: analytic value, unit norm, the paper's at w = 1 (to the bit), the net's
+    ``descriptor_coarse_weight`` as the default, float64 gradcheck, and a bad weight named."""
+    net = _net().eval()
+    f = net.features(torch.randn(2, 3, 64, 96))
+    xy = torch.tensor([[[3.0, 7.5], [40.25, 20.0], [90.0, 60.0]]]).expand(2, 3, 2)
+    coarse = net.describe(f, xy, (64, 96), levels=("coarse",))
+    fine = net.describe(f, xy, (64, 96), levels=("fine",))
+    paper = net.describe(f, xy, (64, 96))
+    assert torch.equal(net.describe(f, xy, (64, 96), coarse_weight=1.0), paper)
+    d = net.describe(f, xy, (64, 96), coarse_weight=0.5)
+    torch.testing.assert_close(d, torch.cat([0.5 * coarse, fine], -1) / math.sqrt(1.25))
+    torch.testing.assert_close(d.norm(dim=-1), torch.ones(2, 3))
+    scale = level_scales(0.5)
+    torch.testing.assert_close(d[..., :16] / scale["coarse"], coarse)
+    torch.testing.assert_close(d[..., 16:] / scale["fine"], fine)
+    assert level_scales(1.0) == {"coarse": 1 / math.sqrt(2), "fine": 1 / math.sqrt(2)}
+    # the network's own weight is the default; one level alone ignores it
+    weighted = _net(descriptor_coarse_weight=0.5).eval()
+    weighted.load_state_dict(net.state_dict())
+    torch.testing.assert_close(weighted.describe(f, xy, (64, 96)), d)
+    torch.testing.assert_close(weighted.describe(f, xy, (64, 96), levels=("fine",)), fine)
+    # gradients reach both maps through the weighting (float64)
+    maps = {k: v[:1].double().requires_grad_() for k, v in f.items()}
+    torch.autograd.gradcheck(lambda c, fi: net.describe({"coarse": c, "fine": fi}, xy[:1].double(), (64, 96),
+                                                        coarse_weight=0.3), (maps["coarse"], maps["fine"]))
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="coarse_weight"):
+            net.describe(f, xy, (64, 96), coarse_weight=bad)
+    with pytest.raises(ValueError, match="model.descriptor_coarse_weight=0"):
+        _net(descriptor_coarse_weight=0)
+
+
+def test_from_config_reads_the_descriptor_coarse_weight():
+    cfg = {"backbone": {"name": "resnet18", "weights": None, "coarse_dim": 16, "fine_dim": 8},
+           "coarse_stride": 16}
+    assert CAPSNet.from_config(cfg).descriptor_coarse_weight == 1.0  # a config without it: the paper's
+    assert CAPSNet.from_config({**cfg, "descriptor_coarse_weight": 0.5}).descriptor_coarse_weight == 0.5
 
 
 def test_channels_last_gives_the_same_maps():

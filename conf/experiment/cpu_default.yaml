@@ -7,6 +7,10 @@
 experiment_name: cpu_default
 model:
   coarse_stride: 8
+  # The test-time descriptor leans on the fine level: [0.75 coarse, fine] / 1.25 instead of the paper's equal
+  # halves (chosen on the val split over four checkpoints of this recipe; README "The descriptor's coarse weight").
+  # Training does not read it; the evaluation adds the paper's descriptor as the row caps[w=1].
+  descriptor_coarse_weight: 0.75
 optim:
   ema_decay: 0.99
 data:

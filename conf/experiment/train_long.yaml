@@ -6,7 +6,9 @@
 # pairs and the 240x320 it was measured at (make train's batch 2 at 192x256 won per second on short runs; not
 # measured long), 3500 steps, with a denser learning curve. The levers measured worse (lr 3e-4, the fine-window
 # curriculum, rotated/zoomed training pairs in the long run too) stay off; README "Toward SIFT" has the tables and
-# the long run's curve, experiments/train_long/ its files.
+# the long run's curve, experiments/train_long/ its files. The test-time descriptor's coarse weight 0.75 comes
+# with cpu_default (chosen on make-train-length checkpoints); the README's long runs were scored at the paper's
+# weight 1, which the results table keeps as the row caps[w=1].
 defaults:
   - cpu_default
   - _self_

@@ -72,6 +72,10 @@ class ModelConfig:
     # at stride 8, what the coarse head reads: layer3 (dilated) | decoder (the decoder's stride-8 map; layer3 keeps
     # stride 16, so a training step costs about what stride 16's does)
     coarse_source: str = "layer3"
+    # The test-time descriptor [w coarse, fine] / sqrt(w^2 + 1) of the two unit levels: 1 is the paper's plain
+    # concatenation; below 1 leans on the fine level (README "The descriptor's coarse weight"). Travels with the
+    # checkpoint; training does not read it; `capslight-eval method.coarse_weight=...` overrides it.
+    descriptor_coarse_weight: float = 1.0
 
 
 @dataclass
@@ -379,6 +383,8 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
         errors.append(f"model.coarse_source={c.model.coarse_source!r} is not one of layer3|decoder")
     elif c.model.coarse_source == "decoder" and c.model.coarse_stride != 8:
         errors.append(f"model.coarse_source=decoder needs model.coarse_stride=8 (got {c.model.coarse_stride})")
+    if not (math.isfinite(c.model.descriptor_coarse_weight) and c.model.descriptor_coarse_weight > 0):
+        errors.append(f"model.descriptor_coarse_weight={c.model.descriptor_coarse_weight} must be a finite number > 0")
     errors += _supervision_errors(c.supervision, c.ablation)
     errors += _reference_switch_errors(c)
     if c.optim.lr <= 0:

@@ -36,7 +36,7 @@ def build_methods(cfg) -> dict:
     m = cfg.method
     shared = {"max_keypoints": cfg.benchmark.max_keypoints or m.max_keypoints, "ckpt": cfg.ckpt, "device": m.device,
               "superpoint_weights": m.superpoint_weights, "levels": list(m.levels) if m.levels else None,
-              "resize": cfg.benchmark.resize, "detector": m.detector}
+              "resize": cfg.benchmark.resize, "detector": m.detector, "coarse_weight": m.coarse_weight}
     out = {}
     for name in list(cfg.methods or [m.name]):
         known = {f.name for f in fields(method_class(name).Config)}

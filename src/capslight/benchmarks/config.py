@@ -24,6 +24,9 @@ class MethodConfig:
     superpoint_weights: str | None = None  # local SuperPoint state-dict file for detector=superpoint
     # caps: the levels of the descriptor, [coarse, fine] (the paper's concatenation), [coarse] or [fine]
     levels: list[str] = field(default_factory=lambda: ["coarse", "fine"])
+    # caps: the coarse level's weight in the coarse || fine descriptor (null: the checkpoint's
+    # model.descriptor_coarse_weight; 1 is the paper's concatenation)
+    coarse_weight: float | None = None
     max_keypoints: int = 2048
     ratio: float | None = None  # ratio test (null: mutual NN only, the paper's protocols)
     max_distance: float | None = None
@@ -75,7 +78,7 @@ def validate(cfg) -> None:
     from capslight.benchmarks.base import benchmark_names
     from capslight.benchmarks.estimators import RANSAC_BACKENDS
     from capslight.features.methods import method_names
-    from capslight.models.caps_net import descriptor_levels
+    from capslight.models.caps_net import check_coarse_weight, descriptor_levels
 
     errors = []
     b, m = cfg.benchmark, cfg.method
@@ -92,6 +95,11 @@ def validate(cfg) -> None:
         descriptor_levels(list(m.get("levels") or []))
     except ValueError as e:
         errors.append(f"method.{e}")
+    if m.get("coarse_weight") is not None:
+        try:
+            check_coarse_weight("method.coarse_weight", m.coarse_weight)
+        except ValueError as e:
+            errors.append(str(e))
     if m.detector == "superpoint" and not m.superpoint_weights:
         errors.append("method.detector=superpoint needs method.superpoint_weights=<path to a SuperPoint state dict>")
     if "ransac" in b and b.ransac not in RANSAC_BACKENDS:

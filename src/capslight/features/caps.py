@@ -16,7 +16,7 @@ import torch
 from capslight.features.matching import Matches, mutual_nn_match
 from capslight.image import normalize, resize_longer_side, scale_points, to_tensor
 from capslight.keypoints import DETECTORS, detect_keypoints, grid_points
-from capslight.models.caps_net import descriptor_levels
+from capslight.models.caps_net import check_coarse_weight, descriptor_levels
 
 __all__ = ["CAPS", "match_pair", "load_checkpoint_net", "read_checkpoint"]
 
@@ -95,11 +95,13 @@ class CAPS:
         resize: preprocessing (LightGlue / glue-factory style): the longer image side in pixels that the network
             and the detector see (:func:`capslight.image.resize_longer_side`); keypoints go in and come out in the
             coordinates of the given image. ``None`` (default): the native size.
+        coarse_weight: the coarse level's weight in the coarse || fine descriptor (``CAPSNet.describe``); ``None``
+            (default): the network's own ``descriptor_coarse_weight`` (from its checkpoint's model config).
     """
 
     def __init__(self, net: torch.nn.Module, device: str | torch.device | None = None, max_keypoints: int = 2048,
                  superpoint_weights: str | None = None, levels: tuple[str, ...] | list[str] | None = None,
-                 resize: int | None = None):
+                 resize: int | None = None, coarse_weight: float | None = None):
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         self.net = net.to(self.device).eval()
         self.max_keypoints = max_keypoints
@@ -108,6 +110,9 @@ class CAPS:
         self.model_cfg: dict[str, Any] | None = None
         self.resize = resize
         resize_longer_side(np.zeros((1, 1), np.uint8), resize)  # reject a bad size here, not at the first image
+        if coarse_weight is not None:
+            check_coarse_weight("coarse_weight", coarse_weight)
+        self.coarse_weight = coarse_weight
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str | torch.device | None = None, **kwargs) -> CAPS:
@@ -186,7 +191,7 @@ class CAPS:
                 desc = []
                 for s in range(0, len(xy), chunk):
                     pts = torch.from_numpy(np.ascontiguousarray(xy[s : s + chunk])).to(self.device)[None]
-                    desc.append(self.net.describe(fb, pts, hw, levels)[0].float().cpu())
+                    desc.append(self.net.describe(fb, pts, hw, levels, self.coarse_weight)[0].float().cpu())
                 d = torch.cat(desc).numpy() if desc else np.zeros((0, self._dim(fb, levels)), np.float32)
                 inv = (1.0 / scales[i][0], 1.0 / scales[i][1])
                 out = {"keypoints": scale_points(xy, inv), "descriptors": d.astype(np.float32),
@@ -198,6 +203,11 @@ class CAPS:
                 outs[i] = out
         results = [outs[i] for i in range(len(images))]
         return results if batched else results[0]
+
+    @property
+    def descriptor_coarse_weight(self) -> float:
+        """The coarse level's weight that :meth:`extract` applies (the constructor's, else the network's)."""
+        return float(self.net.descriptor_coarse_weight if self.coarse_weight is None else self.coarse_weight)
 
     def _dim(self, feats: dict[str, torch.Tensor], levels: tuple[str, ...] | None = None) -> int:
         return int(sum(v.shape[1] for k, v in feats.items() if levels is None or k in levels))

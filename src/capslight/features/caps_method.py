@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
@@ -9,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from capslight.features.methods import FeatureMethod, MethodConfig, file_fingerprint, register_method
-from capslight.models.caps_net import DESCRIPTOR_LEVELS, descriptor_levels
+from capslight.models.caps_net import DESCRIPTOR_LEVELS, check_coarse_weight, descriptor_levels, level_scales
 
 __all__ = ["CapsConfig", "CapsMethod"]
 
@@ -20,6 +21,8 @@ class CapsConfig(MethodConfig):
     device: str = "cpu"
     # the levels of the descriptor: None or [coarse, fine] (the paper's concatenation), [coarse] or [fine]
     levels: list[str] | None = None
+    # the coarse level's weight in the coarse || fine descriptor; None: the checkpoint's model.descriptor_coarse_weight
+    coarse_weight: float | None = None
 
 
 @register_method("caps")
@@ -42,6 +45,10 @@ class CapsMethod(FeatureMethod):
             from capslight.features.caps import CAPS
 
             caps = CAPS.from_checkpoint(cfg.ckpt, device=cfg.device)
+        if cfg.coarse_weight is not None:  # this method's choice, without changing a CAPS shared with others
+            check_coarse_weight("method.coarse_weight", cfg.coarse_weight)
+            caps = copy.copy(caps)
+            caps.coarse_weight = float(cfg.coarse_weight)
         self.caps = caps
         # (image, keypoints, descriptors) of the last two describe calls. The shards benchmark hands every method the
         # same image and keypoint arrays, image 0 then image 1 of a pair, and the level views repeat both calls:
@@ -64,36 +71,63 @@ class CapsMethod(FeatureMethod):
             return self._describe(image, keypoints)
         return super().describe(image, keypoints)
 
-    def level(self, level: str) -> _CapsLevel:
-        return _CapsLevel(self, level)
+    def level(self, level: str) -> _CapsView:
+        """One level of the coarse || fine descriptor, unit-norm (row ``caps[coarse]`` / ``caps[fine]``)."""
+        return _CapsView.of_level(self, level)
+
+    def reweighted(self, coarse_weight: float) -> _CapsView:
+        """The coarse || fine descriptor under another coarse weight (row ``caps[w=1]``: the paper's)."""
+        return _CapsView.of_weight(self, coarse_weight)
 
     def _config(self) -> dict[str, Any]:
         return {"detector": self.cfg.detector, "ckpt": file_fingerprint(self.cfg.ckpt) if self.cfg.ckpt else None,
                 # only a non-default choice enters the cache key, so caches of the paper's descriptor stay valid
                 **({"levels": list(self.levels)} if self.levels != DESCRIPTOR_LEVELS else {}),
+                # the checkpoint's own weight is in its fingerprint; an override enters the key
+                **({"coarse_weight": self.cfg.coarse_weight} if self.cfg.coarse_weight is not None else {}),
                 **self._sp_config()}
 
 
-class _CapsLevel(FeatureMethod):
-    """One level of a coarse || fine :class:`CapsMethod` (each level is unit-norm in it, scaled by 1/sqrt(2);
-    ``CAPSNet.describe``): the slice times sqrt(2)."""
+class _CapsView(FeatureMethod):
+    """A view of a coarse || fine :class:`CapsMethod`'s descriptor that costs no forward pass: one level alone
+    (:meth:`CapsMethod.level`) or both under another coarse weight (:meth:`CapsMethod.reweighted`).
+
+    Each level is unit-norm in the parent's descriptor times its :func:`~capslight.models.caps_net.level_scales`
+    factor (1/sqrt(2) at the paper's weight), so a view multiplies each slice it keeps by a constant: the level
+    views divide by the parent's factor, a reweighted view trades the parent's factors for the new weight's.
+    """
 
     Config = CapsConfig
 
-    def __init__(self, parent: CapsMethod, level: str):
+    def __init__(self, parent: CapsMethod, suffix: str, keep: slice, factors: np.ndarray, key: dict[str, Any]):
         if parent.levels != DESCRIPTOR_LEVELS:
             raise ValueError(f"level views need the coarse || fine descriptor; the method has {parent.levels}")
         super().__init__(parent.cfg)
-        self.parent, self.level_name = parent, level
-        self.name = f"{parent.name}[{level}]"
-        cc = parent.caps.net.net.coarse_dim
-        self._slice = slice(0, cc) if level == "coarse" else slice(cc, None)
+        self.parent, self.suffix = parent, suffix
+        self.name = f"{parent.name}[{suffix}]"
+        self._keep, self._factors, self._key = keep, factors.astype(np.float32), key
+
+    @classmethod
+    def of_level(cls, parent: CapsMethod, level: str) -> _CapsView:
+        cc, dim = parent.caps.net.net.coarse_dim, parent.caps.net.descriptor_dim
+        keep = slice(0, cc) if level == "coarse" else slice(cc, dim)
+        # float32(1 / (1 / sqrt(2))) is float32(sqrt(2)): at the paper's weight each level is the slice times sqrt(2)
+        factor = 1.0 / level_scales(parent.caps.descriptor_coarse_weight)[level]
+        return cls(parent, level, keep, np.full(keep.stop - keep.start, factor), {"level": level})
+
+    @classmethod
+    def of_weight(cls, parent: CapsMethod, coarse_weight: float) -> _CapsView:
+        check_coarse_weight("coarse_weight", coarse_weight)
+        cc, dim = parent.caps.net.net.coarse_dim, parent.caps.net.descriptor_dim
+        have, want = level_scales(parent.caps.descriptor_coarse_weight), level_scales(coarse_weight)
+        factors = np.r_[np.full(cc, want["coarse"] / have["coarse"]), np.full(dim - cc, want["fine"] / have["fine"])]
+        return cls(parent, f"w={coarse_weight:g}", slice(0, dim), factors, {"view_coarse_weight": coarse_weight})
 
     def describe(self, image, keypoints):
-        return self.parent.describe(image, keypoints)[:, self._slice] * np.float32(np.sqrt(2))
+        return self.parent.describe(image, keypoints)[:, self._keep] * self._factors
 
     def _describe(self, image, xy):
-        return self.parent._describe(image, xy)[:, self._slice] * np.float32(np.sqrt(2))
+        return self.parent._describe(image, xy)[:, self._keep] * self._factors
 
     def _config(self) -> dict[str, Any]:
-        return {**self.parent._config(), "level": self.level_name}
+        return {**self.parent._config(), **self._key}

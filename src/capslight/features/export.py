@@ -193,6 +193,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--max-keypoints", type=int, default=2048)
     ap.add_argument("--superpoint-weights", default=None, help="local SuperPoint weights file (--detector superpoint)")
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--coarse-weight", type=float, default=None,
+                    help="method caps: the coarse level's weight in coarse || fine (default: the checkpoint's)")
     ap.add_argument("--resize", type=int, default=None, help="longer image side before extraction (default: native)")
     ap.add_argument("--pairs", default=None, help="hloc pairs list (name0 name1 per line)")
     ap.add_argument("--matches", default=None, help="matches.h5 to write (with --pairs)")
@@ -202,12 +204,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--pair-separator", default="/", choices=["/", "_"],
                     help="hloc pair naming: '/' (current hloc) or '_' (names_to_pair_old)")
     a = ap.parse_args(argv)
+    if a.coarse_weight is not None and a.method != "caps":
+        ap.error(f"--coarse-weight applies to --method caps, not {a.method}")
     if a.method == "caps" and not a.ckpt:
         ap.error("--method caps needs --ckpt PATH (a capslight checkpoint, e.g. outputs/.../checkpoints/last.ckpt)")
     opts = {"max_keypoints": a.max_keypoints, "detector": a.detector, "ckpt": a.ckpt, "device": a.device,
-            "superpoint_weights": a.superpoint_weights, "resize": a.resize}
-    if a.method != "caps":  # only CAPS has a checkpoint and a device
-        opts = {k: v for k, v in opts.items() if k not in ("ckpt", "device")}
+            "superpoint_weights": a.superpoint_weights, "resize": a.resize, "coarse_weight": a.coarse_weight}
+    if a.method != "caps":  # only CAPS has a checkpoint, a device and level weights
+        opts = {k: v for k, v in opts.items() if k not in ("ckpt", "device", "coarse_weight")}
     opts = {k: v for k, v in opts.items() if v is not None or k == "resize"}
     method = build_method(a.method, **opts)
     out = export(a.images, a.output, method, pairs_path=a.pairs, matches_path=a.matches,

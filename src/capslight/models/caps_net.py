@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import numbers
 from typing import Any
 
 import torch
@@ -41,7 +42,8 @@ from capslight.geometry import check_points_inside, sample_at_pixels
 from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE, ResUNet, covered_hw
 from capslight.models.matching import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResult
 
-__all__ = ["CAPSNet", "DESCRIPTOR_LEVELS", "descriptor_levels", "CYCLES", "PAIR_BATCHNORM", "TEST_FINE_SEARCH"]
+__all__ = ["CAPSNet", "DESCRIPTOR_LEVELS", "descriptor_levels", "check_coarse_weight", "level_scales", "CYCLES",
+           "PAIR_BATCHNORM", "TEST_FINE_SEARCH"]
 
 DESCRIPTOR_LEVELS = ("coarse", "fine")  # the order of the concatenated test-time descriptor
 
@@ -54,6 +56,20 @@ def descriptor_levels(levels: tuple[str, ...] | list[str] | None) -> tuple[str, 
     if bad or not levels or len(set(levels)) != len(levels):
         raise ValueError(f"levels={list(levels)}: a non-empty subset of {list(DESCRIPTOR_LEVELS)}, each once")
     return tuple(k for k in DESCRIPTOR_LEVELS if k in levels)
+
+
+def check_coarse_weight(key: str, weight: float) -> None:
+    """``ValueError`` naming ``key`` unless ``weight`` is a finite number > 0 (a zero weight would be the fine
+    descriptor with dead dimensions: ``levels=[fine]`` is that descriptor)."""
+    if isinstance(weight, bool) or not isinstance(weight, numbers.Real) or not (math.isfinite(weight) and weight > 0):
+        raise ValueError(f"{key}={weight!r} must be a finite number > 0 (levels=[fine] for the fine level alone)")
+
+
+def level_scales(coarse_weight: float) -> dict[str, float]:
+    """The factor of each unit level in the coarse || fine descriptor (:meth:`CAPSNet.describe`):
+    ``w / sqrt(w^2 + 1)`` and ``1 / sqrt(w^2 + 1)`` (both ``1 / sqrt(2)`` at the paper's ``w = 1``)."""
+    norm = math.sqrt(coarse_weight * coarse_weight + 1.0)
+    return {"coarse": coarse_weight / norm, "fine": 1.0 / norm}
 
 
 PAIR_BATCHNORM = ("joint", "separate")
@@ -89,6 +105,8 @@ class CAPSNet(nn.Module):
             follows it; :attr:`strides` gives both levels'.
         coarse_source: ``layer3`` | ``decoder``: at stride 8, what the coarse head reads (``layer3`` dilated, or
             the decoder's stride-8 map with ``layer3`` strided; :mod:`capslight.models.backbone`).
+        descriptor_coarse_weight: the weight of the unit coarse descriptor against the unit fine one in the
+            test-time descriptor (:meth:`describe`); 1 is the paper's plain concatenation. Training does not use it.
     """
 
     def __init__(self, backbone: str = "resnet18", weights: str | None = None, coarse_dim: int = 128,
@@ -98,7 +116,8 @@ class CAPSNet(nn.Module):
                  window_dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS, normalize: bool = True,
                  std_mode: str = "total_px", cycle: str = "reference", window: str = "grid",
                  decoder: str = "light", pair_batchnorm: str = "separate", test_fine_search: str = "window",
-                 coarse_stride: int = COARSE_STRIDE, coarse_source: str = "layer3"):
+                 coarse_stride: int = COARSE_STRIDE, coarse_source: str = "layer3",
+                 descriptor_coarse_weight: float = 1.0):
         super().__init__()
         # (the backbone checks its own arguments, coarse_stride included)
         for key, value, allowed in (("model.matching.window_center", window_center, ("argmax", "expectation")),
@@ -109,6 +128,7 @@ class CAPSNet(nn.Module):
                 raise ValueError(f"{key}={value!r} is not one of {allowed}")
         if not 0 < window_frac <= 1:
             raise ValueError(f"model.matching.window_frac={window_frac} must be in (0, 1]")
+        check_coarse_weight("model.descriptor_coarse_weight", descriptor_coarse_weight)
         self.net = ResUNet(backbone, weights, coarse_dim, fine_dim, with_coarse=coarse_to_fine,
                            channels_last=channels_last, decoder=decoder, coarse_stride=coarse_stride,
                            coarse_source=coarse_source)
@@ -123,6 +143,7 @@ class CAPSNet(nn.Module):
         self.cycle = cycle
         self.pair_batchnorm = pair_batchnorm
         self.test_fine_search = test_fine_search
+        self.descriptor_coarse_weight = float(descriptor_coarse_weight)
 
     @classmethod
     def from_config(cls, cfg: Any) -> CAPSNet:
@@ -144,6 +165,7 @@ class CAPSNet(nn.Module):
             window=get(m, "window"), decoder=get(cfg, "decoder"), pair_batchnorm=get(cfg, "pair_batchnorm"),
             test_fine_search=get(cfg, "test_fine_search"), coarse_stride=int(get(cfg, "coarse_stride")),
             coarse_source=get(cfg, "coarse_source"),
+            descriptor_coarse_weight=float(get(cfg, "descriptor_coarse_weight")),
         )
 
     @property
@@ -172,23 +194,31 @@ class CAPSNet(nn.Module):
         return F.normalize(d, dim=-1) if (self.normalize if unit is None else unit) else d
 
     def describe(self, feats: dict[str, torch.Tensor], xy: torch.Tensor, image_hw: tuple[int, int],
-                 levels: tuple[str, ...] | list[str] | None = None) -> torch.Tensor:
+                 levels: tuple[str, ...] | list[str] | None = None,
+                 coarse_weight: float | None = None) -> torch.Tensor:
         """Hierarchical descriptors ``(B, N, Cc + Cf)`` at pixel coords ``xy (B, N, 2)`` of an image.
 
         Coarse and fine descriptors are sampled bilinearly, each L2-normalised (also with ``normalize=False``:
-        this is the test-time descriptor for nearest-neighbour matching), concatenated and divided by sqrt(2), so
-        the result has unit norm (the paper's test-time descriptor). ``levels`` picks a subset (``("coarse",)`` or
-        ``("fine",)``: one unit descriptor of that level), e.g. to see what each level adds.
+        this is the test-time descriptor for nearest-neighbour matching), and concatenated as ``[w c, f] /
+        sqrt(w^2 + 1)``, so the result has unit norm; ``w = coarse_weight`` (default
+        ``self.descriptor_coarse_weight``), and ``w = 1`` is the paper's test-time descriptor (each level scaled by
+        1/sqrt(2)). ``levels`` picks a subset (``("coarse",)`` or ``("fine",)``: one unit descriptor of that
+        level), e.g. to see what each level adds.
         """
         check_points_inside("xy", xy, image_hw)
         wanted = descriptor_levels(levels)
         missing = [k for k in wanted if k not in feats]
         if levels is not None and missing:
             raise ValueError(f"levels={list(wanted)} but feats has no {missing} (keys {list(feats)})")
-        parts = [self._sample(feats[k], xy, k, unit=True) for k in wanted if k in feats]
+        parts = {k: self._sample(feats[k], xy, k, unit=True) for k in wanted if k in feats}
         if not parts:
             raise ValueError(f"feats has neither 'coarse' nor 'fine' (keys {list(feats)})")
-        return torch.cat(parts, -1) / math.sqrt(len(parts))
+        if len(parts) == 1:
+            return next(iter(parts.values()))
+        w = self.descriptor_coarse_weight if coarse_weight is None else coarse_weight
+        check_coarse_weight("coarse_weight", w)
+        # w = 1 multiplies by exactly 1: the paper's descriptor to the bit
+        return torch.cat([parts["coarse"] * w, parts["fine"]], -1) / math.sqrt(w * w + 1.0)
 
     # ------------------------------------------------------------------------------------------------ helpers
     def _check_inputs(self, image0: torch.Tensor, image1: torch.Tensor, query0: torch.Tensor) -> None:

@@ -27,12 +27,17 @@ def _load_best_into(module, ckpt_path: str | None) -> None:
 
 
 def _caps_methods(caps, per_level: bool) -> dict[str, Any]:
-    """``caps`` (coarse ‖ fine) and, with ``per_level``, ``caps[coarse]`` and ``caps[fine]``: level views of the
-    one method (slices of its descriptor), so each image goes through the network once for all three rows."""
+    """``caps`` (coarse ‖ fine under the net's ``descriptor_coarse_weight``) and, with ``per_level``,
+    ``caps[coarse]`` and ``caps[fine]``, and ``caps[w=1]`` (the paper's concatenation) when the weight is not 1:
+    views of the one method (its descriptor's slices, rescaled), so each image goes through the network once for
+    all rows."""
     method = CapsMethod(caps=caps)
     if not per_level:  # also single-level nets (no_c2f): only the fine descriptor exists
         return {"caps": method}
-    return {"caps": method, "caps[coarse]": method.level("coarse"), "caps[fine]": method.level("fine")}
+    rows = {"caps": method, "caps[coarse]": method.level("coarse"), "caps[fine]": method.level("fine")}
+    if caps.descriptor_coarse_weight != 1.0:
+        rows["caps[w=1]"] = method.reweighted(1.0)
+    return rows
 
 
 def evaluate_after_training(cfg: DictConfig, module, ckpt_path: str | None, run_dir: Path) -> dict[str, Any]:
