@@ -7,6 +7,7 @@ features bilinearly interpolated at the keypoints, each L2-normalised and concat
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 from typing import Any
 
@@ -112,7 +113,7 @@ class CAPS:
         resize_longer_side(np.zeros((1, 1), np.uint8), resize)  # reject a bad size here, not at the first image
         if coarse_weight is not None:
             check_coarse_weight("coarse_weight", coarse_weight)
-        self.coarse_weight = coarse_weight
+        self.coarse_weight = None if coarse_weight is None else float(coarse_weight)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str | torch.device | None = None, **kwargs) -> CAPS:
@@ -203,6 +204,14 @@ class CAPS:
                 outs[i] = out
         results = [outs[i] for i in range(len(images))]
         return results if batched else results[0]
+
+    def with_coarse_weight(self, coarse_weight: float, key: str = "coarse_weight") -> CAPS:
+        """This extractor (the same network, not a copy of it) with another coarse weight; ``self`` is unchanged.
+        ``ValueError`` naming ``key`` for a weight that is not a finite number > 0."""
+        check_coarse_weight(key, coarse_weight)
+        other = copy.copy(self)
+        other.coarse_weight = float(coarse_weight)
+        return other
 
     @property
     def descriptor_coarse_weight(self) -> float:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
@@ -46,9 +45,7 @@ class CapsMethod(FeatureMethod):
 
             caps = CAPS.from_checkpoint(cfg.ckpt, device=cfg.device)
         if cfg.coarse_weight is not None:  # this method's choice, without changing a CAPS shared with others
-            check_coarse_weight("method.coarse_weight", cfg.coarse_weight)
-            caps = copy.copy(caps)
-            caps.coarse_weight = float(cfg.coarse_weight)
+            caps = caps.with_coarse_weight(cfg.coarse_weight, key="method.coarse_weight")
         self.caps = caps
         # (image, keypoints, descriptors) of the last two describe calls. The shards benchmark hands every method the
         # same image and keypoint arrays, image 0 then image 1 of a pair, and the level views repeat both calls:

@@ -215,8 +215,11 @@ class CAPSNet(nn.Module):
             raise ValueError(f"feats has neither 'coarse' nor 'fine' (keys {list(feats)})")
         if len(parts) == 1:
             return next(iter(parts.values()))
-        w = self.descriptor_coarse_weight if coarse_weight is None else coarse_weight
-        check_coarse_weight("coarse_weight", w)
+        if coarse_weight is None:  # the network's own, checked at construction
+            w = self.descriptor_coarse_weight
+        else:
+            check_coarse_weight("coarse_weight", coarse_weight)
+            w = coarse_weight
         # w = 1 multiplies by exactly 1: the paper's descriptor to the bit
         return torch.cat([parts["coarse"] * w, parts["fine"]], -1) / math.sqrt(w * w + 1.0)
 
