@@ -374,8 +374,11 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
     if c.model.matching.window_dense_max_elems < 0:
         errors.append(f"model.matching.window_dense_max_elems={c.model.matching.window_dense_max_elems} must be "
                       ">= 0")
-    if c.model.coarse_stride not in (16, 8):
-        errors.append(f"model.coarse_stride={c.model.coarse_stride} is not one of 16|8")
+    from capslight.models.backbone import COARSE_STRIDES  # here: it loads torch
+    from capslight.models.caps_net import check_coarse_weight  # here: caps_net imports this module (and torch)
+
+    if c.model.coarse_stride not in COARSE_STRIDES:
+        errors.append(f"model.coarse_stride={c.model.coarse_stride} is not one of {'|'.join(map(str, COARSE_STRIDES))}")
     elif c.model.coarse_stride != 16 and cfg_get(c.supervision.terms, "triplet") is not None:
         # losses/terms.py samples the triplet term's coarse map at the fixed stride 16
         errors.append(f"model.coarse_stride={c.model.coarse_stride}: the triplet term supports only stride 16")
@@ -383,8 +386,6 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
         errors.append(f"model.coarse_source={c.model.coarse_source!r} is not one of layer3|decoder")
     elif c.model.coarse_source == "decoder" and c.model.coarse_stride != 8:
         errors.append(f"model.coarse_source=decoder needs model.coarse_stride=8 (got {c.model.coarse_stride})")
-    from capslight.models.caps_net import check_coarse_weight  # here: caps_net imports this module (and torch)
-
     try:
         check_coarse_weight("model.descriptor_coarse_weight", c.model.descriptor_coarse_weight)
     except ValueError as e:
