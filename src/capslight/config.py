@@ -375,7 +375,6 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
         errors.append(f"model.matching.window_dense_max_elems={c.model.matching.window_dense_max_elems} must be "
                       ">= 0")
     from capslight.models.backbone import COARSE_STRIDES  # here: it loads torch
-    from capslight.models.caps_net import check_coarse_weight  # here: caps_net imports this module (and torch)
 
     if c.model.coarse_stride not in COARSE_STRIDES:
         errors.append(f"model.coarse_stride={c.model.coarse_stride} is not one of {'|'.join(map(str, COARSE_STRIDES))}")
@@ -386,10 +385,9 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
         errors.append(f"model.coarse_source={c.model.coarse_source!r} is not one of layer3|decoder")
     elif c.model.coarse_source == "decoder" and c.model.coarse_stride != 8:
         errors.append(f"model.coarse_source=decoder needs model.coarse_stride=8 (got {c.model.coarse_stride})")
-    try:
-        check_coarse_weight("model.descriptor_coarse_weight", c.model.descriptor_coarse_weight)
-    except ValueError as e:
-        errors.append(str(e))
+    # the twin of models.caps_net.check_coarse_weight (which this module cannot import: caps_net imports it)
+    if not (math.isfinite(c.model.descriptor_coarse_weight) and c.model.descriptor_coarse_weight > 0):
+        errors.append(f"model.descriptor_coarse_weight={c.model.descriptor_coarse_weight} must be a finite number > 0")
     errors += _supervision_errors(c.supervision, c.ablation)
     errors += _reference_switch_errors(c)
     if c.optim.lr <= 0:
