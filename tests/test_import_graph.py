@@ -4,12 +4,14 @@ layers never import the higher ones."""
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "capslight"
 
 # Lower layers (first name after ``capslight.``); extend the lists when a package is added.
-LOWER = {"geometry", "image", "keypoints", "models", "losses", "data"}
+LOWER = {"geometry", "image", "descriptor_layout", "keypoints", "models", "losses", "data"}
 HIGHER = {"features", "benchmarks", "training", "perf"}
 
 
@@ -83,3 +85,12 @@ def test_import_graph_is_acyclic():
         if m not in state:
             visit(m)
     assert not cycles, "import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
+def test_config_and_descriptor_layout_load_without_torch():
+    """``capslight.config`` (composed by every CLI before anything heavy) and the descriptor layout it checks
+    against stay torch-free at import; a fresh interpreter, so that no other test's imports count."""
+    code = ("import sys, capslight.config, capslight.descriptor_layout; "
+            "print(sorted(m for m in ('torch', 'kornia', 'cv2') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", f"importing capslight.config loads {out.strip()}"

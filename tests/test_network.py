@@ -13,9 +13,9 @@ from omegaconf import OmegaConf
 from torch import nn
 
 from capslight.config import ModelConfig
+from capslight.descriptor_layout import level_scales
 from capslight.geometry import feature_to_image, sample_at_pixels
 from capslight.models import CAPSNet
-from capslight.models.caps_net import level_scales
 
 C2F_KEYS = {"xy1_c", "std1_c", "xy0_c_cycle", "std0_c_cycle", "center1_f", "xy1_f", "std1_f", "xy0_f_cycle",
             "std0_f_cycle", "feats0", "feats1"}

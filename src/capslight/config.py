@@ -18,6 +18,8 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig
 
+from capslight.descriptor_layout import check_coarse_weight
+
 BACKBONES = ("resnet18", "resnet34", "resnet50")
 
 
@@ -385,9 +387,10 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
         errors.append(f"model.coarse_source={c.model.coarse_source!r} is not one of layer3|decoder")
     elif c.model.coarse_source == "decoder" and c.model.coarse_stride != 8:
         errors.append(f"model.coarse_source=decoder needs model.coarse_stride=8 (got {c.model.coarse_stride})")
-    # the twin of models.caps_net.check_coarse_weight (which this module cannot import: caps_net imports it)
-    if not (math.isfinite(c.model.descriptor_coarse_weight) and c.model.descriptor_coarse_weight > 0):
-        errors.append(f"model.descriptor_coarse_weight={c.model.descriptor_coarse_weight} must be a finite number > 0")
+    try:
+        check_coarse_weight("model.descriptor_coarse_weight", c.model.descriptor_coarse_weight)
+    except ValueError as e:
+        errors.append(str(e))
     errors += _supervision_errors(c.supervision, c.ablation)
     errors += _reference_switch_errors(c)
     if c.optim.lr <= 0:

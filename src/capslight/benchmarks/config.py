@@ -14,6 +14,8 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
+from capslight.descriptor_layout import check_coarse_weight, descriptor_levels
+
 __all__ = ["MethodConfig", "CacheConfig", "WandbConfig", "EvalConfig", "register_configs", "validate"]
 
 
@@ -78,7 +80,6 @@ def validate(cfg) -> None:
     from capslight.benchmarks.base import benchmark_names
     from capslight.benchmarks.estimators import RANSAC_BACKENDS
     from capslight.features.methods import method_names
-    from capslight.models.caps_net import check_coarse_weight, descriptor_levels
 
     errors = []
     b, m = cfg.benchmark, cfg.method

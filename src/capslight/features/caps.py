@@ -14,10 +14,10 @@ from typing import Any
 import numpy as np
 import torch
 
+from capslight.descriptor_layout import check_coarse_weight, descriptor_levels
 from capslight.features.matching import Matches, mutual_nn_match
 from capslight.image import normalize, resize_longer_side, scale_points, to_tensor
 from capslight.keypoints import DETECTORS, detect_keypoints, grid_points
-from capslight.models.caps_net import check_coarse_weight, descriptor_levels
 
 __all__ = ["CAPS", "match_pair", "load_checkpoint_net", "read_checkpoint"]
 

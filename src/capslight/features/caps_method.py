@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from capslight.descriptor_layout import DESCRIPTOR_LEVELS, check_coarse_weight, descriptor_levels, level_scales
 from capslight.features.methods import FeatureMethod, MethodConfig, file_fingerprint, register_method
-from capslight.models.caps_net import DESCRIPTOR_LEVELS, check_coarse_weight, descriptor_levels, level_scales
 
 __all__ = ["CapsConfig", "CapsMethod"]
 
@@ -89,7 +89,7 @@ class _CapsView(FeatureMethod):
     """A view of a coarse || fine :class:`CapsMethod`'s descriptor that costs no forward pass: one level alone
     (:meth:`CapsMethod.level`) or both under another coarse weight (:meth:`CapsMethod.reweighted`).
 
-    Each level is unit-norm in the parent's descriptor times its :func:`~capslight.models.caps_net.level_scales`
+    Each level is unit-norm in the parent's descriptor times its :func:`~capslight.descriptor_layout.level_scales`
     factor (1/sqrt(2) at the paper's weight), so a view multiplies each slice it keeps by a constant: the level
     views divide by the parent's factor, a reweighted view trades the parent's factors for the new weight's.
     """

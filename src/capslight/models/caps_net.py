@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import inspect
 import math
-import numbers
 from typing import Any
 
 import torch
@@ -38,39 +37,12 @@ import torch.nn.functional as F
 from torch import nn
 
 from capslight.config import cfg_get
+from capslight.descriptor_layout import check_coarse_weight, descriptor_levels
 from capslight.geometry import check_points_inside, sample_at_pixels
 from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE, ResUNet, covered_hw
 from capslight.models.matching import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResult
 
-__all__ = ["CAPSNet", "DESCRIPTOR_LEVELS", "descriptor_levels", "check_coarse_weight", "level_scales", "CYCLES",
-           "PAIR_BATCHNORM", "TEST_FINE_SEARCH"]
-
-DESCRIPTOR_LEVELS = ("coarse", "fine")  # the order of the concatenated test-time descriptor
-
-
-def descriptor_levels(levels: tuple[str, ...] | list[str] | None) -> tuple[str, ...]:
-    """``levels`` checked and put in descriptor order (``None``: both); ``ValueError`` naming a bad choice."""
-    if levels is None:
-        return DESCRIPTOR_LEVELS
-    bad = [k for k in levels if k not in DESCRIPTOR_LEVELS]
-    if bad or not levels or len(set(levels)) != len(levels):
-        raise ValueError(f"levels={list(levels)}: a non-empty subset of {list(DESCRIPTOR_LEVELS)}, each once")
-    return tuple(k for k in DESCRIPTOR_LEVELS if k in levels)
-
-
-def check_coarse_weight(key: str, weight: float) -> None:
-    """``ValueError`` naming ``key`` unless ``weight`` is a finite number > 0 (a zero weight would be the fine
-    descriptor with dead dimensions: ``levels=[fine]`` is that descriptor)."""
-    if isinstance(weight, bool) or not isinstance(weight, numbers.Real) or not (math.isfinite(weight) and weight > 0):
-        raise ValueError(f"{key}={weight!r} must be a finite number > 0 (levels=[fine] for the fine level alone)")
-
-
-def level_scales(coarse_weight: float) -> dict[str, float]:
-    """The factor of each unit level in the coarse || fine descriptor (:meth:`CAPSNet.describe`):
-    ``w / sqrt(w^2 + 1)`` and ``1 / sqrt(w^2 + 1)`` (both ``1 / sqrt(2)`` at the paper's ``w = 1``)."""
-    norm = math.sqrt(coarse_weight * coarse_weight + 1.0)
-    return {"coarse": coarse_weight / norm, "fine": 1.0 / norm}
-
+__all__ = ["CAPSNet", "CYCLES", "PAIR_BATCHNORM", "TEST_FINE_SEARCH"]
 
 PAIR_BATCHNORM = ("joint", "separate")
 TEST_FINE_SEARCH = ("window", "full")
