@@ -292,6 +292,40 @@ def test_resume_refuses_a_changed_config_and_never_writes_into_another_run(tmp_p
     assert sorted(_csv_steps(runs / "second")) == [0, 1, 2]
 
 
+def test_a_resumed_run_keeps_the_best_checkpoint_from_before_the_resume(tmp_path, tiny_synth):
+    """Lightning's ModelCheckpoint restarts its best in a resumed run's new folder; the run's best (what its
+    evaluation scores) stays the best over the whole history, also after a resume of the resume, and a best that
+    is gone from disk is said, not silently replaced. The first run's score is made unbeatable in its checkpoint
+    (a real run reaches this whenever its best was before the resume)."""
+    from capslight.training.resume import BEST_BEFORE_RESUME_KEY
+
+    common = ["trainer.val_check_interval=2", "trainer.log_every_n_steps=1", "evaluation.enabled=false"]
+    first = _train(tmp_path / "first", tiny_synth, [*common, "trainer.max_steps=2"])
+    first_best = first["best_checkpoint"]
+    assert Path(first_best).name == "best-2.ckpt"
+    ck_path = tmp_path / "first/checkpoints/last.ckpt"
+    ck = torch.load(ck_path, map_location="cpu", weights_only=True)
+    (key,) = [k for k in ck["callbacks"] if k.startswith("ModelCheckpoint")]
+    ck["callbacks"][key]["best_model_score"] = torch.tensor(1e-6)  # val/epipolar_px, mode min
+    torch.save(ck, ck_path)
+    second = _train(tmp_path / "second", tiny_synth, [*common, "trainer.max_steps=4", f"ckpt_path={ck_path}"])
+    assert second["global_step"] == 4 and (tmp_path / "second/checkpoints/best-4.ckpt").is_file()
+    assert second["best_checkpoint"] == first_best and "from before the resume" in second["best_checkpoint_note"]
+    carried = torch.load(tmp_path / "second/checkpoints/last.ckpt", map_location="cpu",
+                         weights_only=True)[BEST_BEFORE_RESUME_KEY]
+    assert carried == {"score": pytest.approx(1e-6), "path": first_best, "monitor": "val/epipolar_px"}
+    # a resume of the resume: the best of the first run still wins, carried by the second's checkpoint
+    third_args = [*common, "trainer.max_steps=6", f"ckpt_path={tmp_path / 'second/checkpoints/last.ckpt'}"]
+    assert _train(tmp_path / "third", tiny_synth, third_args)["best_checkpoint"] == first_best
+    # gone from disk: the best since the resume is evaluated, and results.json says why
+    Path(first_best).unlink()
+    fourth = _train(tmp_path / "fourth", tiny_synth, third_args)
+    assert fourth["best_checkpoint"] == str(tmp_path / "fourth/checkpoints/best-6.ckpt")
+    assert "no longer on disk" in json.loads((tmp_path / "fourth/results.json").read_text())["best_checkpoint_note"]
+    # without a resume nothing changes: the run's own best, no note
+    assert "best_checkpoint_note" not in first
+
+
 def test_checkpoint_errors_name_the_file_and_a_pickle_never_runs(tmp_path, tiny_synth, monkeypatch):
     import pickle
 

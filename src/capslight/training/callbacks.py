@@ -30,6 +30,19 @@ class FinalCheckpoint(L.Callback):
         trainer.save_checkpoint(self.ckpt_dir / "last.ckpt")
 
 
+class CarryBestBeforeResume(L.Callback):
+    """Writes the best checkpoint of the runs before a resume (``resume.best_before_resume``) into every checkpoint
+    this run saves, so that a resume of this run still knows it (Lightning's own best restarts in a new folder)."""
+
+    def __init__(self, best: dict):
+        self.best = dict(best)
+
+    def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict) -> None:
+        from capslight.training.resume import BEST_BEFORE_RESUME_KEY
+
+        checkpoint[BEST_BEFORE_RESUME_KEY] = self.best
+
+
 class SignalCheckpoint(L.Callback):
     """Saves ``last.ckpt`` and stops cleanly on SIGTERM or SIGINT (SLURM preemption, Ctrl-C).
 

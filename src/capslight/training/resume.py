@@ -1,5 +1,5 @@
 """Resuming a run safely: find and read the checkpoint (weights-only, clear errors), refuse a changed config,
-never write into another run's folder, and carry the metric history into the new one.
+never write into another run's folder, and carry the metric history and the best checkpoint so far into the new one.
 
 A resumed run is a new run: its own folder (``paths.output_dir``), with ``resumed_from`` in its ``results.json``
 and, in its ``csv/metrics.csv``, the rows of the run it resumes up to the checkpoint's step.
@@ -22,7 +22,7 @@ log = logging.getLogger(__name__)
 
 __all__ = ["CheckpointError", "ResumeConfigError", "RunDirError", "resolve_ckpt_path", "load_training_checkpoint",
            "config_differences", "check_resume_config", "check_run_dir_is_new", "carry_metric_history",
-           "RESUME_FREE_KEYS", "RUN_OUTPUTS"]
+           "best_before_resume", "best_overall", "BEST_BEFORE_RESUME_KEY", "RESUME_FREE_KEYS", "RUN_OUTPUTS"]
 
 # Keys a resumed run may change without asking: where, how long and in which precision it runs (trainer.precision:
 # `auto` resolves per machine, and a run moved to another machine may resume), what it logs and evaluates. Anything
@@ -35,6 +35,8 @@ RESUME_FREE_KEYS = (
     "trainer.limit_val_batches", "trainer.log_every_n_steps", "trainer.enable_progress_bar",
     "trainer.num_sanity_val_steps", "data.num_workers", "callbacks.save_on_signal", "callbacks.every_n_train_steps",
 )
+# The key, in every checkpoint a resumed run saves, of the best monitored checkpoint of the runs before it
+BEST_BEFORE_RESUME_KEY = "capslight_best_before_resume"
 # What a run writes into its folder; a folder holding any of these belongs to another run.
 RUN_OUTPUTS = ("results.json", "results.md", "evaluation.json", "checkpoints", "csv", "tb", "wandb", "figures",
                "learning_curve.png")
@@ -174,3 +176,51 @@ def carry_metric_history(ckpt: Path, step: int, loggers: list[Any]) -> int:
         writer.metrics_keys = list(header)  # new keys extend this header instead of replacing it
     log.info("carried %d metric rows (steps < %d) from %s", len(rows), step, old)
     return len(rows)
+
+
+def _better(a: float, b: float, mode: str) -> bool:
+    """``a`` strictly better than ``b`` under the checkpoint monitor's ``mode`` (``min`` | ``max``)."""
+    return a < b if mode == "min" else a > b
+
+
+def best_before_resume(ckpt: dict[str, Any], monitor: str, mode: str) -> dict[str, Any] | None:
+    """The best checkpoint by ``monitor`` of the run that saved ``ckpt`` and of the runs it resumed, as
+    ``{"score", "path", "monitor"}``, or None when they validated nothing.
+
+    Why: Lightning's ``ModelCheckpoint`` restores its best score only when the resumed run writes into the same
+    folder, and a resumed run here always has its own (:func:`check_run_dir_is_new`), so without this the run's
+    best (and the checkpoint its evaluation scores) would be the best since the resume. Read from the checkpoint's
+    ``ModelCheckpoint`` state for ``monitor`` and from :data:`BEST_BEFORE_RESUME_KEY` (what an earlier resume
+    carried)."""
+    found = []
+    carried = ckpt.get(BEST_BEFORE_RESUME_KEY)
+    if isinstance(carried, dict) and carried.get("monitor") == monitor and carried.get("path"):
+        found.append(carried)
+    for key, state in (ckpt.get("callbacks") or {}).items():
+        if not (key.startswith("ModelCheckpoint") and isinstance(state, dict) and state.get("monitor") == monitor):
+            continue
+        score, path = state.get("best_model_score"), state.get("best_model_path")
+        if score is not None and path:
+            found.append({"score": float(score), "path": str(path), "monitor": monitor})
+    best = None
+    for cand in found:
+        if best is None or _better(float(cand["score"]), float(best["score"]), mode):
+            best = cand
+    return best
+
+
+def best_overall(segment_path: str | None, segment_score: float | None, prior: dict[str, Any] | None,
+                 mode: str) -> tuple[str | None, str | None]:
+    """The run's best checkpoint: the best since the resume (``segment_*``, Lightning's) unless the best before it
+    (``prior``, :func:`best_before_resume`) is strictly better and still on disk. Returns ``(path, note)``; the
+    note (None when the segment's best stands) says which was chosen and why."""
+    if prior is None or (segment_score is not None and not _better(float(prior["score"]), float(segment_score),
+                                                                    mode)):
+        return segment_path, None
+    what = f"{prior['monitor']}={float(prior['score']):.4g}"
+    if not Path(prior["path"]).is_file():
+        note = (f"the best checkpoint before the resume ({prior['path']}, {what}) is no longer on disk: the best "
+                f"since the resume is used")
+        log.warning(note)
+        return segment_path, note
+    return str(prior["path"]), f"the best checkpoint is from before the resume ({what}): {prior['path']}"

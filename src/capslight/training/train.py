@@ -26,6 +26,8 @@ from capslight.config import conf_search_path, register_configs, validate
 from capslight.training.builders import build_callbacks, build_loggers
 from capslight.training.precision import resolve_precision
 from capslight.training.resume import (
+    best_before_resume,
+    best_overall,
     carry_metric_history,
     check_resume_config,
     check_run_dir_is_new,
@@ -70,6 +72,12 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     if ckpt is not None:
         carry_metric_history(ckpt, int(stored.get("global_step", 0)), loggers)
     callbacks = build_callbacks(cfg, run_dir)
+    monitor, mode = cfg.callbacks.checkpoint_monitor, cfg.callbacks.checkpoint_mode
+    prior = best_before_resume(stored, monitor, mode) if stored is not None else None
+    if prior is not None:
+        from capslight.training.callbacks import CarryBestBeforeResume
+
+        callbacks.append(CarryBestBeforeResume(prior))
     trainer_kwargs = OmegaConf.to_container(cfg.trainer, resolve=True)
     trainer_kwargs["precision"], why = resolve_precision(trainer_kwargs["precision"], trainer_kwargs["accelerator"])
     log.info("precision %s (%s)", trainer_kwargs["precision"], why)
@@ -107,10 +115,17 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         signum is not None or (short and not out_of_time))
     results["train_metrics"] = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
     results["nonfinite_steps"] = module.nonfinite_total
-    best = None
+    best, score = None, None
     for cb in trainer.checkpoint_callbacks:
         best = getattr(cb, "best_model_path", None) or getattr(cb, "last_model_path", None) or best
+        if getattr(cb, "monitor", None) == monitor and getattr(cb, "best_model_score", None) is not None:
+            score = float(cb.best_model_score)
+    # a resumed run's best is over its whole history, not only since the resume (resume.best_before_resume)
+    best, note = best_overall(best or None, score, prior, mode)
     results["best_checkpoint"] = best or None
+    if note:
+        results["best_checkpoint_note"] = note
+        log.info(note)
     last = run_dir / "checkpoints" / "last.ckpt"
     results["last_checkpoint"] = str(last) if last.is_file() else None
     curve = next((cb for cb in callbacks if type(cb).__name__ == "LearningCurve"), None)
