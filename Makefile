@@ -45,7 +45,7 @@ data-levers: data $(DATA)_geometric/.complete $(DATA)_textures/.complete $(DATA)
 train: setup data ## Train the CPU recipe (experiment=cpu_default) on the embedded dataset, evaluate against SIFT, say where results are
 	$(VENV)/bin/capslight-train experiment=cpu_default data.root=$(DATA) $(ARGS)
 
-train-long: setup data ## The long CPU recipe (experiment=train_long: 3500 steps, ~43 min of training on 2 cores), learning curve and SIFT table
+train-long: setup data ## make train's recipe longer (experiment=train_long: 4400 steps within 75 min of training), learning curve and SIFT table
 	$(VENV)/bin/capslight-train experiment=train_long data.root=$(DATA) $(ARGS)
 
 levers: setup data-levers ## Issue 10's lever sweep: one training lever at a time vs the CPU default, aggregated table

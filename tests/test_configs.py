@@ -149,7 +149,7 @@ def _make_job(target):
 def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     """`make train` runs experiment=cpu_default and `make train-long` experiment=train_long: the same model, data,
     optimiser and supervision (the CPU default plus issue 10's two winning levers, stride-8 coarse features and an
-    EMA of the weights), the long one with more steps and a denser learning curve; the levers measured worse stay
+    EMA of the weights), the long one with more steps and a longer time budget; the levers measured worse stay
     off."""
     args, short = _make_job("train")
     assert "experiment=cpu_default" in args
@@ -158,13 +158,10 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     assert short.experiment_name == "cpu_default" and long.experiment_name == "train_long"
     for key in ("model", "optim", "curriculum", "supervision", "ablation"):
         assert long[key] == short[key], key
-    # make train's batch of 2 at 192x256 won per second of CPU on short runs; the long run keeps the batch and the
-    # resolution it was measured at (the schema's 240x320, the embedded data's stored size)
-    assert short.data.batch_size == 2 and long.data.batch_size == 4
-    assert list(short.data.image_size) == [192, 256] and list(long.data.image_size) == [240, 320]
-    per_run = ("batch_size", "image_size")
-    assert {k: v for k, v in long.data.items() if k not in per_run} == {
-        k: v for k, v in short.data.items() if k not in per_run}
+    # make train's batch of 2 at 192x256 (it won per second of CPU on short runs, and in the long runs against the
+    # batch-4 recipe at 240x320 that train-long was before) for both
+    assert long.data == short.data
+    assert short.data.batch_size == 2 and list(short.data.image_size) == [192, 256]
     assert long.trainer.max_steps > short.trainer.max_steps and long.evaluation.curve_every_n_steps > 0
     assert short.model.coarse_stride == 8
     # time budgets (trainer.max_time): make train's 20 min in all, train-long's 75 min of training
