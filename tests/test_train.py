@@ -311,17 +311,29 @@ def test_a_resumed_run_keeps_the_best_checkpoint_from_before_the_resume(tmp_path
     second = _train(tmp_path / "second", tiny_synth, [*common, "trainer.max_steps=4", f"ckpt_path={ck_path}"])
     assert second["global_step"] == 4 and (tmp_path / "second/checkpoints/best-4.ckpt").is_file()
     assert second["best_checkpoint"] == first_best and "from before the resume" in second["best_checkpoint_note"]
-    carried = torch.load(tmp_path / "second/checkpoints/last.ckpt", map_location="cpu",
-                         weights_only=True)[BEST_BEFORE_RESUME_KEY]
-    assert carried == {"score": pytest.approx(1e-6), "path": first_best, "monitor": "val/epipolar_px"}
+    second_ckpt = torch.load(tmp_path / "second/checkpoints/last.ckpt", map_location="cpu", weights_only=True)
+    assert second_ckpt[BEST_BEFORE_RESUME_KEY] == [
+        {"score": pytest.approx(1e-6), "path": first_best, "monitor": "val/epipolar_px"}]
+    (key,) = [k for k in second_ckpt["callbacks"] if k.startswith("ModelCheckpoint")]
     # a resume of the resume: the best of the first run still wins, carried by the second's checkpoint
     third_args = [*common, "trainer.max_steps=6", f"ckpt_path={tmp_path / 'second/checkpoints/last.ckpt'}"]
     assert _train(tmp_path / "third", tiny_synth, third_args)["best_checkpoint"] == first_best
-    # gone from disk: the best since the resume is evaluated, and results.json says why
+    # the first run's best gone from disk: the next best before the resume that is still there (the second run's,
+    # made unbeatable by the segment too) is evaluated, and results.json says why
     Path(first_best).unlink()
+    second_best = str(tmp_path / "second/checkpoints/best-4.ckpt")
+    assert second_ckpt["callbacks"][key]["best_model_path"] == second_best
+    second_ckpt["callbacks"][key]["best_model_score"] = torch.tensor(2e-6)
+    torch.save(second_ckpt, tmp_path / "second/checkpoints/last.ckpt")
     fourth = _train(tmp_path / "fourth", tiny_synth, third_args)
-    assert fourth["best_checkpoint"] == str(tmp_path / "fourth/checkpoints/best-6.ckpt")
-    assert "no longer on disk" in json.loads((tmp_path / "fourth/results.json").read_text())["best_checkpoint_note"]
+    assert fourth["best_checkpoint"] == second_best
+    note = json.loads((tmp_path / "fourth/results.json").read_text())["best_checkpoint_note"]
+    assert "from before the resume" in note and second_best in note and f"no longer on disk: {first_best}" in note
+    # both gone: the best since the resume, with the reason
+    Path(second_best).unlink()
+    fifth = _train(tmp_path / "fifth", tiny_synth, third_args)
+    assert fifth["best_checkpoint"] == str(tmp_path / "fifth/checkpoints/best-6.ckpt")
+    assert first_best in fifth["best_checkpoint_note"] and second_best in fifth["best_checkpoint_note"]
     # without a resume nothing changes: the run's own best, no note
     assert "best_checkpoint_note" not in first
 

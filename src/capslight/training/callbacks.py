@@ -31,16 +31,16 @@ class FinalCheckpoint(L.Callback):
 
 
 class CarryBestBeforeResume(L.Callback):
-    """Writes the best checkpoint of the runs before a resume (``resume.best_before_resume``) into every checkpoint
-    this run saves, so that a resume of this run still knows it (Lightning's own best restarts in a new folder)."""
+    """Writes the best checkpoints of the runs before a resume (``resume.best_before_resume``) into every checkpoint
+    this run saves, so that a resume of this run still knows them (Lightning's own best restarts in a new folder)."""
 
-    def __init__(self, best: dict):
-        self.best = dict(best)
+    def __init__(self, before: list[dict]):
+        self.before = [dict(c) for c in before]
 
     def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict) -> None:
         from capslight.training.resume import BEST_BEFORE_RESUME_KEY
 
-        checkpoint[BEST_BEFORE_RESUME_KEY] = self.best
+        checkpoint[BEST_BEFORE_RESUME_KEY] = self.before
 
 
 class SignalCheckpoint(L.Callback):

@@ -183,44 +183,51 @@ def _better(a: float, b: float, mode: str) -> bool:
     return a < b if mode == "min" else a > b
 
 
-def best_before_resume(ckpt: dict[str, Any], monitor: str, mode: str) -> dict[str, Any] | None:
-    """The best checkpoint by ``monitor`` of the run that saved ``ckpt`` and of the runs it resumed, as
-    ``{"score", "path", "monitor"}``, or None when they validated nothing.
+def best_before_resume(ckpt: dict[str, Any], monitor: str, mode: str) -> list[dict[str, Any]]:
+    """The best checkpoints by ``monitor`` of the run that saved ``ckpt`` and of the runs it resumed, best first,
+    each ``{"score", "path", "monitor"}`` (empty when they validated nothing).
 
     Why: Lightning's ``ModelCheckpoint`` restores its best score only when the resumed run writes into the same
     folder, and a resumed run here always has its own (:func:`check_run_dir_is_new`), so without this the run's
     best (and the checkpoint its evaluation scores) would be the best since the resume. Read from the checkpoint's
-    ``ModelCheckpoint`` state for ``monitor`` and from :data:`BEST_BEFORE_RESUME_KEY` (what an earlier resume
-    carried)."""
+    ``ModelCheckpoint`` state for ``monitor`` and from :data:`BEST_BEFORE_RESUME_KEY` (what earlier resumes
+    carried: one best per earlier run, so that a best whose file is gone still leaves the next one)."""
     found = []
-    carried = ckpt.get(BEST_BEFORE_RESUME_KEY)
-    if isinstance(carried, dict) and carried.get("monitor") == monitor and carried.get("path"):
-        found.append(carried)
+    for cand in ckpt.get(BEST_BEFORE_RESUME_KEY) or []:
+        if isinstance(cand, dict) and cand.get("monitor") == monitor and cand.get("path"):
+            found.append({"score": float(cand["score"]), "path": str(cand["path"]), "monitor": monitor})
     for key, state in (ckpt.get("callbacks") or {}).items():
         if not (key.startswith("ModelCheckpoint") and isinstance(state, dict) and state.get("monitor") == monitor):
             continue
         score, path = state.get("best_model_score"), state.get("best_model_path")
         if score is not None and path:
             found.append({"score": float(score), "path": str(path), "monitor": monitor})
-    best = None
-    for cand in found:
-        if best is None or _better(float(cand["score"]), float(best["score"]), mode):
-            best = cand
-    return best
+    unique = list({c["path"]: c for c in found}.values())
+    return sorted(unique, key=lambda c: c["score"], reverse=mode != "min")
 
 
-def best_overall(segment_path: str | None, segment_score: float | None, prior: dict[str, Any] | None,
+def best_overall(segment_path: str | None, segment_score: float | None, before: list[dict[str, Any]],
                  mode: str) -> tuple[str | None, str | None]:
-    """The run's best checkpoint: the best since the resume (``segment_*``, Lightning's) unless the best before it
-    (``prior``, :func:`best_before_resume`) is strictly better and still on disk. Returns ``(path, note)``; the
-    note (None when the segment's best stands) says which was chosen and why."""
-    if prior is None or (segment_score is not None and not _better(float(prior["score"]), float(segment_score),
-                                                                    mode)):
+    """The run's best checkpoint: the best since the resume (``segment_*``, Lightning's) unless one from before it
+    (``before``, :func:`best_before_resume`, best first) is strictly better and still on disk. Returns ``(path,
+    note)``; the note (None when the segment's best stands and nothing better is gone) says which and why."""
+    gone = []
+    for cand in before:
+        if segment_score is not None and not _better(cand["score"], float(segment_score), mode):
+            break  # nothing before the resume beats the segment's best
+        if Path(cand["path"]).is_file():
+            note = f"the best checkpoint is from before the resume ({_describe(cand)})"
+            if gone:
+                note += f"; better ones are no longer on disk: {', '.join(map(_describe, gone))}"
+            return cand["path"], note
+        gone.append(cand)
+    if not gone:
         return segment_path, None
-    what = f"{prior['monitor']}={float(prior['score']):.4g}"
-    if not Path(prior["path"]).is_file():
-        note = (f"the best checkpoint before the resume ({prior['path']}, {what}) is no longer on disk: the best "
-                f"since the resume is used")
-        log.warning(note)
-        return segment_path, note
-    return str(prior["path"]), f"the best checkpoint is from before the resume ({what}): {prior['path']}"
+    note = (f"better checkpoints from before the resume are no longer on disk ({', '.join(map(_describe, gone))}): "
+            "the best since the resume is used")
+    log.warning(note)
+    return segment_path, note
+
+
+def _describe(cand: dict[str, Any]) -> str:
+    return f"{cand['path']}, {cand['monitor']}={float(cand['score']):.4g}"

@@ -73,11 +73,11 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         carry_metric_history(ckpt, int(stored.get("global_step", 0)), loggers)
     callbacks = build_callbacks(cfg, run_dir)
     monitor, mode = cfg.callbacks.checkpoint_monitor, cfg.callbacks.checkpoint_mode
-    prior = best_before_resume(stored, monitor, mode) if stored is not None else None
-    if prior is not None:
+    before = best_before_resume(stored, monitor, mode) if stored is not None else []
+    if before:
         from capslight.training.callbacks import CarryBestBeforeResume
 
-        callbacks.append(CarryBestBeforeResume(prior))
+        callbacks.append(CarryBestBeforeResume(before))
     trainer_kwargs = OmegaConf.to_container(cfg.trainer, resolve=True)
     trainer_kwargs["precision"], why = resolve_precision(trainer_kwargs["precision"], trainer_kwargs["accelerator"])
     log.info("precision %s (%s)", trainer_kwargs["precision"], why)
@@ -121,7 +121,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         if getattr(cb, "monitor", None) == monitor and getattr(cb, "best_model_score", None) is not None:
             score = float(cb.best_model_score)
     # a resumed run's best is over its whole history, not only since the resume (resume.best_before_resume)
-    best, note = best_overall(best or None, score, prior, mode)
+    best, note = best_overall(best or None, score, before, mode)
     results["best_checkpoint"] = best or None
     if note:
         results["best_checkpoint_note"] = note
