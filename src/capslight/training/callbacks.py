@@ -11,6 +11,8 @@ import lightning as L
 import numpy as np
 import torch
 
+from capslight.training.resume import BEST_BEFORE_RESUME_KEY
+
 log = logging.getLogger(__name__)
 
 
@@ -38,8 +40,6 @@ class CarryBestBeforeResume(L.Callback):
         self.before = [dict(c) for c in before]
 
     def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict) -> None:
-        from capslight.training.resume import BEST_BEFORE_RESUME_KEY
-
         checkpoint[BEST_BEFORE_RESUME_KEY] = self.before
 
 
