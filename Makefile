@@ -40,7 +40,12 @@ $(DATA)_textures/.complete: | $(STAMP)
 $(DATA)_large/.complete: | $(STAMP)
 	$(VENV)/bin/capslight-data synth out=$(DATA)_large pairs=4000 textures=mixed pairs_per_scene=4 splits=train
 
-data-levers: data $(DATA)_geometric/.complete $(DATA)_textures/.complete $(DATA)_large/.complete ## Build the datasets of the synth_* training levers (issue 10)
+# synth_rotzoom: the default build's training scenes and cameras, each view rolled (+-45 deg) and zoomed (0.63-1.6x);
+# lever synth_mix pools it with the default pairs
+$(DATA)_rotzoom/.complete: | $(STAMP)
+	$(VENV)/bin/capslight-data synth out=$(DATA)_rotzoom inplane_deg=45 scale_range=0.63,1.6 splits=train
+
+data-levers: data $(DATA)_geometric/.complete $(DATA)_textures/.complete $(DATA)_large/.complete $(DATA)_rotzoom/.complete ## Build the datasets of the synth_* training levers (issue 10)
 
 train: setup data ## Train the CPU recipe (experiment=cpu_default) on the embedded dataset, evaluate against SIFT, say where results are
 	$(VENV)/bin/capslight-train experiment=cpu_default data.root=$(DATA) $(ARGS)

@@ -211,6 +211,7 @@ def test_misspelt_override_fails_naming_it(override, needle):
         ("trainer.accumulate_grad_batches=0", r"trainer.accumulate_grad_batches=0 must be >= 1"),
         ("trainer.log_every_n_steps=0", "trainer.log_every_n_steps"),
         ("trainer.max_steps=0", "trainer.max_steps"),
+        ("data.extra_train_shards=['x/*.h5','']", "data.extra_train_shards=['x/*.h5', ''] has an empty entry"),
     ],
 )
 def test_bad_values_fail_validation(override, needle):

@@ -198,6 +198,27 @@ def test_bad_samples_counted_across_workers(tiny_synth, tmp_path):
     assert dm.bad_samples > 0 and set(dm.bad_shards) == {"bad.h5"}
 
 
+def test_extra_train_shards_pool_into_the_training_set_only_and_each_glob_must_match(tiny_synth, tmp_path):
+    """data.extra_train_shards (the synth_mix lever) adds its shards to the training set; validation and test do
+    not read them; a shard named twice counts once; a glob that matches nothing (a part not built) stops the run,
+    naming the glob, instead of training silently on the rest."""
+    base = PosePairDataModule(_cfg(tiny_synth).data, seed=0)
+    base.setup(None)
+    pooled = PosePairDataModule(_cfg(tiny_synth, extra_train_shards=[str(tiny_synth / "val" / "*.h5")]).data, seed=0)
+    pooled.setup(None)
+    assert len(base.train_set) == len(base.val_set) == 8
+    assert len(pooled.train_set) == 16
+    assert pooled.train_set.shard_paths == base.train_set.shard_paths + base.val_set.shard_paths
+    assert pooled.val_set.shard_paths == base.val_set.shard_paths
+    assert pooled.test_set.shard_paths == base.test_set.shard_paths
+    twice = PosePairDataModule(_cfg(tiny_synth, extra_train_shards=[str(tiny_synth / "train")]).data, seed=0)
+    twice.setup("fit")
+    assert twice.train_set.shard_paths == base.train_set.shard_paths
+    missing = str(tmp_path / "synth_rotzoom" / "train" / "*.h5")
+    with pytest.raises(ValueError, match=r"no shards match .*synth_rotzoom/train/\*\.h5 \(one of"):
+        PosePairDataModule(_cfg(tiny_synth, extra_train_shards=[missing]).data, seed=0).setup("fit")
+
+
 def test_no_preloading(tiny_synth, tmp_path, monkeypatch):
     """Building a dataset over many shards reads no image, depth or keypoints; a sample reads just its pair."""
     for k in range(12):

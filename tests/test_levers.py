@@ -173,6 +173,7 @@ LEVER_KEYS = {
     "synth_geometric": {"data.train_shards": "data/synth_geometric/train/*.h5"},
     "synth_textures": {"data.train_shards": "data/synth_textures/train/*.h5"},
     "synth_large": {"data.train_shards": "data/synth_large/train/*.h5"},
+    "synth_mix": {"data.extra_train_shards": ["data/synth_rotzoom/train/*.h5"]},
 }
 
 
@@ -188,7 +189,10 @@ def test_each_lever_changes_exactly_its_keys(lever):
     cfg = _plain(["data.root=data/synth", f"+lever={lever}"])
     validate(cfg)
     got = flat_config(cfg)
-    assert {k: got[k] for k in got if got[k] != base.get(k)} == pytest.approx(LEVER_KEYS[lever]), lever
+    changed = {k: got[k] for k in got if got[k] != base.get(k)}
+    assert set(changed) == set(LEVER_KEYS[lever]), lever
+    for k, want in LEVER_KEYS[lever].items():  # approx for the numbers, equality for the globs
+        assert changed[k] == (want if isinstance(want, str | list) else pytest.approx(want)), (lever, k)
     # the synth_* levers train elsewhere but are validated and tested on the same pairs as every other row
     assert got["data.val_shards"] == "data/synth/val/*.h5" and got["data.test_shards"] == "data/synth/test/*.h5"
 

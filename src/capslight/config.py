@@ -181,6 +181,9 @@ class ColorJitterConfig:
 class DataConfig:
     root: str = "data/synth"  # a folder with train/ val/ test/ shard folders, or see the globs below
     train_shards: str = "${data.root}/train/*.h5"
+    # More training shard globs, pooled with train_shards (each must match; the lever synth_mix: the default pairs
+    # and their rolled-and-zoomed renders). Validation and test never read them.
+    extra_train_shards: list[str] = field(default_factory=list)
     val_shards: str = "${data.root}/val/*.h5"
     test_shards: str = "${data.root}/test/*.h5"
     image_size: list[int] = field(default_factory=lambda: [240, 320])  # H, W fed to the network
@@ -416,6 +419,8 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
     errors += _trainer_errors(c.trainer)
     if c.data.num_queries <= 0:
         errors.append(f"data.num_queries={c.data.num_queries} must be > 0")
+    if any(not str(g).strip() for g in c.data.extra_train_shards):  # "" would mean the working folder
+        errors.append(f"data.extra_train_shards={list(c.data.extra_train_shards)} has an empty entry")
     if c.data.query_pruning not in ("exact", "reference"):
         errors.append(f"data.query_pruning={c.data.query_pruning!r} must be exact|reference")
     if not 0 <= c.data.sift_fraction <= 1:

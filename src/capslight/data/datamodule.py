@@ -25,8 +25,9 @@ class PosePairDataModule(L.LightningDataModule):
     """Shards -> fixed-size batches of the contract in ``docs/contracts.md``.
 
     ``PosePairDataModule(cfg.data, seed=cfg.seed)``. The shard globs are ``cfg.train_shards`` etc. (interpolated
-    from ``cfg.root``); HDF5 files are opened lazily in each worker. ``bad_samples`` / ``bad_shards`` count the
-    samples that were replaced because their data were bad (summed over the splits that were set up).
+    from ``cfg.root``; the training set also pools ``cfg.extra_train_shards``); HDF5 files are opened lazily in
+    each worker. ``bad_samples`` / ``bad_shards`` count the samples that were replaced because their data were bad
+    (summed over the splits that were set up).
     """
 
     def __init__(self, cfg: Any, seed: int = 0):
@@ -44,8 +45,11 @@ class PosePairDataModule(L.LightningDataModule):
         shards = cfg_get(c, f"{split}_shards")
         if shards is None:
             raise ValueError(f"data.{split}_shards is not set")
+        shards = [shards] if isinstance(shards, str) else list(shards)
+        if train:
+            shards += list(cfg_get(c, "extra_train_shards", None) or [])
         return PosePairDataset(
-            shards if isinstance(shards, str) else list(shards),
+            shards[0] if len(shards) == 1 else shards,
             image_size=list(cfg_get(c, "image_size", (240, 320))),
             num_queries=int(cfg_get(c, "num_queries", 500)),
             sift_fraction=float(cfg_get(c, "sift_fraction", 0.9)),

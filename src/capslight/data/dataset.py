@@ -58,22 +58,31 @@ class BadDataError(RuntimeError):
 
 
 def resolve_shards(spec: str | Path | Sequence[str | Path]) -> list[Path]:
-    """A glob, a folder (``*.h5`` inside), a file, or a list of those -> sorted shard paths (ValueError if none)."""
+    """A glob, a folder (``*.h5`` inside), a file, or a list of those -> sorted shard paths.
+
+    ValueError when nothing matches, and in a list when one entry matches nothing (a pooled training set must not
+    lose a part silently because it was not built), naming the entry. A shard matched by two entries counts once.
+    """
     specs = [spec] if isinstance(spec, str | Path) else list(spec)
     out: list[Path] = []
+    seen: set[Path] = set()
     for s in specs:
         p = Path(s)
         if p.is_dir():
-            out += sorted(p.glob("*.h5"))
+            found = sorted(p.glob("*.h5"))
         elif any(ch in str(s) for ch in "*?["):
-            out += sorted(Path(m) for m in glob.glob(str(s)))
+            found = sorted(Path(m) for m in glob.glob(str(s)))
         elif p.is_file():
-            out.append(p)
+            found = [p]
         else:
             raise ValueError(f"no shard at {s}")
-    out = [p for p in out if not p.name.endswith(".tmp")]
-    if not out:
-        raise ValueError(f"no shards match {spec}")
+        found = [f for f in found if not f.name.endswith(".tmp")]
+        if not found:
+            raise ValueError(f"no shards match {s}" + (f" (one of {[str(x) for x in specs]})" if len(specs) > 1 else ""))
+        for f in found:
+            if f.resolve() not in seen:
+                seen.add(f.resolve())
+                out.append(f)
     return out
 
 
