@@ -290,6 +290,17 @@ def test_resume_refuses_a_changed_config_and_never_writes_into_another_run(tmp_p
     assert {p.name: p.read_bytes() for p in [runs / "first/results.json", runs / "first/csv/metrics.csv",
                                               runs / "first/csv/hparams.yaml"]} == before
     assert sorted(_csv_steps(runs / "second")) == [0, 1, 2]
+    # A checkpoint from before a key was added to the schema (doctored: data.extra_train_shards removed from its
+    # stored config) resumes when the key is at its default, and is refused at any other value, naming it.
+    ck = torch.load(runs / "first/checkpoints/last.ckpt", map_location="cpu", weights_only=True)
+    del ck["hyper_parameters"]["cfg"]["data"]["extra_train_shards"]
+    torch.save(ck, tmp_path / "older.ckpt")
+    res = _train(runs / "third", tiny_synth, [*common, f"ckpt_path={tmp_path / 'older.ckpt'}", "trainer.max_steps=3"])
+    assert res["global_step"] == 3
+    extra = f"data.extra_train_shards=[{tiny_synth / 'val' / '*.h5'}]"
+    with pytest.raises(ResumeConfigError, match=r"1 key\(s\):\n  data\.extra_train_shards: '<absent>' -> \["):
+        _train(runs / "fourth", tiny_synth, [*common, f"ckpt_path={tmp_path / 'older.ckpt'}", "trainer.max_steps=3",
+                                              extra])
 
 
 def test_a_resumed_run_keeps_the_best_checkpoint_from_before_the_resume(tmp_path, tiny_synth):

@@ -18,6 +18,8 @@ from typing import Any
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from capslight.config import TrainConfig
+
 log = logging.getLogger(__name__)
 
 __all__ = ["CheckpointError", "ResumeConfigError", "RunDirError", "resolve_ckpt_path", "load_training_checkpoint",
@@ -115,13 +117,26 @@ def _covered(key: str, prefixes: Any) -> bool:
     return any(key == p or key.startswith(p + ".") for p in prefixes)
 
 
-def config_differences(old: dict, new: dict, allowed: Any = ()) -> list[str]:
+def config_differences(old: dict, new: dict, allowed: Any = (), schema_defaults: dict | None = None) -> list[str]:
     """``key: old -> new`` for each dotted key whose value differs (or exists in one only), except the keys under
-    :data:`RESUME_FREE_KEYS` and ``allowed``."""
+    :data:`RESUME_FREE_KEYS` and ``allowed``.
+
+    ``schema_defaults`` (nested, like ``new``): a key absent from ``old`` whose new value is its schema default is
+    no difference. A key added to the schema after the checkpoint's run defaults to the behaviour before it (every
+    lever is off by default), so the old run trained as if it had been set so; at any other value it is one.
+    """
     a, b = _flatten(old), _flatten(new)
+    d = _flatten(schema_defaults or {})
     free = (*RESUME_FREE_KEYS, *allowed)
     return [f"{k}: {a.get(k, '<absent>')!r} -> {b.get(k, '<absent>')!r}" for k in sorted(set(a) | set(b))
-            if not _covered(k, free) and a.get(k, "<absent>") != b.get(k, "<absent>")]
+            if not _covered(k, free) and a.get(k, "<absent>") != b.get(k, "<absent>")
+            and not (k not in a and k in d and b[k] == d[k])]
+
+
+def _schema_defaults() -> dict:
+    """The training schema's defaults, unresolved (an interpolated default never equals a resolved value, so a
+    newly added key with one still counts as a change)."""
+    return OmegaConf.to_container(OmegaConf.structured(TrainConfig), resolve=False)
 
 
 def check_resume_config(ckpt: dict[str, Any], cfg: DictConfig, path: Path) -> None:
@@ -132,7 +147,7 @@ def check_resume_config(ckpt: dict[str, Any], cfg: DictConfig, path: Path) -> No
                                 "not a capslight training checkpoint")
     new = OmegaConf.to_container(cfg, resolve=True)
     allowed = list(cfg.resume_allow_config_change or [])
-    diffs = config_differences(old, new, allowed)
+    diffs = config_differences(old, new, allowed, schema_defaults=_schema_defaults())
     if diffs:
         raise ResumeConfigError(
             f"ckpt_path={path}: the config differs from the checkpoint's run in {len(diffs)} key(s):\n  "
