@@ -211,6 +211,7 @@ def test_extra_train_shards_pool_into_the_training_set_only_and_each_glob_must_m
     assert pooled.train_set.shard_paths == base.train_set.shard_paths + base.val_set.shard_paths
     assert pooled.val_set.shard_paths == base.val_set.shard_paths
     assert pooled.test_set.shard_paths == base.test_set.shard_paths
+    assert pooled.summary()["train"] == {"pairs": 16, "shards": [str(p) for p in pooled.train_set.shard_paths]}
     twice = PosePairDataModule(_cfg(tiny_synth, extra_train_shards=[str(tiny_synth / "train")]).data, seed=0)
     twice.setup("fit")
     assert twice.train_set.shard_paths == base.train_set.shard_paths

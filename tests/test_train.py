@@ -88,6 +88,10 @@ def test_fast_dev_run(tmp_path, tiny_synth, override):
     saved = json.loads((tmp_path / "results.json").read_text())
     assert saved["global_step"] == 1 and saved["partial"] is False and saved["resumed_from"] is None
     assert saved["start_step"] == 0
+    # which shards the run read, split by split (the 8 pairs of each tiny split)
+    train_shards = [str(p) for p in sorted((tiny_synth / "train").glob("*.h5"))]
+    assert saved["data"]["train"] == {"pairs": 8, "shards": train_shards}
+    assert saved["data"]["val"]["pairs"] == 8
 
 
 def test_a_short_run_learns_and_saves_the_final_state(tmp_path, tiny_synth):

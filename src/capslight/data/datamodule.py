@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import lightning as L
@@ -13,6 +14,8 @@ from capslight.data.dataset import PosePairDataset
 from capslight.data.sampler import EpochSeededSampler, ResumableDataLoader
 
 __all__ = ["PosePairDataModule", "worker_init"]
+
+log = logging.getLogger(__name__)
 
 
 def worker_init(_worker_id: int) -> None:
@@ -64,12 +67,18 @@ class PosePairDataModule(L.LightningDataModule):
         )
 
     def setup(self, stage: str | None = None) -> None:
-        if stage in (None, "fit") and self.train_set is None:
-            self.train_set = self._dataset("train")
-        if stage in (None, "fit", "validate") and self.val_set is None:
-            self.val_set = self._dataset("val")
-        if stage in (None, "test") and self.test_set is None:
-            self.test_set = self._dataset("test")
+        for split, stages in (("train", (None, "fit")), ("val", (None, "fit", "validate")), ("test", (None, "test"))):
+            if stage in stages and getattr(self, f"{split}_set") is None:
+                ds = self._dataset(split)
+                setattr(self, f"{split}_set", ds)
+                log.info("data %s: %d pairs from %d shard(s) under %s", split, len(ds), len(ds.shard_paths),
+                         sorted({str(p.parent) for p in ds.shard_paths}))
+
+    def summary(self) -> dict[str, dict[str, Any]]:
+        """``{split: {"pairs": n, "shards": [path, ...]}}`` for the splits set up (a run's ``results.json``)."""
+        return {split: {"pairs": len(ds), "shards": [str(p) for p in ds.shard_paths]}
+                for split, ds in (("train", self.train_set), ("val", self.val_set), ("test", self.test_set))
+                if ds is not None}
 
     def _loader(self, ds: PosePairDataset, train: bool) -> DataLoader:
         workers = int(cfg_get(self.cfg, "num_workers", 0))

@@ -114,6 +114,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     results["partial"] = bool(cfg.train) and not cfg.trainer.fast_dev_run and (
         signum is not None or (short and not out_of_time))
     results["train_metrics"] = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
+    results["data"] = datamodule.summary()  # the shards this run read, e.g. a pooled training set's parts
     results["nonfinite_steps"] = module.nonfinite_total
     best, score = None, None
     for cb in trainer.checkpoint_callbacks:
