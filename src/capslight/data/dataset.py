@@ -58,7 +58,8 @@ class BadDataError(RuntimeError):
 
 
 def resolve_shards(spec: str | Path | Sequence[str | Path]) -> list[Path]:
-    """A glob, a folder (``*.h5`` inside), a file, or a list of those -> sorted shard paths.
+    """A glob, a folder (``*.h5`` inside), a file, or a list of those -> shard paths (sorted within each entry,
+    the entries in their order).
 
     ValueError when nothing matches, and in a list when one entry matches nothing (a pooled training set must not
     lose a part silently because it was not built), naming the entry. A shard matched by two entries counts once.
