@@ -225,7 +225,8 @@ def best_overall(segment_path: str | None, segment_score: float | None, before: 
                  mode: str) -> tuple[str | None, str | None]:
     """The run's best checkpoint: the best since the resume (``segment_*``, Lightning's) unless one from before it
     (``before``, :func:`best_before_resume`, best first) is strictly better and still on disk. Returns ``(path,
-    note)``; the note (None when the segment's best stands and nothing better is gone) says which and why."""
+    note)``; the note (None when the segment's best stands and nothing better is gone) says which and why, and is
+    logged here (a warning when a better checkpoint is gone)."""
     gone = []
     for cand in before:
         if segment_score is not None and not _better(cand["score"], float(segment_score), mode):
@@ -234,6 +235,7 @@ def best_overall(segment_path: str | None, segment_score: float | None, before: 
             note = f"the best checkpoint is from before the resume ({_describe(cand)})"
             if gone:
                 note += f"; better ones are no longer on disk: {', '.join(map(_describe, gone))}"
+            (log.warning if gone else log.info)(note)
             return cand["path"], note
         gone.append(cand)
     if not gone:

@@ -126,7 +126,6 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     results["best_checkpoint"] = best or None
     if note:
         results["best_checkpoint_note"] = note
-        log.info(note)
     last = run_dir / "checkpoints" / "last.ckpt"
     results["last_checkpoint"] = str(last) if last.is_file() else None
     curve = next((cb for cb in callbacks if type(cb).__name__ == "LearningCurve"), None)
