@@ -45,7 +45,12 @@ $(DATA)_large/.complete: | $(STAMP)
 $(DATA)_rotzoom/.complete: | $(STAMP)
 	$(VENV)/bin/capslight-data synth out=$(DATA)_rotzoom inplane_deg=45 scale_range=0.63,1.6 splits=train
 
-data-levers: data $(DATA)_geometric/.complete $(DATA)_textures/.complete $(DATA)_large/.complete $(DATA)_rotzoom/.complete ## Build the datasets of the synth_* training levers (issue 10)
+# synth_exposure: the default build's training pairs (same scenes, cameras and pairs), each view's radiance times an
+# exposure factor in 0.2-1 (log-uniform) before its photometric changes: the brightness changes of a light-level series
+$(DATA)_exposure/.complete: | $(STAMP)
+	$(VENV)/bin/capslight-data synth out=$(DATA)_exposure exposure_range=0.2,1 splits=train
+
+data-levers: data $(DATA)_geometric/.complete $(DATA)_textures/.complete $(DATA)_large/.complete $(DATA)_rotzoom/.complete $(DATA)_exposure/.complete ## Build the datasets of the synth_* training levers (issue 10)
 
 train: setup data ## Train the CPU recipe (experiment=cpu_default) on the embedded dataset, evaluate against SIFT, say where results are
 	$(VENV)/bin/capslight-train experiment=cpu_default data.root=$(DATA) $(ARGS)

@@ -1,5 +1,5 @@
 """The embedded synthetic dataset: exact geometry, photometric consistency, determinism, resumable build, and the
-generator levers (in-plane roll, scale change, procedural textures, pairs per scene)."""
+generator levers (in-plane roll, scale change, exposure, procedural textures, pairs per scene)."""
 
 from __future__ import annotations
 
@@ -231,6 +231,42 @@ def test_inplane_build_stores_the_full_rotation(tmp_path):
     assert max(fx) / min(fx) > 1.2  # the focal factor varies (default: f in [0.7, 1.05] w = 224..336 px)
 
 
+@pytest.mark.parametrize("photometric", [False, True])
+def test_exposure_lever_changes_only_the_brightness(tmp_path, photometric):
+    """exposure_range keeps every scene, camera, pair and depth of the default build (it draws from the levers'
+    stream); each view's pixels are its default render times one factor in the range: exactly so without the
+    photometric chain (up to JPEG and clipping), and darker on average with it (the factor comes before the gamma)."""
+    kw = dict(seed=2, splits={"train": 6}, photometric=photometric, progress=False)
+    build_synth_dataset(tmp_path / "d", **kw)
+    s = build_synth_dataset(tmp_path / "e", options=SynthOptions(exposure_range=(0.25, 1.0)), **kw)
+    assert s["generator_options"] == {"exposure_range": [0.25, 1.0]}
+    rd, re_ = (ShardReader(next((tmp_path / n / "train").glob("*.h5"))) for n in ("d", "e"))
+    assert json.loads(re_.attrs["generator_options"]) == s["generator_options"]
+    assert len(rd) == len(re_) == 6 and rd.num_images == re_.num_images
+    for i in range(len(rd)):
+        assert rd.pair(i) == re_.pair(i)
+    factors = []
+    for j in range(rd.num_images):
+        cd, ce = rd.camera(j), re_.camera(j)
+        np.testing.assert_array_equal(cd["K"], ce["K"])
+        np.testing.assert_array_equal(cd["T_w2c"], ce["T_w2c"])
+        np.testing.assert_array_equal(rd.depth(j), re_.depth(j))
+        a, b = rd.image(j).astype(np.float64), re_.image(j).astype(np.float64)
+        if photometric:
+            factors.append(b.mean() / a.mean())
+            continue
+        m = (a > 20) & (a < 250)  # away from JPEG's noise floor and from saturation
+        f = (a[m] * b[m]).sum() / (a[m] ** 2).sum()  # least-squares factor of this view
+        assert np.median(np.abs(b[m] - f * a[m])) < 2.0, j  # one factor explains the whole view
+        factors.append(f)
+    factors = np.array(factors)
+    if photometric:  # gamma 0.65-1.5 after the factor: darker, by less than the factor on a dark gamma
+        assert (factors < 1.02).all() and factors.min() < 0.7, factors
+    else:
+        assert (factors > 0.25 - 0.02).all() and (factors < 1.0 + 0.02).all(), factors
+        assert factors.max() / factors.min() > 1.5, factors  # it varies per view: pairs see a brightness change
+
+
 def test_default_options_change_nothing():
     assert SynthOptions().changed() == {}
     assert SynthOptions().sources("val") == (SPLIT_PHOTOS["val"], ())
@@ -238,6 +274,7 @@ def test_default_options_change_nothing():
 
 @pytest.mark.parametrize("bad, key", [({"max_inplane_deg": 200}, "max_inplane_deg"),
                                       ({"scale_range": (2.0, 1.0)}, "scale_range"),
+                                      ({"exposure_range": (0.0, 1.0)}, "exposure_range"),
                                       ({"textures": "fractal"}, "textures"),
                                       ({"max_pairs_per_scene": 0}, "max_pairs_per_scene")])
 def test_bad_options_name_the_option(bad, key):

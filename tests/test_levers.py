@@ -174,6 +174,7 @@ LEVER_KEYS = {
     "synth_textures": {"data.train_shards": "data/synth_textures/train/*.h5"},
     "synth_large": {"data.train_shards": "data/synth_large/train/*.h5"},
     "synth_mix": {"data.extra_train_shards": ["data/synth_rotzoom/train/*.h5"]},
+    "synth_exposure": {"data.train_shards": "data/synth_exposure/train/*.h5"},
 }
 
 

@@ -3,11 +3,11 @@
 Subcommands and their keys (defaults in brackets):
 
 * ``synth out=DIR [pairs=1000 seed=0 height=240 width=320 pairs_per_shard=250 keypoints=1024 workers=2
-  photometric=true val_pairs=pairs/10 test_pairs=pairs/10 inplane_deg=0 scale_range=1,1 textures=photos
-  pairs_per_scene=None splits=train,val,test]`` (inplane_deg to pairs_per_scene: the generator levers of
-  ``capslight.data.synth.SynthOptions``, off by default: in-plane roll up to +-inplane_deg per view, focal-length
-  factor in scale_range=lo,hi per view, textures=photos|procedural|mixed, at most pairs_per_scene pairs per rendered
-  scene; splits: which splits to build, e.g. ``splits=train`` for a training set whose runs validate and test on
+  photometric=true val_pairs=pairs/10 test_pairs=pairs/10 inplane_deg=0 scale_range=1,1 exposure_range=1,1
+  textures=photos pairs_per_scene=None splits=train,val,test]`` (inplane_deg to pairs_per_scene: the generator
+  levers of ``capslight.data.synth.SynthOptions``, off by default: in-plane roll up to +-inplane_deg per view,
+  focal-length factor in scale_range=lo,hi per view, exposure factor in exposure_range=lo,hi per view,
+  textures=photos|procedural|mixed, at most pairs_per_scene pairs per rendered scene; splits: which splits to build, e.g. ``splits=train`` for a training set whose runs validate and test on
   another build)
 * ``megadepth root=DIR out=DIR [max_size=None max_rotation_deg=80 keypoints=1024 pairs_per_shard=1000
   scenes=None pixel_offset=0.5]`` (``scenes`` comma-separated)
@@ -67,7 +67,8 @@ SPECS: dict[str, dict[str, tuple[Callable[[str], Any], Any]]] = {
     "synth": {"out": (str, _REQ), "pairs": (int, 1000), "seed": (int, 0), "height": (int, 240),
               "width": (int, 320), "pairs_per_shard": (int, 250), "keypoints": (int, 1024), "workers": (int, 2),
               "photometric": (_bool, True), "val_pairs": (_opt(int), None), "test_pairs": (_opt(int), None),
-              "inplane_deg": (float, 0.0), "scale_range": (_range, (1.0, 1.0)), "textures": (str, "photos"),
+              "inplane_deg": (float, 0.0), "scale_range": (_range, (1.0, 1.0)),
+              "exposure_range": (_range, (1.0, 1.0)), "textures": (str, "photos"),
               "pairs_per_scene": (_opt(int), None), "splits": (_names, ("train", "val", "test"))},
     "megadepth": {"root": (str, _REQ), "out": (str, _REQ), "max_size": (_opt(int), None),
                   "max_rotation_deg": (_opt(float), 80.0), "keypoints": (int, 1024),
@@ -188,7 +189,8 @@ def run(cmd: str, a: dict) -> int:
         if unknown:
             raise ValueError(f"splits: unknown split(s) {unknown} (known: {', '.join(counts)})")
         splits = {n: counts[n] for n in a["splits"]}
-        opts = SynthOptions(max_inplane_deg=a["inplane_deg"], scale_range=a["scale_range"], textures=a["textures"],
+        opts = SynthOptions(max_inplane_deg=a["inplane_deg"], scale_range=a["scale_range"],
+                            exposure_range=a["exposure_range"], textures=a["textures"],
                             max_pairs_per_scene=a["pairs_per_scene"])  # ValueError (exit 1) names a bad one
         s = build_synth_dataset(a["out"], seed=a["seed"], image_size=(a["height"], a["width"]), splits=splits,
                                 pairs_per_shard=a["pairs_per_shard"], num_keypoints=a["keypoints"],

@@ -18,10 +18,12 @@ longer produces.
 Generator levers (:class:`SynthOptions`, issue 10), each off by default so that the default dataset stays
 bit-identical: an extra camera roll about the optical axis per view (``max_inplane_deg``: in-plane rotation
 between the views of a pair), a per-view focal-length factor (``scale_range``: scale change; poses and intrinsics
-stay exact), procedural textures beside or instead of the photographs (``textures``: a fixed bank of seeded
-noise/line/blob/checker textures per split, disjoint between splits like the photographs) and a cap on the pairs
-taken from one scene (``max_pairs_per_scene``: more scenes for the same number of pairs). The levers draw from their
-own random stream, so turning one on keeps the scenes and the cameras' positions of the first scene.
+stay exact), a per-view exposure factor on the linear radiance before the photometric chain (``exposure_range``:
+the global brightness changes of a real exposure or light-level series), procedural textures beside or instead
+of the photographs (``textures``: a fixed bank of seeded noise/line/blob/checker textures per split, disjoint
+between splits like the photographs) and a cap on the pairs taken from one scene (``max_pairs_per_scene``: more
+scenes for the same number of pairs). The levers draw from their own random stream, so turning one on keeps the
+scenes and the cameras' positions of the first scene (the exposure alone keeps every scene, camera and pair).
 """
 
 from __future__ import annotations
@@ -97,6 +99,9 @@ class SynthOptions:
             the stored ``rotation_deg`` is the full relative rotation (roll included).
         scale_range: ``(lo, hi)`` per-view focal-length factor, log-uniform (``(1, 1)``: none); a pair's scale
             change is the ratio of its two factors.
+        exposure_range: ``(lo, hi)`` per-view factor on the linear radiance, log-uniform (``(1, 1)``: none),
+            applied before the per-view gain, gamma, tint, blur and noise (and the clipping to [0, 1]): a pair's
+            exposure ratio is the ratio of its two factors, on top of the gain's 0.6-1.35.
         textures: ``photos`` (the bundled photographs) | ``procedural`` (the split's procedural bank only) |
             ``mixed`` (each plane: photograph or procedural texture with probability 1/2).
         max_pairs_per_scene: at most this many pairs from one rendered scene (None: all that pass the filters, up
@@ -105,17 +110,22 @@ class SynthOptions:
 
     max_inplane_deg: float = 0.0
     scale_range: tuple[float, float] = (1.0, 1.0)
+    exposure_range: tuple[float, float] = (1.0, 1.0)
     textures: str = "photos"
     max_pairs_per_scene: int | None = None
 
     def __post_init__(self) -> None:
         lo, hi = (float(v) for v in self.scale_range)
         object.__setattr__(self, "scale_range", (lo, hi))
+        elo, ehi = (float(v) for v in self.exposure_range)
+        object.__setattr__(self, "exposure_range", (elo, ehi))
         errors = []
         if not 0 <= self.max_inplane_deg <= 180:
             errors.append(f"max_inplane_deg={self.max_inplane_deg} must be in [0, 180]")
         if not 0 < lo <= hi:
             errors.append(f"scale_range={[lo, hi]} must be (lo, hi) with 0 < lo <= hi")
+        if not 0 < elo <= ehi:
+            errors.append(f"exposure_range={[elo, ehi]} must be (lo, hi) with 0 < lo <= hi")
         if self.textures not in TEXTURE_MODES:
             errors.append(f"textures={self.textures!r} is not one of {'|'.join(TEXTURE_MODES)}")
         if self.max_pairs_per_scene is not None and self.max_pairs_per_scene < 1:
@@ -131,6 +141,8 @@ class SynthOptions:
             out["max_inplane_deg"] = float(self.max_inplane_deg)
         if self.scale_range != d.scale_range:
             out["scale_range"] = list(self.scale_range)
+        if self.exposure_range != d.exposure_range:
+            out["exposure_range"] = list(self.exposure_range)
         if self.textures != d.textures:
             out["textures"] = self.textures
         if self.max_pairs_per_scene != d.max_pairs_per_scene:
@@ -576,6 +588,7 @@ def build_synth_shard(
                                                               _LEVER_TAG]))
     roll_on = opts.max_inplane_deg > 0
     zoom_on = opts.scale_range != (1.0, 1.0)
+    expose_on = opts.exposure_range != (1.0, 1.0)
     attrs = {"source": "capslight-synth", "generator_version": GENERATOR_VERSION, "split": split,
              "seed": int(seed), "shard_index": int(shard_index), "photos": json.dumps(photos),
              "image_size": json.dumps([int(v) for v in image_size]), "photometric": bool(photometric),
@@ -602,13 +615,19 @@ def build_synth_shard(
                     lo, hi = opts.scale_range
                     zoom = float(np.exp(lever_rng.uniform(np.log(lo), np.log(hi)))) if zoom_on else 1.0
                     K, T = roll_and_zoom(K, T, roll, zoom)
+                # Drawn after the roll and zoom, from the levers' stream: turning it on changes no scene, camera
+                # or pair, only the views' brightness (the default build draws nothing here, so it stays the same).
+                exposure = (np.float32(np.exp(lever_rng.uniform(*np.log(opts.exposure_range)))) if expose_on
+                            else None)
                 if photometric:
                     lv = scene.light_world + rng.normal(0, 0.5, 3)
                     lv = lv / max(np.linalg.norm(lv), 1e-9)
                     lin, depth = render_view(scene, K, T, image_size, light=lv, ambient=rng.uniform(0.3, 0.7))
-                    img = _photometric(rng, lin)
+                    img = _photometric(rng, lin if exposure is None else lin * exposure)
                 else:
                     img, depth = render_view(scene, K, T, image_size, ambient=ambient)
+                    if exposure is not None:
+                        img = np.clip(img * exposure, 0, 1)
                 views.append((K, T, (img * 255 + 0.5).astype(np.uint8), depth, T_view))
             # Candidate pairs of this scene, shuffled so that truncation at the quota is not biased.
             cands = []
