@@ -2,7 +2,7 @@
 # A milder photometric jitter than the paper's (brightness/contrast/saturation 1, hue 0.4: the schema default,
 # which halved what a 500-step CPU run learns on the embedded data, see conf/data/synth.yaml). Turns the jitter on:
 #   capslight-train +data/color_jitter=mild
-# (issue 10 lever; not measured yet)
+# (issue 10's lever jitter_mild; measured in the README's lever table)
 augment: true
 color_jitter:
   brightness: 0.3
