@@ -7,8 +7,8 @@ Subcommands and their keys (defaults in brackets):
   textures=photos pairs_per_scene=None splits=train,val,test]`` (inplane_deg to pairs_per_scene: the generator
   levers of ``capslight.data.synth.SynthOptions``, off by default: in-plane roll up to +-inplane_deg per view,
   focal-length factor in scale_range=lo,hi per view, exposure factor in exposure_range=lo,hi per view,
-  textures=photos|procedural|mixed, at most pairs_per_scene pairs per rendered scene; splits: which splits to build, e.g. ``splits=train`` for a training set whose runs validate and test on
-  another build)
+  textures=photos|procedural|mixed, at most pairs_per_scene pairs per rendered scene; splits: which splits to
+  build, e.g. ``splits=train`` for a training set whose runs validate and test on another build)
 * ``megadepth root=DIR out=DIR [max_size=None max_rotation_deg=80 keypoints=1024 pairs_per_shard=1000
   scenes=None pixel_offset=0.5]`` (``scenes`` comma-separated)
 * ``colmap model=DIR images=DIR out=DIR [scene=None min_shared=50 max_pairs=None max_size=None keypoints=1024
