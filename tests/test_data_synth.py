@@ -286,6 +286,9 @@ def test_cli_bad_textures_exits_naming_it(tmp_path, capsys):
     assert data_main(["synth", f"out={tmp_path / 'x'}", "pairs=8", "textures=fractal"]) == 1
     assert "textures" in capsys.readouterr().err
     assert data_main(["synth", f"out={tmp_path / 'x'}", "scale_range=2"]) == 2
+    assert data_main(["synth", f"out={tmp_path / 'x'}", "pairs=8", "exposure_range=0,1"]) == 1
+    assert "exposure_range" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()  # refused before anything is written
 
 
 def test_cli_builds_only_the_splits_it_is_asked_for(tmp_path, capsys):
