@@ -175,6 +175,7 @@ LEVER_KEYS = {
     "synth_large": {"data.train_shards": "data/synth_large/train/*.h5"},
     "synth_mix": {"data.extra_train_shards": ["data/synth_rotzoom/train/*.h5"]},
     "synth_exposure": {"data.train_shards": "data/synth_exposure/train/*.h5"},
+    "input_instance": {"model.input_norm": "instance"},
 }
 
 

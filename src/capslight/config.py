@@ -78,6 +78,10 @@ class ModelConfig:
     # concatenation; below 1 leans on the fine level (README "The descriptor's coarse weight"). Travels with the
     # checkpoint; training does not read it; `capslight-eval method.coarse_weight=...` overrides it.
     descriptor_coarse_weight: float = 1.0
+    # What the backbone sees: imagenet (the paper: the ImageNet-normalised image) | instance (each image's channels
+    # standardised over its own pixels first: invariant to a global gain and offset per channel, e.g. exposure;
+    # issue 10 lever). In the network, so training and extraction agree; travels with the checkpoint.
+    input_norm: str = "imagenet"
 
 
 @dataclass
@@ -386,6 +390,8 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
     elif c.model.coarse_stride != 16 and cfg_get(c.supervision.terms, "triplet") is not None:
         # losses/terms.py samples the triplet term's coarse map at the fixed stride 16
         errors.append(f"model.coarse_stride={c.model.coarse_stride}: the triplet term supports only stride 16")
+    if c.model.input_norm not in ("imagenet", "instance"):
+        errors.append(f"model.input_norm={c.model.input_norm!r} is not one of imagenet|instance")
     if c.model.coarse_source not in ("layer3", "decoder"):
         errors.append(f"model.coarse_source={c.model.coarse_source!r} is not one of layer3|decoder")
     elif c.model.coarse_source == "decoder" and c.model.coarse_stride != 8:

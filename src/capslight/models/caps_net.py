@@ -42,11 +42,26 @@ from capslight.geometry import check_points_inside, sample_at_pixels
 from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE, ResUNet, covered_hw
 from capslight.models.matching import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResult
 
-__all__ = ["CAPSNet", "CYCLES", "PAIR_BATCHNORM", "TEST_FINE_SEARCH"]
+__all__ = ["CAPSNet", "CYCLES", "INPUT_NORM", "PAIR_BATCHNORM", "TEST_FINE_SEARCH", "standardize_channels"]
 
 PAIR_BATCHNORM = ("joint", "separate")
 TEST_FINE_SEARCH = ("window", "full")
+INPUT_NORM = ("imagenet", "instance")
 CYCLES = ("capslight", "reference")
+
+
+def standardize_channels(image: torch.Tensor, eps: float = 1e-5) -> torch.Tensor:
+    """``(B, C, H, W)`` -> each image's channels shifted and scaled to zero mean and unit deviation over its pixels.
+
+    Invariant to ``a_c x + b_c`` per image and channel (``a_c > 0``), so to the ImageNet normalisation before it
+    and to a global exposure change; ``eps`` keeps a flat channel finite (it becomes 0).
+    """
+    if image.ndim != 4:
+        raise ValueError(f"image must be (B, C, H, W); got {tuple(image.shape)}")
+    x = image.float()
+    mean = x.mean(dim=(2, 3), keepdim=True)
+    std = x.std(dim=(2, 3), keepdim=True, unbiased=False)
+    return ((x - mean) / (std + eps)).to(image.dtype)
 
 
 class CAPSNet(nn.Module):
@@ -79,6 +94,8 @@ class CAPSNet(nn.Module):
             the decoder's stride-8 map with ``layer3`` strided; :mod:`capslight.models.backbone`).
         descriptor_coarse_weight: the weight of the unit coarse descriptor against the unit fine one in the
             test-time descriptor (:meth:`describe`); 1 is the paper's plain concatenation. Training does not use it.
+        input_norm: ``imagenet`` (the paper: the backbone reads the ImageNet-normalised image as given) |
+            ``instance`` (:func:`standardize_channels` first: invariant to a global gain and offset per channel).
     """
 
     def __init__(self, backbone: str = "resnet18", weights: str | None = None, coarse_dim: int = 128,
@@ -89,13 +106,14 @@ class CAPSNet(nn.Module):
                  std_mode: str = "total_px", cycle: str = "reference", window: str = "grid",
                  decoder: str = "light", pair_batchnorm: str = "separate", test_fine_search: str = "window",
                  coarse_stride: int = COARSE_STRIDE, coarse_source: str = "layer3",
-                 descriptor_coarse_weight: float = 1.0):
+                 descriptor_coarse_weight: float = 1.0, input_norm: str = "imagenet"):
         super().__init__()
         # (the backbone checks its own arguments, coarse_stride included)
         for key, value, allowed in (("model.matching.window_center", window_center, ("argmax", "expectation")),
                                     ("model.matching.cycle", cycle, CYCLES),
                                     ("model.pair_batchnorm", pair_batchnorm, PAIR_BATCHNORM),
-                                    ("model.test_fine_search", test_fine_search, TEST_FINE_SEARCH)):
+                                    ("model.test_fine_search", test_fine_search, TEST_FINE_SEARCH),
+                                    ("model.input_norm", input_norm, INPUT_NORM)):
             if value not in allowed:
                 raise ValueError(f"{key}={value!r} is not one of {allowed}")
         if not 0 < window_frac <= 1:
@@ -116,6 +134,7 @@ class CAPSNet(nn.Module):
         self.pair_batchnorm = pair_batchnorm
         self.test_fine_search = test_fine_search
         self.descriptor_coarse_weight = float(descriptor_coarse_weight)
+        self.input_norm = input_norm
 
     @classmethod
     def from_config(cls, cfg: Any) -> CAPSNet:
@@ -138,6 +157,7 @@ class CAPSNet(nn.Module):
             test_fine_search=get(cfg, "test_fine_search"), coarse_stride=int(get(cfg, "coarse_stride")),
             coarse_source=get(cfg, "coarse_source"),
             descriptor_coarse_weight=float(get(cfg, "descriptor_coarse_weight")),
+            input_norm=get(cfg, "input_norm"),
         )
 
     @property
@@ -153,7 +173,7 @@ class CAPSNet(nn.Module):
         when ``H, W`` are not multiples of 16, see :mod:`capslight.models.backbone`); no ``"coarse"`` without the
         coarse level.
         """
-        maps = self.net(image)
+        maps = self.net(standardize_channels(image) if self.input_norm == "instance" else image)
         if not self.normalize:
             return {k: v.float() for k, v in maps.items()}
         # Normalise in float32: under bf16 autocast the norm of 128 bf16 squares loses precision.
