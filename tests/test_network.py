@@ -673,3 +673,45 @@ def test_stride8_describe_samples_the_right_cells():
         for j in (4, 5):
             fine_want[24 * i + j] = 0.5  # four equal bilinear weights, then unit norm
     torch.testing.assert_close(both[0, 0], torch.cat([want[0], fine_want]) / 2 ** 0.5)
+
+
+# ------------------------------------------------------------------------------ input_norm (issue 10 lever)
+def test_standardize_channels_analytic_batch_and_gradcheck():
+    from capslight.models.caps_net import standardize_channels
+
+    # analytic: one channel [0, 2] on two pixels -> mean 1, deviation 1 -> [-1, 1]; a flat channel -> 0
+    x = torch.tensor([[[[0.0, 2.0]], [[5.0, 5.0]], [[1.0, 3.0]]]])
+    torch.testing.assert_close(standardize_channels(x), torch.tensor([[[[-1.0, 1.0]], [[0.0, 0.0]], [[-1.0, 1.0]]]]),
+                               atol=1e-4, rtol=0)
+    # invariant to a gain and an offset per image and channel; each image on its own (batch = loop)
+    g = torch.Generator().manual_seed(0)
+    im = torch.rand(3, 3, 12, 16, generator=g)
+    a, b = torch.rand(3, 3, 1, 1, generator=g) + 0.2, torch.randn(3, 3, 1, 1, generator=g)
+    # (up to eps / deviation: 1e-5 against a deviation of about 0.06 at the smallest gain)
+    torch.testing.assert_close(standardize_channels(im * a + b), standardize_channels(im), atol=5e-4, rtol=0)
+    torch.testing.assert_close(standardize_channels(im), torch.cat([standardize_channels(im[i:i + 1])
+                                                                    for i in range(3)]))
+    torch.autograd.gradcheck(standardize_channels, (torch.rand(2, 3, 4, 5, dtype=torch.float64,
+                                                                requires_grad=True),))
+    with pytest.raises(ValueError, match=r"\(B, C, H, W\)"):
+        standardize_channels(im[0])
+
+
+def test_input_norm_instance_makes_the_maps_exposure_invariant():
+    """input_norm=instance: the maps of a darker, offset copy of an image are those of the image (imagenet: not);
+    from_config reads the key, a config without it is the paper's imagenet, a bad value is named."""
+    torch.manual_seed(0)
+    x = torch.rand(1, 3, 64, 96)
+    dark = x * 0.3 - 0.5
+    for norm, same in (("instance", True), ("imagenet", False)):
+        torch.manual_seed(1)
+        net = _net(input_norm=norm).eval()
+        with torch.no_grad():
+            fa, fb = net.features(x), net.features(dark)
+        err = max((fa[k] - fb[k]).abs().max().item() for k in fa)
+        assert (err < 1e-3) == same, (norm, err)
+    cfg = {"backbone": {"name": "resnet18", "weights": None, "coarse_dim": 16, "fine_dim": 8}}
+    assert CAPSNet.from_config(cfg).input_norm == "imagenet"
+    assert CAPSNet.from_config({**cfg, "input_norm": "instance"}).input_norm == "instance"
+    with pytest.raises(ValueError, match="model.input_norm"):
+        _net(input_norm="layer")

@@ -58,7 +58,7 @@ def standardize_channels(image: torch.Tensor, eps: float = 1e-5) -> torch.Tensor
     """
     if image.ndim != 4:
         raise ValueError(f"image must be (B, C, H, W); got {tuple(image.shape)}")
-    x = image.float()
+    x = image if image.dtype == torch.float64 else image.float()  # half precision: the statistics in float32
     mean = x.mean(dim=(2, 3), keepdim=True)
     std = x.std(dim=(2, 3), keepdim=True, unbiased=False)
     return ((x - mean) / (std + eps)).to(image.dtype)
