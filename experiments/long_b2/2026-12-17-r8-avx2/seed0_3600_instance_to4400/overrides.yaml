@@ -1,0 +1,7 @@
+- experiment=cpu_default
+- data.root=data/synth
+- trainer.max_time=null
+- trainer.max_steps=4400
+- model.input_norm=instance
+- ckpt_path=experiments/long_b2/r7/seed0_to3600/checkpoints/last.ckpt
+- resume_allow_config_change=[model.input_norm]
