@@ -1,0 +1,8 @@
+- experiment=cpu_default
+- data.root=data/synth
+- trainer.max_time=null
+- trainer.max_steps=3200
+- seed=1
+- model.input_norm=instance
+- ckpt_path=experiments/long_b2/r7/seed1/checkpoints/last.ckpt
+- resume_allow_config_change=[model.input_norm]
