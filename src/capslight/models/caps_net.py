@@ -50,18 +50,17 @@ INPUT_NORM = ("imagenet", "instance")
 CYCLES = ("capslight", "reference")
 
 
-def standardize_channels(image: torch.Tensor, eps: float = 1e-5) -> torch.Tensor:
+def standardize_channels(image: torch.Tensor, eps: float = 1e-10) -> torch.Tensor:
     """``(B, C, H, W)`` -> each image's channels shifted and scaled to zero mean and unit deviation over its pixels.
 
     Invariant to ``a_c x + b_c`` per image and channel (``a_c > 0``), so to the ImageNet normalisation before it
-    and to a global exposure change; ``eps`` keeps a flat channel finite (it becomes 0).
+    and to a global exposure change. torch's ``instance_norm`` without affine parameters; ``eps`` (added to the
+    variance, the square of the deviation floor) keeps a flat channel finite (it becomes 0).
     """
     if image.ndim != 4:
         raise ValueError(f"image must be (B, C, H, W); got {tuple(image.shape)}")
     x = image if image.dtype == torch.float64 else image.float()  # half precision: the statistics in float32
-    mean = x.mean(dim=(2, 3), keepdim=True)
-    std = x.std(dim=(2, 3), keepdim=True, unbiased=False)
-    return ((x - mean) / (std + eps)).to(image.dtype)
+    return F.instance_norm(x, eps=eps).to(image.dtype)
 
 
 class CAPSNet(nn.Module):
