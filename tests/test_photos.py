@@ -26,7 +26,7 @@ from capslight.data.photos import (
     sfm_matches,
 )
 from capslight.data.shards import ShardReader, rotation_angle_deg
-from capslight.training.init_from import InitFromError, load_init_weights
+from capslight.training.init_from import InitFromError, adopt_checkpoint_model, load_init_weights
 
 N_VIEWS = 8
 SIZE_HW = (240, 320)
@@ -167,11 +167,62 @@ def _net(**backbone):
     return CAPSNet.from_config(cfg)
 
 
-def _lightning_ckpt(path, net, coarse_dim=128):
-    # The layout Lightning writes: tensors under state_dict with the module's attribute prefix, the config beside.
+def _lightning_ckpt(path, net, coarse_dim=128, **model):
+    # The layout Lightning writes: tensors under state_dict with the module's attribute prefix, the config beside
+    # (``model``: more keys of its model config; a key left out is one the checkpoint's version did not have).
     torch.save({"state_dict": {f"net.{k}": v for k, v in net.state_dict().items()}, "global_step": 123,
                 "optimizer_states": [], "hyper_parameters": {"cfg": {"model": {"backbone": {
-                    "name": "resnet18", "coarse_dim": coarse_dim, "fine_dim": 128}}}}}, path)
+                    "name": "resnet18", "coarse_dim": coarse_dim, "fine_dim": 128}, **model}}}}, path)
+
+
+def _run_cfg(**top):
+    from omegaconf import OmegaConf
+
+    from capslight.config import TrainConfig
+
+    cfg = OmegaConf.structured(TrainConfig)
+    for k, v in top.items():
+        cfg[k] = v
+    return cfg
+
+
+# The model of a `make train` checkpoint where experiment=finetune's schema defaults differ
+TRAINED_MODEL = {"coarse_stride": 8, "input_norm": "instance", "descriptor_coarse_weight": 0.75,
+                 "matching": {"window_frac": 0.25, "window_impl": "lowmem"},
+                 "backbone": {"name": "resnet18", "coarse_dim": 128, "fine_dim": 128, "weights": "/gone/r18.pth"}}
+
+
+def test_init_from_takes_the_checkpoints_network_and_names_each_change():
+    """The same tensors compute another function at another coarse stride or input normalisation: the run must
+    train the checkpoint's network, say where that overrode its config, and keep only how-it-runs keys."""
+    cfg = _run_cfg()
+    cfg.model.channels_last = False
+    changed = adopt_checkpoint_model(cfg, {"hyper_parameters": {"cfg": {"model": TRAINED_MODEL}}}, "x.ckpt")
+    assert changed == ["model.coarse_stride: 16 -> 8", "model.descriptor_coarse_weight: 1.0 -> 0.75",
+                       "model.input_norm: 'imagenet' -> 'instance'", "model.matching.window_frac: 0.125 -> 0.25"]
+    m = cfg.model
+    assert (m.coarse_stride, m.input_norm, m.descriptor_coarse_weight, m.matching.window_frac) == (
+        8, "instance", 0.75, 0.25)
+    # the run's: the ImageNet file of the checkpoint's machine, the memory format, the window's implementation
+    assert (m.backbone.weights, m.channels_last, m.matching.window_impl) == (None, False, "auto")
+    assert m.pair_batchnorm == "separate" and m.decoder == "light"  # absent from the checkpoint: schema default
+    assert adopt_checkpoint_model(cfg, {"hyper_parameters": {"cfg": {"model": TRAINED_MODEL}}}, "x.ckpt") == []
+    bare = _run_cfg()
+    assert adopt_checkpoint_model(bare, {"conv.weight": torch.zeros(1)}, "bare.pt") == []  # no config: the run's
+    assert bare.model.coarse_stride == 16
+
+
+def test_init_model_from_run_keeps_the_runs_value_and_refuses_a_key_it_does_not_know():
+    cfg = _run_cfg(init_model_from_run=["model.input_norm", "model.matching"])
+    changed = adopt_checkpoint_model(cfg, {"hyper_parameters": {"cfg": {"model": TRAINED_MODEL}}}, "x.ckpt")
+    assert changed == ["model.coarse_stride: 16 -> 8", "model.descriptor_coarse_weight: 1.0 -> 0.75"]
+    assert cfg.model.input_norm == "imagenet" and cfg.model.matching.window_frac == 0.125
+    for bad in ("input_norm", "model.input_nrom", "data.image_size"):
+        with pytest.raises(InitFromError, match=f"init_model_from_run: '{bad}' is not a key of the model"):
+            adopt_checkpoint_model(_run_cfg(init_model_from_run=[bad]), {}, "x.ckpt")
+    future = {"hyper_parameters": {"cfg": {"model": {**TRAINED_MODEL, "warp_drive": True}}}}
+    with pytest.raises(InitFromError, match=r"future.ckpt: its model config does not fit .*warp_drive"):
+        adopt_checkpoint_model(_run_cfg(), future, "future.ckpt")
 
 
 def test_init_from_loads_exactly_the_weights(tmp_path):
@@ -214,7 +265,8 @@ def test_init_from_refuses_missing_bad_and_mismatching_checkpoints(tmp_path):
 
 def test_finetune_on_the_photos_from_a_checkpoint(photos_out, tmp_path):
     """The loop end to end: experiment=finetune init_from=<checkpoint> data.root=<photos out> trains a step from
-    exactly the checkpoint's weights with a fresh optimizer."""
+    exactly the checkpoint's weights with a fresh optimizer, as the checkpoint's network (its stride-8 coarse level
+    and instance-normalised input, where experiment=finetune's schema defaults are 16 and imagenet)."""
     from hydra import compose, initialize_config_dir
 
     from capslight.config import register_configs
@@ -224,7 +276,7 @@ def test_finetune_on_the_photos_from_a_checkpoint(photos_out, tmp_path):
     register_configs()
     torch.manual_seed(3)
     src = _net()
-    _lightning_ckpt(tmp_path / "base.ckpt", src)
+    _lightning_ckpt(tmp_path / "base.ckpt", src, coarse_stride=8, input_norm="instance")
     tiny = ["data.image_size=[96,128]", "data.num_queries=32", "data.batch_size=2", "model.channels_last=false",
             "trainer.enable_progress_bar=false", "logger=csv", "trainer.max_steps=1", "trainer.val_check_interval=1",
             "trainer.limit_val_batches=1", "optim.lr=1e-12"]  # so small that one Adam step leaves the weights
@@ -235,7 +287,10 @@ def test_finetune_on_the_photos_from_a_checkpoint(photos_out, tmp_path):
     assert cfg.supervision.name == "pose" and cfg.evaluation.enabled is False
     res = train(cfg)
     assert res["global_step"] == 1  # a fresh step counter, not the checkpoint's 123
+    assert res["config"]["model"]["coarse_stride"] == 8 and res["config"]["model"]["input_norm"] == "instance"
     ck = torch.load(tmp_path / "run" / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)
+    saved = ck["hyper_parameters"]["cfg"]["model"]  # what capslight-eval rebuilds the network from
+    assert (saved["coarse_stride"], saved["input_norm"]) == (8, "instance")
     (adam,) = ck["optimizer_states"]
     assert all(int(s["step"]) == 1 for s in adam["state"].values())  # a fresh optimizer
     params = dict(src.named_parameters())

@@ -337,6 +337,9 @@ class TrainConfig:
     # A checkpoint whose network weights start this run (fine-tuning, experiment=finetune): weights only, a fresh
     # optimizer and schedule (training/init_from.py). Ignored when ckpt_path resumes a run (that restores all).
     init_from: str | None = None
+    # With init_from the network is the checkpoint's: its `model` section replaces the run's (each key that changes
+    # is logged). Keys listed here (model.input_norm, or a prefix: model.matching) keep the run's value instead.
+    init_model_from_run: list[str] = field(default_factory=list)
     train: bool = True
 
 

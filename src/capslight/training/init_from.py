@@ -3,6 +3,13 @@
 Unlike ``ckpt_path`` (resume: weights, optimizer, scheduler, step counter, data order), ``init_from`` copies only the
 network's tensors (parameters and BatchNorm statistics), read with ``torch.load(weights_only=True)`` so a checkpoint
 from elsewhere cannot run code; the optimizer, the learning-rate schedule and the step counter start fresh.
+
+The network is the checkpoint's, not only its tensors: the same tensors compute another function under another
+``model`` config (``coarse_stride=8`` dilates layer3 with the weights of stride 16, ``input_norm`` changes what
+layer1 reads), so a fine-tune from ``experiment=finetune``'s schema defaults would silently train, and save, another
+network. :func:`adopt_checkpoint_model` therefore takes the checkpoint's ``model`` section, names every key where
+that overrode the run's config, and keeps the run's value only for the keys ``init_model_from_run`` lists and for
+:data:`RUN_MODEL_KEYS` (how it runs, not what it computes).
 """
 
 from __future__ import annotations
@@ -13,9 +20,15 @@ from typing import Any
 
 import torch
 
-__all__ = ["InitFromError", "load_init_weights", "network_state", "apply_init_from"]
+__all__ = ["InitFromError", "RUN_MODEL_KEYS", "read_init_checkpoint", "adopt_checkpoint_model", "load_init_weights",
+           "network_state", "apply_init_from"]
 
 log = logging.getLogger(__name__)
+
+# ``model`` keys that say how this run computes, not what: the run's value stands whatever the checkpoint says. The
+# ImageNet initialisation is replaced by the checkpoint's tensors anyway (and its file may not exist here); the
+# memory format and the fine window's implementation give the same function.
+RUN_MODEL_KEYS = ("backbone.weights", "channels_last", "matching.window_impl", "matching.window_dense_max_elems")
 
 
 class InitFromError(ValueError):
@@ -46,20 +59,81 @@ def _trained_with(ckpt: Any) -> str:
         return ""
 
 
-def load_init_weights(net: torch.nn.Module, path: str | Path) -> dict[str, Any]:
-    """Copy the network weights of checkpoint ``path`` into ``net`` (strict: every tensor, every shape).
-
-    Raises :class:`InitFromError` naming the file for a missing or unreadable file and, for a checkpoint of another
-    architecture, the missing, unexpected and mis-shaped tensors. Returns ``{"path", "tensors"}``.
-    """
+def read_init_checkpoint(path: str | Path) -> Any:
+    """The ``init_from`` file, read weights-only; :class:`InitFromError` naming it when missing or unreadable."""
     p = Path(path)
     if not p.is_file():
         raise InitFromError(f"init_from={path}: no such checkpoint file")
     try:
-        ckpt = torch.load(p, map_location="cpu", weights_only=True)
+        return torch.load(p, map_location="cpu", weights_only=True)
     except Exception as e:  # pickle/zip errors of every kind: a truncated file, a non-checkpoint, unsafe globals
         raise InitFromError(f"init_from={path}: cannot be read as a weights-only checkpoint "
                             f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
+
+
+def adopt_checkpoint_model(cfg: Any, ckpt: Any, path: str | Path) -> list[str]:
+    """Set ``cfg.model`` (in place) to the ``init_from`` checkpoint's model, so that the run trains the network
+    the tensors belong to. Returns ``"model.KEY: run -> checkpoint"`` for each key it changed (also logged as a
+    warning).
+
+    A key the checkpoint lacks (a config from before the key existed) is the schema's default, the behaviour
+    before it; the keys of ``cfg.init_model_from_run`` and :data:`RUN_MODEL_KEYS` keep the run's value. A bare
+    state dict carries no config: the run's ``model`` stands. A key of the checkpoint's model that this version's
+    schema does not have, or an ``init_model_from_run`` entry that names no model key, is an
+    :class:`InitFromError` naming it.
+    """
+    from omegaconf import OmegaConf
+
+    from capslight.config import ModelConfig
+    from capslight.training.resume import flatten_keys
+
+    run_model = OmegaConf.to_container(cfg.model, resolve=True)
+    keep = [str(k) for k in (cfg.get("init_model_from_run") or [])]
+    known = flatten_keys(run_model)
+    for k in keep:
+        bare = k[len("model."):] if k.startswith("model.") else None
+        if bare is None or not any(f == bare or f.startswith(bare + ".") for f in known):
+            raise InitFromError(f"init_model_from_run: {k!r} is not a key of the model config (model.<key>, e.g. "
+                                "model.input_norm)")
+    try:
+        stored = ckpt["hyper_parameters"]["cfg"]["model"]
+    except (KeyError, TypeError):
+        log.info("init_from=%s has no stored model config (a bare state dict): the run's model config stands", path)
+        return []
+    schema = OmegaConf.structured(ModelConfig)
+    try:
+        merged = OmegaConf.to_container(OmegaConf.merge(schema, stored), resolve=True)
+    except Exception as e:  # omegaconf's ConfigKeyError / ValidationError: the message names the key
+        raise InitFromError(f"init_from={path}: its model config does not fit this version's schema "
+                            f"({type(e).__name__}: {str(e).splitlines()[0]})") from None
+    flat_run, flat_ckpt = flatten_keys(run_model), flatten_keys(merged)
+    run_wins = (*RUN_MODEL_KEYS, *(k[len("model."):] for k in keep))
+    changed = []
+    for k in sorted(flat_ckpt):
+        if any(k == w or k.startswith(w + ".") for w in run_wins):
+            flat_ckpt[k] = flat_run[k]
+        elif flat_ckpt[k] != flat_run.get(k):
+            changed.append(f"model.{k}: {flat_run.get(k)!r} -> {flat_ckpt[k]!r}")
+    adopted = OmegaConf.create({})
+    for k, v in flat_ckpt.items():
+        OmegaConf.update(adopted, k, v, force_add=True)
+    cfg.model = OmegaConf.merge(schema, adopted)
+    if changed:
+        log.warning("init_from=%s: the network is the checkpoint's; %d model key(s) taken from it over this run's "
+                    "config (keep the run's with init_model_from_run=[KEY,...]):\n  %s", path, len(changed),
+                    "\n  ".join(changed))
+    return changed
+
+
+def load_init_weights(net: torch.nn.Module, path: str | Path, ckpt: Any = None) -> dict[str, Any]:
+    """Copy the network weights of checkpoint ``path`` into ``net`` (strict: every tensor, every shape).
+
+    Raises :class:`InitFromError` naming the file for a missing or unreadable file and, for a checkpoint of another
+    architecture, the missing, unexpected and mis-shaped tensors. ``ckpt``: the file already read
+    (:func:`read_init_checkpoint`). Returns ``{"path", "tensors"}``.
+    """
+    p = Path(path)
+    ckpt = read_init_checkpoint(p) if ckpt is None else ckpt
     state = network_state(ckpt, p)
     own = net.state_dict()
     missing = sorted(set(own) - set(state))
@@ -80,9 +154,10 @@ def load_init_weights(net: torch.nn.Module, path: str | Path) -> dict[str, Any]:
     return {"path": str(p), "tensors": len(state)}
 
 
-def apply_init_from(cfg: Any, net: torch.nn.Module, resuming: bool) -> dict[str, Any] | None:
-    """What ``train()`` does with ``cfg.init_from``: load it unless the run resumes from ``ckpt_path`` (which
-    restores the weights it trained itself). Warns when ``experiment=finetune`` runs without it."""
+def apply_init_from(cfg: Any, net: torch.nn.Module, resuming: bool, ckpt: Any = None) -> dict[str, Any] | None:
+    """What ``train()`` does with ``cfg.init_from`` once the network is built (from the model config
+    :func:`adopt_checkpoint_model` set): load its weights unless the run resumes from ``ckpt_path`` (which restores
+    the weights it trained itself). Warns when ``experiment=finetune`` runs without it."""
     path = getattr(cfg, "init_from", None)
     if path is None:
         if getattr(cfg, "experiment_name", None) == "finetune":
@@ -91,4 +166,4 @@ def apply_init_from(cfg: Any, net: torch.nn.Module, resuming: bool) -> dict[str,
     if resuming:
         log.info("init_from=%s ignored: resuming from ckpt_path restores the run's own weights", path)
         return None
-    return load_init_weights(net, path)
+    return load_init_weights(net, path, ckpt=ckpt)

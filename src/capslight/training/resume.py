@@ -23,7 +23,7 @@ from capslight.config import TrainConfig
 log = logging.getLogger(__name__)
 
 __all__ = ["CheckpointError", "ResumeConfigError", "RunDirError", "resolve_ckpt_path", "load_training_checkpoint",
-           "config_differences", "check_resume_config", "check_run_dir_is_new", "carry_metric_history",
+           "config_differences", "flatten_keys", "check_resume_config", "check_run_dir_is_new", "carry_metric_history",
            "best_before_resume", "best_overall", "BEST_BEFORE_RESUME_KEY", "RESUME_FREE_KEYS", "RUN_OUTPUTS"]
 
 # Keys a resumed run may change without asking: where, how long and in which precision it runs (trainer.precision:
@@ -31,7 +31,8 @@ __all__ = ["CheckpointError", "ResumeConfigError", "RunDirError", "resolve_ckpt_
 # else (model, loss, data, optimiser, seed, ...) changes what the checkpoint's run was training, so a resume with
 # a difference there is refused unless `resume_allow_config_change` lists the key (or a prefix of it).
 RESUME_FREE_KEYS = (
-    "ckpt_path", "resume_allow_config_change", "init_from", "paths", "task_name", "train", "optimized_metric", "logger",
+    "ckpt_path", "resume_allow_config_change", "init_from", "init_model_from_run", "paths", "task_name", "train",
+    "optimized_metric", "logger",
     "evaluation", "trainer.max_steps", "trainer.max_time", "trainer.max_epochs", "trainer.val_check_interval",
     "trainer.precision",
     "trainer.limit_val_batches", "trainer.log_every_n_steps", "trainer.enable_progress_bar",
@@ -104,11 +105,12 @@ def load_training_checkpoint(path: str | Path) -> dict[str, Any]:
     return ckpt
 
 
-def _flatten(d: Any, prefix: str = "") -> dict[str, Any]:
+def flatten_keys(d: Any, prefix: str = "") -> dict[str, Any]:
+    """``{"a.b": value}`` for each leaf of the nested dict ``d`` (an empty dict below the top is a leaf)."""
     if isinstance(d, dict):
         out: dict[str, Any] = {}
         for k, v in d.items():
-            out.update(_flatten(v, f"{prefix}{k}."))
+            out.update(flatten_keys(v, f"{prefix}{k}."))
         return out if out or not prefix else {prefix[:-1]: {}}
     return {prefix[:-1]: d}
 
@@ -125,8 +127,8 @@ def config_differences(old: dict, new: dict, allowed: Any = (), schema_defaults:
     no difference. A key added to the schema after the checkpoint's run defaults to the behaviour before it (every
     lever is off by default), so the old run trained as if it had been set so; at any other value it is one.
     """
-    a, b = _flatten(old), _flatten(new)
-    d = _flatten(schema_defaults or {})
+    a, b = flatten_keys(old), flatten_keys(new)
+    d = flatten_keys(schema_defaults or {})
     free = (*RESUME_FREE_KEYS, *allowed)
     return [f"{k}: {a.get(k, '<absent>')!r} -> {b.get(k, '<absent>')!r}" for k in sorted(set(a) | set(b))
             if not _covered(k, free) and a.get(k, "<absent>") != b.get(k, "<absent>")

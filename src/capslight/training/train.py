@@ -50,7 +50,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     import lightning as L
 
     from capslight.data.datamodule import PosePairDataModule
-    from capslight.training.init_from import apply_init_from
+    from capslight.training.init_from import adopt_checkpoint_model, apply_init_from, read_init_checkpoint
     from capslight.training.module import CAPSModule
 
     validate(cfg)  # before any data is read
@@ -62,11 +62,16 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         check_resume_config(stored, cfg, ckpt)
     check_run_dir_is_new(run_dir, ckpt)
     run_dir.mkdir(parents=True, exist_ok=True)
+    init = None
+    if cfg.init_from is not None and ckpt is None:  # fine-tuning: the checkpoint's network, a fresh optimizer
+        init = read_init_checkpoint(cfg.init_from)
+        if adopt_checkpoint_model(cfg, init, cfg.init_from):
+            validate(cfg)
     L.seed_everything(cfg.seed, workers=True)
 
     module = CAPSModule(cfg)
     module.check_monitor(cfg.callbacks.checkpoint_monitor)  # a misspelt monitor fails now, not at validation
-    apply_init_from(cfg, module.net, resuming=ckpt is not None)  # fine-tuning: weights only, fresh optimizer
+    apply_init_from(cfg, module.net, resuming=ckpt is not None, ckpt=init)
     datamodule = PosePairDataModule(cfg.data, seed=cfg.seed)
     loggers = build_loggers(cfg, run_dir, resumed_from=ckpt)
     if ckpt is not None:
