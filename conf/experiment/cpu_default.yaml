@@ -1,9 +1,9 @@
 # @package _global_
 # What `make train` runs: the embedded dataset on a 2-core CPU, sized for at most 20 min in all on a fresh clone
-# (README "What make train gives"). The schema's defaults (which carry issue 9's four winning switches) plus the two
-# training levers of issue 10 that won: coarse features at stride 8 (conf/lever/stride8.yaml) and an EMA of the
-# weights (conf/lever/ema.yaml: it pays from ~1500 steps on), at batch 2 and 192x256. `make train-long`
-# (experiment=train_long) is this recipe, longer.
+# (README "What make train gives"). The schema's defaults (which carry issue 9's four winning switches) plus the
+# training levers of issue 10 that won: coarse features at stride 8 (conf/lever/stride8.yaml), an EMA of the
+# weights (conf/lever/ema.yaml: it pays from ~1500 steps on) and an instance-normalised input, at batch 2 and
+# 192x256. `make train-long` (experiment=train_long) is this recipe, longer.
 experiment_name: cpu_default
 model:
   coarse_stride: 8
@@ -11,6 +11,10 @@ model:
   # halves (chosen on the val split over four checkpoints of this recipe; README "The descriptor's coarse weight").
   # Training does not read it; the evaluation adds the paper's descriptor as the row caps[w=1].
   descriptor_coarse_weight: 0.75
+  # Each image's channels standardised over its own pixels before the backbone (conf/lever/input_instance.yaml),
+  # where the paper feeds the ImageNet-normalised image: invariant to a global exposure change, and it learnt
+  # faster from step 0 on the embedded data (README "make train's recipe, longer").
+  input_norm: instance
 optim:
   ema_decay: 0.99
 data:
