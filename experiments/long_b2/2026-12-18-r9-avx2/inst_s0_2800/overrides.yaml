@@ -1,0 +1,6 @@
+- experiment=cpu_default
+- data.root=data/synth
+- model.input_norm=instance
+- trainer.max_time=null
+- trainer.max_steps=2800
+- seed=0
