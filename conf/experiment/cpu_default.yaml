@@ -3,7 +3,7 @@
 # (README "What make train gives"). The schema's defaults (which carry issue 9's four winning switches) plus the
 # training levers of issue 10 that won: coarse features at stride 8 (conf/lever/stride8.yaml), an EMA of the
 # weights (conf/lever/ema.yaml: it pays from ~1500 steps on) and an instance-normalised input, at batch 2 and
-# 192x256. `make train-long` (experiment=train_long) is this recipe, longer.
+# 192x256. `make train-long` (experiment=train_long) is this recipe, longer, on the paper's input.
 experiment_name: cpu_default
 model:
   coarse_stride: 8

@@ -1,0 +1,7 @@
+- experiment=cpu_default
+- data.root=data/synth
+- model.input_norm=instance
+- trainer.max_time=null
+- trainer.max_steps=3600
+- seed=1
+- ckpt_path=experiments/long_b2/r9/inst_s1_2800/checkpoints/last.ckpt
