@@ -85,14 +85,13 @@ def adopt_checkpoint_model(cfg: Any, ckpt: Any, path: str | Path) -> list[str]:
     from omegaconf import OmegaConf
 
     from capslight.config import ModelConfig
-    from capslight.training.resume import flatten_keys
+    from capslight.training.resume import flatten_keys, key_covered
 
-    run_model = OmegaConf.to_container(cfg.model, resolve=True)
+    flat_run = flatten_keys(OmegaConf.to_container(cfg.model, resolve=True))
     keep = [str(k) for k in (cfg.get("init_model_from_run") or [])]
-    known = flatten_keys(run_model)
     for k in keep:
         bare = k[len("model."):] if k.startswith("model.") else None
-        if bare is None or not any(f == bare or f.startswith(bare + ".") for f in known):
+        if bare is None or not any(key_covered(f, [bare]) for f in flat_run):
             raise InitFromError(f"init_model_from_run: {k!r} is not a key of the model config (model.<key>, e.g. "
                                 "model.input_norm)")
     try:
@@ -100,24 +99,19 @@ def adopt_checkpoint_model(cfg: Any, ckpt: Any, path: str | Path) -> list[str]:
     except (KeyError, TypeError):
         log.info("init_from=%s has no stored model config (a bare state dict): the run's model config stands", path)
         return []
-    schema = OmegaConf.structured(ModelConfig)
     try:
-        merged = OmegaConf.to_container(OmegaConf.merge(schema, stored), resolve=True)
+        adopted = OmegaConf.merge(OmegaConf.structured(ModelConfig), stored)
     except Exception as e:  # omegaconf's ConfigKeyError / ValidationError: the message names the key
         raise InitFromError(f"init_from={path}: its model config does not fit this version's schema "
                             f"({type(e).__name__}: {str(e).splitlines()[0]})") from None
-    flat_run, flat_ckpt = flatten_keys(run_model), flatten_keys(merged)
     run_wins = (*RUN_MODEL_KEYS, *(k[len("model."):] for k in keep))
     changed = []
-    for k in sorted(flat_ckpt):
-        if any(k == w or k.startswith(w + ".") for w in run_wins):
-            flat_ckpt[k] = flat_run[k]
-        elif flat_ckpt[k] != flat_run.get(k):
-            changed.append(f"model.{k}: {flat_run.get(k)!r} -> {flat_ckpt[k]!r}")
-    adopted = OmegaConf.create({})
-    for k, v in flat_ckpt.items():
-        OmegaConf.update(adopted, k, v, force_add=True)
-    cfg.model = OmegaConf.merge(schema, adopted)
+    for k, v in sorted(flatten_keys(OmegaConf.to_container(adopted, resolve=True)).items()):
+        if key_covered(k, run_wins):
+            OmegaConf.update(adopted, k, flat_run[k])
+        elif v != flat_run.get(k):
+            changed.append(f"model.{k}: {flat_run.get(k)!r} -> {v!r}")
+    cfg.model = adopted
     if changed:
         log.warning("init_from=%s: the network is the checkpoint's; %d model key(s) taken from it over this run's "
                     "config (keep the run's with init_model_from_run=[KEY,...]):\n  %s", path, len(changed),

@@ -23,7 +23,8 @@ from capslight.config import TrainConfig
 log = logging.getLogger(__name__)
 
 __all__ = ["CheckpointError", "ResumeConfigError", "RunDirError", "resolve_ckpt_path", "load_training_checkpoint",
-           "config_differences", "flatten_keys", "check_resume_config", "check_run_dir_is_new", "carry_metric_history",
+           "config_differences", "flatten_keys", "key_covered",
+           "check_resume_config", "check_run_dir_is_new", "carry_metric_history",
            "best_before_resume", "best_overall", "BEST_BEFORE_RESUME_KEY", "RESUME_FREE_KEYS", "RUN_OUTPUTS"]
 
 # Keys a resumed run may change without asking: where, how long and in which precision it runs (trainer.precision:
@@ -115,7 +116,8 @@ def flatten_keys(d: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix[:-1]: d}
 
 
-def _covered(key: str, prefixes: Any) -> bool:
+def key_covered(key: str, prefixes: Any) -> bool:
+    """``key`` is one of the dotted ``prefixes`` or lies below one (``data`` covers ``data.root``)."""
     return any(key == p or key.startswith(p + ".") for p in prefixes)
 
 
@@ -131,7 +133,7 @@ def config_differences(old: dict, new: dict, allowed: Any = (), schema_defaults:
     d = flatten_keys(schema_defaults or {})
     free = (*RESUME_FREE_KEYS, *allowed)
     return [f"{k}: {a.get(k, '<absent>')!r} -> {b.get(k, '<absent>')!r}" for k in sorted(set(a) | set(b))
-            if not _covered(k, free) and a.get(k, "<absent>") != b.get(k, "<absent>")
+            if not key_covered(k, free) and a.get(k, "<absent>") != b.get(k, "<absent>")
             and not (k not in a and k in d and b[k] == d[k])]
 
 
