@@ -16,6 +16,7 @@ from capslight.training.levers import (
     ema_decay_at,
     ema_update,
     fine_window_hits,
+    input_norm_switch_due,
     lr_factor,
     window_frac_at,
 )
@@ -124,10 +125,61 @@ def test_the_module_sets_the_curriculum_window_and_validates_at_the_models():
     assert m.net.matcher.window_frac == 0.125
 
 
+def test_input_norm_switch_at_its_step_or_its_share_of_the_time_budget():
+    # 4400 steps, switch at 3600: step-wise at 3600; within a 75 min budget at 3600/4400 of it = 3681.8 s
+    assert [input_norm_switch_due(s, 3600, 4400) for s in (0, 3599, 3600, 4399)] == [False, False, True, True]
+    budget = 4500.0
+    assert not input_norm_switch_due(2000, 3600, 4400, elapsed_s=3681.0, budget_s=budget)
+    assert input_norm_switch_due(2000, 3600, 4400, elapsed_s=3682.0, budget_s=budget)
+    assert input_norm_switch_due(3600, 3600, 4400, elapsed_s=1.0, budget_s=budget)  # the steps came first
+
+
+def _at_step(m, step, callbacks=()):
+    m._trainer = SimpleNamespace(global_step=step, callbacks=list(callbacks), world_size=1, fit_loop=SimpleNamespace(
+        epoch_loop=SimpleNamespace(_batches_that_stepped=step)))
+    m.on_train_batch_start(None, 0)
+
+
+def test_the_module_switches_its_input_once_and_records_where():
+    from lightning.pytorch.callbacks import Timer
+
+    from capslight.training.module import CAPSModule
+
+    cfg = _cfg(["curriculum.input_norm_to=instance", "curriculum.input_norm_switch_step=5", "trainer.max_steps=10",
+                "optim.ema_decay=0.9"])
+    validate(cfg)
+    m = CAPSModule(cfg)
+    _at_step(m, 4)
+    assert m.net.input_norm == m.ema_net.input_norm == "imagenet" and m.input_norm_switch is None
+    _at_step(m, 5)
+    assert m.net.input_norm == m.ema_net.input_norm == "instance"
+    assert m.hparams["cfg"]["model"]["input_norm"] == "instance"
+    assert m.input_norm_switch == {"step": 5, "from": "imagenet", "to": "instance"}
+    _at_step(m, 7)
+    assert m.input_norm_switch["step"] == 5
+    ckpt = {"state_dict": {}}
+    m.on_save_checkpoint(ckpt)
+    assert ckpt["capslight_input_norm_switch"] == {"step": 5, "from": "imagenet", "to": "instance"}
+    # a time budget (trainer.max_time, Lightning's Timer) half spent at step 2 switches there (5/10 of it)
+    m = CAPSModule(cfg)
+    timer = Timer(duration={"seconds": 100})
+    timer.load_state_dict({"time_elapsed": {"train": 49.0}})
+    _at_step(m, 2, [timer])
+    assert m.input_norm_switch is None
+    timer.load_state_dict({"time_elapsed": {"train": 50.0}})
+    _at_step(m, 2, [timer])
+    assert m.input_norm_switch == {"step": 2, "from": "imagenet", "to": "instance"}
+    assert m.net(torch.rand(1, 3, 64, 64), torch.rand(1, 3, 64, 64), torch.rand(1, 4, 2) * 60)["xy1_f"].shape == (
+        1, 4, 2)
+
+
 @pytest.mark.parametrize("override, needle", [
     ("optim.schedule=linear", "optim.schedule='linear'"),
     ("optim.ema_decay=1.0", "optim.ema_decay=1.0"),
     ("curriculum.window_frac_start=0.5", "curriculum.steps=0"),
+    ("curriculum.input_norm_to=instance", "curriculum.input_norm_switch_step=0 must be in (0, trainer.max_steps"),
+    ("curriculum.input_norm_to=imagenet", "is model.input_norm already"),
+    ("curriculum.input_norm_to=imagenet_norm", "curriculum.input_norm_to='imagenet_norm' is not one of"),
     ("evaluation.curve_every_n_steps=-1", "evaluation.curve_every_n_steps=-1"),
 ])
 def test_bad_lever_settings_are_named(override, needle):

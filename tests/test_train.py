@@ -265,6 +265,51 @@ def test_levers_on_resume_bit_identically_and_the_checkpoint_holds_the_ema(tmp_p
                                             f"ckpt_path={b_ckpt}"])
 
 
+def test_the_input_norm_switch_inside_a_run_is_the_resume_that_changes_the_input(tmp_path, tiny_synth):
+    """curriculum.input_norm_to: 6 steps switching to the instance input at step 3 equal 3 steps on the paper's
+    input + a resume of 3 with model.input_norm=instance (how issue 10 first measured it), bit for bit, EMA
+    included; the checkpoints say which input their network reads; a resume continues on the second input; the
+    post-training evaluation reads a checkpoint from before the switch with its own input."""
+    from capslight import CAPS
+    from capslight.training.evaluate import _load_best_into
+    from capslight.training.module import CAPSModule
+    from capslight.training.resume import ResumeConfigError
+
+    common = ["trainer.precision=32-true", "trainer.val_check_interval=100", "trainer.log_every_n_steps=1",
+              "optim.lr=1e-3", "optim.ema_decay=0.9", "evaluation.enabled=false"]
+    switch = ["curriculum.input_norm_to=instance", "curriculum.input_norm_switch_step=3"]
+    a = _train(tmp_path / "a", tiny_synth, [*common, *switch, "trainer.max_steps=6"])
+    assert a["input_norm_switch"] == {"step": 3, "from": "imagenet", "to": "instance"}
+    _train(tmp_path / "b", tiny_synth, [*common, "trainer.max_steps=3"])
+    b_ckpt = tmp_path / "b/checkpoints/last.ckpt"
+    _train(tmp_path / "b2", tiny_synth, [*common, "trainer.max_steps=6", "model.input_norm=instance",
+                                         f"ckpt_path={b_ckpt}", "resume_allow_config_change=[model.input_norm]"])
+    ca = torch.load(tmp_path / "a/checkpoints/last.ckpt", map_location="cpu", weights_only=True)
+    cb = torch.load(tmp_path / "b2/checkpoints/last.ckpt", map_location="cpu", weights_only=True)
+    assert ca["state_dict"].keys() == cb["state_dict"].keys()
+    for k in ca["state_dict"]:
+        assert torch.equal(ca["state_dict"][k], cb["state_dict"][k]), k
+    # the last checkpoint stores the input its network reads, and the switch for a resume
+    assert ca["hyper_parameters"]["cfg"]["model"]["input_norm"] == "instance"
+    assert ca["capslight_input_norm_switch"] == {"step": 3, "from": "imagenet", "to": "instance"}
+    assert CAPS.from_checkpoint(tmp_path / "a/checkpoints/last.ckpt", device="cpu").net.input_norm == "instance"
+    # resumed with the same config (model.input_norm=imagenet + the switch): on the instance input from its step 6
+    c = _train(tmp_path / "c", tiny_synth, [*common, *switch, "trainer.max_steps=7",
+                                            f"ckpt_path={tmp_path / 'a/checkpoints/last.ckpt'}"])
+    assert c["global_step"] == 7 and c["input_norm_switch"]["step"] == 3
+    cc = torch.load(tmp_path / "c/checkpoints/last.ckpt", map_location="cpu", weights_only=True)
+    assert cc["hyper_parameters"]["cfg"]["model"]["input_norm"] == "instance"
+    # without the switch in its config the same resume would train another input: refused, naming the keys
+    with pytest.raises(ResumeConfigError, match="model.input_norm: 'instance' -> 'imagenet'"):
+        _train(tmp_path / "d", tiny_synth, [*common, "trainer.max_steps=7",
+                                            f"ckpt_path={tmp_path / 'a/checkpoints/last.ckpt'}"])
+    # a best checkpoint from before the switch is evaluated on the input it was trained on
+    m = CAPSModule(_cfg(tmp_path / "e", tiny_synth, [*common, *switch, "trainer.max_steps=6"]))
+    m.set_input_norm("instance")
+    _load_best_into(m, str(b_ckpt))
+    assert m.net.input_norm == "imagenet" and m.hparams["cfg"]["model"]["input_norm"] == "imagenet"
+
+
 def test_resume_refuses_a_changed_config_and_never_writes_into_another_run(tmp_path, tiny_synth):
     from capslight.training.resume import ResumeConfigError, RunDirError
 

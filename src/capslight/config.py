@@ -228,6 +228,12 @@ class CurriculumConfig:
 
     window_frac_start: float | None = None  # null: off | the window_frac of step 0, linearly to the model's ...
     steps: int = 0  # ... at this step (and after it); validation always uses the model's window_frac
+    # A switch of what the backbone reads (issue 10): null: off | imagenet | instance: model.input_norm for the
+    # steps before input_norm_switch_step, this one from that step on (with trainer.max_time, from the same fraction
+    # of the time budget if that comes first: capslight.training.levers). The checkpoints saved after the switch
+    # store it as their model.input_norm, so extraction, export and init_from read what the network was trained on.
+    input_norm_to: str | None = None
+    input_norm_switch_step: int = 0
 
 
 @dataclass
@@ -469,6 +475,18 @@ def _lever_errors(c: Any) -> list[str]:
         if not c.model.coarse_to_fine:
             errors.append("curriculum.window_frac_start: a single-scale net (model.coarse_to_fine=false) has no "
                           "fine window")
+    if cur is not None and cfg_get(cur, "input_norm_to") is not None:
+        at, steps = cur.input_norm_switch_step, c.trainer.max_steps
+        if cur.input_norm_to not in ("imagenet", "instance"):
+            errors.append(f"curriculum.input_norm_to={cur.input_norm_to!r} is not one of imagenet|instance|null")
+        elif cur.input_norm_to == c.model.input_norm:
+            errors.append(f"curriculum.input_norm_to={cur.input_norm_to!r} is model.input_norm already: nothing "
+                          "to switch to (null turns the switch off)")
+        if steps < 1:
+            errors.append("curriculum.input_norm_to: the switch is placed by trainer.max_steps, which is "
+                          f"{steps}: set it")
+        elif not 0 < at < steps:
+            errors.append(f"curriculum.input_norm_switch_step={at} must be in (0, trainer.max_steps={steps})")
     e = c.evaluation
     if e.curve_every_n_steps is not None and e.curve_every_n_steps < 0:
         errors.append(f"evaluation.curve_every_n_steps={e.curve_every_n_steps} must be >= 0 (0: off) or null")

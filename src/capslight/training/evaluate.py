@@ -23,7 +23,13 @@ log = logging.getLogger(__name__)
 def _load_best_into(module, ckpt_path: str | None) -> None:
     if not ckpt_path or not Path(ckpt_path).is_file():
         return
-    module.load_state_dict(read_checkpoint(ckpt_path)["state_dict"])
+    ckpt = read_checkpoint(ckpt_path)
+    module.load_state_dict(ckpt["state_dict"])
+    # the input the checkpoint's network was trained on (curriculum.input_norm_to may have switched it since)
+    norm = ckpt["hyper_parameters"]["cfg"]["model"].get("input_norm", "imagenet")
+    if norm != module.net.input_norm:
+        log.info("evaluating %s with the input it was trained on: input_norm=%s", ckpt_path, norm)
+        module.set_input_norm(norm)
 
 
 def _caps_methods(caps, per_level: bool) -> dict[str, Any]:

@@ -1,5 +1,6 @@
 """Training levers of issue 10, each off by default: the lr schedule (warm-up, cosine decay), an exponential moving
-average (EMA) of the weights, a fine-window curriculum; and the fine-window hit rate the run logs.
+average (EMA) of the weights, a fine-window curriculum, a switch of the network's input normalisation part-way
+through a run; and the fine-window hit rate the run logs.
 
 The closed forms (``s`` the optimizer step, from 0; ``W = optim.warmup_steps``, ``T = trainer.max_steps``):
 
@@ -13,6 +14,10 @@ The closed forms (``s`` the optimizer step, from 0; ``W = optim.warmup_steps``, 
   statistics) are averaged the same way, integer ones (``num_batches_tracked``) copied.
 * window_frac at step ``s`` = ``start + (end - start) * min(1, s / curriculum.steps)`` with ``start =
   curriculum.window_frac_start``, ``end = model.matching.window_frac``.
+* input normalisation: ``model.input_norm`` for the optimizer steps ``s < S`` (``S =
+  curriculum.input_norm_switch_step``), ``curriculum.input_norm_to`` from step ``S`` on; with a time budget
+  (``trainer.max_time = D`` seconds) also from the first step whose training time has reached ``D * S / T``, if that
+  comes first, so that a run the budget stops early still spends the same share of it on the second input.
 """
 
 from __future__ import annotations
@@ -26,7 +31,12 @@ from capslight.geometry import image_to_feature
 from capslight.models.backbone import FINE_STRIDE
 from capslight.models.matching import window_origin, window_size
 
-__all__ = ["lr_factor", "ema_decay_at", "ema_update", "window_frac_at", "set_window_frac", "fine_window_hits"]
+__all__ = ["lr_factor", "ema_decay_at", "ema_update", "window_frac_at", "set_window_frac", "input_norm_switch_due",
+           "INPUT_NORM_SWITCH_KEY", "fine_window_hits"]
+
+# The checkpoint key of a run whose input normalisation has switched (curriculum.input_norm_to): {"step", "from",
+# "to"}; a resume continues on the second input, and its config check expects model.input_norm to be that one
+INPUT_NORM_SWITCH_KEY = "capslight_input_norm_switch"
 
 
 def lr_factor(step: int, o: Any, max_steps: int) -> float:
@@ -74,6 +84,18 @@ def set_window_frac(net: torch.nn.Module, frac: float) -> None:
         raise ValueError(f"window_frac={frac} must be in (0, 1]")
     net.matcher.window_frac = float(frac)
     net.window_frac = float(frac)
+
+
+def input_norm_switch_due(step: int, switch_step: int, max_steps: int, elapsed_s: float | None = None,
+                          budget_s: float | None = None) -> bool:
+    """Whether the optimizer step ``step`` (from 0) trains on ``curriculum.input_norm_to`` (module docstring):
+    ``step >= switch_step``, or, with a time budget of ``budget_s`` seconds of which ``elapsed_s`` are spent,
+    ``elapsed_s >= budget_s * switch_step / max_steps``."""
+    if step >= switch_step:
+        return True
+    if elapsed_s is None or budget_s is None or max_steps < 1:
+        return False
+    return elapsed_s >= budget_s * switch_step / max_steps
 
 
 @torch.no_grad()

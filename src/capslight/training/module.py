@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import lightning as L
@@ -9,6 +10,9 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from capslight.geometry import epipolar_lines, point_line_distance
+from capslight.training.levers import INPUT_NORM_SWITCH_KEY
+
+log = logging.getLogger(__name__)
 
 PCK_THRESHOLDS = (1.0, 3.0, 5.0)
 
@@ -35,7 +39,10 @@ class CAPSModule(L.LightningModule):
     ``state_dict`` holds it as ``net.*`` (what ``CAPS.from_checkpoint`` and ``init_from`` read), with the weights the
     optimizer trains beside it as ``train_net.*``; :meth:`on_load_checkpoint` swaps them back on a resume, which
     continues both bit-identically. ``curriculum.window_frac_start`` widens the fine window of the training steps
-    (validation uses ``model.matching.window_frac``).
+    (validation uses ``model.matching.window_frac``). ``curriculum.input_norm_to`` switches what the network (and its
+    EMA) reads part-way through the run (:func:`~capslight.training.levers.input_norm_switch_due`): from then on the
+    module's stored config says the new input, so every checkpoint describes the network it holds, and the
+    checkpoint records the step (``levers.INPUT_NORM_SWITCH_KEY``) for a resume.
     """
 
     def __init__(self, cfg: DictConfig | dict):
@@ -63,6 +70,41 @@ class CAPSModule(L.LightningModule):
         self._ema_restored = False
         self._ema_seen_step = 0
         self._window_hits = [0, 0]  # fine-window hits, queries since the learning curve last read them
+        cur = c.get("curriculum") or {}
+        self._norm_to = cur.get("input_norm_to")
+        self.input_norm_switch: dict[str, Any] | None = None  # {"step", "from", "to"} once switched
+
+    def set_input_norm(self, norm: str) -> None:
+        """What the network, its EMA and the module's stored config (``model.input_norm``) read from now on."""
+        for net in (self.net, self.ema_net):
+            if net is not None:
+                net.input_norm = norm
+        self.hparams["cfg"]["model"]["input_norm"] = norm
+        self.c.model.input_norm = norm
+
+    def _maybe_switch_input_norm(self) -> None:
+        if self._norm_to is None or self.input_norm_switch is not None:
+            return
+        from lightning.pytorch.callbacks import Timer
+
+        from capslight.training.levers import input_norm_switch_due
+
+        step, tr = int(self.trainer.global_step), self.trainer
+        timer = next((cb for cb in tr.callbacks if isinstance(cb, Timer)), None)
+        elapsed = budget = None
+        if timer is not None and timer.time_remaining() is not None:
+            elapsed = timer.time_elapsed("train")
+            budget = elapsed + timer.time_remaining("train")
+        due = input_norm_switch_due(step, int(self.c.curriculum.input_norm_switch_step),
+                                    int(self.c.trainer.max_steps), elapsed, budget)
+        if timer is not None and tr.world_size > 1:  # a clock differs per rank: rank 0 decides for all
+            due = bool(tr.strategy.broadcast(due, src=0))
+        if not due:
+            return
+        self.input_norm_switch = {"step": step, "from": str(self.net.input_norm), "to": str(self._norm_to)}
+        self.set_input_norm(self._norm_to)
+        log.info("curriculum: the network reads input_norm=%s from step %d on (was %s)",
+                                         self._norm_to, step, self.input_norm_switch["from"])
 
     @property
     def eval_net(self) -> torch.nn.Module:
@@ -106,6 +148,7 @@ class CAPSModule(L.LightningModule):
         epoch_loop = self.trainer.fit_loop.epoch_loop
         if epoch_loop._batches_that_stepped != self.trainer.global_step:
             epoch_loop._batches_that_stepped = self.trainer.global_step
+        self._maybe_switch_input_norm()
         cur = self.c.get("curriculum")
         if cur is not None and cur.window_frac_start is not None:
             from capslight.training.levers import set_window_frac, window_frac_at
@@ -137,6 +180,8 @@ class CAPSModule(L.LightningModule):
 
     # A checkpoint's net.* are the EMA weights (the run's model, class docstring); train_net.* the trained ones.
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        if self.input_norm_switch is not None:
+            checkpoint[INPUT_NORM_SWITCH_KEY] = dict(self.input_norm_switch)
         if self.ema_net is None:
             return
         sd = checkpoint["state_dict"]
@@ -164,6 +209,10 @@ class CAPSModule(L.LightningModule):
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         # (load_state_dict, which Lightning calls next, puts the two sets of weights where they belong)
+        switch = checkpoint.get(INPUT_NORM_SWITCH_KEY)
+        if switch is not None:  # the run had switched its input: continue on the second one
+            self.input_norm_switch = dict(switch)
+            self.set_input_norm(str(switch["to"]))
         sd = checkpoint["state_dict"]
         if self.ema_net is None:
             if any(k.startswith("train_net.") for k in sd):

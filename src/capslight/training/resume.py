@@ -19,6 +19,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from capslight.config import TrainConfig
+from capslight.training.levers import INPUT_NORM_SWITCH_KEY
 
 log = logging.getLogger(__name__)
 
@@ -150,6 +151,11 @@ def check_resume_config(ckpt: dict[str, Any], cfg: DictConfig, path: Path) -> No
         raise ResumeConfigError(f"ckpt_path={path}: the checkpoint has no stored config (hyper_parameters['cfg']): "
                                 "not a capslight training checkpoint")
     new = OmegaConf.to_container(cfg, resolve=True)
+    switch = ckpt.get(INPUT_NORM_SWITCH_KEY)
+    to = (new.get("curriculum") or {}).get("input_norm_to")
+    if switch is not None and to is not None:
+        # the checkpoint's run had switched to curriculum.input_norm_to and stores that as its model.input_norm
+        new["model"]["input_norm"] = to
     allowed = list(cfg.resume_allow_config_change or [])
     diffs = config_differences(old, new, allowed, schema_defaults=_schema_defaults())
     if diffs:

@@ -121,6 +121,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     results["train_metrics"] = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
     results["data"] = datamodule.summary()  # the shards this run read, e.g. a pooled training set's parts
     results["nonfinite_steps"] = module.nonfinite_total
+    if module.input_norm_switch is not None:  # curriculum.input_norm_to: the step the input switched at
+        results["input_norm_switch"] = module.input_norm_switch
     best, score = None, None
     for cb in trainer.checkpoint_callbacks:
         best = getattr(cb, "best_model_path", None) or getattr(cb, "last_model_path", None) or best
