@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -120,6 +121,9 @@ def test_a_short_run_learns_and_saves_the_final_state(tmp_path, tiny_synth):
     assert ck["global_step"] == 10
     (best,) = (tmp_path / "checkpoints").glob("best-*.ckpt")
     assert res["best_checkpoint"] == str(best) and best.name in ("best-4.ckpt", "best-8.ckpt")
+    # the evaluation scored the best checkpoint (evaluation.checkpoint=best, the default) and its table says so
+    assert saved["evaluated_checkpoint"] == str(best)
+    assert f"scored: checkpoint {best.name} of step {best.stem.split('-')[1]})" in (tmp_path / "results.md").read_text()
     # the README's CAPS.from_checkpoint(".../last.ckpt") gets the final weights
     caps = CAPS.from_checkpoint(tmp_path / "checkpoints/last.ckpt", device="cpu")
     final = {k[len("net."):]: v for k, v in ck["state_dict"].items() if k.startswith("net.")}
@@ -149,6 +153,28 @@ def test_a_short_run_learns_and_saves_the_final_state(tmp_path, tiny_synth):
                              max_pairs=2, num_keypoints=128, thresholds=(1, 3, 5), progress=False)
     assert direct["methods"]["caps"]["mma"] == pytest.approx([curve["points"][-1]["caps"][f"mma@{t}"]
                                                               for t in (1, 3, 5)])
+
+
+def test_evaluation_of_the_last_checkpoint_scores_the_final_weights(tmp_path, tiny_synth):
+    """evaluation.checkpoint=last: the post-training table is the final step's network, not the best validation's
+    (equal to scoring last.ckpt directly), and results.json and the table say which was scored."""
+    from capslight.benchmarks.shards import evaluate_shards
+    from capslight.features.caps import CAPS
+    from capslight.features.caps_method import CapsMethod
+
+    res = _train(tmp_path, tiny_synth, ["trainer.max_steps=6", "trainer.val_check_interval=2", "optim.lr=1e-3",
+                                        "trainer.precision=32-true", "evaluation.checkpoint=last",
+                                        "evaluation.per_level=false", "evaluation.curve_every_n_steps=0"])
+    last = tmp_path / "checkpoints/last.ckpt"
+    assert res["evaluated_checkpoint"] == str(last) and res["best_checkpoint"] != str(last)
+    assert "scored: checkpoint last.ckpt of step 6)" in (tmp_path / "results.md").read_text()
+    direct = evaluate_shards(sorted((tiny_synth / "test").glob("*.h5")),
+                             {"caps": CapsMethod(caps=CAPS.from_checkpoint(last, device="cpu"))},
+                             max_pairs=2, num_keypoints=128, thresholds=(1, 3, 5), progress=False)
+    assert direct["methods"]["caps"]["mma"] == pytest.approx(
+        [res["evaluation"]["flat"][f"caps/mma@{t}"] for t in (1, 3, 5)])
+    with pytest.raises(ValueError, match=re.escape("evaluation.checkpoint='final' is not one of best|last")):
+        _train(tmp_path / "bad", tiny_synth, ["evaluation.checkpoint=final"])
 
 
 def test_evaluation_has_coarse_and_fine_rows_by_default(tmp_path, tiny_synth):

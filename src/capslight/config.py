@@ -301,6 +301,9 @@ class PathsConfig:
 @dataclass
 class EvalAfterTrainConfig:
     enabled: bool = True  # evaluate the best checkpoint on the test split against SIFT at the same keypoints
+    # which: best (by callbacks.checkpoint_monitor) | last (the final weights: a recipe whose length is fixed by
+    # measurement, or whose last steps are the point, e.g. a curriculum.input_norm_to switch)
+    checkpoint: str = "best"
     max_pairs: int | None = None
     num_keypoints: int = 1024
     thresholds: list[float] = field(default_factory=lambda: [1.0, 3.0, 5.0])
@@ -486,8 +489,11 @@ def _lever_errors(c: Any) -> list[str]:
             errors.append("curriculum.input_norm_to: the switch is placed by trainer.max_steps, which is "
                           f"{steps}: set it")
         elif not 0 < at < steps:
-            errors.append(f"curriculum.input_norm_switch_step={at} must be in (0, trainer.max_steps={steps})")
+            errors.append(f"curriculum.input_norm_switch_step={at} must be in (0, trainer.max_steps={steps}): "
+                          "move it inside the run, or turn the switch off (curriculum.input_norm_to=null)")
     e = c.evaluation
+    if cfg_get(e, "checkpoint", "best") not in ("best", "last"):
+        errors.append(f"evaluation.checkpoint={e.checkpoint!r} is not one of best|last")
     if e.curve_every_n_steps is not None and e.curve_every_n_steps < 0:
         errors.append(f"evaluation.curve_every_n_steps={e.curve_every_n_steps} must be >= 0 (0: off) or null")
     if e.curve_pairs < 1 or e.curve_num_keypoints < 8:

@@ -20,9 +20,10 @@ from capslight.features.classical import SiftMethod
 log = logging.getLogger(__name__)
 
 
-def _load_best_into(module, ckpt_path: str | None) -> None:
+def _load_best_into(module, ckpt_path: str | None) -> int | None:
+    """Put the network of ``ckpt_path`` into ``module`` (nothing without a file); returns its step."""
     if not ckpt_path or not Path(ckpt_path).is_file():
-        return
+        return None
     ckpt = read_checkpoint(ckpt_path)
     module.load_state_dict(ckpt["state_dict"])
     # the input the checkpoint's network was trained on (curriculum.input_norm_to may have switched it since)
@@ -30,6 +31,7 @@ def _load_best_into(module, ckpt_path: str | None) -> None:
     if norm != module.net.input_norm:
         log.info("evaluating %s with the input it was trained on: input_norm=%s", ckpt_path, norm)
         module.set_input_norm(norm)
+    return int(ckpt.get("global_step", 0))
 
 
 def _caps_methods(caps, per_level: bool) -> dict[str, Any]:
@@ -52,7 +54,9 @@ def evaluate_after_training(cfg: DictConfig, module, ckpt_path: str | None, run_
     if not shards:
         log.warning("no test shards match data.test_shards=%s: skipping the evaluation", cfg.data.test_shards)
         return {}
-    _load_best_into(module, ckpt_path)
+    step = _load_best_into(module, ckpt_path)
+    what = (f"checkpoint {Path(ckpt_path).name} of step {step}" if step is not None
+            else f"the final weights of step {int(module.global_step)}")
     net = module.net.eval()
     device = "cuda" if torch.cuda.is_available() and cfg.trainer.accelerator in ("auto", "gpu", "cuda") else "cpu"
     caps = CAPS(net.to(device), device=device)
@@ -66,7 +70,8 @@ def evaluate_after_training(cfg: DictConfig, module, ckpt_path: str | None, run_
                          for m, r in res["methods"].items()}}
     table = format_markdown(shown)
     header = (f"# {cfg.experiment_name}: CAPS ({cfg.model.backbone.name}, supervision={cfg.supervision.name}, "
-              f"ablation={cfg.ablation.name}, {int(module.global_step)} steps) vs SIFT at the same SIFT keypoints\n\n"
+              f"ablation={cfg.ablation.name}, {int(module.global_step)} steps; scored: {what}) vs SIFT at the same "
+              "SIFT keypoints\n\n"
               f"Test split: {len(shards)} shard(s) matching `{cfg.data.test_shards}`.\n\n")
     (run_dir / "results.md").write_text(header + table + "\n")
     (run_dir / "evaluation.json").write_text(json.dumps(res, indent=2, default=float))

@@ -135,6 +135,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         results["best_checkpoint_note"] = note
     last = run_dir / "checkpoints" / "last.ckpt"
     results["last_checkpoint"] = str(last) if last.is_file() else None
+    # what the post-training evaluation scores (evaluation.checkpoint); None: the weights in memory, the final ones
+    evaluated = best if cfg.evaluation.checkpoint == "best" else results["last_checkpoint"]
     curve = next((cb for cb in callbacks if type(cb).__name__ == "LearningCurve"), None)
     if curve is not None and curve.points:
         results["learning_curve"] = {"png": str(curve.out_png), "sift": curve.sift, "points": curve.points,
@@ -145,8 +147,9 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     if cfg.evaluation.enabled and trainer.is_global_zero and not cfg.trainer.fast_dev_run and signum is None:
         from capslight.training.evaluate import evaluate_after_training
 
-        ev = evaluate_after_training(cfg, module, best, run_dir)
+        ev = evaluate_after_training(cfg, module, evaluated, run_dir)
         results["evaluation"] = ev
+        results["evaluated_checkpoint"] = evaluated or "the final weights (in memory)"
         for lg in trainer.loggers:
             if type(lg).__name__ == "WandbLogger":
                 lg.log_metrics({f"test/{k}": v for k, v in ev.get("flat", {}).items()}, step=trainer.global_step)
