@@ -150,15 +150,20 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     """`make train` runs experiment=cpu_default and `make train-long` experiment=train_long: the same model, data,
     optimiser and supervision (the CPU default plus issue 10's winning levers, stride-8 coarse features and an
     EMA of the weights), the long one with more steps and a longer time budget; the levers measured worse stay
-    off. One difference, measured: the instance-normalised input wins at make train's length and not at
-    train-long's (README "make train's recipe, longer"), so train-long reads the paper's."""
+    off. One difference, measured: the instance-normalised input wins at make train's length and not from step 0
+    at train-long's (README "make train's recipe, longer"), so train-long reads the paper's and switches to the
+    instance input for its last 800 steps."""
     args, short = _make_job("train")
     assert "experiment=cpu_default" in args
     args, long = _make_job("train-long")
     assert "experiment=train_long" in args
     assert short.experiment_name == "cpu_default" and long.experiment_name == "train_long"
     assert (short.model.input_norm, long.model.input_norm) == ("instance", "imagenet")
+    assert (long.curriculum.input_norm_to, long.curriculum.input_norm_switch_step) == ("instance", 3600)
+    assert short.curriculum.input_norm_to is None
+    assert (short.evaluation.checkpoint, long.evaluation.checkpoint) == ("best", "last")
     long.model.input_norm = short.model.input_norm
+    long.curriculum.input_norm_to, long.curriculum.input_norm_switch_step = None, 0
     for key in ("model", "optim", "curriculum", "supervision", "ablation"):
         assert long[key] == short[key], key
     # make train's batch of 2 at 192x256 (it won per second of CPU on short runs, and in the long runs against the
