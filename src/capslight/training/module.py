@@ -7,10 +7,11 @@ from typing import Any
 
 import lightning as L
 import torch
+from lightning.pytorch.callbacks import Timer
 from omegaconf import DictConfig, OmegaConf
 
 from capslight.geometry import epipolar_lines, point_line_distance
-from capslight.training.levers import INPUT_NORM_SWITCH_KEY
+from capslight.training.levers import INPUT_NORM_SWITCH_KEY, input_norm_switch_due
 
 log = logging.getLogger(__name__)
 
@@ -85,10 +86,6 @@ class CAPSModule(L.LightningModule):
     def _maybe_switch_input_norm(self) -> None:
         if self._norm_to is None or self.input_norm_switch is not None:
             return
-        from lightning.pytorch.callbacks import Timer
-
-        from capslight.training.levers import input_norm_switch_due
-
         step, tr = int(self.trainer.global_step), self.trainer
         timer = next((cb for cb in tr.callbacks if isinstance(cb, Timer)), None)
         elapsed = budget = None
@@ -103,8 +100,8 @@ class CAPSModule(L.LightningModule):
             return
         self.input_norm_switch = {"step": step, "from": str(self.net.input_norm), "to": str(self._norm_to)}
         self.set_input_norm(self._norm_to)
-        log.info("curriculum: the network reads input_norm=%s from step %d on (was %s)",
-                                         self._norm_to, step, self.input_norm_switch["from"])
+        log.info("curriculum: the network reads input_norm=%s from step %d on (was %s)", self._norm_to, step,
+                 self.input_norm_switch["from"])
 
     @property
     def eval_net(self) -> torch.nn.Module:
