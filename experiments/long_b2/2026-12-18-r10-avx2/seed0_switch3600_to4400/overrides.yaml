@@ -1,0 +1,9 @@
+- experiment=cpu_default
+- data.root=data/synth
+- trainer.max_time=null
+- trainer.max_steps=4400
+- model.input_norm=imagenet
+- curriculum.input_norm_to=instance
+- curriculum.input_norm_switch_step=3600
+- ckpt_path=experiments/long_b2/r7/seed0_to3600/checkpoints/last.ckpt
+- resume_allow_config_change=[curriculum.input_norm_to,curriculum.input_norm_switch_step]

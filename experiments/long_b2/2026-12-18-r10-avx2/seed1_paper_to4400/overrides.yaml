@@ -1,0 +1,7 @@
+- experiment=cpu_default
+- data.root=data/synth
+- trainer.max_time=null
+- model.input_norm=imagenet
+- seed=1
+- trainer.max_steps=4400
+- ckpt_path=experiments/long_b2/r10/seed1_paper_to3600/checkpoints/last.ckpt

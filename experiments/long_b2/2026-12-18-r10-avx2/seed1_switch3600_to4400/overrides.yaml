@@ -1,0 +1,10 @@
+- experiment=cpu_default
+- data.root=data/synth
+- trainer.max_time=null
+- model.input_norm=imagenet
+- seed=1
+- trainer.max_steps=4400
+- ckpt_path=experiments/long_b2/r10/seed1_paper_to3600/checkpoints/last.ckpt
+- curriculum.input_norm_to=instance
+- curriculum.input_norm_switch_step=3600
+- resume_allow_config_change=[curriculum.input_norm_to,curriculum.input_norm_switch_step]
