@@ -155,7 +155,7 @@ def test_a_short_run_learns_and_saves_the_final_state(tmp_path, tiny_synth):
                                                               for t in (1, 3, 5)])
 
 
-def test_evaluation_of_the_last_checkpoint_scores_the_final_weights(tmp_path, tiny_synth):
+def test_evaluation_of_the_last_checkpoint_scores_the_final_weights(tmp_path, tiny_synth, capsys):
     """evaluation.checkpoint=last: the post-training table is the final step's network, not the best validation's
     (equal to scoring last.ckpt directly), and results.json and the table say which was scored."""
     from capslight.benchmarks.shards import evaluate_shards
@@ -168,6 +168,7 @@ def test_evaluation_of_the_last_checkpoint_scores_the_final_weights(tmp_path, ti
     last = tmp_path / "checkpoints/last.ckpt"
     assert res["evaluated_checkpoint"] == str(last) and res["best_checkpoint"] != str(last)
     assert "scored: checkpoint last.ckpt of step 6)" in (tmp_path / "results.md").read_text()
+    assert f"[capslight] scored:        {last} (evaluation.checkpoint)" in capsys.readouterr().out
     direct = evaluate_shards(sorted((tiny_synth / "test").glob("*.h5")),
                              {"caps": CapsMethod(caps=CAPS.from_checkpoint(last, device="cpu"))},
                              max_pairs=2, num_keypoints=128, thresholds=(1, 3, 5), progress=False)

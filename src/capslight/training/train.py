@@ -190,6 +190,8 @@ def _say_where(run_dir: Path, results: dict[str, Any]) -> None:
         lines.append(f"[capslight] checkpoint:    {results['best_checkpoint']}")
     if results.get("last_checkpoint"):
         lines.append(f"[capslight] final state:   {results['last_checkpoint']}")
+    if results.get("evaluated_checkpoint") and results["evaluated_checkpoint"] != results.get("best_checkpoint"):
+        lines.append(f"[capslight] scored:        {results['evaluated_checkpoint']} (evaluation.checkpoint)")
     lines.append(f"[capslight] results:       {run_dir / 'results.json'}")
     if (run_dir / "results.md").exists():
         lines.append(f"[capslight] table:         {run_dir / 'results.md'}")
