@@ -259,3 +259,18 @@ def test_the_lever_sweep_lists_each_lever_once_and_its_baseline_is_the_fidelity_
     assert len(set(jobs)) == len(jobs)
     levers, fidelity = (flat_config(_plain([f"experiment={e}"])) for e in ("levers", "fidelity"))
     assert {k for k in levers if levers[k] != fidelity.get(k)} == {"experiment_name"}
+
+
+def test_the_learning_curve_marks_the_input_switch(tmp_path):
+    """draw_learning_curve's marks: a vertical line at the switch step (the PNG changes where it is drawn)."""
+    import cv2
+
+    from capslight.training.curve import draw_learning_curve
+
+    pts = [{"step": s, "caps": {"mma@1": 0.1, "mma@3": 0.2 + s / 1e4, "mma@5": 0.3}, "fine_window_hit": 0.4}
+           for s in (0, 400, 800, 1200)]
+    sift = {"mma@1": 0.25, "mma@3": 0.3, "mma@5": 0.35}
+    draw_learning_curve(tmp_path / "plain.png", pts, sift)
+    draw_learning_curve(tmp_path / "marked.png", pts, sift, marks=[(800, "input: imagenet -> instance")])
+    plain, marked = (cv2.imread(str(tmp_path / n)) for n in ("plain.png", "marked.png"))
+    assert plain.shape == marked.shape and (plain != marked).any()

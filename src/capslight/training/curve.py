@@ -34,9 +34,10 @@ def _summary(res: dict, name: str) -> dict[str, float]:
 
 
 def draw_learning_curve(path: str | Path, points: list[dict[str, Any]], sift: dict[str, float] | None,
-                        title: str = "") -> None:
+                        title: str = "", marks: list[tuple[int, str]] | None = None) -> None:
     """``points`` (``{"step", "caps": {"mma@1", ...}, "fine_window_hit"}``) as MMA (%) against the step, SIFT's
-    values as horizontal lines, and the fine-window hit rate in a second panel; written atomically to ``path``."""
+    values as horizontal lines, ``marks`` (``(step, label)``, e.g. an input switch) as vertical lines, and the
+    fine-window hit rate in a second panel; written atomically to ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -52,6 +53,8 @@ def draw_learning_curve(path: str | Path, points: list[dict[str, Any]], sift: di
         if sift is not None:
             ax.axhline(100 * sift[key], color=line.get_color(), ls=style, lw=1, alpha=0.6,
                        label=f"SIFT MMA@{t:g}px")
+    for step, label in marks or []:
+        ax.axvline(step, color="grey", ls="-.", lw=1, label=label)
     ax.set_xlabel("step")
     ax.set_ylabel("val MMA at SIFT keypoints [%]")
     ax.set_title(title or "learning curve")
@@ -163,7 +166,9 @@ class LearningCurve(L.Callback):
             metrics["curve/fine_window_hit"] = point["fine_window_hit"]
         for lg in trainer.loggers:
             lg.log_metrics(metrics, step=point["step"])
-        draw_learning_curve(self.out_png, self.points, self.sift, self.title)
+        switch = getattr(pl_module, "input_norm_switch", None)  # curriculum.input_norm_to, once it has switched
+        marks = [(int(switch["step"]), f"input: {switch['from']} -> {switch['to']}")] if switch else None
+        draw_learning_curve(self.out_png, self.points, self.sift, self.title, marks=marks)
         self.seconds += time.perf_counter() - t0
         log.info("learning curve, step %d: CAPS MMA@3 %.1f%% (SIFT %.1f%%), %.1f s", point["step"],
                  100 * point["caps"]["mma@3"], 100 * self.sift["mma@3"], time.perf_counter() - t0)
