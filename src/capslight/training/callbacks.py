@@ -10,10 +10,20 @@ from pathlib import Path
 import lightning as L
 import numpy as np
 import torch
+from lightning.pytorch.callbacks import Timer
 
 from capslight.training.resume import BEST_BEFORE_RESUME_KEY
 
 log = logging.getLogger(__name__)
+
+
+def time_budget(trainer) -> tuple[float, float] | None:
+    """``(elapsed, budget)`` seconds of training under ``trainer.max_time`` (Lightning's Timer), None without one."""
+    timer = next((cb for cb in trainer.callbacks if isinstance(cb, Timer)), None)
+    if timer is None or timer.time_remaining() is None:
+        return None
+    elapsed = timer.time_elapsed("train")
+    return elapsed, elapsed + timer.time_remaining("train")
 
 
 class FinalCheckpoint(L.Callback):

@@ -7,10 +7,10 @@ from typing import Any
 
 import lightning as L
 import torch
-from lightning.pytorch.callbacks import Timer
 from omegaconf import DictConfig, OmegaConf
 
 from capslight.geometry import epipolar_lines, point_line_distance
+from capslight.training.callbacks import time_budget
 from capslight.training.levers import INPUT_NORM_SWITCH_KEY, input_norm_switch_due
 
 log = logging.getLogger(__name__)
@@ -87,14 +87,10 @@ class CAPSModule(L.LightningModule):
         if self._norm_to is None or self.input_norm_switch is not None:
             return
         step, tr = int(self.trainer.global_step), self.trainer
-        timer = next((cb for cb in tr.callbacks if isinstance(cb, Timer)), None)
-        elapsed = budget = None
-        if timer is not None and timer.time_remaining() is not None:
-            elapsed = timer.time_elapsed("train")
-            budget = elapsed + timer.time_remaining("train")
+        clock = time_budget(tr)
         due = input_norm_switch_due(step, int(self.c.curriculum.input_norm_switch_step),
-                                    int(self.c.trainer.max_steps), elapsed, budget)
-        if timer is not None and tr.world_size > 1:  # a clock differs per rank: rank 0 decides for all
+                                    int(self.c.trainer.max_steps), *(clock or (None, None)))
+        if clock is not None and tr.world_size > 1:  # a clock differs per rank: rank 0 decides for all
             due = bool(tr.strategy.broadcast(due, src=0))
         if not due:
             return

@@ -24,6 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from capslight.config import conf_search_path, register_configs, validate
 from capslight.training.builders import build_callbacks, build_loggers
+from capslight.training.callbacks import time_budget
 from capslight.training.precision import resolve_precision
 from capslight.training.resume import (
     best_before_resume,
@@ -167,11 +168,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
 def _timer_ran_out(trainer: Any) -> bool:
     """True when Lightning's Timer (``trainer.max_time``) stopped the fit."""
-    from lightning.pytorch.callbacks import Timer
-
-    timer = next((cb for cb in trainer.callbacks if isinstance(cb, Timer)), None)
-    left = timer.time_remaining() if timer is not None else None
-    return left is not None and left <= 0
+    clock = time_budget(trainer)
+    return clock is not None and clock[0] >= clock[1]
 
 
 def _say_where(run_dir: Path, results: dict[str, Any]) -> None:
