@@ -71,12 +71,15 @@ ablate: setup data ## Hydra multirun over ablation x supervision on the embedded
 # keypoints, mutual NN): HPatches-layout MMA (homography/), relative pose AUC (both Strecha scenes of pose/).
 REAL   ?= ../shared/data
 CKPT   ?=
-EVAL_REAL_ARGS = benchmark.resize=640 benchmark.max_keypoints=1024 'methods=[caps,sift]' ckpt=$(CKPT)
-eval-real: setup ## CAPS vs SIFT on ../shared/data: make eval-real CKPT=run/checkpoints/last.ckpt [OUT=dir] [REAL=dir]
+# FRAMES=1: CAPS with the test-time frame search (not the paper's; README "Rotation and zoom at test time").
+FRAME_ARGS = 'method.frame_rotations_deg=[0,45,-45,90,-90]' 'method.frame_scales=[1,1.41,2,0.71,0.5]'
+EVAL_REAL_ARGS = benchmark.resize=640 benchmark.max_keypoints=1024 'methods=[caps,sift]' ckpt=$(CKPT) \
+  $(if $(FRAMES),$(FRAME_ARGS)) $(ARGS)
+eval-real: setup ## CAPS vs SIFT on ../shared/data: make eval-real CKPT=run/checkpoints/last.ckpt [FRAMES=1] [OUT=dir] [REAL=dir]
 	@test -n "$(CKPT)" || { echo "error: eval-real needs CKPT=path/to/a/capslight/checkpoint.ckpt"; exit 2; }
 	@test -f "$(CKPT)" || { echo "error: CKPT=$(CKPT) is not a file"; exit 2; }
 	@test -d "$(REAL)/homography" -a -d "$(REAL)/pose" || { echo "error: $(REAL)/homography or $(REAL)/pose not found (REAL=...)"; exit 2; }
-	$(eval OUT ?= $(abspath $(dir $(CKPT))..)/eval_real)
+	$(eval OUT ?= $(abspath $(dir $(CKPT))..)/eval_real$(if $(FRAMES),_frames))
 	$(VENV)/bin/capslight-eval benchmark=hpatches benchmark.root=$(REAL)/homography $(EVAL_REAL_ARGS) \
 	  output_dir=$(OUT)/hpatches
 	for scene in strecha_fountain_p11 strecha_herz_jesus_p8; do \

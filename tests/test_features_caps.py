@@ -456,3 +456,98 @@ def test_caps_resize_maps_keypoints_back_by_hand(tiny_net):
     np.testing.assert_allclose(got["descriptors"], native.extract(small, keypoints=mapped)["descriptors"], atol=1e-5)
     with pytest.raises(ValueError, match="resize=0"):
         CAPS(tiny_net, device="cpu", resize=0)
+
+
+def test_the_frame_search_matches_a_quarter_turned_image_at_its_frame(tiny_net):
+    from capslight.features.frames import FRAME_DESCRIPTORS, match_best_frame
+    from capslight.features.matchers import NNMatcher, match_features
+
+    img = _texture(120, 160, seed=3)
+    turned = np.ascontiguousarray(np.rot90(img))  # a quarter turn counter-clockwise on screen, 160 x 120
+    caps = CapsMethod(caps=CAPS(tiny_net, device="cpu"), max_keypoints=200, frame_rotations_deg=[0, 90, -90],
+                      frame_scales=[1])
+    assert caps.frames.tolist() == [[0, 1], [90, 1], [-90, 1]] and "frames" in caps.config()
+    f0, f1 = caps.extract(img), caps.extract(turned)
+    fd = f1[FRAME_DESCRIPTORS]
+    assert fd.dtype == np.float16 and fd.shape == (len(f1["keypoints"]), 3, f1["descriptors"].shape[1])
+    np.testing.assert_allclose(fd[:, 0].astype(np.float32), f1["descriptors"], atol=1e-3)
+    # turning the turned image back (-90) is the frame that matches: its descriptors are the original image's;
+    # turning the original by +90 is the same relative frame from image 0's side
+    _, at, counts = match_best_frame(f0["descriptors"], f1["descriptors"], NNMatcher()._match,
+                                     frames1=fd)
+    assert at == (0, 2) and counts[2] == counts.max(), counts
+    _, at_back, _ = match_best_frame(f1["descriptors"], f0["descriptors"], NNMatcher()._match,
+                                     frames0=fd)
+    assert at_back == (2, 0)
+    _, at_both, counts = match_best_frame(f0["descriptors"], f1["descriptors"], NNMatcher()._match,
+                                          frames0=f0[FRAME_DESCRIPTORS], frames1=fd)
+    assert at_both in ((0, 2), (1, 0)) and len(counts) == 5
+    m = match_features(f0, f1)  # the matcher runs the search when image 1 has frames
+    plain = match_features(*({k: v for k, v in f.items() if k != FRAME_DESCRIPTORS} for f in (f0, f1)))
+    # the matches index the unwarped keypoints: image pixel (x, y) is pixel (y, 159 - x) of the turned image
+    p0, p1 = f0["keypoints"][m.indices[:, 0]], f1["keypoints"][m.indices[:, 1]]
+    ok = np.linalg.norm(np.c_[p0[:, 1], 159 - p0[:, 0]] - p1, axis=1) <= 1.0
+    q0, q1 = f0["keypoints"][plain.indices[:, 0]], f1["keypoints"][plain.indices[:, 1]]
+    ok_plain = np.linalg.norm(np.c_[q0[:, 1], 159 - q0[:, 0]] - q1, axis=1) <= 1.0
+    assert len(m) == counts.max() and ok.mean() > 0.8 and ok.sum() > 2 * ok_plain.sum(), (ok.mean(), ok_plain.mean())
+    np.testing.assert_array_equal(match_pair(f0, f1)["matches"], m.indices)  # the public API searches too
+    with pytest.raises(ValueError, match="frame search"):
+        caps.level("fine")
+    # one frame is no search: the features stay the paper's
+    assert CapsMethod(caps=CAPS(tiny_net, device="cpu"), frame_rotations_deg=[0], frame_scales=[1]).frames is None
+
+
+def test_cli_frame_search_runs_gets_its_own_cache_and_names_bad_values(tiny_hpatches, tiny_net, tmp_path):
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    from capslight.benchmarks.cli import CONF_DIR, run_eval
+
+    ckpt = {"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
+            "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}
+    torch.save(ckpt, tmp_path / "m.ckpt")
+    base = [f"benchmark.root={tiny_hpatches}", "method=caps", f"ckpt={tmp_path / 'm.ckpt'}",
+            f"cache.dir={tmp_path / 'cache'}", "progress=false", "plots=false", "method.max_keypoints=100"]
+    results = {}
+    for name, extra in (("plain", []), ("frames", ["method.frame_rotations_deg=[0,90]", "method.frame_scales=[1,2]"])):
+        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+            cfg = compose("eval", overrides=base + extra)
+        with open_dict(cfg):
+            cfg.output_dir = str(tmp_path / name)
+        results[name] = run_eval(cfg)["caps"]
+    assert len(list((tmp_path / "cache" / "hpatches").glob("caps-*"))) == 2  # the frames are part of the key
+    assert json.loads((tmp_path / "frames" / "results.json").read_text())["config"]["method"]["frame_scales"] == [1, 2]
+    assert results["frames"]["num_pairs"] == results["plain"]["num_pairs"]
+    assert "caps: test-time frame search over 4 frames" in (tmp_path / "frames" / "results.md").read_text()
+    assert "frame search" not in (tmp_path / "plain" / "results.md").read_text()
+    for extra, culprit in ((["method.frame_scales=[0]"], r"method.frame_scales=\[0(\.0)?\]"),
+                           (["method.frame_rotations_deg=[0,90]", "matcher=lightglue"], "matcher=lightglue")):
+        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+            bad = compose("eval", overrides=base + extra)
+        with pytest.raises(ValueError, match=culprit):
+            run_eval(bad)
+
+
+def test_the_shards_benchmark_searches_frames_and_pck_refuses_them(tiny_synth, tiny_hpatches, tiny_net, tmp_path,
+                                                                     monkeypatch):
+    from hydra import compose, initialize_config_dir
+
+    import capslight.benchmarks.shards as shards_mod
+    from capslight.benchmarks.cli import CONF_DIR, run_eval
+    from capslight.benchmarks.shards import evaluate_shards
+
+    shards = sorted((tiny_synth / "test").glob("*.h5"))
+    plain = CapsMethod(caps=CAPS(tiny_net, device="cpu"))
+    framed = CapsMethod(caps=CAPS(tiny_net, device="cpu"), frame_rotations_deg=[0, 90], frame_scales=[1, 0.5])
+    searched = []
+    real = shards_mod.match_best_frame
+    monkeypatch.setattr(shards_mod, "match_best_frame", lambda *a: searched.append(a[3].shape) or real(*a))
+    res = evaluate_shards(shards, {"plain": plain, "framed": framed}, max_pairs=2, num_keypoints=128, progress=False)
+    # each pair was searched over its four frames per image; the identity is a candidate, so never fewer matches
+    assert len(searched) == 2 and all(s[1] == 4 for s in searched)
+    assert res["methods"]["framed"]["num_matches"] >= res["methods"]["plain"]["num_matches"]
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        bad = compose("eval", overrides=["benchmark=pck", f"benchmark.root={tiny_hpatches}", "method=caps",
+                                         f"ckpt={tmp_path / 'x.ckpt'}", "method.frame_rotations_deg=[0,90]"])
+    with pytest.raises(ValueError, match="benchmark=pck"):
+        run_eval(bad)

@@ -36,7 +36,9 @@ def build_methods(cfg) -> dict:
     m = cfg.method
     shared = {"max_keypoints": cfg.benchmark.max_keypoints or m.max_keypoints, "ckpt": cfg.ckpt, "device": m.device,
               "superpoint_weights": m.superpoint_weights, "levels": list(m.levels) if m.levels else None,
-              "resize": cfg.benchmark.resize, "detector": m.detector, "coarse_weight": m.coarse_weight}
+              "resize": cfg.benchmark.resize, "detector": m.detector, "coarse_weight": m.coarse_weight,
+              "frame_rotations_deg": _list_or_none(m.get("frame_rotations_deg")),
+              "frame_scales": _list_or_none(m.get("frame_scales"))}
     out = {}
     for name in list(cfg.methods or [m.name]):
         known = {f.name for f in fields(method_class(name).Config)}
@@ -45,6 +47,10 @@ def build_methods(cfg) -> dict:
             opts.pop("detector", None)
         out[name] = build_method(name, **opts)
     return out
+
+
+def _list_or_none(x):
+    return None if x is None else [float(v) for v in x]
 
 
 def _jsonable(x):
@@ -82,7 +88,10 @@ def run_eval(cfg: DictConfig) -> dict:
     table = bench.table(results)
     ransac = f"; ransac={bcfg.ransac} @ {bcfg.ransac_threshold_px} px" if hasattr(bcfg, "ransac") else ""
     mk = ", ".join(f"{k}={v}" for k, v in ctx.match_kwargs.items() if k != "name")
-    header = f"# {bcfg.name} on {bcfg.root}\n\nmatcher: {cfg.matcher.name}, {mk}{ransac}\n\n"
+    frames = [f"{n}: test-time frame search over {len(m.frames)} frames (rotation deg, scale) {m.frames.tolist()}, "
+              f"not the paper's protocol" for n, m in methods.items() if getattr(m, "frames", None) is not None]
+    header = (f"# {bcfg.name} on {bcfg.root}\n\nmatcher: {cfg.matcher.name}, {mk}{ransac}\n\n"
+              + "".join(f"{line}\n\n" for line in frames))
     (out_dir / "results.md").write_text(header + table)
     payload = {"config": OmegaConf.to_container(cfg, resolve=True), "results": results}
     (out_dir / "results.json").write_text(json.dumps(_jsonable(payload), indent=1))

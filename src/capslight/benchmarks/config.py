@@ -29,6 +29,11 @@ class MethodConfig:
     # caps: the coarse level's weight in the coarse || fine descriptor (null: the checkpoint's
     # model.descriptor_coarse_weight; 1 is the paper's concatenation)
     coarse_weight: float | None = None
+    # caps: the test-time frame search (capslight.features.frames, not the paper's): each image is also described
+    # rotated by each angle and scaled by each factor, and a pair is matched at the frames with the most matches;
+    # null / null: off
+    frame_rotations_deg: list[float] | None = None
+    frame_scales: list[float] | None = None
     max_keypoints: int = 2048
     ratio: float | None = None  # ratio test (null: mutual NN only, the paper's protocols)
     max_distance: float | None = None
@@ -101,6 +106,20 @@ def validate(cfg) -> None:
             check_coarse_weight("method.coarse_weight", m.coarse_weight)
         except ValueError as e:
             errors.append(str(e))
+    if m.get("frame_rotations_deg") is not None or m.get("frame_scales") is not None:
+        from capslight.features.frames import frame_grid
+
+        try:
+            frame_grid(m.frame_rotations_deg or [0.0], m.frame_scales or [1.0])
+        except ValueError as e:
+            errors.append(str(e))
+        if b.name == "pck":  # dense descriptors at grid points: no pair of keypoint sets to search frames for
+            errors.append("method.frame_rotations_deg / method.frame_scales do not apply to benchmark=pck (dense "
+                          "matching); use hpatches, homography, pose, sfm or shards")
+        matcher = None if OmegaConf.is_missing(cfg, "matcher") else cfg.matcher.name
+        if matcher not in (None, "mnn", "ratio"):
+            errors.append(f"method.frame_rotations_deg / method.frame_scales need matcher=mnn or ratio (the search "
+                          f"matches each frame by nearest neighbours), not matcher={matcher}")
     if m.detector == "superpoint" and not m.superpoint_weights:
         errors.append("method.detector=superpoint needs method.superpoint_weights=<path to a SuperPoint state dict>")
     if "ransac" in b and b.ransac not in RANSAC_BACKENDS:

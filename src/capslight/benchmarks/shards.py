@@ -26,6 +26,7 @@ from capslight.benchmarks.datasets import shard_paths
 from capslight.benchmarks.estimators import estimate_relative_pose
 from capslight.benchmarks.metrics import pose_auc, pose_errors, warp_with_depth
 from capslight.data.shards import ShardReader
+from capslight.features.frames import match_best_frame
 from capslight.features.matching import mutual_nn_match
 from capslight.features.methods import Method
 from capslight.geometry import relative_pose
@@ -83,7 +84,13 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
                 if d0.shape[0] != len(k0) or d1.shape[0] != len(k1):
                     raise ValueError(f"method {name!r} returned {d0.shape[0]}/{d1.shape[0]} descriptors for "
                                      f"{len(k0)}/{len(k1)} keypoints")
-                m = mutual_nn_match(d0, d1).indices
+                describe_frames = getattr(method, "describe_frames", None)  # caps with the test-time frame search
+                fd0, fd1 = ((describe_frames(im0, k0, d0), describe_frames(im1, k1, d1)) if describe_frames
+                            else (None, None))
+                if fd0 is not None:
+                    m = match_best_frame(d0, d1, mutual_nn_match, fd0, fd1)[0].indices
+                else:
+                    m = mutual_nn_match(d0, d1).indices
                 ok = valid[m[:, 0]]
                 err = np.linalg.norm(gt1[m[ok, 0]] - k1[m[ok, 1]], axis=1)
                 a = acc[name]

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from capslight.descriptor_layout import check_coarse_weight, descriptor_levels
+from capslight.features.frames import FRAME_DESCRIPTORS, match_best_frame
 from capslight.features.matching import Matches, mutual_nn_match
 from capslight.image import normalize, resize_longer_side, scale_points, to_tensor
 from capslight.keypoints import DETECTORS, detect_keypoints, grid_points
@@ -223,12 +224,19 @@ class CAPS:
 
 
 def match_pair(feats0: dict, feats1: dict, **match_kwargs) -> dict[str, np.ndarray]:
-    """Mutual-NN match two ``extract`` outputs. Returns ``matches (M, 2)``, ``mkpts0``, ``mkpts1`` ``(M, 2)``,
-    ``distances (M,)``; ``match_kwargs`` go to :func:`~capslight.features.matching.mutual_nn_match`."""
+    """Mutual-NN match two ``extract`` outputs (with ``frame_descriptors``, from a ``CapsMethod`` with the frame
+    search on: at the frames with the most matches, :func:`~capslight.features.frames.match_best_frame`).
+    Returns ``matches (M, 2)``, ``mkpts0``, ``mkpts1`` ``(M, 2)``, ``distances (M,)``; ``match_kwargs`` go to
+    :func:`~capslight.features.matching.mutual_nn_match`."""
     for name, f in (("feats0", feats0), ("feats1", feats1)):
         if not isinstance(f, dict) or "descriptors" not in f or "keypoints" not in f:
             raise ValueError(f"{name} must be a dict with 'keypoints' and 'descriptors' (CAPS.extract output)")
-    m: Matches = mutual_nn_match(feats0["descriptors"], feats1["descriptors"], **match_kwargs)
+    if FRAME_DESCRIPTORS in feats0 or FRAME_DESCRIPTORS in feats1:  # CapsMethod's test-time frame search
+        m: Matches = match_best_frame(feats0["descriptors"], feats1["descriptors"],
+                                      lambda d0, d1: mutual_nn_match(d0, d1, **match_kwargs),
+                                      feats0.get(FRAME_DESCRIPTORS), feats1.get(FRAME_DESCRIPTORS))[0]
+    else:
+        m = mutual_nn_match(feats0["descriptors"], feats1["descriptors"], **match_kwargs)
     k0, k1 = np.asarray(feats0["keypoints"]), np.asarray(feats1["keypoints"])
     return {"matches": m.indices, "mkpts0": k0[m.indices[:, 0]], "mkpts1": k1[m.indices[:, 1]],
             "distances": m.distances}

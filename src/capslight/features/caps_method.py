@@ -9,7 +9,9 @@ from typing import Any
 import numpy as np
 
 from capslight.descriptor_layout import DESCRIPTOR_LEVELS, check_coarse_weight, descriptor_levels, level_scales
+from capslight.features.frames import FRAME_DESCRIPTORS, frame_grid, similarity_warp, warp_points
 from capslight.features.methods import FeatureMethod, MethodConfig, file_fingerprint, register_method
+from capslight.image import resize_longer_side, scale_points
 
 __all__ = ["CapsConfig", "CapsMethod"]
 
@@ -22,6 +24,11 @@ class CapsConfig(MethodConfig):
     levels: list[str] | None = None
     # the coarse level's weight in the coarse || fine descriptor; None: the checkpoint's model.descriptor_coarse_weight
     coarse_weight: float | None = None
+    # test-time frame search (capslight.features.frames; not the paper's): each image is also described rotated by
+    # each angle (degrees) and scaled by each factor, and a pair is matched at the frames that match best.
+    # None / None: off (one description per image, the paper's protocol)
+    frame_rotations_deg: list[float] | None = None
+    frame_scales: list[float] | None = None
 
 
 @register_method("caps")
@@ -47,6 +54,11 @@ class CapsMethod(FeatureMethod):
         if cfg.coarse_weight is not None:  # this method's choice, without changing a CAPS shared with others
             caps = caps.with_coarse_weight(cfg.coarse_weight, key="method.coarse_weight")
         self.caps = caps
+        # (F, 2) frames of the search (identity first), None when off
+        self.frames = None
+        if cfg.frame_rotations_deg is not None or cfg.frame_scales is not None:
+            grid = frame_grid(cfg.frame_rotations_deg or [0.0], cfg.frame_scales or [1.0])
+            self.frames = grid if len(grid) > 1 else None
         # (image, keypoints, descriptors) of the last two describe calls. The shards benchmark hands every method the
         # same image and keypoint arrays, image 0 then image 1 of a pair, and the level views repeat both calls:
         # remembering two calls (holding the arrays keeps their identities from being reused) lets the level views
@@ -57,11 +69,37 @@ class CapsMethod(FeatureMethod):
         for im, pts, desc in self._recent:
             if im is image and pts is xy:
                 return desc
-        # the default passes levels=None: both levels, or the fine one alone for a net without the coarse level
-        levels = None if self.levels == DESCRIPTOR_LEVELS else self.levels
-        desc = self.caps.extract(image, keypoints=np.asarray(xy, np.float32), levels=levels)["descriptors"]
+        desc = self._net_describe(image, xy)
         self._recent.append((image, xy, desc))
         return desc
+
+    def _net_describe(self, image, xy):
+        # the default passes levels=None: both levels, or the fine one alone for a net without the coarse level
+        levels = None if self.levels == DESCRIPTOR_LEVELS else self.levels
+        return self.caps.extract(image, keypoints=np.asarray(xy, np.float32), levels=levels)["descriptors"]
+
+    def extract(self, image):
+        """The features dict; with the frame search on also ``frame_descriptors`` (:meth:`describe_frames`)."""
+        feats = super().extract(image)
+        if self.frames is not None:
+            feats[FRAME_DESCRIPTORS] = self.describe_frames(image, feats["keypoints"], feats["descriptors"])
+        return feats
+
+    def describe_frames(self, image, keypoints, descriptors=None) -> np.ndarray | None:
+        """``(N, F, D)`` float16 descriptors of ``keypoints (N, 2)`` under the frame search's ``self.frames``: frame 0
+        the image as it is (``descriptors (N, D)`` when given, else described here), frame f the image warped by
+        ``self.frames[f]`` (rotation, scale) at the warped keypoints; None when the search is off."""
+        if self.frames is None:
+            return None
+        im, s = resize_longer_side(image, self.cfg.resize)
+        xy = scale_points(np.asarray(keypoints, np.float32), s)  # the frame the network describes in
+        desc = self.describe(image, keypoints) if descriptors is None else np.asarray(descriptors)
+        out = np.empty((len(xy), len(self.frames), desc.shape[1]), np.float16)
+        out[:, 0] = desc
+        for f, (angle, scale) in enumerate(self.frames[1:], start=1):
+            warped, m = similarity_warp(im, angle, scale)
+            out[:, f] = self._net_describe(warped, warp_points(xy, m))
+        return out
 
     def describe(self, image, keypoints):
         if self.cfg.resize is None:  # keep the caller's arrays (the identities the memo keys on)
@@ -82,6 +120,7 @@ class CapsMethod(FeatureMethod):
                 **({"levels": list(self.levels)} if self.levels != DESCRIPTOR_LEVELS else {}),
                 # the checkpoint's own weight is in its fingerprint; an override enters the key
                 **({"coarse_weight": self.cfg.coarse_weight} if self.cfg.coarse_weight is not None else {}),
+                **({"frames": self.frames.tolist()} if self.frames is not None else {}),
                 **self._sp_config()}
 
 
@@ -99,6 +138,9 @@ class _CapsView(FeatureMethod):
     def __init__(self, parent: CapsMethod, suffix: str, keep: slice, factors: np.ndarray, key: dict[str, Any]):
         if parent.levels != DESCRIPTOR_LEVELS:
             raise ValueError(f"level views need the coarse || fine descriptor; the method has {parent.levels}")
+        if parent.frames is not None:  # a view would match its slice at one frame only, silently
+            raise ValueError("level and weight views of method caps do not support the frame search "
+                             "(frame_rotations_deg / frame_scales); evaluate the method itself")
         super().__init__(parent.cfg)
         self.parent, self.suffix = parent, suffix
         self.name = f"{parent.name}[{suffix}]"

@@ -15,6 +15,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from capslight.features.frames import FRAME_DESCRIPTORS, match_best_frame
 from capslight.features.matching import Matches, mutual_nn_match
 
 __all__ = [
@@ -92,8 +93,13 @@ class NNMatcher:
             raise ValueError(f"matcher.ratio={self.ratio} must be in (0, 1]")
 
     def __call__(self, feats0: dict, feats1: dict) -> Matches:
-        return mutual_nn_match(feats0["descriptors"], feats1["descriptors"], mutual=self.mutual, ratio=self.ratio,
-                               max_distance=self.max_distance)
+        if FRAME_DESCRIPTORS in feats0 or FRAME_DESCRIPTORS in feats1:  # the test-time frame search
+            return match_best_frame(feats0["descriptors"], feats1["descriptors"], self._match,
+                                    feats0.get(FRAME_DESCRIPTORS), feats1.get(FRAME_DESCRIPTORS))[0]
+        return self._match(feats0["descriptors"], feats1["descriptors"])
+
+    def _match(self, desc0, desc1) -> Matches:
+        return mutual_nn_match(desc0, desc1, mutual=self.mutual, ratio=self.ratio, max_distance=self.max_distance)
 
     def config(self) -> dict[str, Any]:
         return asdict(self)
@@ -127,6 +133,8 @@ class LightGlueMatcher:
         from capslight.features.learned import lightglue_match
 
         for i, f in enumerate((feats0, feats1)):
+            if FRAME_DESCRIPTORS in f:
+                raise ValueError(f"LightGlue cannot match over the frame search's frames (image {i}); use matcher=mnn")
             d = np.asarray(f["descriptors"])
             if d.dtype == np.uint8:
                 raise ValueError(f"LightGlue ({self.features}) cannot match binary descriptors (image {i})")
