@@ -6,7 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from capslight.features.frames import frame_grid, match_best_frame, similarity_matrix, similarity_warp, warp_points
+from capslight.features.frames import (
+    SELECT_RATIO,
+    frame_grid,
+    match_best_frame,
+    similarity_matrix,
+    similarity_warp,
+    warp_points,
+)
 from capslight.features.matching import mutual_nn_match
 
 
@@ -67,7 +74,7 @@ def test_the_frame_with_the_most_matches_wins_on_either_side_and_indexes_the_unw
     frames1[:, 0] = d1
     frames1[:, 2] = d0[perm]  # frame 2 of image 1 holds image 0's descriptors, shuffled
     m, at, counts = match_best_frame(d0, d1, mutual_nn_match, frames1=frames1)
-    assert at == (0, 2) and counts[2] == 40 and counts.argmax() == 2 and len(counts) == 3
+    assert at == (0, 2) and counts[2] == 40 and counts.argmax() == 2 and len(counts) == 3  # 40 exact: ratio 0
     np.testing.assert_array_equal(perm[m.indices[:, 1]], m.indices[:, 0])
     # the same frame on image 0's side: frame 1 of image 0 holds image 1's descriptors
     frames0 = _unit(rng.normal(size=(50, 2, 16)))
@@ -76,9 +83,11 @@ def test_the_frame_with_the_most_matches_wins_on_either_side_and_indexes_the_unw
     m, at, counts = match_best_frame(d0, d1, mutual_nn_match, frames0=frames0, frames1=frames1[:, :2])
     assert at == (1, 0) and counts.tolist()[-1] == 40 and len(counts) == 3
     np.testing.assert_array_equal(perm[m.indices[:, 1]], m.indices[:, 0])
-    # a loop over the candidates gives the same counts (batch against loop)
-    loop = [len(mutual_nn_match(d0, frames1[:, k])) for k in range(2)] + [len(mutual_nn_match(frames0[:, 1], d1))]
-    assert counts.tolist() == loop
+    # a loop over the candidates gives the same scores (batch against loop): the matches passing the ratio test
+    def score(a, b):
+        return int((mutual_nn_match(a, b).ratios < SELECT_RATIO).sum())
+
+    assert counts.tolist() == [score(d0, frames1[:, k]) for k in range(2)] + [score(frames0[:, 1], d1)]
     # ties go to the earlier candidate: the two images as they are first
     m, at, _ = match_best_frame(d0, d0, mutual_nn_match, frames1=np.stack([d0, d0], 1).astype(np.float16))
     assert at == (0, 0) and len(m) == 50
@@ -86,3 +95,19 @@ def test_the_frame_with_the_most_matches_wins_on_either_side_and_indexes_the_unw
         match_best_frame(d0, d1, mutual_nn_match, frames1=frames1[:, 0])
     with pytest.raises(ValueError, match="frames0"):
         match_best_frame(d0, d1, mutual_nn_match, frames0=frames1)
+
+
+def test_a_candidate_scores_its_distinctive_matches_not_its_mutual_ones():
+    # frame 1 has more mutual matches, all ambiguous (two near-equal neighbours each); frame 2 fewer, distinct ones
+    rng = np.random.default_rng(2)
+    d0 = _unit(rng.normal(size=(30, 32)))
+    near = _unit(d0 + 0.05 * rng.normal(size=d0.shape))
+    ambiguous = np.concatenate([near, _unit(d0 + 0.05 * rng.normal(size=d0.shape))])  # 60 rows: two per query
+    distinct = np.concatenate([near[:20], _unit(rng.normal(size=(40, 32)))])
+    frames1 = np.stack([_unit(rng.normal(size=(60, 32))), ambiguous, distinct], axis=1)
+    m, at, scores = match_best_frame(d0, frames1[:, 0], mutual_nn_match, frames1=frames1)
+    assert len(mutual_nn_match(d0, ambiguous)) > len(mutual_nn_match(d0, distinct))
+    assert at == (0, 2) and scores[2] >= 20 > scores[1], scores  # the 20 near copies, maybe a chance one
+    # the winner returns all its mutual matches, not only the distinctive ones
+    assert len(m) == len(mutual_nn_match(d0, distinct))
+

@@ -30,8 +30,8 @@ class MethodConfig:
     # model.descriptor_coarse_weight; 1 is the paper's concatenation)
     coarse_weight: float | None = None
     # caps: the test-time frame search (capslight.features.frames, not the paper's): each image is also described
-    # rotated by each angle and scaled by each factor, and a pair is matched at the frames with the most matches;
-    # null / null: off
+    # rotated by each angle and scaled by each factor, and a pair is matched at the frames with the most
+    # distinctive matches; null / null: off
     frame_rotations_deg: list[float] | None = None
     frame_scales: list[float] | None = None
     max_keypoints: int = 2048

@@ -225,7 +225,7 @@ class CAPS:
 
 def match_pair(feats0: dict, feats1: dict, **match_kwargs) -> dict[str, np.ndarray]:
     """Mutual-NN match two ``extract`` outputs (with ``frame_descriptors``, from a ``CapsMethod`` with the frame
-    search on: at the frames with the most matches, :func:`~capslight.features.frames.match_best_frame`).
+    search on: at the frames with the most distinctive matches, :func:`~capslight.features.frames.match_best_frame`).
     Returns ``matches (M, 2)``, ``mkpts0``, ``mkpts1`` ``(M, 2)``, ``distances (M,)``; ``match_kwargs`` go to
     :func:`~capslight.features.matching.mutual_nn_match`."""
     for name, f in (("feats0", feats0), ("feats1", feats1)):

@@ -7,8 +7,13 @@ upright photographs) is neither rotation- nor scale-invariant, so a pair rotated
 search asks nothing of the network: each image is also warped by every similarity of the grid (rotation about the
 image centre, then a uniform scale, onto a canvas that holds all of it), its keypoints are mapped by the same warp
 and described there; a pair is matched with image 0 as it is against every frame of image 1 and with every frame
-of image 0 against image 1 as it is, and the candidate with the most matches wins (ties: the earlier, the two
-images as they are first). Its matches index the unwarped keypoints, so every benchmark scores them as usual.
+of image 0 against image 1 as it is, and the candidate with the most distinctive matches wins (ties: the earlier,
+the two images as they are first): the mutual matches that also pass Lowe's ratio test at :data:`SELECT_RATIO`.
+A wrong frame still gives about as many mutual nearest neighbours as the
+right one on an upright pair, but few of them stand out from the second-nearest descriptor (the plain match
+count picked wrong frames on upright synth pairs and lost MMA there; README "Rotation and zoom at test time"). The
+winner's matches are all its mutual matches (the protocols' mutual NN, not filtered by the ratio), indexing the
+unwarped keypoints, so every benchmark scores them as usual.
 
 Pixel convention (``capslight.image``): the origin is the centre of the top-left pixel, so an image of width ``w``
 has its centre at ``x = (w - 1) / 2``; OpenCV's ``warpAffine`` maps pixel centres to pixel centres in the same
@@ -25,12 +30,16 @@ import numpy as np
 
 from capslight.features.matching import Matches
 
-__all__ = ["frame_grid", "similarity_warp", "warp_points", "match_best_frame", "FRAME_DESCRIPTORS"]
+__all__ = ["frame_grid", "similarity_matrix", "similarity_warp", "warp_points", "match_best_frame",
+           "FRAME_DESCRIPTORS", "SELECT_RATIO"]
 
 # The features-dict key of the frame descriptors, ``(N, F, D)`` float16: keypoint-major, so that code which subsets
 # the per-keypoint rows of a features dict (first dimension N) keeps them aligned; float16 because F copies of an
 # image's descriptors are F times the cache space (unit-norm descriptors lose ~1e-3 of a distance).
 FRAME_DESCRIPTORS = "frame_descriptors"
+# A candidate's score: its mutual matches with a first-to-second nearest-neighbour distance ratio below this
+# (Lowe's 0.8).
+SELECT_RATIO = 0.8
 
 
 def frame_grid(rotations_deg: Sequence[float], scales: Sequence[float], key: str = "method") -> np.ndarray:
@@ -90,15 +99,16 @@ def warp_points(xy: np.ndarray, m: np.ndarray) -> np.ndarray:
 def match_best_frame(desc0: np.ndarray, desc1: np.ndarray, match: Callable[[np.ndarray, np.ndarray], Matches],
                      frames0: np.ndarray | None = None, frames1: np.ndarray | None = None
                      ) -> tuple[Matches, tuple[int, int], np.ndarray]:
-    """Match a pair at the frames that give the most matches (the first of equals).
+    """Match a pair at the frames that give the most distinctive matches (the first of equals).
 
     The candidates: image 0 as it is (``desc0 (N0, D)``) against every frame of image 1 (``frames1 (N1, F1, D)``,
     frame 0 matched at the full precision of ``desc1 (N1, D)``), then every other frame of image 0 (``frames0
     (N0, F0, D)``) against image 1 as it is. Warping either side covers the relative rotation and scale, so a grid
     of shrinking scales alone (cheaper to describe) serves zoom in both directions. ``match(d0, d1) -> Matches``.
 
-    Returns the winning matches (indices into the unwarped keypoints), its ``(frame of image 0, frame of image 1)``
-    and the match count of every candidate in the order above ``(F1 + F0 - 1,)``.
+    A candidate's score is the number of its matches with ``ratios`` below :data:`SELECT_RATIO`. Returns the
+    winning matches (all of them, indices into the unwarped keypoints), its ``(frame of image 0, frame of image
+    1)`` and the score of every candidate in the order above ``(F1 + F0 - 1,)``.
     """
     d0, d1 = np.asarray(desc0, np.float32), np.asarray(desc1, np.float32)
     for name, fr, d in (("frames0", frames0, d0), ("frames1", frames1, d1)):
@@ -112,10 +122,10 @@ def match_best_frame(desc0: np.ndarray, desc1: np.ndarray, match: Callable[[np.n
     def side(desc, frames, f):
         return desc if f == 0 else np.ascontiguousarray(frames[:, f], np.float32)
 
-    best, best_at, counts = None, (0, 0), np.zeros(len(candidates), np.int64)
+    best, best_i, scores = None, 0, np.zeros(len(candidates), np.int64)
     for i, (f0, f1) in enumerate(candidates):
         m = match(side(d0, frames0, f0), side(d1, frames1, f1))
-        counts[i] = len(m)
-        if best is None or len(m) > len(best):
-            best, best_at = m, (f0, f1)
-    return best, best_at, counts
+        scores[i] = int((np.asarray(m.ratios) < SELECT_RATIO).sum())
+        if best is None or scores[i] > scores[best_i]:
+            best, best_i = m, i
+    return best, candidates[best_i], scores
