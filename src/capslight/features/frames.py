@@ -80,13 +80,11 @@ def similarity_matrix(hw: tuple[int, int], angle_deg: float, scale: float) -> tu
 
 
 def similarity_warp(image: np.ndarray, angle_deg: float, scale: float) -> tuple[np.ndarray, np.ndarray]:
-    """``image (H, W, 3)`` warped by :func:`similarity_matrix` (bilinear; the canvas outside it black); returns the
-    warped image and its ``(2, 3)`` matrix (apply it to points with :func:`warp_points`)."""
+    """``image (H, W, 3)`` warped by :func:`similarity_matrix` (bilinear, with no low-pass before a shrink; the
+    canvas outside it black); returns the warped image and its ``(2, 3)`` matrix (apply it to points with
+    :func:`warp_points`)."""
     m, (H, W) = similarity_matrix(image.shape[:2], angle_deg, scale)
-    interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR  # no aliasing when shrinking
-    if angle_deg % 360 != 0:
-        interp = cv2.INTER_LINEAR  # INTER_AREA is only defined for a pure resize
-    out = cv2.warpAffine(image, m, (W, H), flags=interp, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    out = cv2.warpAffine(image, m, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     return out, m
 
 
