@@ -467,6 +467,7 @@ def test_the_frame_search_matches_a_quarter_turned_image_at_its_frame(tiny_net):
     caps = CapsMethod(caps=CAPS(tiny_net, device="cpu"), max_keypoints=200, frame_rotations_deg=[0, 90, -90],
                       frame_scales=[1])
     assert caps.frames.tolist() == [[0, 1], [90, 1], [-90, 1]] and "frames" in caps.config()
+    assert caps.config()["frame_select_ratio"] == 0.8  # the rule is part of the cache key
     f0, f1 = caps.extract(img), caps.extract(turned)
     fd = f1[FRAME_DESCRIPTORS]
     assert fd.dtype == np.float16 and fd.shape == (len(f1["keypoints"]), 3, f1["descriptors"].shape[1])

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from capslight.descriptor_layout import DESCRIPTOR_LEVELS, check_coarse_weight, descriptor_levels, level_scales
-from capslight.features.frames import FRAME_DESCRIPTORS, frame_grid, similarity_warp, warp_points
+from capslight.features.frames import FRAME_DESCRIPTORS, SELECT_RATIO, frame_grid, similarity_warp, warp_points
 from capslight.features.methods import FeatureMethod, MethodConfig, file_fingerprint, register_method
 from capslight.image import resize_longer_side, scale_points
 
@@ -120,7 +120,9 @@ class CapsMethod(FeatureMethod):
                 **({"levels": list(self.levels)} if self.levels != DESCRIPTOR_LEVELS else {}),
                 # the checkpoint's own weight is in its fingerprint; an override enters the key
                 **({"coarse_weight": self.cfg.coarse_weight} if self.cfg.coarse_weight is not None else {}),
-                **({"frames": self.frames.tolist()} if self.frames is not None else {}),
+                # the selection rule's constant too, so that a changed rule does not reuse cached matches
+                **({"frames": self.frames.tolist(), "frame_select_ratio": SELECT_RATIO}
+                   if self.frames is not None else {}),
                 **self._sp_config()}
 
 
