@@ -494,6 +494,8 @@ def test_the_frame_search_matches_a_quarter_turned_image_at_its_frame(tiny_net):
     np.testing.assert_array_equal(match_pair(f0, f1)["matches"], m.indices)  # the public API searches too
     with pytest.raises(ValueError, match="frame search"):
         caps.level("fine")
+    with pytest.raises(ValueError, match="frame_scales=\\[\\] must be a non-empty"):  # not silently no search
+        CapsMethod(caps=CAPS(tiny_net, device="cpu"), frame_scales=[])
     # one frame is no search: the features stay the paper's
     assert CapsMethod(caps=CAPS(tiny_net, device="cpu"), frame_rotations_deg=[0], frame_scales=[1]).frames is None
 
@@ -522,6 +524,7 @@ def test_cli_frame_search_runs_gets_its_own_cache_and_names_bad_values(tiny_hpat
     assert "caps: test-time frame search over 4 frames" in (tmp_path / "frames" / "results.md").read_text()
     assert "frame search" not in (tmp_path / "plain" / "results.md").read_text()
     for extra, culprit in ((["method.frame_scales=[0]"], r"method.frame_scales=\[0(\.0)?\]"),
+                           (["method.frame_rotations_deg=[]"], r"method.frame_rotations_deg=\[\] must be a non-empty"),
                            (["method.frame_rotations_deg=[0,90]", "matcher=lightglue"], "matcher=lightglue")):
         with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
             bad = compose("eval", overrides=base + extra)

@@ -21,6 +21,7 @@ def test_the_grid_puts_the_identity_first_and_drops_duplicates():
     g = frame_grid([90, 0], [1, 2])
     assert g.tolist() == [[0, 1], [90, 1], [90, 2], [0, 2]]
     assert frame_grid([0], [1]).tolist() == [[0, 1]]
+    assert frame_grid(None, [2]).tolist() == [[0, 1], [0, 2]] and frame_grid([90], None).tolist() == [[0, 1], [90, 1]]
 
 
 @pytest.mark.parametrize("rot, scales, culprit", [([], [1], "frame_rotations_deg"), ([0, 200], [1], r"=\[0, 200\]"),

@@ -110,7 +110,7 @@ def validate(cfg) -> None:
         from capslight.features.frames import frame_grid
 
         try:
-            frame_grid(m.frame_rotations_deg or [0.0], m.frame_scales or [1.0])
+            frame_grid(m.frame_rotations_deg, m.frame_scales)
         except ValueError as e:
             errors.append(str(e))
         if b.name == "pck":  # dense descriptors at grid points: no pair of keypoint sets to search frames for

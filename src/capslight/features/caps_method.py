@@ -57,7 +57,7 @@ class CapsMethod(FeatureMethod):
         # (F, 2) frames of the search (identity first), None when off
         self.frames = None
         if cfg.frame_rotations_deg is not None or cfg.frame_scales is not None:
-            grid = frame_grid(cfg.frame_rotations_deg or [0.0], cfg.frame_scales or [1.0])
+            grid = frame_grid(cfg.frame_rotations_deg, cfg.frame_scales)
             self.frames = grid if len(grid) > 1 else None
         # (image, keypoints, descriptors) of the last two describe calls. The shards benchmark hands every method the
         # same image and keypoint arrays, image 0 then image 1 of a pair, and the level views repeat both calls:

@@ -42,11 +42,14 @@ FRAME_DESCRIPTORS = "frame_descriptors"
 SELECT_RATIO = 0.8
 
 
-def frame_grid(rotations_deg: Sequence[float], scales: Sequence[float], key: str = "method") -> np.ndarray:
+def frame_grid(rotations_deg: Sequence[float] | None, scales: Sequence[float] | None,
+               key: str = "method") -> np.ndarray:
     """The frames ``(F, 2)`` float64 of (rotation in degrees, scale): every rotation with every scale, the identity
-    ``(0, 1)`` first, then the grid in the given order, duplicates dropped. ``ValueError`` naming
-    ``<key>.frame_rotations_deg`` / ``<key>.frame_scales`` for an empty list, a non-finite value, a rotation
-    outside [-180, 180] or a scale outside [1/8, 8]."""
+    ``(0, 1)`` first, then the grid in the given order, duplicates dropped; ``None`` is ``[0]`` / ``[1]`` (no
+    rotation / no scale change). ``ValueError`` naming ``<key>.frame_rotations_deg`` / ``<key>.frame_scales`` for
+    an empty list, a non-finite value, a rotation outside [-180, 180] or a scale outside [1/8, 8]."""
+    rotations_deg = [0.0] if rotations_deg is None else rotations_deg
+    scales = [1.0] if scales is None else scales
     rot, sc = [float(a) for a in rotations_deg], [float(s) for s in scales]
     errors = []
     if not rot or any(not math.isfinite(a) or abs(a) > 180 for a in rot):
