@@ -543,12 +543,18 @@ def test_the_shards_benchmark_searches_frames_and_pck_refuses_them(tiny_synth, t
     shards = sorted((tiny_synth / "test").glob("*.h5"))
     plain = CapsMethod(caps=CAPS(tiny_net, device="cpu"))
     framed = CapsMethod(caps=CAPS(tiny_net, device="cpu"), frame_rotations_deg=[0, 90], frame_scales=[1, 0.5])
-    searched = []
+    searched, unsearched = [], []
     real = shards_mod.match_best_frame
-    monkeypatch.setattr(shards_mod, "match_best_frame", lambda *a: searched.append(a[3].shape) or real(*a))
+
+    def spy(*a):
+        (unsearched.append(a) if a[3] is None else searched.append(a[3].shape))
+        return real(*a)
+
+    monkeypatch.setattr(shards_mod, "match_best_frame", spy)
     res = evaluate_shards(shards, {"plain": plain, "framed": framed}, max_pairs=2, num_keypoints=128, progress=False)
-    # each pair was searched over its four frames per image, and scored
+    # each pair was searched over its four frames per image, and scored; the plain method matched without frames
     assert len(searched) == 2 and all(s[1] == 4 for s in searched)
+    assert len(unsearched) == 2 and all(a[4] is None for a in unsearched)
     assert res["methods"]["framed"]["num_matches"] > 0 and len(res["methods"]["framed"]["mma"]) == 3
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
         bad = compose("eval", overrides=["benchmark=pck", f"benchmark.root={tiny_hpatches}", "method=caps",

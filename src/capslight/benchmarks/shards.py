@@ -87,10 +87,7 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
                 describe_frames = getattr(method, "describe_frames", None)  # caps with the test-time frame search
                 fd0, fd1 = ((describe_frames(im0, k0, d0), describe_frames(im1, k1, d1)) if describe_frames
                             else (None, None))
-                if fd0 is not None:
-                    m = match_best_frame(d0, d1, mutual_nn_match, fd0, fd1)[0].indices
-                else:
-                    m = mutual_nn_match(d0, d1).indices
+                m = match_best_frame(d0, d1, mutual_nn_match, fd0, fd1)[0].indices
                 ok = valid[m[:, 0]]
                 err = np.linalg.norm(gt1[m[ok, 0]] - k1[m[ok, 1]], axis=1)
                 a = acc[name]

@@ -231,12 +231,9 @@ def match_pair(feats0: dict, feats1: dict, **match_kwargs) -> dict[str, np.ndarr
     for name, f in (("feats0", feats0), ("feats1", feats1)):
         if not isinstance(f, dict) or "descriptors" not in f or "keypoints" not in f:
             raise ValueError(f"{name} must be a dict with 'keypoints' and 'descriptors' (CAPS.extract output)")
-    if FRAME_DESCRIPTORS in feats0 or FRAME_DESCRIPTORS in feats1:  # CapsMethod's test-time frame search
-        m: Matches = match_best_frame(feats0["descriptors"], feats1["descriptors"],
-                                      lambda d0, d1: mutual_nn_match(d0, d1, **match_kwargs),
-                                      feats0.get(FRAME_DESCRIPTORS), feats1.get(FRAME_DESCRIPTORS))[0]
-    else:
-        m = mutual_nn_match(feats0["descriptors"], feats1["descriptors"], **match_kwargs)
+    m: Matches = match_best_frame(feats0["descriptors"], feats1["descriptors"],
+                                  lambda d0, d1: mutual_nn_match(d0, d1, **match_kwargs),
+                                  feats0.get(FRAME_DESCRIPTORS), feats1.get(FRAME_DESCRIPTORS))[0]
     k0, k1 = np.asarray(feats0["keypoints"]), np.asarray(feats1["keypoints"])
     return {"matches": m.indices, "mkpts0": k0[m.indices[:, 0]], "mkpts1": k1[m.indices[:, 1]],
             "distances": m.distances}

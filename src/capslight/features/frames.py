@@ -106,12 +106,15 @@ def match_best_frame(desc0: np.ndarray, desc1: np.ndarray, match: Callable[[np.n
     frame 0 matched at the full precision of ``desc1 (N1, D)``), then every other frame of image 0 (``frames0
     (N0, F0, D)``) against image 1 as it is. Warping either side covers the relative rotation and scale, so a grid
     of shrinking scales alone (cheaper to describe) serves zoom in both directions. ``match(d0, d1) -> Matches``.
+    Without frames (both None) the one candidate is the two images as they are, ``match(desc0, desc1)`` of the
+    arrays as given (binary descriptors keep their Hamming matching): the matchers call this with or without the
+    search.
 
     A candidate's score is the number of its matches with ``ratios`` below :data:`SELECT_RATIO`. Returns the
     winning matches (all of them, indices into the unwarped keypoints), its ``(frame of image 0, frame of image
     1)`` and the score of every candidate in the order above ``(F1 + F0 - 1,)``.
     """
-    d0, d1 = np.asarray(desc0, np.float32), np.asarray(desc1, np.float32)
+    d0, d1 = np.asarray(desc0), np.asarray(desc1)
     for name, fr, d in (("frames0", frames0, d0), ("frames1", frames1, d1)):
         if fr is not None and (np.ndim(fr) != 3 or np.shape(fr)[0] != d.shape[0] or np.shape(fr)[2] != d.shape[1]):
             raise ValueError(f"{name} must be (N, F, D) with the N x D of its image's descriptors {d.shape}; got "

@@ -93,10 +93,9 @@ class NNMatcher:
             raise ValueError(f"matcher.ratio={self.ratio} must be in (0, 1]")
 
     def __call__(self, feats0: dict, feats1: dict) -> Matches:
-        if FRAME_DESCRIPTORS in feats0 or FRAME_DESCRIPTORS in feats1:  # the test-time frame search
-            return match_best_frame(feats0["descriptors"], feats1["descriptors"], self._match,
-                                    feats0.get(FRAME_DESCRIPTORS), feats1.get(FRAME_DESCRIPTORS))[0]
-        return self._match(feats0["descriptors"], feats1["descriptors"])
+        # at the test-time frame search's best frame when the features have frames, else as they are
+        return match_best_frame(feats0["descriptors"], feats1["descriptors"], self._match,
+                                feats0.get(FRAME_DESCRIPTORS), feats1.get(FRAME_DESCRIPTORS))[0]
 
     def _match(self, desc0, desc1) -> Matches:
         return mutual_nn_match(desc0, desc1, mutual=self.mutual, ratio=self.ratio, max_distance=self.max_distance)
