@@ -1,5 +1,6 @@
-"""The prediction cache: reuse and invalidation by config and by file content, atomic entries (a killed writer leaves
-no half entry), unreadable entries recomputed, two concurrent evaluations on one cache, errors that name the cache."""
+"""The prediction cache: reuse and invalidation by config, by file content and by code, atomic entries (a killed
+writer leaves no half entry), unreadable entries recomputed, two concurrent evaluations on one cache, errors that
+name the cache."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import cv2
 import numpy as np
 import pytest
 
-from capslight.benchmarks.cache import CacheError, PredictionCache
+from capslight.benchmarks.cache import CacheError, PredictionCache, code_identity
 from capslight.benchmarks.hpatches import evaluate_hpatches
 from capslight.features.classical import SiftMethod
 
@@ -172,6 +173,51 @@ def test_two_concurrent_evaluations_share_one_cache(hpatches, tmp_path, locking)
         third = evaluate_hpatches(hpatches, SiftMethod(max_keypoints=300), cache=c, progress=False)
         assert (c.hits, c.misses, c.repaired) == (18 + 15, 0, 0)
     assert third["mma"] == res[0]["mma"]
+
+
+def test_code_identity_follows_every_module_of_the_package(tmp_path):
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "sub" / "model.py").write_text("SCALE = 1.0\n")
+    (pkg / "notes.txt").write_text("not code")
+    first = code_identity(pkg)
+    assert code_identity(pkg) == first  # deterministic
+    assert "opencv " + cv2.__version__ in first and "torch " in first  # the libraries whose output is cached
+    (pkg / "notes.txt").write_text("still not code")
+    assert code_identity(pkg) == first
+    (pkg / "sub" / "model.py").write_text("SCALE = 2.0\n")  # an edit deep in the package
+    edited = code_identity(pkg)
+    assert edited != first
+    (pkg / "sub" / "model.py").rename(pkg / "sub" / "net.py")  # same bytes, another module
+    assert code_identity(pkg) not in (first, edited)
+    with pytest.raises(ValueError, match=r"no \.py files under .*empty"):
+        code_identity(tmp_path / "empty")
+    # the installed package is what the evaluation keys on by default
+    import capslight
+
+    assert code_identity() == code_identity(Path(capslight.__file__).parent)
+
+
+def test_changed_code_gets_a_new_cache_folder(hpatches, tmp_path, monkeypatch):
+    """Predictions cached by other code are not served: the code identity is part of the folder's key, and the
+    old folder stays where it is (nothing deleted)."""
+    import capslight.benchmarks.base as base
+    from capslight.benchmarks.base import RunContext
+    from capslight.benchmarks.hpatches import HPatchesConfig
+
+    ctx = RunContext(match_kwargs={"ratio": None, "max_distance": None}, cache_dir=str(tmp_path / "cache"))
+    cfg, method = HPatchesConfig(root=str(hpatches)), SiftMethod(max_keypoints=50)
+    lookups = []
+    for code in ("code as it was", "code as it was", "code since edited"):
+        monkeypatch.setattr(base, "code_identity", lambda code=code: code)
+        with ctx.cache(cfg, method) as c:
+            c.features("v_b/1", lambda: _arrays(1.0))
+            lookups.append((c.path, c.hits, c.misses))
+    assert lookups[0] == (lookups[1][0], 0, 1) and lookups[1][1:] == (1, 0)
+    assert lookups[2][0] != lookups[0][0] and lookups[2][1:] == (0, 1)
+    assert {p.name for p in (tmp_path / "cache" / "hpatches").iterdir()} == {lookups[0][0].name, lookups[2][0].name}
+    assert json.loads((lookups[2][0] / "config.json").read_text())["code"] == "code since edited"
 
 
 def test_cache_errors_name_the_cache_and_the_way_out(tmp_path):

@@ -15,7 +15,7 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
-from capslight.benchmarks.cache import NullCache, PredictionCache
+from capslight.benchmarks.cache import NullCache, PredictionCache, code_identity
 from capslight.features.methods import Method, fingerprint
 from capslight.registry import Registry
 
@@ -63,12 +63,14 @@ class RunContext:
     progress: bool = True
 
     def cache(self, cfg: BenchmarkConfig, method: Method):
-        """The prediction cache of (benchmark, method): a folder keyed by the method config, the matcher and the
-        data folder (its entries by the content of their images); :class:`NullCache` without ``cache_dir``."""
+        """The prediction cache of (benchmark, method): a folder keyed by the method config, the matcher, the
+        data folder and the code (:func:`~capslight.benchmarks.cache.code_identity`; its entries by the content of
+        their images); :class:`NullCache` without ``cache_dir``."""
         if self.cache_dir is None:
             return NullCache()
         root = str(Path(cfg.root).resolve())
-        identity = {"method": method.config(), "bench": {"match": self.match_kwargs, "root": root}}
+        identity = {"method": method.config(), "bench": {"match": self.match_kwargs, "root": root},
+                    "code": code_identity()}
         fp = fingerprint(identity)
         return PredictionCache(Path(self.cache_dir) / cfg.name / f"{method.name}-{fp}", fingerprint=f"{fp}:{root}",
                                config=identity)

@@ -1,12 +1,12 @@
 """Prediction cache (keypoints, descriptors, scores, matches), reused only while its inputs are unchanged.
 
 One folder per (benchmark, method config) (:meth:`capslight.benchmarks.base.RunContext.cache` names it by a hash
-of the method's config, which includes the checkpoint's path, size and mtime, the matcher settings and the data
-folder), and in it one ``.npz`` file per entry (an image's features or a pair's matches), named by a hash of its
-key. Each entry records its identity: the cache's fingerprint, its key and the identity of the files it was
-computed from (:func:`source_identity`: a content hash of files up to :data:`HASH_LIMIT` bytes, path + size +
-mtime of larger ones such as shards). An entry whose identity differs (an image replaced in place, another
-config) is recomputed and overwritten.
+of the method's config, which includes the checkpoint's path, size and mtime, the matcher settings, the data
+folder and the code, :func:`code_identity`), and in it one ``.npz`` file per entry (an image's features or a
+pair's matches), named by a hash of its key. Each entry records its identity: the cache's fingerprint, its key
+and the identity of the files it was computed from (:func:`source_identity`: a content hash of files up to
+:data:`HASH_LIMIT` bytes, path + size + mtime of larger ones such as shards). An entry whose identity differs (an
+image replaced in place, another config) is recomputed and overwritten.
 
 Why per-entry files rather than one HDF5 file: an entry is written to a temporary file in the same folder and
 renamed over its final name (``os.replace``, atomic on POSIX), so a killed run leaves no half entry, and two
@@ -30,7 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["PredictionCache", "NullCache", "CacheError", "source_identity", "HASH_LIMIT", "CACHE_HINT"]
+__all__ = ["PredictionCache", "NullCache", "CacheError", "source_identity", "code_identity", "HASH_LIMIT",
+           "CACHE_HINT"]
 
 log = logging.getLogger(__name__)
 
@@ -78,6 +79,31 @@ def source_identity(sources: str | Path | Iterable[str | Path] | None) -> str:
         except FileNotFoundError:
             raise ValueError(f"cache source file not found: {s}") from None
     return ";".join(out)
+
+
+def code_identity(package_dir: str | Path | None = None) -> str:
+    """Identity of the code that computes predictions, for cache keys: a content hash of every ``.py`` file of the
+    package (``package_dir``, default the installed ``capslight``) and the versions of the libraries whose output
+    enters a prediction (torch, OpenCV, kornia, numpy). An edit anywhere in the package, or another OpenCV (other
+    SIFT keypoints), gives another identity, so a cache never serves predictions of code that has changed since.
+
+    Whole package rather than the modules known to matter: a cached prediction depends on the model, the feature,
+    keypoint and matching code, the configs' defaults and whatever they import, and a list of those would go stale
+    silently; the cost of hashing everything is a recomputation after edits that did not matter.
+    """
+    import cv2
+    import kornia
+    import torch
+
+    root = Path(package_dir) if package_dir is not None else Path(__file__).resolve().parents[1]
+    files = sorted(root.rglob("*.py"))
+    if not files:
+        raise ValueError(f"code_identity: no .py files under {root}")
+    h = hashlib.blake2b(digest_size=16)
+    for f in files:  # the relative path too: a module moved or renamed is other code
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    libs = f"torch {torch.__version__}, opencv {cv2.__version__}, kornia {kornia.__version__}, numpy {np.__version__}"
+    return f"{h.hexdigest()} ({libs})"
 
 
 class NullCache:
