@@ -500,6 +500,45 @@ def test_the_frame_search_matches_a_quarter_turned_image_at_its_frame(tiny_net):
     assert CapsMethod(caps=CAPS(tiny_net, device="cpu"), frame_rotations_deg=[0], frame_scales=[1]).frames is None
 
 
+def test_export_with_the_frame_search_matches_a_quarter_turned_photo(tiny_net, tmp_path, capsys):
+    from capslight.features.export import main
+
+    images = tmp_path / "images"
+    images.mkdir()
+    img = _texture(120, 160, seed=3)
+    cv2.imwrite(str(images / "a.png"), img)
+    cv2.imwrite(str(images / "turned.png"), np.ascontiguousarray(np.rot90(img)))
+    (tmp_path / "pairs.txt").write_text("a.png turned.png\n")
+    torch.save({"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
+                "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}, tmp_path / "m.ckpt")
+    base = ["--images", str(images), "--method", "caps", "--ckpt", str(tmp_path / "m.ckpt"), "--max-keypoints",
+            "200", "--pairs", str(tmp_path / "pairs.txt")]
+    exact = {}
+    for name, extra in (("plain", []), ("frames", ["--frame-rotations", "0,90,-90", "--frame-scales", "1"])):
+        main(base + ["--output", str(tmp_path / f"{name}_f.h5"), "--matches", str(tmp_path / f"{name}_m.h5")] + extra)
+        with h5py.File(tmp_path / f"{name}_f.h5") as f, h5py.File(tmp_path / f"{name}_m.h5") as m:
+            assert set(f["a.png"]) == {"keypoints", "descriptors", "scores", "image_size"}  # no frame arrays
+            k0, k1, m0 = f["a.png/keypoints"][()], f["turned.png/keypoints"][()], m["a.png/turned.png/matches0"][()]
+            if name == "frames":  # features.h5 holds the images as they are, equal to the plain export's
+                with h5py.File(tmp_path / "plain_f.h5") as g:
+                    np.testing.assert_array_equal(f["a.png/descriptors"][()], g["a.png/descriptors"][()])
+        ok = m0 >= 0
+        # pixel (x, y) of the image is pixel (y, 159 - x) of the turned one
+        err = np.linalg.norm(np.c_[k0[ok, 1], 159 - k0[ok, 0]] - k1[m0[ok]], axis=1)
+        exact[name] = int((err <= 1.0).sum())
+        if name == "frames":
+            assert (err <= 1.0).mean() > 0.8
+    assert exact["frames"] > 2 * exact["plain"], exact
+    for extra, msg in ((["--method", "sift"], "apply to --method caps, not sift"),
+                       (["--pairs", "", "--matches", ""], "need --pairs and --matches"),
+                       (["--frame-scales", "1,x"], "--frame-scales: expected comma-separated numbers, got '1,x'")):
+        with pytest.raises(SystemExit):
+            main(base + ["--output", str(tmp_path / "bad.h5"), "--matches", str(tmp_path / "bad_m.h5"),
+                         "--frame-rotations", "0,90"] + extra)
+        assert msg in capsys.readouterr().err
+    assert not (tmp_path / "bad.h5").exists()
+
+
 def test_cli_frame_search_runs_gets_its_own_cache_and_names_bad_values(tiny_hpatches, tiny_net, tmp_path):
     from hydra import compose, initialize_config_dir
     from omegaconf import open_dict

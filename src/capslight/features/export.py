@@ -19,6 +19,10 @@ matches.h5: one group per pair named by hloc's ``names_to_pair``: each name with
 joined by the separator. Current hloc writes ``/`` (nested groups) and its ``find_pair`` also accepts the older
 ``_`` (``names_to_pair_old``) and either order; ``--pair-separator`` picks one. Each group holds ``matches0 (N0,)``
 int32 (index into image 1's keypoints, -1 when unmatched) and ``matching_scores0 (N0,)`` float32.
+
+``--frame-rotations`` / ``--frame-scales`` (method caps, with ``--pairs``) match each pair with the test-time frame
+search (:mod:`capslight.features.frames`; not the paper's): for photos that roll or zoom between views. The
+search's per-frame descriptors are not written (hloc does not read them), so only matches.h5 has its result.
 """
 
 from __future__ import annotations
@@ -177,6 +181,14 @@ def _uncertainty(method, image: np.ndarray) -> float:
     return float((1.0 / sx + 1.0 / sy) / 2.0)
 
 
+def _floats(text: str) -> list[float]:
+    """``"0,45,-45"`` -> ``[0.0, 45.0, -45.0]`` (argparse names the flag and the text when this raises)."""
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
 def main(argv: list[str] | None = None) -> None:
     from capslight.features.methods import build_method, method_names
 
@@ -195,6 +207,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--coarse-weight", type=float, default=None,
                     help="method caps: the coarse level's weight in coarse || fine (default: the checkpoint's)")
+    ap.add_argument("--frame-rotations", type=_floats, default=None, metavar="DEG[,DEG...]",
+                    help="method caps, with --pairs: the test-time frame search's rotations (e.g. 0,45,-45,90,-90; "
+                         "not the paper's): each pair is matched at the frames that match best. features.h5 keeps "
+                         "the descriptors of the images as they are, so only these --matches come from the search")
+    ap.add_argument("--frame-scales", type=_floats, default=None, metavar="S[,S...]",
+                    help="method caps, with --pairs: the frame search's scales (e.g. 1,1.41,2,0.71,0.5)")
     ap.add_argument("--resize", type=int, default=None, help="longer image side before extraction (default: native)")
     ap.add_argument("--pairs", default=None, help="hloc pairs list (name0 name1 per line)")
     ap.add_argument("--matches", default=None, help="matches.h5 to write (with --pairs)")
@@ -206,12 +224,22 @@ def main(argv: list[str] | None = None) -> None:
     a = ap.parse_args(argv)
     if a.coarse_weight is not None and a.method != "caps":
         ap.error(f"--coarse-weight applies to --method caps, not {a.method}")
+    frames = a.frame_rotations is not None or a.frame_scales is not None
+    if frames and a.method != "caps":
+        ap.error(f"--frame-rotations / --frame-scales apply to --method caps, not {a.method}")
+    if frames and not a.pairs:
+        ap.error("--frame-rotations / --frame-scales need --pairs and --matches: the frame search happens when a "
+                 "pair is matched (features.h5 keeps the descriptors of the images as they are)")
+    if frames and a.matcher != "mnn":
+        ap.error(f"--frame-rotations / --frame-scales need --matcher mnn, not {a.matcher}")
     if a.method == "caps" and not a.ckpt:
         ap.error("--method caps needs --ckpt PATH (a capslight checkpoint, e.g. outputs/.../checkpoints/last.ckpt)")
     opts = {"max_keypoints": a.max_keypoints, "detector": a.detector, "ckpt": a.ckpt, "device": a.device,
-            "superpoint_weights": a.superpoint_weights, "resize": a.resize, "coarse_weight": a.coarse_weight}
-    if a.method != "caps":  # only CAPS has a checkpoint, a device and level weights
-        opts = {k: v for k, v in opts.items() if k not in ("ckpt", "device", "coarse_weight")}
+            "superpoint_weights": a.superpoint_weights, "resize": a.resize, "coarse_weight": a.coarse_weight,
+            "frame_rotations_deg": a.frame_rotations, "frame_scales": a.frame_scales}
+    if a.method != "caps":  # only CAPS has a checkpoint, a device, level weights and the frame search
+        opts = {k: v for k, v in opts.items()
+                if k not in ("ckpt", "device", "coarse_weight", "frame_rotations_deg", "frame_scales")}
     opts = {k: v for k, v in opts.items() if v is not None or k == "resize"}
     method = build_method(a.method, **opts)
     out = export(a.images, a.output, method, pairs_path=a.pairs, matches_path=a.matches,
