@@ -1,0 +1,3 @@
+- experiment=levers
+- data.root=data/synth
+- lever=input_instance

@@ -1,0 +1,3 @@
+- experiment=levers
+- data.root=data/synth
+- lever=synth_exposure
