@@ -15,6 +15,11 @@ model:
   # where the paper feeds the ImageNet-normalised image: invariant to a global exposure change, and it learnt
   # faster from step 0 on the embedded data (README "make train's recipe, longer").
   input_norm: instance
+  matching:
+    # The softmax temperature of both levels' matching distributions (the schema's 0.1): 0.05 learnt faster at
+    # make train's length, two seeds at 1000 equal steps, mostly through the coarse level (README "The softmax
+    # temperature"); 0.2 was worse. Test-time matching (mutual NN on unit descriptors) does not read it.
+    temperature: 0.05
 optim:
   ema_decay: 0.99
 data:

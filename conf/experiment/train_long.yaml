@@ -17,6 +17,10 @@ model:
   # MMA@3; its last 800 steps on top of the paper's 3600 won on every set but the SfM smoke test (README "make
   # train's recipe, longer"). A CPU the 75 min budget stops early switches at the same share of the budget.
   input_norm: imagenet
+  matching:
+    # The temperature every long run here was measured at; make train's 0.05 (it wins at ~1000 steps) has not been
+    # run this long (README "The softmax temperature").
+    temperature: 0.1
 curriculum:
   input_norm_to: instance
   input_norm_switch_step: 3600

@@ -1,0 +1,6 @@
+- experiment=cpu_default
+- data.root=data/synth
+- trainer.max_time=null
+- trainer.max_steps=1000
+- seed=1
+- evaluation.checkpoint=last
