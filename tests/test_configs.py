@@ -152,8 +152,8 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     EMA of the weights), the long one with more steps and a longer time budget; the levers measured worse stay
     off. Two differences. The instance-normalised input wins at make train's length and not from step 0 at
     train-long's (README "make train's recipe, longer"), so train-long reads the paper's and switches to the
-    instance input for its last 800 steps. Make train's softmax temperature (0.05) won at its length and has not
-    been run long, so train-long keeps the 0.1 its runs were measured at (README "The softmax temperature")."""
+    instance input for its last 800 steps. Both train at the softmax temperature 0.05, which won at both lengths
+    against the schema's 0.1 (README "The softmax temperature")."""
     args, short = _make_job("train")
     assert "experiment=cpu_default" in args
     args, long = _make_job("train-long")
@@ -163,11 +163,10 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     assert (long.curriculum.input_norm_to, long.curriculum.input_norm_switch_step) == ("instance", 3600)
     assert short.curriculum.input_norm_to is None
     assert (short.evaluation.checkpoint, long.evaluation.checkpoint) == ("best", "last")
-    # and the softmax temperature: 0.05 won at make train's length; the long runs were measured at the schema's 0.1
-    assert (short.model.matching.temperature, long.model.matching.temperature) == (0.05, 0.1)
-    assert long.model.matching.temperature == _compose([]).model.matching.temperature
+    # and the softmax temperature: 0.05 for both, against the schema's 0.1 (the paper's recipe keeps the schema's)
+    assert short.model.matching.temperature == long.model.matching.temperature == 0.05
+    assert _compose([]).model.matching.temperature == 0.1
     long.model.input_norm = short.model.input_norm
-    long.model.matching.temperature = short.model.matching.temperature
     long.curriculum.input_norm_to, long.curriculum.input_norm_switch_step = None, 0
     for key in ("model", "optim", "curriculum", "supervision", "ablation"):
         assert long[key] == short[key], key

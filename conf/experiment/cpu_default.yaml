@@ -17,8 +17,9 @@ model:
   input_norm: instance
   matching:
     # The softmax temperature of both levels' matching distributions (the schema's 0.1): 0.05 learnt faster at
-    # make train's length, two seeds at 1000 equal steps, mostly through the coarse level (README "The softmax
-    # temperature"); 0.2 was worse. Test-time matching (mutual NN on unit descriptors) does not read it.
+    # make train's length, two seeds at 1000 equal steps, mostly through the coarse level, and at train-long's
+    # 4400 against 0.1 on the same machine (README "The softmax temperature"); 0.2 was worse. Test-time matching
+    # (mutual NN on unit descriptors) does not read it.
     temperature: 0.05
 optim:
   ema_decay: 0.99

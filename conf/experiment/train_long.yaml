@@ -1,8 +1,8 @@
 # @package _global_
 # `make train-long` (issue 10): `make train`'s recipe (experiment=cpu_default: the CPU default with issue 9's four
 # winning switches, stride-8 coarse features, an EMA of the weights, batch 2 at 192x256, the test-time coarse
-# weight 0.75) for 4400 steps, the paper's input and then the instance-normalised one, within the issue's 75 min of
-# training. 4400: where the longest measured run of this recipe had its best validation epipolar error, with the
+# weight 0.75, softmax temperature 0.05) for 4400 steps, the paper's input and then the instance-normalised one,
+# within the issue's 75 min of training. 4400: where the longest measured run of this recipe had its best validation epipolar error, with the
 # validation MMA@3 flat around it (README "Toward SIFT", "make train's recipe, longer"; experiments/long_b2/). A CPU
 # that cannot reach 4400 steps in 75 min stops at the step it reaches, is evaluated, and says so (the README has
 # the steps measured per machine). The batch-4 recipe at 240x320 this replaced is in the same README section.
@@ -17,10 +17,6 @@ model:
   # MMA@3; its last 800 steps on top of the paper's 3600 won on every set but the SfM smoke test (README "make
   # train's recipe, longer"). A CPU the 75 min budget stops early switches at the same share of the budget.
   input_norm: imagenet
-  matching:
-    # The temperature every long run here was measured at; make train's 0.05 (it wins at ~1000 steps) has not been
-    # run this long (README "The softmax temperature").
-    temperature: 0.1
 curriculum:
   input_norm_to: instance
   input_norm_switch_step: 3600
