@@ -2,10 +2,11 @@
 # `make train-long` (issue 10): `make train`'s recipe (experiment=cpu_default: the CPU default with issue 9's four
 # winning switches, stride-8 coarse features, an EMA of the weights, batch 2 at 192x256, the test-time coarse
 # weight 0.75, softmax temperature 0.05) for 4400 steps, the paper's input and then the instance-normalised one,
-# within the issue's 75 min of training. 4400: where the longest measured run of this recipe had its best validation epipolar error, with the
-# validation MMA@3 flat around it (README "Toward SIFT", "make train's recipe, longer"; experiments/long_b2/). A CPU
-# that cannot reach 4400 steps in 75 min stops at the step it reaches, is evaluated, and says so (the README has
-# the steps measured per machine). The batch-4 recipe at 240x320 this replaced is in the same README section.
+# within the issue's 75 min of training. 4400: where the longest measured run of this recipe had its best
+# validation epipolar error, with the validation MMA@3 flat around it (README "Toward SIFT", "make train's recipe,
+# longer"; experiments/long_b2/). A CPU that cannot reach 4400 steps in 75 min stops at the step it reaches, is
+# evaluated, and says so (the README has the steps measured per machine). The batch-4 recipe at 240x320 this
+# replaced is in the same README section.
 defaults:
   - cpu_default
   - _self_
