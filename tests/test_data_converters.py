@@ -197,3 +197,23 @@ def test_strecha_pairs_and_colmap(shared_data, tmp_path, scene):
     _check_against_pairs(stats["shards"], recs, root / "images")
     # Not compared with colmap_gt/: its images.txt stores the quaternion of the transposed rotation (checked:
     # [R(q)^T | t] reproduces pairs_with_gt.txt to 1e-5, [R(q) | t] does not), so it is no ground truth for this.
+
+
+def test_a_rerun_never_deletes_a_shard_of_another_source(tmp_path):
+    rng = np.random.default_rng(4)
+    Ts = _cameras(3, rng)
+    names = ["x.png", "y.png", "z.png"]
+    _write_images(tmp_path / "img", names, rng)
+    K = np.array([[70.0, 0, 39.5], [0, 70.0, 29.5], [0, 0, 1]])
+    recs = [PairRecord(names[i], names[j], 0, 0, K, K, _rel(Ts[i], Ts[j])) for i, j in ((0, 1), (0, 2), (1, 2))]
+    write_pairs_file(tmp_path / "a.txt", recs)
+    write_pairs_file(tmp_path / "b.txt", recs[:2])
+    kw = dict(scene="toy", progress=False)
+    (shard,) = convert_pairs_file(tmp_path / "a.txt", tmp_path / "img", tmp_path / "out", **kw)["shards"]
+    (other,) = convert_pairs_file(tmp_path / "b.txt", tmp_path / "img", tmp_path / "out_b", **kw)["shards"]
+    # another source's shard where a longer run of a.txt would have written its second shard
+    foreign = shard.parent / shard.name.replace("_000", "_001")
+    foreign.write_bytes(other.read_bytes())
+    with pytest.raises(ValueError, match=str(foreign.name)):
+        convert_pairs_file(tmp_path / "a.txt", tmp_path / "img", tmp_path / "out", **kw)
+    assert foreign.read_bytes() == other.read_bytes()

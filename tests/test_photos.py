@@ -121,6 +121,75 @@ def test_photos_refuses_a_used_out_folder_unless_overwrite(photos_out, scene_pho
     assert "is not empty" in capsys.readouterr().err
 
 
+def _tree(folder):
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("layout", ["same", "images_inside_out", "out_inside_images"])
+def test_photos_refuses_an_out_folder_that_overlaps_the_photos_and_deletes_nothing(scene_photos, tmp_path, layout,
+                                                                                   capsys):
+    # the reported case: photos in D/train and D/val, images=D out=D overwrite=true deleted both photo folders
+    folder, _ = scene_photos
+    root = tmp_path / "D"
+    for split, names in (("train", ["view0.png", "view1.png", "view2.png"]), ("val", ["view3.png", "view4.png"])):
+        (root / split).mkdir(parents=True)
+        for n in names:
+            (root / split / n).write_bytes((folder / n).read_bytes())
+    before = _tree(root)
+    images, out = {"same": (root, root), "images_inside_out": (root / "train", root),
+                   "out_inside_images": (root, root / "out")}[layout]
+    assert main(["photos", f"images={images}", f"out={out}", "overwrite=true"]) == 1
+    err = capsys.readouterr().err
+    assert f"out={out}" in err and ("images folder" in err or "inside" in err)
+    assert _tree(root) == before
+
+
+def test_photos_overwrite_replaces_only_its_own_output(scene_photos, tmp_path, capsys):
+    folder, _ = scene_photos
+    out = tmp_path / "out"
+    # a folder of someone else's files: overwrite=true refuses it whole and deletes nothing
+    (out / "train").mkdir(parents=True)
+    (out / "train" / "mine.h5").write_bytes(b"a user's own file")
+    (out / "notes.txt").write_text("keep me")
+    before = _tree(out)
+    assert main(["photos", f"images={folder}", f"out={out}", "overwrite=true"]) == 1
+    assert "has no readable .capslight-photos.json" in capsys.readouterr().err
+    assert _tree(out) == before
+    # an earlier photos output with a file added by hand: refused, naming the file, nothing deleted
+    fresh = tmp_path / "fresh"
+    assert main(["photos", f"images={folder}", f"out={fresh}", "max_size=160", "min_shared=20"]) == 0
+    marker = json.loads((fresh / ".capslight-photos.json").read_text())
+    assert marker["complete"] and "summary.json" in marker["files"]
+    assert set(marker["files"]) == set(_tree(fresh)) - {".capslight-photos.json"}
+    (fresh / "train" / "added_by_hand.h5").write_bytes(b"not written by photos")
+    before = _tree(fresh)
+    assert main(["photos", f"images={folder}", f"out={fresh}", "overwrite=true"]) == 1
+    err = capsys.readouterr().err
+    assert "train/added_by_hand.h5" in err and "nothing was deleted" in err
+    assert _tree(fresh) == before
+    # without it, overwrite=true replaces the earlier output
+    (fresh / "train" / "added_by_hand.h5").unlink()
+    assert main(["photos", f"images={folder}", f"out={fresh}", "overwrite=true", "max_size=160",
+                 "min_shared=20"]) == 0
+    assert json.loads((fresh / ".capslight-photos.json").read_text())["complete"]
+    assert (folder / "view0.png").is_file()
+
+
+def test_photos_overwrite_after_a_failed_run(tmp_path, capsys):
+    # a run that stopped early (no model) left its claimed folder; overwrite=true may clear what that run wrote
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    for k in range(3):
+        cv2.imwrite(str(folder / f"n{k}.png"), np.random.default_rng(k).integers(0, 256, (120, 160, 3), np.uint8))
+    out = tmp_path / "out"
+    assert main(["photos", f"images={folder}", f"out={out}"]) == 1
+    assert "no model" in capsys.readouterr().err
+    assert not json.loads((out / ".capslight-photos.json").read_text())["complete"]
+    assert (out / "sfm" / "database.db").is_file()
+    assert main(["photos", f"images={folder}", f"out={out}", "overwrite=true"]) == 1
+    assert "no model" in capsys.readouterr().err  # it got as far as SfM again: the earlier files were cleared
+
+
 @pytest.mark.parametrize("case", ["missing", "empty", "no_images", "one_image", "unreadable"])
 def test_bad_folders_fail_naming_the_culprit(tmp_path, case, capsys):
     folder = tmp_path / "imgs"

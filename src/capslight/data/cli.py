@@ -17,6 +17,7 @@ Subcommands and their keys (defaults in brackets):
 * ``photos images=DIR out=DIR [scene=None max_size=640 min_shared=30 pairs_per_image=20 min_rotation_deg=0
   max_rotation_deg=80 val_fraction=0.1 seed=0 exhaustive_max=50 sequential_overlap=10 camera_model=SIMPLE_RADIAL
   single_camera=true keypoints=1024 overwrite=false verbose=false]`` — your own photos -> SfM -> shards
+  (``out`` outside ``images``; ``overwrite=true`` replaces only an earlier photos output)
   (``capslight.data.photos``); prints a summary and writes ``out/summary.json``
 * ``check path=GLOB [decode=true]`` — exits 1 naming every bad shard and key
 * ``info path=GLOB``

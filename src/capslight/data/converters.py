@@ -224,7 +224,8 @@ def write_pair_shards(
 def _remove_stale(out: Path, name: str, n_written: int, source_id: str | None) -> None:
     """Delete ``<name>_<k>.h5`` with ``k >= n_written`` left by an earlier run of the same source.
 
-    Only capslight shards (format attribute) with the same ``source_id`` (or none recorded) are touched.
+    Only capslight shards (format attribute) with the same ``source_id`` (both none counts as the same) are removed;
+    one of another source raises ValueError naming it, deleting nothing.
     """
     pat = re.compile(re.escape(name) + r"_(\d{3,})\.h5")
     for p in sorted(Path(out).glob(f"{name}_*.h5")):
@@ -237,9 +238,12 @@ def _remove_stale(out: Path, name: str, n_written: int, source_id: str | None) -
             r.close()
         except ShardError:
             other = None
-        if source_id is None or other is None or str(other) == source_id:
-            log.info("%s: removing a shard of an earlier run that this run does not produce", p)
+        if (None if other is None else str(other)) == source_id:
+            log.info("%s: removing a shard of an earlier run of this source that this run does not produce", p)
             p.unlink()
+        else:  # another source's shard: never deleted, and never silently trained on beside this run's
+            raise ValueError(f"{p}: a shard of another source ({other!r}, this run: {source_id!r}) sits where this "
+                             "run writes its shards; move it away or write to another folder")
 
 
 # -- MegaDepth (CAPS preprocessed layout) ----------------------------------------------------------------------------

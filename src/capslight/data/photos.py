@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import json
 import logging
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -146,15 +145,14 @@ def run_sfm(
 def _run_sfm(pycolmap, images, work, names, exhaustive_max, sequential_overlap, seed, camera_model, single_camera,
              sift_max_size, num_threads, progress) -> dict[str, Any]:
 
-    work.mkdir(parents=True, exist_ok=True)
     db = work / "database.db"
     sparse = work / "sparse"
     undist = work / "undistorted"
-    for stale in (db, sparse, undist):  # a rerun starts SfM from scratch (a stale database would mix runs)
-        if stale.is_dir():
-            shutil.rmtree(stale)
-        elif stale.exists():
-            stale.unlink()
+    stale = [p.name for p in (db, sparse, undist) if p.exists()]
+    if stale:  # a stale database would mix runs, and deleting it is not this function's call
+        raise PhotosError(f"work={work} already holds {', '.join(stale)} of an earlier SfM run; SfM starts from "
+                          "scratch in a new or emptied folder")
+    work.mkdir(parents=True, exist_ok=True)
     sparse.mkdir()
     pycolmap.set_random_seed(seed)
     dev = pycolmap.Device.cpu
@@ -325,6 +323,80 @@ def sfm_matches(points: dict[str, tuple[np.ndarray, np.ndarray]], name0: str, na
     return np.concatenate([xy0[i0], xy1[i1]], axis=1).astype(np.float32).reshape(len(common), 4)
 
 
+# -- the output folder -------------------------------------------------------------------------------------------------
+# ``out`` is claimed by a marker file before anything is written into it. ``overwrite=true`` deletes only the files a
+# marker vouches for: those it lists (a finished run), or, for a run that stopped early, the files of this command's
+# layout under a folder that was empty when the run claimed it. Any other file makes the run refuse, deleting nothing.
+MARKER = ".capslight-photos.json"
+_LAYOUT = ("train", "val", "sfm", "summary.json")  # what photos_to_shards writes under out/
+
+
+def _refuse_overlap(images: Path, out: Path) -> None:
+    """``out`` and ``images`` must not contain each other: a rerun would list or overwrite the other's files."""
+    img, dst = images.resolve(), out.resolve()
+    if img == dst:
+        raise PhotosError(f"out={out} is the images folder; write the shards to a folder outside it")
+    if dst.is_relative_to(img):
+        raise PhotosError(f"out={out} is inside images={images}; write the shards to a folder outside it (the "
+                          "images folder is read recursively)")
+    if img.is_relative_to(dst):
+        raise PhotosError(f"images={images} is inside out={out}; write the shards to a folder outside the photos")
+
+
+def _files_under(folder: Path) -> list[str]:
+    return sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file() or p.is_symlink())
+
+
+def _write_marker(out: Path, images: Path, complete: bool) -> None:
+    files = [f for f in _files_under(out) if f != MARKER] if complete else []
+    doc = {"command": "capslight-data photos", "images": str(images.resolve()), "complete": complete,
+           "files": files}
+    tmp = out / (MARKER + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=1))
+    tmp.replace(out / MARKER)
+
+
+def _claim_out(out: Path, images: Path, overwrite: bool) -> None:
+    """Make ``out`` this run's: new or empty, or (``overwrite``) an earlier photos output whose files are removed.
+
+    Raises :class:`PhotosError`, deleting nothing, when ``out`` holds anything that an earlier photos run did not
+    write (named), or is not empty and ``overwrite`` is off.
+    """
+    if out.exists() and not out.is_dir():
+        raise PhotosError(f"out={out} exists and is not a folder")
+    present = _files_under(out) if out.is_dir() else []
+    empty_dirs = out.is_dir() and not present and any(out.iterdir())
+    if present or empty_dirs:
+        if not overwrite:
+            raise PhotosError(f"out={out} is not empty; choose a new folder or pass overwrite=true (replaces only "
+                              "what an earlier capslight-data photos run wrote there)")
+        marker = out / MARKER
+        try:
+            doc = json.loads(marker.read_text())
+            if doc.get("command") != "capslight-data photos":
+                raise ValueError(doc.get("command"))
+        except (OSError, ValueError, AttributeError):
+            raise PhotosError(f"out={out}: overwrite=true replaces only a capslight-data photos output, and this "
+                              f"folder has no readable {MARKER}; nothing was deleted (choose a new folder)") from None
+        if doc.get("complete"):
+            vouched = set(doc.get("files") or [])
+        else:  # a run that stopped early claimed an empty folder: its files are those of the layout
+            vouched = {f for f in present if f.split("/", 1)[0] in _LAYOUT}
+        foreign = [f for f in present if f not in vouched and f not in (MARKER, MARKER + ".tmp")]
+        if foreign:
+            shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+            raise PhotosError(f"out={out} holds {len(foreign)} file(s) that capslight-data photos did not write "
+                              f"({shown}); nothing was deleted: move them away or choose a new folder")
+        for f in present:
+            if f != MARKER:
+                (out / f).unlink()
+        for d in sorted((p for p in out.rglob("*") if p.is_dir()), key=lambda p: len(p.parts), reverse=True):
+            if not any(d.iterdir()):
+                d.rmdir()
+    out.mkdir(parents=True, exist_ok=True)
+    _write_marker(out, images, complete=False)
+
+
 # -- the whole loop ----------------------------------------------------------------------------------------------------
 def _stats(v: list[float]) -> dict[str, float]:
     if not v:
@@ -356,8 +428,9 @@ def photos_to_shards(
 ) -> dict[str, Any]:
     """The whole loop (module docstring). Returns the summary that is also written to ``out/summary.json``.
 
-    ``out`` must be new or empty unless ``overwrite``; then only what this writes (``train/``, ``val/``, ``sfm/``,
-    ``summary.json``) is replaced.
+    ``out`` must be new or empty unless ``overwrite``; then it must be an earlier photos output (its marker file
+    ``.capslight-photos.json`` lists what that run wrote), and only those files are deleted. ``out`` and ``images``
+    must not contain each other.
     """
     t0 = time.time()
     images, out = Path(images), Path(out)
@@ -365,16 +438,9 @@ def photos_to_shards(
         raise PhotosError(f"val_fraction={val_fraction} must be in [0, 1)")
     if max_rotation_deg is not None and max_rotation_deg < min_rotation_deg:
         raise PhotosError(f"max_rotation_deg={max_rotation_deg} is below min_rotation_deg={min_rotation_deg}")
+    _refuse_overlap(images, out)
     names = list_images(images)
-    ours = ("train", "val", "sfm", "summary.json")
-    if out.is_dir() and any(out.iterdir()):
-        if not overwrite:
-            raise PhotosError(f"out={out} is not empty; choose a new folder or pass overwrite=true (replaces only "
-                              f"{', '.join(ours)} in it)")
-        for p in ours:
-            q = out / p
-            shutil.rmtree(q) if q.is_dir() else q.unlink(missing_ok=True)
-    out.mkdir(parents=True, exist_ok=True)
+    _claim_out(out, images, overwrite)
     scene = scene or (images.parent.name if images.name == "images" else images.name) or "photos"
 
     sfm = run_sfm(images, out / "sfm", names, exhaustive_max=exhaustive_max, sequential_overlap=sequential_overlap,
@@ -441,6 +507,7 @@ def photos_to_shards(
         "seconds": round(time.time() - t0, 1),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    _write_marker(out, images, complete=True)
     return summary
 
 
