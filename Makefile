@@ -89,6 +89,10 @@ eval-real: setup ## CAPS vs SIFT on ../shared/data: make eval-real CKPT=run/chec
 	cat $(OUT)/hpatches/results.md $(OUT)/pose_*/results.md > $(OUT)/summary.md
 	@echo "[capslight] CAPS vs SIFT on $(REAL): $(OUT)/summary.md"
 
+weights: setup ## The shipped weights from a checkpoint: make weights CKPT=run/checkpoints/last.ckpt PROVENANCE=file.json
+	@test -f "$(CKPT)" || { echo "error: weights needs CKPT=path/to/a/capslight/checkpoint.ckpt"; exit 2; }
+	$(PY) -m capslight.pretrained ckpt=$(CKPT) $(if $(PROVENANCE),provenance=$(PROVENANCE))
+
 eval: setup ## Evaluate: make eval ARGS="benchmark=hpatches benchmark.root=../shared/data/homography method=sift"
 	$(VENV)/bin/capslight-eval $(ARGS)
 
@@ -113,4 +117,4 @@ clean: ## Remove the venv, generated data and run outputs
 	rm -rf $(VENV) outputs multirun data .pytest_cache build
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
 
-.PHONY: help setup data data-levers train train-long levers fidelity ablate eval eval-real test test-slow bench mutate lint clean
+.PHONY: help setup data data-levers train train-long levers fidelity ablate weights eval eval-real test test-slow bench mutate lint clean

@@ -31,6 +31,8 @@ def installed_wheel(tmp_path_factory):
     conf = {p.relative_to(REPO_ROOT / "conf").as_posix() for p in (REPO_ROOT / "conf").rglob("*.yaml")}
     assert {f"capslight/_conf/{c}" for c in conf} <= names
     assert "hydra_plugins/capslight_sweeper/filtered_sweeper.py" in names
+    if (REPO_ROOT / "src/capslight/pretrained/caps.pt").is_file():
+        assert "capslight/pretrained/caps.pt" in names  # CAPS() with no checkpoint works from the wheel too
     # Install it alone (--no-deps) into a throwaway prefix; the dependencies come from this environment.
     target = tmp_path / "site"
     _run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-compile", "-q", "--target", str(target),

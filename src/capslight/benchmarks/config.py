@@ -60,7 +60,7 @@ class EvalConfig:
     matcher: Any = MISSING  # the dataclass of the chosen matcher (matcher=mnn|ratio|lightglue)
     # Evaluate several methods in one run (one table, one row each) with the same settings; null: method.name.
     methods: list[str] | None = None
-    ckpt: str | None = None  # capslight checkpoint for method caps
+    ckpt: str | None = None  # capslight checkpoint for method caps; None: the shipped weights
     output_dir: str = "${hydra:runtime.output_dir}"
     cache: CacheConfig = field(default_factory=CacheConfig)
     wandb: WandbConfig = field(default_factory=WandbConfig)
@@ -95,8 +95,6 @@ def validate(cfg) -> None:
     for name in list(cfg.methods or [m.name]):
         if name not in method_names():
             errors.append(f"method {name!r} is not one of {method_names()}")
-        if name == "caps" and not cfg.ckpt:
-            errors.append("method caps needs ckpt=<path to a capslight checkpoint>")
     try:
         descriptor_levels(list(m.get("levels") or []))
     except ValueError as e:

@@ -1,4 +1,5 @@
-"""Inference API: ``CAPS.from_checkpoint(path).extract(image, keypoints="sift")`` and ``match_pair``.
+"""Inference API: ``CAPS().extract(image, keypoints="sift")`` (the shipped weights; ``CAPS.from_checkpoint(path)``
+for your own) and ``match_pair``.
 
 Descriptors are the paper's hierarchical descriptors (Sec. 3.4, "Matching at Test Time"): coarse and fine
 features bilinearly interpolated at the keypoints, each L2-normalised and concatenated (``CAPSNet.describe``;
@@ -44,6 +45,11 @@ def load_checkpoint_net(path: str | Path, map_location: str | torch.device = "cp
 
     path = Path(path)
     ckpt = read_checkpoint(path, map_location)
+    from capslight.pretrained import FORMAT, load_pretrained
+
+    if isinstance(ckpt, dict) and ckpt.get("format") == FORMAT:  # a weights file, checked by its own reader
+        net, model_cfg, _ = load_pretrained(path)
+        return net, model_cfg
     try:
         model_cfg = ckpt["hyper_parameters"]["cfg"]["model"]
         state = ckpt["state_dict"]
@@ -88,7 +94,8 @@ class CAPS:
     """Dense CAPS descriptors at keypoints.
 
     Args:
-        net: a ``CAPSNet`` (``features(image)``, ``describe(feats, xy, image_hw)``).
+        net: a ``CAPSNet`` (``features(image)``, ``describe(feats, xy, image_hw)``); ``None`` (default): the weights
+            that ship with the package (:mod:`capslight.pretrained`).
         device: ``"cpu"``, ``"cuda"``, ... (default: CUDA when available).
         max_keypoints: the detector's default keypoint budget.
         superpoint_weights: a local SuperPoint state-dict file, for ``keypoints="superpoint"``.
@@ -101,15 +108,20 @@ class CAPS:
             (default): the network's own ``descriptor_coarse_weight`` (from its checkpoint's model config).
     """
 
-    def __init__(self, net: torch.nn.Module, device: str | torch.device | None = None, max_keypoints: int = 2048,
-                 superpoint_weights: str | None = None, levels: tuple[str, ...] | list[str] | None = None,
-                 resize: int | None = None, coarse_weight: float | None = None):
+    def __init__(self, net: torch.nn.Module | None = None, device: str | torch.device | None = None,
+                 max_keypoints: int = 2048, superpoint_weights: str | None = None,
+                 levels: tuple[str, ...] | list[str] | None = None, resize: int | None = None,
+                 coarse_weight: float | None = None):
+        self.model_cfg: dict[str, Any] | None = None
+        if net is None:
+            from capslight.pretrained import load_pretrained
+
+            net, self.model_cfg, _ = load_pretrained()
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         self.net = net.to(self.device).eval()
         self.max_keypoints = max_keypoints
         self.superpoint_weights = superpoint_weights
         self.levels = None if levels is None else descriptor_levels(levels)
-        self.model_cfg: dict[str, Any] | None = None
         self.resize = resize
         resize_longer_side(np.zeros((1, 1), np.uint8), resize)  # reject a bad size here, not at the first image
         if coarse_weight is not None:
@@ -118,6 +130,7 @@ class CAPS:
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str | torch.device | None = None, **kwargs) -> CAPS:
+        """From a capslight training checkpoint (``.ckpt``) or a weights file (:mod:`capslight.pretrained`)."""
         net, model_cfg = load_checkpoint_net(path)
         caps = cls(net, device=device, **kwargs)
         caps.model_cfg = model_cfg

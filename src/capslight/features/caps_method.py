@@ -16,9 +16,16 @@ from capslight.image import resize_longer_side, scale_points
 __all__ = ["CapsConfig", "CapsMethod"]
 
 
+def _shipped_weights():
+    from capslight.pretrained import DEFAULT_WEIGHTS
+
+    return DEFAULT_WEIGHTS
+
+
 @dataclass
 class CapsConfig(MethodConfig):
-    ckpt: str | None = None  # capslight checkpoint (not needed when a CAPS object is given)
+    # capslight checkpoint or weights file; None: the weights that ship with the package (capslight.pretrained)
+    ckpt: str | None = None
     device: str = "cpu"
     # the levels of the descriptor: None or [coarse, fine] (the paper's concatenation), [coarse] or [fine]
     levels: list[str] | None = None
@@ -45,12 +52,13 @@ class CapsMethod(FeatureMethod):
         super().__init__(cfg, **options)
         cfg = self.cfg
         self.levels = descriptor_levels(cfg.levels)  # None: coarse + fine (the paper's)
+        # the file the network came from, for the cache key: None when the caller gave the CAPS object
+        self.weights_file = None
         if caps is None:
-            if cfg.ckpt is None:
-                raise ValueError("method 'caps' needs ckpt=<path to a capslight checkpoint>")
             from capslight.features.caps import CAPS
 
-            caps = CAPS.from_checkpoint(cfg.ckpt, device=cfg.device)
+            caps = CAPS(device=cfg.device) if cfg.ckpt is None else CAPS.from_checkpoint(cfg.ckpt, device=cfg.device)
+            self.weights_file = cfg.ckpt or _shipped_weights()
         if cfg.coarse_weight is not None:  # this method's choice, without changing a CAPS shared with others
             caps = caps.with_coarse_weight(cfg.coarse_weight, key="method.coarse_weight")
         self.caps = caps
@@ -115,7 +123,7 @@ class CapsMethod(FeatureMethod):
         return _CapsView.of_weight(self, coarse_weight)
 
     def _config(self) -> dict[str, Any]:
-        return {"detector": self.cfg.detector, "ckpt": file_fingerprint(self.cfg.ckpt) if self.cfg.ckpt else None,
+        return {"detector": self.cfg.detector, "ckpt": file_fingerprint(self.weights_file),
                 # only a non-default choice enters the cache key, so caches of the paper's descriptor stay valid
                 **({"levels": list(self.levels)} if self.levels != DESCRIPTOR_LEVELS else {}),
                 # the checkpoint's own weight is in its fingerprint; an override enters the key

@@ -1,0 +1,147 @@
+"""The CAPS weights that ship with the package: what ``CAPS()`` uses when no checkpoint is given.
+
+The file (``capslight/pretrained/caps.pt``) is weights-only: a plain dict that ``torch.load(weights_only=True)``
+reads without running any pickle::
+
+    {"format": "capslight-weights", "version": 1,
+     "model": {...},            # the network's model config (plain containers), as in a training checkpoint
+     "state_dict": {...},       # CAPSNet weights, floating tensors stored as float16, the rest as they are
+     "sha256": "...",           # digest of the state dict (names, dtypes, shapes, bytes): a flipped byte is caught
+     "provenance": {...}}       # how it was trained: recipe, data, steps, commit, CPU, evaluation
+
+It is made from a training checkpoint by :func:`export_weights` (``make weights CKPT=...``). Float16 halves the
+file; the network runs in float32 after loading (the weights are cast back on ``load_state_dict``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import torch
+
+__all__ = ["DEFAULT_WEIGHTS", "FORMAT", "PretrainedWeightsError", "export_weights", "load_pretrained",
+           "read_weights", "state_digest"]
+
+FORMAT = "capslight-weights"
+VERSION = 1
+DEFAULT_WEIGHTS = Path(__file__).with_name("caps.pt")
+
+
+class PretrainedWeightsError(ValueError):
+    """A weights file is missing, unreadable, corrupt (digest mismatch) or not a capslight weights file."""
+
+
+def state_digest(state: dict[str, torch.Tensor]) -> str:
+    """sha256 over every tensor's name, dtype, shape and bytes, in name order (independent of the file's zip)."""
+    h = hashlib.sha256()
+    for k in sorted(state):
+        t = state[k].detach().cpu().contiguous().reshape(-1)
+        h.update(json.dumps([k, str(t.dtype), list(state[k].shape)]).encode())
+        h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
+def export_weights(ckpt: str | Path, out: str | Path, provenance: dict[str, Any] | None = None) -> Path:
+    """A capslight training checkpoint -> a weights-only float16 file at ``out`` (atomic write); returns ``out``.
+
+    The checkpoint's model (``net.*``: the EMA when the run kept one) and its model config are kept; the optimizer,
+    the trained (non-EMA) weights and everything else are dropped.
+    """
+    from capslight.features.caps import load_checkpoint_net
+
+    net, model_cfg = load_checkpoint_net(ckpt)
+    state = {k: (v.detach().to(torch.float16) if v.is_floating_point() else v.detach()).cpu().clone()
+             for k, v in net.state_dict().items()}
+    doc = {"format": FORMAT, "version": VERSION, "model": _plain(model_cfg), "state_dict": state,
+           "sha256": state_digest(state), "provenance": _plain(provenance or {})}
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    torch.save(doc, tmp)
+    tmp.replace(out)
+    return out
+
+
+def read_weights(path: str | Path | None = None) -> dict[str, Any]:
+    """The checked contents of a weights file (default: the shipped one); :class:`PretrainedWeightsError` naming
+    the file when it is missing, unreadable, not a capslight weights file or its digest does not match."""
+    path = Path(path) if path is not None else DEFAULT_WEIGHTS
+    if not path.is_file():
+        hint = (" (this installation has no shipped weights: reinstall capslight, or pass a checkpoint)"
+                if path == DEFAULT_WEIGHTS else "")
+        raise PretrainedWeightsError(f"pretrained weights not found: {path}{hint}")
+    try:
+        doc = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # truncated, not a torch file, or a pickle that needs arbitrary classes
+        raise PretrainedWeightsError(f"cannot read pretrained weights {path}: {e}") from e
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+        raise PretrainedWeightsError(f"{path}: not a capslight weights file (format={got!r}; a training "
+                                     "checkpoint goes to CAPS.from_checkpoint)")
+    if doc.get("version") != VERSION:
+        raise PretrainedWeightsError(f"{path}: weights file version {doc.get('version')!r}, this capslight reads "
+                                     f"version {VERSION}")
+    missing = [k for k in ("model", "state_dict", "sha256") if k not in doc]
+    if missing:
+        raise PretrainedWeightsError(f"{path}: weights file lacks {', '.join(missing)}")
+    digest = state_digest(doc["state_dict"])
+    if digest != doc["sha256"]:
+        raise PretrainedWeightsError(f"{path}: corrupt weights (sha256 of the state dict is {digest[:12]}..., the "
+                                     f"file records {str(doc['sha256'])[:12]}...)")
+    return doc
+
+
+def load_pretrained(path: str | Path | None = None):
+    """``(CAPSNet in float32, eval mode, its model config, provenance)`` from a weights file (default: shipped)."""
+    from capslight.models.caps_net import CAPSNet
+
+    doc = read_weights(path)
+    model_cfg = {**doc["model"], "backbone": {**doc["model"].get("backbone", {}), "weights": None}}
+    try:
+        net = CAPSNet.from_config(model_cfg)
+        net.load_state_dict(doc["state_dict"])  # copies (and so casts) into the float32 parameters
+    except (RuntimeError, ValueError, KeyError, TypeError) as e:
+        raise PretrainedWeightsError(f"{path or DEFAULT_WEIGHTS}: its weights do not fit the network its model "
+                                     f"config describes: {e}") from e
+    return net.eval(), model_cfg, dict(doc.get("provenance") or {})
+
+
+def _plain(x):
+    from omegaconf import DictConfig, ListConfig, OmegaConf
+
+    if isinstance(x, DictConfig | ListConfig):
+        return OmegaConf.to_container(x, resolve=False)
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_plain(v) for v in x]
+    return x
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m capslight.pretrained ckpt=PATH out=PATH [provenance=JSON-FILE]`` (``make weights``)."""
+    argv = sys.argv[1:] if argv is None else argv
+    keys = {"ckpt": None, "out": str(DEFAULT_WEIGHTS), "provenance": None}
+    for a in argv:
+        k, sep, v = a.partition("=")
+        if not sep or k not in keys:
+            print(f"capslight.pretrained: {a!r} is not one of {', '.join(f'{k}=...' for k in keys)}",
+                  file=sys.stderr)
+            return 2
+        keys[k] = v
+    if not keys["ckpt"]:
+        print("capslight.pretrained: ckpt=PATH (a capslight training checkpoint) is required", file=sys.stderr)
+        return 2
+    try:
+        prov = json.loads(Path(keys["provenance"]).read_text()) if keys["provenance"] else {}
+        out = export_weights(keys["ckpt"], keys["out"], prov)
+        read_weights(out)
+    except (ValueError, OSError) as e:
+        print(f"capslight.pretrained: error: {e}", file=sys.stderr)
+        return 1
+    print(f"wrote {out} ({out.stat().st_size / 2**20:.1f} MiB)")
+    return 0

@@ -1,0 +1,5 @@
+import sys
+
+from capslight.pretrained import main
+
+sys.exit(main())

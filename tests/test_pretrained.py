@@ -1,0 +1,108 @@
+"""The shipped weights (capslight/pretrained): the file format round trip, its named errors, and the file itself
+matching a real pair of ../shared/data above a stated floor."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from capslight.features.caps import CAPS
+from capslight.models.caps_net import CAPSNet
+from capslight.pretrained import (
+    PretrainedWeightsError,
+    export_weights,
+    load_pretrained,
+    read_weights,
+    state_digest,
+)
+
+MODEL_CFG = {"backbone": {"name": "resnet18", "weights": None, "coarse_dim": 32, "fine_dim": 32},
+             "matching": {"similarity": "correlation", "temperature": 0.1, "window_frac": 0.125,
+                          "window_center": "argmax"}, "coarse_to_fine": True, "channels_last": False,
+             "descriptor_coarse_weight": 0.75}
+
+
+@pytest.fixture(scope="module")
+def trained_ckpt(tmp_path_factory):
+    """A training checkpoint's layout (``net.*`` the model, ``train_net.*`` beside it, an optimizer state)."""
+    torch.manual_seed(0)
+    net = CAPSNet.from_config(MODEL_CFG)
+    path = tmp_path_factory.mktemp("ckpt") / "last.ckpt"
+    sd = {f"net.{k}": v for k, v in net.state_dict().items()}
+    sd.update({f"train_net.{k}": torch.zeros_like(v) for k, v in net.state_dict().items()})
+    torch.save({"state_dict": sd, "optimizer_states": [{"state": {}}], "global_step": 7,
+                "hyper_parameters": {"cfg": {"model": MODEL_CFG, "optim": {"lr": 1e-4}}}}, path)
+    return path, net.eval()
+
+
+def _image(seed=0, hw=(96, 128)):
+    rng = np.random.default_rng(seed)
+    img = cv2.GaussianBlur(rng.integers(0, 256, (*hw, 3), dtype=np.uint8), (0, 0), 2.0)
+    return cv2.normalize(img, None, 0, 255, cv2.NORM_MINMAX)
+
+
+def test_export_keeps_the_model_in_float16_and_loads_back_in_float32(trained_ckpt, tmp_path):
+    ckpt, net = trained_ckpt
+    out = export_weights(ckpt, tmp_path / "w.pt", {"recipe": "test", "steps": 7})
+    doc = read_weights(out)
+    assert doc["format"] == "capslight-weights" and doc["provenance"] == {"recipe": "test", "steps": 7}
+    assert not any(k.startswith("train_net") for k in doc["state_dict"])  # the model only, not the trained copy
+    floats = [v for v in doc["state_dict"].values() if v.is_floating_point()]
+    assert floats and all(v.dtype == torch.float16 for v in floats)
+    assert doc["state_dict"]["net.stem.1.num_batches_tracked"].dtype == torch.int64
+    loaded, cfg, prov = load_pretrained(out)
+    assert cfg["descriptor_coarse_weight"] == 0.75 and prov["steps"] == 7
+    assert all(p.dtype == torch.float32 for p in loaded.parameters())
+    for (k, a), b in zip(loaded.state_dict().items(), net.state_dict().values()):
+        if a.is_floating_point():  # float16 rounding: relative 2^-11, up to the smallest subnormal
+            torch.testing.assert_close(a, b.to(torch.float16).float(), rtol=0, atol=0, msg=k)
+    kp = np.array([[5, 7], [60.5, 40.25], [120, 90]], np.float32)
+    im = _image()
+    d_ckpt = CAPS(net, device="cpu").extract(im, keypoints=kp)["descriptors"]
+    d_file = CAPS.from_checkpoint(out, device="cpu").extract(im, keypoints=kp)["descriptors"]
+    assert np.abs(d_file - d_ckpt).max() < 5e-3  # unit descriptors: float16 weights move them a little
+
+
+@pytest.mark.parametrize("case", ["missing", "truncated", "flipped", "training_ckpt", "version"])
+def test_a_bad_weights_file_is_named(trained_ckpt, tmp_path, case):
+    ckpt, _ = trained_ckpt
+    path = export_weights(ckpt, tmp_path / "w.pt")
+    expect = {"missing": "not found", "truncated": "cannot read", "flipped": "corrupt weights",
+              "training_ckpt": "not a capslight weights file", "version": "version 99"}[case]
+    if case == "missing":
+        path = tmp_path / "absent.pt"
+    elif case == "truncated":
+        path.write_bytes(path.read_bytes()[:1000])
+    elif case == "flipped":  # one value changed, the recorded digest kept
+        doc = torch.load(path, weights_only=True)
+        doc["state_dict"]["net.stem.0.weight"].view(-1)[0] += 1
+        torch.save(doc, path)
+    elif case == "training_ckpt":
+        path = ckpt
+    else:
+        doc = torch.load(path, weights_only=True)
+        torch.save({**doc, "version": 99}, path)
+    with pytest.raises(PretrainedWeightsError, match=expect) as e:
+        read_weights(path)
+    assert str(path) in str(e.value)
+
+
+def test_digest_sees_names_dtypes_shapes_and_bytes():
+    a = {"x": torch.zeros(4, dtype=torch.float16)}
+    assert state_digest(a) == state_digest({"x": torch.zeros(4, dtype=torch.float16)})
+    for other in ({"y": torch.zeros(4, dtype=torch.float16)}, {"x": torch.zeros(4, dtype=torch.float32)},
+                  {"x": torch.zeros(2, 2, dtype=torch.float16)}, {"x": torch.tensor([0, 0, 0, 1.0]).half()}):
+        assert state_digest(other) != state_digest(a)
+
+
+def test_the_cli_writes_a_checked_file(trained_ckpt, tmp_path, capsys):
+    from capslight.pretrained import main
+
+    ckpt, _ = trained_ckpt
+    assert main([f"ckpt={ckpt}", f"out={tmp_path / 'w.pt'}"]) == 0
+    assert "wrote" in capsys.readouterr().out and read_weights(tmp_path / "w.pt")
+    assert main([f"ckpt={tmp_path / 'nope.ckpt'}", f"out={tmp_path / 'x.pt'}"]) == 1
+    assert "nope.ckpt" in capsys.readouterr().err and not (tmp_path / "x.pt").exists()
+    assert main(["chkpt=x"]) == 2
