@@ -418,6 +418,50 @@ def test_failing_or_killed_export_leaves_no_partial_file(tiny_hpatches, tmp_path
     assert [p.name.split("-")[0] for p in tmp_path.glob("new.h5.partial-*")] == ["new.h5.partial"]
 
 
+def test_exif_rotated_jpeg_keypoints_land_where_pycolmap_reads_the_pixels(tmp_path):
+    """A JPEG with an EXIF orientation tag (6: turn 90 degrees to view): capslight reads the pixels as stored,
+    as pycolmap does, so exported keypoints sit on the blobs of pycolmap's image and the sizes agree; the shard
+    decoder (data photos, training) reads the bytes the same way."""
+    import pycolmap
+    from PIL import Image
+
+    from capslight.data.shards import decode_image
+    from capslight.features.export import main
+    from capslight.image import read_image
+
+    h, w = 90, 140
+    centres = [(20, 20), (52, 66), (100, 28), (122, 70), (76, 44)]
+    raw = np.zeros((h, w, 3), np.uint8)
+    for x, y in centres:
+        cv2.circle(raw, (x, y), 4, (255, 255, 255), -1)
+    raw = cv2.GaussianBlur(raw, (0, 0), 1.0)
+    images = tmp_path / "images"
+    images.mkdir()
+    exif = Image.Exif()
+    exif[0x0112] = 6  # Orientation: rotate 90 CW to display
+    Image.fromarray(raw).save(images / "turned.jpg", exif=exif.tobytes(), quality=100)
+    assert cv2.imread(str(images / "turned.jpg")).shape[:2] == (w, h)  # OpenCV by default turns it upright
+
+    main(["--images", str(images), "--output", str(tmp_path / "f.h5"), "--method", "sift"])
+    pixels = pycolmap.Bitmap.read(str(images / "turned.jpg"), True).to_array()
+    db = tmp_path / "database.db"
+    pycolmap.Database.open(db).close()
+    pycolmap.import_images(db, images, pycolmap.CameraMode.PER_IMAGE, ["turned.jpg"], pycolmap.ImageReaderOptions())
+    with pycolmap.Database.open(db) as d:
+        cam = d.read_all_cameras()[0]
+    with h5py.File(tmp_path / "f.h5") as f:
+        kp, size = f["turned.jpg/keypoints"][()], f["turned.jpg/image_size"][()].tolist()
+    assert size == [cam.width, cam.height] == [pixels.shape[1], pixels.shape[0]] == [w, h]
+    _, _, _, found = cv2.connectedComponentsWithStats((pixels[..., 0] > 128).astype(np.uint8))
+    found = found[1:]
+    assert len(found) == len(centres)
+    dist = np.linalg.norm(kp[:, None] - found[None], axis=2)
+    # every blob has a keypoint on it; most keypoints are on a blob (a coarse DoG scale may span two)
+    assert (dist.min(axis=0) < 1.0).all() and (dist.min(axis=1) < 2.0).mean() > 0.8
+    np.testing.assert_array_equal(read_image(images / "turned.jpg"), pixels)
+    np.testing.assert_array_equal(decode_image((images / "turned.jpg").read_bytes()), pixels)
+
+
 def test_feature_method_resize_maps_keypoints_back_by_hand():
     """SIFT descriptors at grid keypoints with resize: the grid is laid on the resized image and its points come
     back in the original image's pixels (centre of the top-left pixel at 0): x = (x_resized + 0.5) / s - 0.5."""

@@ -33,11 +33,15 @@ IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".ppm", ".bmp", ".tif", ".tiff")
 
 
 def read_image(path: str | Path) -> np.ndarray:
-    """Read an image file as ``(H, W, 3)`` uint8 RGB; ``ValueError`` naming the file when it cannot be decoded."""
+    """Read an image file as ``(H, W, 3)`` uint8 RGB; ``ValueError`` naming the file when it cannot be decoded.
+
+    The pixels are read as stored, an EXIF orientation tag ignored: COLMAP (pycolmap) and hloc read them so, and
+    keypoints, poses and intrinsics from them refer to that raster (OpenCV alone would turn the image upright).
+    """
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"image file not found: {path}")
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
     if img is None:
         raise ValueError(f"cannot decode image file: {path}")
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)

@@ -153,11 +153,14 @@ def rotation_angle_deg(R: np.ndarray) -> float:
 
 
 def decode_image(data: bytes | np.ndarray) -> np.ndarray | None:
-    """Decode JPEG/PNG bytes to uint8 ``(H, W, 3)`` RGB; ``None`` when OpenCV cannot decode them."""
+    """Decode JPEG/PNG bytes to uint8 ``(H, W, 3)`` RGB; ``None`` when OpenCV cannot decode them.
+
+    An EXIF orientation tag is ignored, as COLMAP ignores it: the poses and intrinsics of an SfM model (and the
+    bytes COLMAP's undistorter copies through, tag included) refer to the pixels as stored."""
     buf = np.frombuffer(data, np.uint8) if isinstance(data, bytes | bytearray) else np.asarray(data, np.uint8)
     if buf.size == 0:
         return None
-    bgr = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+    bgr = cv2.imdecode(buf, cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
     if bgr is None:
         return None
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
