@@ -301,6 +301,14 @@ def test_pairs_line_with_wrong_field_count_is_named(tmp_path):
         read_image_pairs(p)
 
 
+def test_self_pair_in_an_hloc_pairs_list_is_refused_naming_the_line(tmp_path):
+    """COLMAP rejects an image matched with itself; the identity matches it would get must not be written."""
+    p = tmp_path / "pairs.txt"
+    p.write_text("# pairs\na.jpg b.jpg\nsub/c.jpg sub/c.jpg\n")
+    with pytest.raises(ValueError, match=r"pairs.txt:3: self pair \(sub/c.jpg sub/c.jpg\).*COLMAP rejects"):
+        read_image_pairs(p)
+
+
 # ------------------------------------------------------------------------------------------------ export
 def test_hloc_layout(tmp_path):
     assert names_to_pair("a/b.jpg", "c.jpg") == "a-b.jpg/c.jpg"

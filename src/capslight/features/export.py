@@ -61,6 +61,10 @@ def read_image_pairs(path: str | Path) -> list[tuple[str, str]]:
         f = s.split()
         if len(f) != 2:
             raise ValueError(f"{path}:{lineno}: expected 2 fields (name0 name1), got {len(f)}")
+        if f[0] == f[1]:
+            # hloc's pair generators never list one; COLMAP rejects an image matched with itself
+            raise ValueError(f"{path}:{lineno}: self pair ({f[0]} {f[1]}): an image matched with itself gives "
+                             "identity matches, which COLMAP rejects; remove the line")
         pairs.append((f[0], f[1]))
     return pairs
 
