@@ -418,6 +418,167 @@ def test_failing_or_killed_export_leaves_no_partial_file(tiny_hpatches, tmp_path
     assert [p.name.split("-")[0] for p in tmp_path.glob("new.h5.partial-*")] == ["new.h5.partial"]
 
 
+def _h5_tree(path):
+    """Every dataset of an HDF5 file as bytes, so two files compare exactly."""
+    out = {}
+    with h5py.File(path) as f:
+        f.visititems(lambda k, v: out.__setitem__(k, v[()].tobytes()) if isinstance(v, h5py.Dataset) else None)
+    return out
+
+
+def test_export_into_existing_files_keeps_equal_features_and_refuses_other_ones(tiny_hpatches, tiny_net, tmp_path):
+    """An image features.h5 holds already is kept when extracted alike; other features of it (128-d SIFT beside
+    64-d CAPS, or a replaced photo) are refused naming the file, the image and what differs, nothing written."""
+    import shutil
+
+    from capslight.features.export import main
+
+    images = tmp_path / "images"
+    shutil.copytree(tiny_hpatches / "v_tex", images)
+    f, m = tmp_path / "features.h5", tmp_path / "matches.h5"
+    (tmp_path / "pairs.txt").write_text("1.ppm 2.ppm\n")
+    (tmp_path / "more.txt").write_text("1.ppm 2.ppm\n1.ppm 3.ppm\n")
+    sift = ["--images", str(images), "--output", str(f), "--matches", str(m), "--method", "sift",
+            "--max-keypoints", "60"]
+    main(sift + ["--pairs", str(tmp_path / "pairs.txt")])
+    before = _h5_tree(f)
+    main(sift + ["--pairs", str(tmp_path / "more.txt")])  # the same features again, plus one image and pair
+    after = _h5_tree(f)
+    assert {k: v for k, v in after.items() if not k.startswith("3.ppm")} == before
+    with h5py.File(m) as mf:
+        assert sorted(mf["1.ppm"]) == ["2.ppm", "3.ppm"]
+    before, before_m = _h5_tree(f), _h5_tree(m)
+    torch.save({"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
+                "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}, tmp_path / "m.ckpt")
+    caps = ["--images", str(images), "--output", str(f), "--matches", str(m), "--method", "caps", "--ckpt",
+            str(tmp_path / "m.ckpt"), "--max-keypoints", "60", "--pairs", str(tmp_path / "more.txt")]
+    with pytest.raises(ValueError, match=rf"{f} already holds '1.ppm' with other features.*\(128-d descriptors "
+                                         r"in the file, 64-d now\).*2 other image\(s\).*2.ppm, 3.ppm"):
+        main(caps)
+    cv2.imwrite(str(images / "2.ppm"), _texture(120, 160, seed=7))  # another photo under the same name
+    with pytest.raises(ValueError, match=r"holds '2.ppm' with other features.*keypoints"):
+        main(sift + ["--pairs", str(tmp_path / "more.txt")])
+    assert _h5_tree(f) == before and _h5_tree(m) == before_m
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["features.h5", "images", "m.ckpt", "matches.h5",
+                                                          "more.txt", "pairs.txt"]
+
+
+def test_two_concurrent_exports_into_one_file_both_land(tiny_hpatches, tmp_path):
+    """Two processes export other images into one features.h5 at once: the second waits for the first (and says
+    so), then adds its images to the first's file; both succeed and the file holds all images."""
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    images, out = tiny_hpatches / "v_tex", tmp_path / "features.h5"
+    ready, go = tmp_path / "ready", tmp_path / "go"
+    first = (
+        "import os, time\n"
+        "import capslight.features.export as ex\n"
+        "from capslight.features.classical import SiftMethod\n"
+        "write = ex.write_features\n"
+        "def write_then_hold(*a):\n"
+        "    write(*a)\n"
+        f"    open({str(ready)!r}, 'w').close()\n"
+        f"    while not os.path.exists({str(go)!r}):\n"
+        "        time.sleep(0.05)\n"
+        "ex.write_features = write_then_hold\n"
+        f"ex.export({str(images)!r}, {str(out)!r}, SiftMethod(max_keypoints=50), names=['1.ppm', '2.ppm'], "
+        "progress=False)\n")
+    second = (
+        "import capslight.features.export as ex\n"
+        "from capslight.features.classical import SiftMethod\n"
+        f"ex.export({str(images)!r}, {str(out)!r}, SiftMethod(max_keypoints=50), names=['3.ppm', '4.ppm'], "
+        "progress=False)\n")
+    repo = Path(__file__).resolve().parents[1]
+    a = subprocess.Popen([sys.executable, "-c", first], cwd=repo, stderr=subprocess.PIPE, text=True)
+    b = None
+    try:
+        deadline = time.monotonic() + 300  # a guard against a hang, not a timing the test checks
+        while not ready.exists():
+            assert a.poll() is None, a.stderr.read()
+            assert time.monotonic() < deadline, "the first export never wrote an image"
+            time.sleep(0.05)
+        b = subprocess.Popen([sys.executable, "-c", second], cwd=repo, stderr=subprocess.PIPE, text=True)
+        said = []
+        for line in b.stderr:  # until the second says it waits (or ends without waiting)
+            said.append(line)
+            if "waiting for" in line:
+                break
+        go.touch()
+        b_err = "".join(said) + b.stderr.read()
+        assert b.wait(timeout=300) == 0, b_err
+        assert a.wait(timeout=300) == 0, a.stderr.read()
+    finally:
+        go.touch()
+        for p in (a, b):
+            if p is not None and p.poll() is None:
+                p.kill()
+    assert f"waiting for {out}: another export (pid {a.pid}) is writing it" in b_err
+    with h5py.File(out) as f:
+        assert sorted(f) == ["1.ppm", "2.ppm", "3.ppm", "4.ppm"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["features.h5", "go", "ready"]  # no lock, no partial
+
+
+def test_export_writes_an_image_too_small_for_caps_without_keypoints_and_names_it(tiny_hpatches, tiny_net,
+                                                                                    tmp_path, capsys):
+    """A 1x1 image among photos: CAPS cannot run on it (shorter than its coarse stride), so it is written with no
+    keypoints, as COLMAP keeps a featureless image (hloc's import reads every image of the folder), and named."""
+    import json
+    import shutil
+
+    from capslight.features.export import main
+
+    images = tmp_path / "images"
+    images.mkdir()
+    for k in (1, 2):
+        shutil.copy(tiny_hpatches / "v_tex" / f"{k}.ppm", images / f"{k}.ppm")
+    cv2.imwrite(str(images / "dot.png"), np.full((1, 1, 3), 200, np.uint8))
+    torch.save({"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
+                "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}, tmp_path / "m.ckpt")
+    (tmp_path / "pairs.txt").write_text("1.ppm 2.ppm\n1.ppm dot.png\n")
+    main(["--images", str(images), "--output", str(tmp_path / "f.h5"), "--method", "caps", "--ckpt",
+          str(tmp_path / "m.ckpt"), "--max-keypoints", "60", "--pairs", str(tmp_path / "pairs.txt"),
+          "--matches", str(tmp_path / "m.h5")])
+    out, err = capsys.readouterr()
+    assert f"{images / 'dot.png'} (1x1 px: shorter than the 16 px that caps needs): written with no keypoints" in err
+    summary = json.loads(out.strip().replace("'", '"'))
+    assert list(summary["no_features"]) == ["dot.png"]
+    with h5py.File(tmp_path / "f.h5") as f, h5py.File(tmp_path / "m.h5") as m:
+        assert f["dot.png/keypoints"].shape == (0, 2) and f["dot.png/descriptors"].shape == (64, 0)
+        assert f["dot.png/image_size"][()].tolist() == [1, 1]
+        assert f["1.ppm/descriptors"].shape[0] == 64 and f["1.ppm/keypoints"].shape[0] > 10
+        assert (m["1.ppm/dot.png/matches0"][()] == -1).all()
+        assert (m["1.ppm/2.ppm/matches0"][()] >= 0).sum() > 10
+
+
+def test_export_refuses_unusable_outputs_before_reading_an_image(tiny_hpatches, tmp_path, monkeypatch):
+    """An output that is a folder, another kind of file, lies under a file, or is the matches file too: refused
+    naming it before any image is read, and nothing there changes."""
+    import capslight.features.export as ex
+
+    def no_reading(path):
+        raise AssertionError(f"read {path} before the outputs were checked")
+
+    monkeypatch.setattr(ex, "read_image", no_reading)
+    seq = tiny_hpatches / "v_tex"
+    (tmp_path / "pairs.txt").write_text("1.ppm 2.ppm\n")
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "notes.txt").write_text("mine")
+    run = ["--images", str(seq), "--method", "sift", "--pairs", str(tmp_path / "pairs.txt")]
+    for output, matches, msg in (
+            ("folder", "m.h5", r"--output .*folder is a directory; give the file to write \(e.g. .*features.h5\)"),
+            ("f.h5", "folder", r"--matches .*folder is a directory"),
+            ("notes.txt", "m.h5", r"--output .*notes.txt exists and is not an HDF5 file"),
+            ("notes.txt/f.h5", "m.h5", r"--output .*notes.txt/f.h5: .*notes.txt is not a directory"),
+            ("f.h5", "f.h5", r"--output and --matches are the same file")):
+        with pytest.raises(ValueError, match=msg):
+            ex.main(run + ["--output", str(tmp_path / output), "--matches", str(tmp_path / matches)])
+    assert (tmp_path / "notes.txt").read_text() == "mine" and not any((tmp_path / "folder").iterdir())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder", "notes.txt", "pairs.txt"]
+
+
 def test_exif_rotated_jpeg_keypoints_land_where_pycolmap_reads_the_pixels(tmp_path):
     """A JPEG with an EXIF orientation tag (6: turn 90 degrees to view): capslight reads the pixels as stored,
     as pycolmap does, so exported keypoints sit on the blobs of pycolmap's image and the sizes agree; the shard

@@ -65,6 +65,11 @@ class CapsMethod(FeatureMethod):
         # cost no forward pass.
         self._recent: deque[tuple] = deque(maxlen=2)
 
+    @property
+    def min_side(self) -> int:
+        """The shortest image side (after ``resize``) the network takes: its coarse stride."""
+        return int(self.caps.net.coarse_stride)
+
     def _describe(self, image, xy):
         for im, pts, desc in self._recent:
             if im is image and pts is xy:

@@ -23,14 +23,25 @@ int32 (index into image 1's keypoints, -1 when unmatched) and ``matching_scores0
 ``--frame-rotations`` / ``--frame-scales`` (method caps, with ``--pairs``) match each pair with the test-time frame
 search (:mod:`capslight.features.frames`; not the paper's): for photos that roll or zoom between views. The
 search's per-frame descriptors are not written (hloc does not read them), so only matches.h5 has its result.
+
+Into existing files: the outputs are checked before any image is read (a folder, a non-HDF5 file, ``--output``
+equal to ``--matches`` are refused). An image ``features.h5`` holds already is kept when this export's features of
+it are the same, and the export is refused, naming the image and what differs, when they are not (the file's
+matches index its keypoints). Exports into one file take turns (a lock file ``<name>.lock`` beside it while one
+writes), so each adds its images to the other's. An image too small for the method's network (CAPS: shorter than
+its coarse stride) is written with no keypoints and listed, as COLMAP keeps a featureless image. A self pair in
+the pairs list is refused, naming its line. Images are read as stored, an EXIF orientation ignored, as COLMAP
+and hloc read them (:func:`capslight.image.read_image`).
 """
 
 from __future__ import annotations
 
 import argparse
+import fcntl
 import os
 import shutil
-from contextlib import contextmanager
+import sys
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import h5py
@@ -144,13 +155,125 @@ def _partial(path: str | Path):
         raise
 
 
+def _keys(path: Path, keys: list[str]) -> list[str]:
+    """Those of ``keys`` that the HDF5 file ``path`` holds (none when there is no file)."""
+    if not path.is_file():
+        return []
+    with h5py.File(path, "r") as f:
+        return [k for k in keys if k in f]
+
+
+def _check_output(path: Path, flag: str) -> None:
+    """Refuse, before any image is read, an output path that cannot take an hloc file (a folder, a file of another
+    kind, a path under a file)."""
+    if path.is_dir():
+        raise ValueError(f"{flag} {path} is a directory; give the file to write (e.g. {path / 'features.h5'})")
+    if path.exists() and not path.is_file():
+        raise ValueError(f"{flag} {path} exists and is not a regular file")
+    if path.is_file() and not h5py.is_hdf5(path):
+        # an existing hloc file is added to; any other file is someone else's, not ours to replace
+        raise ValueError(f"{flag} {path} exists and is not an HDF5 file; give a new path or an hloc file to add to")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"{flag} {path}: {parent} is not a directory")
+            break
+
+
+@contextmanager
+def _locked(path: Path):
+    """Hold ``<path>.lock`` (``fcntl.flock``) while this export reads, extends and replaces ``path``: a second
+    export into the same file waits, then adds its images to the first's file instead of replacing it with a copy
+    taken before the first finished. The lock file is removed on release; the inode check makes that safe (a
+    waiter that locked a removed file tries again)."""
+    lock = path.with_name(f"{path.name}.lock")
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    told = False
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            if not told:
+                holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+                print(f"capslight-extract: waiting for {path}: another export (pid {holder}) is writing it",
+                      file=sys.stderr, flush=True)
+                told = True
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        try:
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+        os.close(fd)
+
+
+def _difference(g: h5py.Group, feats: dict[str, np.ndarray]) -> str | None:
+    """How the stored hloc group ``g`` differs from ``feats`` in what matches index (keypoints, descriptors,
+    image size); ``None`` when they agree (to float noise)."""
+    kp, desc = np.asarray(feats["keypoints"], np.float32), np.asarray(feats["descriptors"])
+    h, w = (int(v) for v in feats["image_hw"])
+    if not all(k in g for k in ("keypoints", "descriptors", "image_size")):
+        return f"the file's group has {sorted(g)}, not keypoints, descriptors and image_size"
+    sw, sh = (int(v) for v in g["image_size"][()])
+    if (sw, sh) != (w, h):
+        return f"image size {sw}x{sh} in the file, {w}x{h} now"
+    d_old, d_new = g["descriptors"].shape[0], desc.shape[1] if desc.ndim == 2 else -1
+    if d_old != d_new:
+        return f"{d_old}-d descriptors in the file, {d_new}-d now"
+    old_kp = g["keypoints"][()]
+    if len(old_kp) != len(kp):
+        return f"{len(old_kp)} keypoints in the file, {len(kp)} now"
+    if len(kp) and not np.allclose(old_kp, kp, atol=1e-3):
+        return f"keypoints at other places (up to {np.abs(old_kp - kp).max():.3g} px apart)"
+    old_desc = g["descriptors"][()].T.astype(np.float32)
+    if len(kp) and not np.allclose(old_desc, desc.astype(np.float32), rtol=1e-3, atol=1e-4):
+        return f"other descriptors (up to {np.abs(old_desc - desc.astype(np.float32)).max():.3g} apart)"
+    return None
+
+
+def _features(method, image: np.ndarray, path: Path, empty: dict) -> tuple[dict[str, np.ndarray], str | None]:
+    """``method``'s features of ``image`` and ``None``; for an image too small for the method's network, its
+    features with no keypoints and the reason (as COLMAP keeps an image without features: it stays in hloc's
+    ``features.h5``, which hloc's import reads for every image of the folder, and is not registered)."""
+    side = getattr(method, "min_side", 1)
+    h, w = image.shape[:2]
+    rh, rw = resize_longer_side(image, getattr(getattr(method, "cfg", None), "resize", None))[0].shape[:2]
+    if min(rh, rw) < side:
+        if "feats" not in empty:  # the method's arrays for an image without keypoints (their dims and dtypes)
+            blank = np.full((max(64, side), max(64, side), 3), 128, np.uint8)
+            f = method.extract(blank)
+            n = len(f["keypoints"])
+            empty["feats"] = {k: v[:0] for k, v in f.items()
+                              if isinstance(v, np.ndarray) and v.ndim >= 1 and len(v) == n and k != "image_hw"}
+        size = f"{w}x{h} px" + (f", {rw}x{rh} after resize" if (rh, rw) != (h, w) else "")
+        return ({**empty["feats"], "image_hw": np.array([h, w])},
+                f"{size}: shorter than the {side} px that {method.name} needs")
+    try:
+        return method.extract(image), None
+    except ValueError as e:
+        raise ValueError(f"image {path} ({w}x{h} px): {e}") from e
+
+
 def export(image_dir: str | Path, features_path: str | Path, method, *, names: list[str] | None = None,
            pairs_path: str | Path | None = None, matches_path: str | Path | None = None, match_kwargs=None,
            separator: str = "/", progress: bool = True) -> dict:
     """Extract ``method``'s features for the images and (with ``pairs_path``) match the listed pairs.
 
-    Each output file appears under its name only when complete (:func:`_partial`)."""
+    The outputs are checked before any image is read. An existing ``features.h5`` is added to: an image it holds
+    already must come out the same (it is then kept as it is), else the export is refused naming the image and
+    what differs, since the matches made from the file index its keypoints. Each output is written under a lock
+    (:func:`_locked`) and appears under its name only when complete (:func:`_partial`)."""
     image_dir = Path(image_dir)
+    features_path = Path(features_path)
     pairs = read_image_pairs(pairs_path) if pairs_path is not None else []
     if names is None:
         names = list_images(image_dir) if not pairs else sorted({n for p in pairs for n in p})
@@ -159,22 +282,60 @@ def export(image_dir: str | Path, features_path: str | Path, method, *, names: l
             raise ValueError(f"image {n!r} not found in {image_dir}")
     if pairs and matches_path is None:
         raise ValueError("a pairs list needs matches_path (--matches)")
-    feats = {}
-    with _partial(features_path) as tmp:
-        for n in tqdm(names, desc=f"extract/{method.name}", disable=not progress):
-            image = read_image(image_dir / n)
-            feats[n] = unique_rows(method.extract(image))
-            write_features(tmp, n, feats[n], _uncertainty(method, image))
-    out = {"features": str(features_path), "num_images": len(names)}
-    if pairs:
-        with _partial(matches_path) as tmp:
-            for a, b in tqdm(pairs, desc="match", disable=not progress):
-                for n in (a, b):
-                    if n not in feats:
-                        raise ValueError(f"{pairs_path}: pair ({a}, {b}) names {n!r}, which was not extracted")
-                m = match_features(feats[a], feats[b], match_kwargs, method)
-                write_matches(tmp, a, b, m.indices, m.scores(), len(feats[a]["keypoints"]), separator)
-        out.update(matches=str(matches_path), num_pairs=len(pairs))
+    outputs = [(features_path, "--output")] + ([(Path(matches_path), "--matches")] if pairs else [])
+    for path, flag in outputs:
+        _check_output(path, flag)
+    if pairs and features_path.resolve() == Path(matches_path).resolve():
+        raise ValueError(f"--output and --matches are the same file ({features_path}); give two files")
+    feats, no_features, kept = {}, {}, []
+    with ExitStack() as stack:
+        for path in sorted({p.resolve() for p, _ in outputs}):  # one order: two exports never wait on each other
+            stack.enter_context(_locked(path))
+        with _partial(features_path) as tmp:
+            held = _keys(tmp, names)
+            # the images the file holds first: a conflict is found before any other image is extracted
+            order = held + [n for n in names if n not in set(held)]
+            empty: dict = {}
+            for n in tqdm(order, desc=f"extract/{method.name}", disable=not progress):
+                image = read_image(image_dir / n)
+                f, why = _features(method, image, image_dir / n, empty)
+                feats[n] = unique_rows(f)
+                if why is not None:
+                    no_features[n] = why
+                    print(f"capslight-extract: {image_dir / n} ({why}): written with no keypoints", file=sys.stderr)
+                if n in held:
+                    with h5py.File(tmp, "r") as stored:
+                        diff = _difference(stored[n], feats[n])
+                    if diff is not None:
+                        others = [m for m in held if m != n]
+                        also = (f"; it holds {len(others)} other image(s) of this export too "
+                                f"({', '.join(others[:5])}{', ...' if len(others) > 5 else ''})" if others else "")
+                        raise ValueError(
+                            f"{features_path} already holds {n!r} with other features than this export's ({diff})"
+                            f"{also}. Replacing them would leave the matches computed from the stored keypoints "
+                            f"pointing at other ones: write to a new --output (and --matches), or remove "
+                            f"{features_path} and the matches made from it first. Nothing was written")
+                    kept.append(n)  # the same features: the stored group stays as it is
+                    continue
+                write_features(tmp, n, feats[n], _uncertainty(method, image))
+        out = {"features": str(features_path), "num_images": len(names)}
+        if kept:
+            out["kept_images"] = len(kept)
+        if no_features:
+            out["no_features"] = no_features
+        if pairs:
+            with _partial(matches_path) as tmp:
+                replaced = 0
+                for a, b in tqdm(pairs, desc="match", disable=not progress):
+                    for n in (a, b):
+                        if n not in feats:
+                            raise ValueError(f"{pairs_path}: pair ({a}, {b}) names {n!r}, which was not extracted")
+                    m = match_features(feats[a], feats[b], match_kwargs, method)
+                    replaced += bool(_keys(tmp, [names_to_pair(a, b, separator)]))
+                    write_matches(tmp, a, b, m.indices, m.scores(), len(feats[a]["keypoints"]), separator)
+            out.update(matches=str(matches_path), num_pairs=len(pairs))
+            if replaced:
+                out["replaced_pairs"] = replaced
     return out
 
 
