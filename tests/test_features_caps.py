@@ -366,13 +366,9 @@ def test_export_of_one_image_works_and_an_empty_folder_is_named(tiny_hpatches, t
     assert not (tmp_path / "g.h5").exists()
 
 
-def test_export_without_ckpt_suggests_the_flag(tiny_hpatches, tmp_path, capsys):
+def test_export_refuses_caps_options_for_another_method(tiny_hpatches, tmp_path, capsys):
     from capslight.features.export import main
 
-    with pytest.raises(SystemExit):
-        main(["--images", str(tiny_hpatches / "v_tex"), "--output", str(tmp_path / "f.h5"), "--method", "caps"])
-    err = capsys.readouterr().err
-    assert "--method caps needs --ckpt PATH" in err and "ckpt=<" not in err
     with pytest.raises(SystemExit):
         main(["--images", str(tiny_hpatches / "v_tex"), "--output", str(tmp_path / "f.h5"), "--method", "sift",
               "--coarse-weight", "0.5"])

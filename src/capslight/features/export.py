@@ -361,10 +361,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--images", required=True, help="image folder (group names are paths relative to it)")
     ap.add_argument("--output", required=True, help="features.h5 to write")
     # RootSIFT by default: in hloc's reconstruction of the 10 sfm/sacre_coeur photos it registered all 10 more
-    # often than SIFT (issue 13); CAPS is --method caps --ckpt PATH
+    # often than SIFT; CAPS is --method caps (the shipped weights, or --ckpt PATH)
     ap.add_argument("--method", default="rootsift", choices=method_names(),
                     help="feature method (default: rootsift)")
-    ap.add_argument("--ckpt", default=None, help="capslight checkpoint (method caps)")
+    ap.add_argument("--ckpt", default=None,
+                    help="method caps: a capslight checkpoint or weights file (default: the shipped weights)")
     ap.add_argument("--detector", default=None,
                     help="keypoint detector (sift, orb, harris, ...; default: the method's own, sift for caps)")
     ap.add_argument("--max-keypoints", type=int, default=2048)
@@ -397,8 +398,6 @@ def main(argv: list[str] | None = None) -> None:
                  "pair is matched (features.h5 keeps the descriptors of the images as they are)")
     if frames and a.matcher != "mnn":
         ap.error(f"--frame-rotations / --frame-scales need --matcher mnn, not {a.matcher}")
-    if a.method == "caps" and not a.ckpt:
-        ap.error("--method caps needs --ckpt PATH (a capslight checkpoint, e.g. outputs/.../checkpoints/last.ckpt)")
     opts = {"max_keypoints": a.max_keypoints, "detector": a.detector, "ckpt": a.ckpt, "device": a.device,
             "superpoint_weights": a.superpoint_weights, "resize": a.resize, "coarse_weight": a.coarse_weight,
             "frame_rotations_deg": a.frame_rotations, "frame_scales": a.frame_scales}
