@@ -151,9 +151,9 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     optimiser and supervision (the CPU default plus issue 10's winning levers, stride-8 coarse features and an
     EMA of the weights), the long one with more steps and a longer time budget; the levers measured worse stay
     off. Two differences. The instance-normalised input wins at make train's length and not from step 0 at
-    train-long's (README "make train's recipe, longer"), so train-long reads the paper's and switches to the
+    train-long's (docs/results/train-long.md), so train-long reads the paper's and switches to the
     instance input for its last 800 steps. Both train at the softmax temperature 0.05, which won at both lengths
-    against the schema's 0.1 (README "The softmax temperature")."""
+    against the schema's 0.1 (docs/results/temperature.md)."""
     args, short = _make_job("train")
     assert "experiment=cpu_default" in args
     args, long = _make_job("train-long")
