@@ -133,6 +133,49 @@ def test_check_and_loader_name_bad_k_depth_keypoints_and_short_pairs(tmp_path):
     assert _keys(check_shard(short)) == {"pairs/image1"}
 
 
+def _break(case, path):
+    """Rewrite one dataset of a good shard as a careless tool would; returns the key ``check`` must name."""
+    key, bad = {"non_rigid": ("images/T_w2c", "images/T_w2c[1]"), "self_pair": ("pairs/image1", "pairs[0]"),
+                "no_baseline": ("images/T_w2c", "pairs[0]"), "nan_keypoints": ("keypoints/000000", "keypoints/000000"),
+                }.get(case, ("depth/000000", "depth/000000"))
+    with h5py.File(path, "r") as f:
+        val = f[key][()]
+    if case == "non_rigid":  # image 1's rotation scaled by 1.1
+        val[1, :3, :3] *= 1.1
+    elif case == "self_pair":  # pair 0 = (0, 0)
+        val = np.array([0, 2], np.int32)
+    elif case == "no_baseline":  # image 1 where image 0 is (a photo and its copy)
+        val[1] = val[0]
+    elif case == "nan_keypoints":
+        val[3] = np.nan
+    else:  # the depth of image 0 all inf, negative or zero
+        val = np.full(val.shape, {"inf_depth": np.inf, "negative_depth": -2.0, "zero_depth": 0.0}[case], np.float16)
+    _rewrite(path, key, val)
+    return bad
+
+
+@pytest.mark.parametrize("case", ["non_rigid", "self_pair", "no_baseline", "nan_keypoints", "inf_depth",
+                                  "negative_depth", "zero_depth"])
+def test_loader_refuses_what_check_refuses(tmp_path, case):
+    p = _shard(tmp_path / "s.h5", np.random.default_rng(6))
+    assert check_shard(p) == []
+    bad = _break(case, p)
+    assert bad in _keys(check_shard(p))
+    ds = PosePairDataset(p, image_size=(48, 64), num_queries=8, max_bad_fraction=0.0)
+    with pytest.raises(BadDataError) as ei:
+        ds[0]
+    assert ei.value.key == bad and ei.value.pair == "s.h5:0" and isinstance(ei.value.__cause__, ShardError)
+
+
+def test_writer_refuses_a_pair_without_baseline(tmp_path):
+    img = np.zeros((16, 16, 3), np.uint8)
+    with ShardWriter(tmp_path / "s.h5") as w:
+        a = w.add_image(img, np.diag([10.0, 10.0, 1.0]), np.eye(4), name="a.png", scene="s")
+        b = w.add_image(img, np.diag([10.0, 10.0, 1.0]), np.eye(4), name="a copy.png", scene="s")
+        with pytest.raises(ValueError, match=r"pair \('a.png', 'a copy.png'\): degenerate baseline"):
+            w.add_pair(a, b)
+
+
 def test_check_refuses_a_zero_pair_shard(tmp_path):
     p = _shard(tmp_path / "empty.h5", np.random.default_rng(2), n_pairs=0)
     assert _keys(check_shard(p)) == {"pairs/image0"}

@@ -70,16 +70,22 @@ def test_check_reports_each_bad_shard_and_key(tiny_synth, tmp_path, capsys):
 
 
 def test_check_flags_degenerate_baseline(tmp_path):
+    import h5py
+
     from capslight.data.shards import ShardWriter
 
     img = np.zeros((16, 16, 3), np.uint8)
     T = np.eye(4)
-    with ShardWriter(tmp_path / "rot.h5") as w:
+    T1 = T.copy()
+    T1[0, 3] = 1.0
+    with ShardWriter(tmp_path / "rot.h5") as w:  # the writer refuses a pure rotation: made by another tool below
         a = w.add_image(img, np.diag([10.0, 10.0, 1.0]), T, name="a", scene="s")
+        b = w.add_image(img, np.diag([10.0, 10.0, 1.0]), T1, name="b", scene="s")
+        w.add_pair(a, b)
+    with h5py.File(tmp_path / "rot.h5", "a") as f:
         T2 = T.copy()
         T2[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
-        b = w.add_image(img, np.diag([10.0, 10.0, 1.0]), T2, name="b", scene="s")
-        w.add_pair(a, b)
+        f["images/T_w2c"][1] = T2
     assert [k for k, _ in check_shard(tmp_path / "rot.h5")] == ["pairs[0]"]
 
 

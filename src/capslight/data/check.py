@@ -6,8 +6,17 @@ from pathlib import Path
 
 import numpy as np
 
-from capslight.data.shards import FORMAT_NAME, SUPPORTED_VERSIONS, ShardError, ShardReader, validate_intrinsics
-from capslight.geometry import relative_pose
+from capslight.data.shards import (
+    FORMAT_NAME,
+    SUPPORTED_VERSIONS,
+    ShardError,
+    ShardReader,
+    validate_depth,
+    validate_intrinsics,
+    validate_keypoints,
+    validate_pair,
+    validate_pose,
+)
 
 __all__ = ["check_shard", "shard_info"]
 
@@ -23,8 +32,11 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
     multi-shard build's manifest lists the shard (an interrupted or stale build fails), at least one pair, every
     stored array reads back (format 2: its fletcher32 checksum holds), image payloads decode to the stored size,
     K is an intrinsics matrix of an image of that size (:func:`validate_intrinsics`), depth maps have the image's
-    shape, keypoints are ``(M, 2)``, poses are finite with orthonormal rotations, pairs reference valid images and
-    have a non-degenerate baseline (a pure rotation has no epipolar geometry).
+    shape and at least one positive finite value (:func:`validate_depth`), keypoints are finite ``(M, 2)``
+    (:func:`validate_keypoints`), poses are finite with orthonormal rotations (:func:`validate_pose`), pairs reference
+    two different valid images and have a non-degenerate baseline (:func:`validate_pair`: a pure rotation has no
+    epipolar geometry). The loader (:class:`capslight.data.dataset.PosePairDataset`) refuses a pair by the same
+    functions.
     """
     import h5py
 
@@ -68,11 +80,9 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
             bad_k = validate_intrinsics(K[j], int(wh[j, 0]), int(wh[j, 1]))
             if bad_k:
                 problems.append((f"images/K[{j}]", bad_k))
-            R = T[j, :3, :3]
-            if not np.isfinite(T[j]).all():
-                problems.append((f"images/T_w2c[{j}]", "non-finite pose"))
-            elif np.abs(R @ R.T - np.eye(3)).max() > 1e-4 or np.linalg.det(R) < 0:
-                problems.append((f"images/T_w2c[{j}]", "rotation is not orthonormal"))
+            bad_t = validate_pose(T[j])
+            if bad_t:
+                problems.append((f"images/T_w2c[{j}]", bad_t))
             key = f"encoded/{j:06d}"
             if key not in f:
                 problems.append((key, "missing key"))
@@ -89,23 +99,21 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
             dk, kk = f"depth/{j:06d}", f"keypoints/{j:06d}"
             if has_d[j] and dk not in f:
                 problems.append((dk, "missing key"))
-            elif has_d[j] and _reads(f, dk, problems) and f[dk].shape != (wh[j, 1], wh[j, 0]):
-                problems.append((dk, f"depth shape {f[dk].shape} != image shape {(int(wh[j, 1]), int(wh[j, 0]))}"))
+            elif has_d[j] and _reads(f, dk, problems):
+                bad_d = validate_depth(f[dk][()], int(wh[j, 1]), int(wh[j, 0]))
+                if bad_d:
+                    problems.append((dk, bad_d))
             if has_k[j] and kk not in f:
                 problems.append((kk, "missing key"))
-            elif has_k[j] and _reads(f, kk, problems) and (f[kk].ndim != 2 or f[kk].shape[1] != 2):
-                problems.append((kk, f"keypoints must be (M, 2); got shape {f[kk].shape}"))
+            elif has_k[j] and _reads(f, kk, problems):
+                bad_kp = validate_keypoints(f[kk][()])
+                if bad_kp:
+                    problems.append((kk, bad_kp))
         for i, (a, b) in enumerate(zip(p0, p1)):
-            if not (0 <= a < n and 0 <= b < n) or a == b:
-                problems.append((f"pairs[{i}]", f"bad image indices ({a}, {b})"))
-                continue
-            if not (np.isfinite(T[a]).all() and np.isfinite(T[b]).all()):
-                continue  # already reported per image
-            T01 = relative_pose(T[a], T[b])
-            C = [np.linalg.norm(-T[x, :3, :3].T @ T[x, :3, 3]) for x in (a, b)]
-            scale = max(1.0, float(np.mean(C)))
-            if np.linalg.norm(T01[:3, 3]) < 1e-6 * scale:
-                problems.append((f"pairs[{i}]", "degenerate baseline (no translation between the views)"))
+            ok = 0 <= a < n and 0 <= b < n
+            bad_p = validate_pair(a, b, n, T[a] if ok else None, T[b] if ok else None)
+            if bad_p:
+                problems.append((f"pairs[{i}]", bad_p))
     r.close()
     return problems
 

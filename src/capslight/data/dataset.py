@@ -5,9 +5,11 @@ Every random choice of a sample (query points, colour jitter) comes from a gener
 (``capslight.data.sampler.EpochSeededSampler``; a plain index is epoch 0), so a sample does not depend on
 which worker made it or in what order, and the same seed gives the same batches with any number of workers.
 
-Bad samples (an undecodable image, a missing key, a non-finite pose) are replaced by another deterministic sample
-and counted in shared memory (visible in the main process whatever the worker count); more than
-``max_bad_fraction`` of them stops the run with an error naming the shards.
+Bad samples (an undecodable image, a missing key, and whatever else ``capslight-data check`` refuses, by the same
+functions: a non-finite or non-rigid pose, a self pair or one without baseline, NaN keypoints, a depth map without a
+positive finite value) are replaced by another deterministic sample and counted in shared memory (visible in the
+main process whatever the worker count); more than ``max_bad_fraction`` of them stops the run with an error naming
+the shards.
 """
 
 from __future__ import annotations
@@ -22,7 +24,14 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from capslight.data.shards import ShardError, ShardReader, validate_intrinsics
+from capslight.data.shards import (
+    ShardError,
+    ShardReader,
+    validate_depth,
+    validate_intrinsics,
+    validate_pair,
+    validate_pose,
+)
 from capslight.data.transforms import color_jitter, normalize_np, resize_crop, transform_points
 from capslight.geometry import epipolar_lines, fundamental_from_pose, relative_pose, warp_depth
 from capslight.keypoints.sift import detect_sift
@@ -329,21 +338,29 @@ class PosePairDataset(Dataset):
         rng = np.random.default_rng([self.seed, epoch, j])
         pair = r.pair(p)
         H, W = self.image_size
+        # The rules of ``capslight-data check`` (capslight.data.check.check_shard), applied to this pair's data.
+        bad_p = validate_pair(pair["image0"], pair["image1"], r.num_images)
+        if bad_p:
+            raise ShardError(r.path, f"pairs[{p}]", bad_p)
         views = []
         for v in ("image0", "image1"):
             k = pair[v]
             cam = r.camera(k)
-            if not (np.isfinite(cam["K"]).all() and np.isfinite(cam["T_w2c"]).all()):
-                raise ShardError(r.path, f"images/{'K' if not np.isfinite(cam['K']).all() else 'T_w2c'}[{k}]",
-                                 f"pair {p}: non-finite camera")
             bad_k = validate_intrinsics(cam["K"], cam["width"], cam["height"])
             if bad_k:
                 raise ShardError(r.path, f"images/K[{k}]", f"pair {p}: {bad_k}")
+            bad_t = validate_pose(cam["T_w2c"])
+            if bad_t:
+                raise ShardError(r.path, f"images/T_w2c[{k}]", f"pair {p}: {bad_t}")
             img = r.image(k)
             if img.shape[:2] != (cam["height"], cam["width"]):
                 raise ShardError(r.path, f"encoded/{k:06d}", f"pair {p}: decoded size {img.shape[1]}x"
                                  f"{img.shape[0]} != stored {cam['width']}x{cam['height']}")
             depth = r.depth(k)
+            if depth is not None:
+                bad_d = validate_depth(depth, cam["height"], cam["width"])
+                if bad_d:
+                    raise ShardError(r.path, f"depth/{k:06d}", f"pair {p}: {bad_d}")
             kp = r.keypoints(k) if v == "image0" else None
             if v == "image0" and kp is None and self.sift_fraction > 0:
                 kp = detect_sift(img, self.num_sift)  # shards without stored candidates (slow path)
@@ -352,6 +369,9 @@ class PosePairDataset(Dataset):
                 kp = transform_points(kp, params)
             views.append((img2, K2, d2, kp, cam["T_w2c"]))
         (im0, K0, d0, kp0, T0), (im1, K1, d1, _, T1) = views
+        bad_p = validate_pair(pair["image0"], pair["image1"], r.num_images, T0, T1)
+        if bad_p:
+            raise ShardError(r.path, f"pairs[{p}]", bad_p)
         T_0to1 = relative_pose(T0, T1)
         if not np.isfinite(T_0to1).all():
             raise ShardError(r.path, f"images/T_w2c[{pair['image0']}]", "singular pose")

@@ -34,6 +34,10 @@ __all__ = [
     "BUILDING_MARKER",
     "ShardError",
     "validate_intrinsics",
+    "validate_pose",
+    "validate_pair",
+    "validate_keypoints",
+    "validate_depth",
     "write_manifest",
     "check_manifest",
     "is_capslight_shard",
@@ -85,6 +89,70 @@ def validate_intrinsics(K: np.ndarray, width: int, height: int) -> str | None:
     if abs(cx - (width - 1) / 2) > width or abs(cy - (height - 1) / 2) > height:
         return (f"principal point ({cx:.1f}, {cy:.1f}) is far outside the {width}x{height} image: K does not "
                 "belong to an image of this size (resized without scaling K?)")
+    return None
+
+
+def validate_pose(T_w2c: np.ndarray) -> str | None:
+    """What is wrong with a world-to-camera pose ``(4, 4)``, or ``None``: non-finite values, or a rotation block
+    that is not orthonormal with determinant +1 (a scaled, sheared or mirrored matrix is no camera pose)."""
+    T = np.asarray(T_w2c, np.float64)
+    if T.shape != (4, 4):
+        return f"pose must be (4, 4); got shape {T.shape}"
+    if not np.isfinite(T).all():
+        return "non-finite pose"
+    R = T[:3, :3]
+    if np.abs(R @ R.T - np.eye(3)).max() > 1e-4 or np.linalg.det(R) < 0:
+        return "rotation is not orthonormal"
+    return None
+
+
+def validate_pair(image0: int, image1: int, num_images: int, T0: np.ndarray | None = None,
+                  T1: np.ndarray | None = None) -> str | None:
+    """What is wrong with a pair of image indices (and, given, the two images' world-to-camera poses), or ``None``.
+
+    Refused: an index outside ``[0, num_images)``, an image paired with itself, and two poses with no baseline (the
+    camera centres coincide to ``1e-6`` of their distance from the origin: a pure rotation has no epipolar
+    geometry, e.g. a photo and its byte-identical copy). Poses that are not finite are left to
+    :func:`validate_pose`.
+    """
+    a, b = int(image0), int(image1)
+    if not (0 <= a < num_images and 0 <= b < num_images) or a == b:
+        return f"bad image indices ({a}, {b})"
+    if T0 is None or T1 is None:
+        return None
+    T0, T1 = np.asarray(T0, np.float64), np.asarray(T1, np.float64)
+    if not (np.isfinite(T0).all() and np.isfinite(T1).all()):
+        return None
+    C = [-T[:3, :3].T @ T[:3, 3] for T in (T0, T1)]
+    scale = max(1.0, float(np.mean([np.linalg.norm(c) for c in C])))
+    # |t_0to1| = |R1 (C0 - C1)| = |C0 - C1| for rigid poses: the distance between the camera centres.
+    if np.linalg.norm(C[0] - C[1]) < 1e-6 * scale:
+        return "degenerate baseline (no translation between the views)"
+    return None
+
+
+def validate_keypoints(keypoints: np.ndarray) -> str | None:
+    """What is wrong with stored keypoints (``(M, 2)``, finite), or ``None``."""
+    kp = np.asarray(keypoints)
+    if kp.ndim != 2 or kp.shape[1] != 2:
+        return f"keypoints must be (M, 2); got shape {kp.shape}"
+    if not np.isfinite(kp).all():
+        return f"keypoints have {int((~np.isfinite(kp)).any(1).sum())} non-finite entries of {len(kp)}"
+    return None
+
+
+def validate_depth(depth: np.ndarray, height: int, width: int) -> str | None:
+    """What is wrong with a stored depth map of a ``width x height`` image, or ``None``.
+
+    Refused: another shape, and a map without a single positive finite value (all zero, negative or inf): it gives
+    no ground truth at all, and an evaluation would score every match of its pairs as wrong.
+    """
+    d = np.asarray(depth)
+    if d.shape != (int(height), int(width)):
+        return f"depth shape {d.shape} != image shape {(int(height), int(width))}"
+    with np.errstate(invalid="ignore"):
+        if not (np.isfinite(d) & (d > 0)).any():
+            return "depth has no positive finite value (all zero, negative, inf or NaN)"
     return None
 
 
@@ -317,6 +385,9 @@ class ShardWriter:
         n = self.num_images
         if not (0 <= image0 < n and 0 <= image1 < n) or image0 == image1:
             raise ValueError(f"pair ({image0}, {image1}) must name two different images in [0, {n})")
+        bad = validate_pair(image0, image1, n, self._img["T_w2c"][image0], self._img["T_w2c"][image1])
+        if bad:  # what check and the loader refuse is never written
+            raise ValueError(f"pair ({self._img['name'][image0]!r}, {self._img['name'][image1]!r}): {bad}")
         if rotation_deg is None:
             R = self._img["T_w2c"][image1][:3, :3] @ self._img["T_w2c"][image0][:3, :3].T
             rotation_deg = rotation_angle_deg(R)
@@ -565,8 +636,9 @@ class ShardReader:
         if not bool(self._read("images/has_keypoints", j)):
             return None
         kp = np.asarray(self._read(f"keypoints/{_key(j)}"), np.float32)
-        if kp.ndim != 2 or kp.shape[1] != 2:
-            raise ShardError(self.path, f"keypoints/{_key(j)}", f"keypoints must be (M, 2); got shape {kp.shape}")
+        bad = validate_keypoints(kp)
+        if bad:
+            raise ShardError(self.path, f"keypoints/{_key(j)}", bad)
         return kp
 
     def __repr__(self) -> str:
