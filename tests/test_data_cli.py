@@ -96,3 +96,12 @@ def test_converters_fail_cleanly_on_missing_input(tmp_path, capsys, cmd):
             "pairs": [f"pairs={tmp_path}/none.txt", f"images={tmp_path}", f"out={tmp_path}/o"]}[cmd]
     assert main([cmd, *args]) == 1
     assert "none" in capsys.readouterr().err
+
+
+def test_check_of_a_folder_without_shards_fails_naming_it(tmp_path, capsys):
+    empty = tmp_path / "empty"
+    (empty / "train").mkdir(parents=True)
+    (empty / "notes.txt").write_text("no shards here")
+    assert main(["check", f"path={empty}"]) == 2
+    err = capsys.readouterr().err
+    assert f"path={empty}: no shard found" in err

@@ -115,6 +115,28 @@ def test_photos_points_are_ground_truth_for_the_stored_images(photos_out):
         sfm_matches(pts, c0["name"], "zz_noise.png")
 
 
+def test_check_validates_the_photos_output_and_its_sfm_points(photos_out, tmp_path, capsys):
+    import shutil
+
+    import h5py
+
+    assert main(["check", f"path={photos_out}"]) == 0
+    out = " ".join(capsys.readouterr().out.split())  # rich wraps the table titles
+    assert "(SfM points of capslight-data photos)" in out  # recognised and validated, not refused as a bad shard
+    bad = tmp_path / "points.h5"
+    shutil.copy(photos_out / "sfm" / "points.h5", bad)
+    with h5py.File(bad, "a") as f:
+        xy = f["obs/xy"][()]
+        xy[5] = np.nan
+        f["obs/xy"][...] = xy
+        del f["obs/point3d"]
+        f["obs/point3d"] = np.zeros(3, np.int64)
+    assert main(["check", f"path={bad}"]) == 1
+    err = capsys.readouterr().err
+    assert f"BAD {bad} [obs/xy] 1 non-finite observation(s)" in err
+    assert f"BAD {bad} [obs/point3d] shape (3,)" in err
+
+
 def test_photos_refuses_a_used_out_folder_unless_overwrite(photos_out, scene_photos, capsys):
     folder, _ = scene_photos
     assert main(["photos", f"images={folder}", f"out={photos_out}"]) == 1

@@ -18,7 +18,9 @@ from capslight.data.shards import (
     validate_pose,
 )
 
-__all__ = ["check_shard", "shard_info"]
+__all__ = ["SFM_POINTS_FORMAT", "check_path", "check_shard", "check_points", "shard_info"]
+
+SFM_POINTS_FORMAT = "capslight-sfm-points"  # capslight.data.photos.write_points (out/sfm/points.h5)
 
 _REQUIRED = ("images/name", "images/scene", "images/width", "images/height", "images/K", "images/T_w2c",
              "images/has_depth", "images/has_keypoints", "pairs/image0", "pairs/image1", "pairs/scene",
@@ -116,6 +118,66 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
                 problems.append((f"pairs[{i}]", bad_p))
     r.close()
     return problems
+
+
+def check_points(path: str | Path) -> list[tuple[str, str]]:
+    """Validate an SfM points file (``out/sfm/points.h5`` of ``capslight-data photos``); ``[(key, problem)]``.
+
+    Checks: format name and version, the keys ``images/name``, ``obs/image``, ``obs/xy``, ``obs/point3d``, one
+    ``obs/*`` entry per observation, ``obs/xy`` finite ``(O, 2)``, ``obs/image`` indices into the names, unique
+    names.
+    """
+    import h5py
+
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        return [("file", f"cannot open as HDF5 ({e})")]
+    problems: list[tuple[str, str]] = []
+    with f:
+        if f.attrs.get("format") != SFM_POINTS_FORMAT:
+            return [("attrs/format", f"not a capslight SfM points file (format={f.attrs.get('format')!r})")]
+        if int(f.attrs.get("version", -1)) != 1:
+            return [("attrs/version", f"version {f.attrs.get('version')!r} is not supported (this capslight reads 1)")]
+        data = {}
+        for k in ("images/name", "obs/image", "obs/xy", "obs/point3d"):
+            if k not in f:
+                problems.append((k, "missing key"))
+                continue
+            try:
+                data[k] = f[k][()]
+            except (OSError, RuntimeError, ValueError) as e:
+                problems.append((k, f"read failed, corrupt ({e})"))
+        if problems:
+            return problems
+    names, img, xy, pid = data["images/name"], data["obs/image"], data["obs/xy"], data["obs/point3d"]
+    o = len(img)
+    if xy.shape != (o, 2):
+        problems.append(("obs/xy", f"shape {xy.shape} != {(o, 2)} (one (x, y) per obs/image entry)"))
+    elif not np.isfinite(xy).all():
+        problems.append(("obs/xy", f"{int((~np.isfinite(xy)).any(1).sum())} non-finite observation(s)"))
+    if pid.shape != (o,):
+        problems.append(("obs/point3d", f"shape {pid.shape} != {(o,)} (one id per obs/image entry)"))
+    if img.ndim != 1 or (o and (img.min() < 0 or img.max() >= len(names))):
+        problems.append(("obs/image", f"indices outside [0, {len(names)}) (the number of images/name)"))
+    if len(set(names.tolist())) != len(names):
+        problems.append(("images/name", "duplicate image names"))
+    return problems
+
+
+def check_path(path: str | Path, decode: bool = True) -> tuple[str, list[tuple[str, str]]]:
+    """``(kind, problems)`` of one ``.h5`` file: an SfM points file (``kind = "sfm-points"``, :func:`check_points`)
+    or else a shard (``kind = "shard"``, :func:`check_shard`)."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            is_points = f.attrs.get("format") == SFM_POINTS_FORMAT
+    except OSError:
+        is_points = False  # check_shard names the unreadable file
+    if is_points:
+        return "sfm-points", check_points(path)
+    return "shard", check_shard(path, decode=decode)
 
 
 def _reads(f, key: str, problems: list[tuple[str, str]]) -> bool:

@@ -19,7 +19,8 @@ Subcommands and their keys (defaults in brackets):
   single_camera=true keypoints=1024 overwrite=false verbose=false]`` — your own photos -> SfM -> shards
   (``out`` outside ``images``; ``overwrite=true`` replaces only an earlier photos output)
   (``capslight.data.photos``); prints a summary and writes ``out/summary.json``
-* ``check path=GLOB [decode=true]`` — exits 1 naming every bad shard and key
+* ``check path=GLOB [decode=true]`` — exits 1 naming every bad shard and key (an SfM points file
+  ``sfm/points.h5`` of ``photos`` is validated as one; a folder without any ``.h5`` file exits 2)
 * ``info path=GLOB``
 
 An unknown key, a missing required key or a malformed value exits with status 2 and a message naming the key.
@@ -124,7 +125,10 @@ def parse_args(argv: list[str]) -> tuple[str, dict[str, Any]]:
 def _paths(pattern: str) -> list[Path]:
     p = Path(pattern)
     if p.is_dir():
-        return sorted(p.rglob("*.h5"))
+        found = sorted(q for q in p.rglob("*.h5") if q.is_file())
+        if not found:  # checking nothing must not read as a pass
+            raise UsageError(f"path={pattern}: no shard found (no *.h5 file in the folder or below it)")
+        return found
     found = sorted(Path(m) for m in glob.glob(pattern, recursive=True) if not m.endswith(".tmp"))
     if not found:
         raise UsageError(f"path={pattern}: no shard matches")
@@ -135,13 +139,14 @@ def _check(a: dict) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from capslight.data.check import check_shard
+    from capslight.data.check import check_path
 
     con = Console()
     bad: dict[Path, list[tuple[str, str]]] = {}
     for p in _paths(a["path"]):
-        probs = check_shard(p, decode=a["decode"])
-        table = Table(title=str(p), show_lines=False)
+        kind, probs = check_path(p, decode=a["decode"])
+        table = Table(title=str(p) if kind == "shard" else f"{p} (SfM points of capslight-data photos)",
+                      show_lines=False)
         table.add_column("key")
         table.add_column("status")
         if probs:
