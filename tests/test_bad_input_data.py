@@ -332,3 +332,20 @@ def test_synth_bad_args_one_clear_line(tmp_path, capsys, arg):
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert arg.split("=")[0] in err or "image_size" in err
     assert not (tmp_path / "x").exists()  # refused before anything is written
+
+
+def test_converters_drop_pairs_without_baseline_naming_them(tmp_path, caplog):
+    img, names, recs = _pairs_setup(tmp_path)
+    R = np.eye(4)
+    R[:3, :3] = cv2.Rodrigues(np.array([0.0, 0.2, 0.0]))[0]  # a pure rotation: no epipolar geometry
+    recs[1] = PairRecord(recs[1].name0, recs[1].name1, 0, 0, K_GOOD, K_GOOD, R)
+    recs.append(PairRecord(names[0], names[0], 0, 0, K_GOOD, K_GOOD, np.eye(4)))  # an image with itself
+    write_pairs_file(tmp_path / "pairs.txt", recs)
+    with caplog.at_level("WARNING"):
+        s = convert_pairs_file(tmp_path / "pairs.txt", img, tmp_path / "out", num_keypoints=16, progress=False)
+    assert s["pairs"] == 2 and s["dropped_degenerate"] == [
+        f"{names[1]} - {names[2]}: degenerate baseline (no translation between the views)",
+        f"{names[0]} - {names[0]}: a self pair (an image with itself)"]
+    assert f"{names[1]} - {names[2]}: degenerate baseline" in caplog.text
+    (shard,) = s["shards"]
+    assert len(ShardReader(shard)) == 2 and check_shard(shard) == []

@@ -130,10 +130,11 @@ def test_megadepth_round_trip_with_resize_and_rotation_filter(tmp_path):
                                          [0, 150 * s, (60 - 0.5 + 0.5) * s - 0.5], [0, 0, 1]], atol=1e-9)
     np.testing.assert_allclose(_rel(c0["T_w2c"], c1["T_w2c"]), _rel(Ts[0], Ts[1]), atol=1e-12)
     assert p["rotation_deg"] == pytest.approx(rotation_angle_deg(_rel(Ts[0], Ts[1])[:3, :3]))
-    # No filter: all three pairs.
+    # No filter: all three pairs but (b, c): c turns about b's centre, a pair without baseline that check refuses.
     s2 = convert_megadepth(tmp_path / "md", tmp_path / "out2", max_rotation_deg=None, num_keypoints=0,
                            progress=False)
-    assert s2["pairs"] == 3
+    assert s2["pairs"] == 2 and len(ShardReader(s2["shards"][0])) == 2
+    assert s2["dropped_degenerate"] == ["b.jpg - c.jpg: degenerate baseline (no translation between the views)"]
     assert ShardReader(s2["shards"][0]).keypoints(0) is None
 
 

@@ -137,6 +137,35 @@ def test_check_validates_the_photos_output_and_its_sfm_points(photos_out, tmp_pa
     assert f"BAD {bad} [obs/point3d] shape (3,)" in err
 
 
+def test_a_duplicate_photo_gives_no_degenerate_pair(scene_photos, tmp_path, capsys):
+    from capslight.data.dataset import PosePairDataset
+
+    folder, _ = scene_photos
+    images = tmp_path / "dup"
+    images.mkdir()
+    for p in sorted(folder.glob("view*.png")):
+        (images / p.name).write_bytes(p.read_bytes())
+    (images / "view3_copy.png").write_bytes((folder / "view3.png").read_bytes())  # byte-identical: one pose in SfM
+    out = tmp_path / "out"
+    assert main(["photos", f"images={images}", f"out={out}", "max_size=160", "min_shared=20"]) == 0
+    printed = capsys.readouterr().out
+    s = json.loads((out / "summary.json").read_text())
+    assert len(s["dropped_degenerate"]) == 1, s["dropped_degenerate"]
+    assert re.match(r"view3(_copy)?\.png - view3(_copy)?\.png: degenerate baseline", s["dropped_degenerate"][0])
+    assert "DROPPED pairs without baseline (1" in printed
+    names = set()
+    for shard in sorted([*out.glob("train/*.h5"), *out.glob("val/*.h5")]):
+        with ShardReader(shard) as r:
+            for i in range(len(r)):
+                p = r.pair(i)
+                names.add(frozenset((r.camera(p["image0"])["name"], r.camera(p["image1"])["name"])))
+    assert frozenset(("view3.png", "view3_copy.png")) not in names
+    assert any("view3_copy.png" in n for n in names)  # the copy's pairs with the other views stay
+    assert main(["check", f"path={out}"]) == 0
+    ds = PosePairDataset(out / "train", image_size=(96, 128), num_queries=8, max_bad_fraction=0.0)
+    assert all(ds[i]["pair_id"] for i in range(len(ds)))
+
+
 def test_photos_refuses_a_used_out_folder_unless_overwrite(photos_out, scene_photos, capsys):
     folder, _ = scene_photos
     assert main(["photos", f"images={folder}", f"out={photos_out}"]) == 1

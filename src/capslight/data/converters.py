@@ -37,6 +37,7 @@ from capslight.data.shards import (
     is_capslight_shard,
     rotation_angle_deg,
     validate_intrinsics,
+    validate_pair,
 )
 from capslight.data.transforms import scale_intrinsics
 from capslight.geometry import relative_pose
@@ -171,10 +172,14 @@ def write_pair_shards(
     *,
     source_id: str | None = None,
     options: dict | None = None,
+    dropped: list[str] | None = None,
 ) -> list[Path]:
     """Write ``out/<name>_<k>.h5`` shards of ``pairs`` = ``(image key 0, image key 1, overlap)``.
 
-    ``load(key)`` returns the :class:`ImageRecord`. Each shard's ``attrs["fingerprint"]`` hashes its pairs, the
+    ``load(key)`` returns the :class:`ImageRecord`. A pair that ``capslight-data check`` would refuse (an image with
+    itself, or two views without baseline, e.g. a photo and its byte-identical copy: :func:`validate_pair`) is
+    dropped with a warning naming its images, and listed in ``dropped`` when a list is given; the other pairs are
+    written. Each shard's ``attrs["fingerprint"]`` hashes its pairs, the
     records of its images, ``num_keypoints``, ``attrs``, ``options`` (the converter's settings) and
     :data:`CONVERTER_VERSION`; a shard already there with the same fingerprint is skipped (its images are read
     to fingerprint them, SIFT is not rerun), one with another is rebuilt unless it came from another
@@ -188,16 +193,33 @@ def write_pair_shards(
     settings = json.dumps({"converter_version": CONVERTER_VERSION, "format_version": FORMAT_VERSION,
                            "num_keypoints": int(num_keypoints), "attrs": attrs or {}, "options": options or {}},
                           sort_keys=True, default=str)
+    digests: dict[str, str] = {}
+    posed: dict[str, tuple[str, np.ndarray]] = {}  # key -> (image name, T_w2c): what the pair rules need
+    for a, b, _ in pairs:
+        for key in (a, b):
+            if key not in digests:
+                rec = load(key)
+                digests[key] = _record_digest(rec)
+                posed[key] = (rec.name, rec.T_w2c)
+    kept, bad = [], []
+    for a, b, overlap in pairs:
+        why = "a self pair (an image with itself)" if a == b else validate_pair(0, 1, 2, posed[a][1], posed[b][1])
+        if why:
+            bad.append(f"{posed[a][0]} - {posed[b][0]}: {why}")
+        else:
+            kept.append((a, b, overlap))
+    if bad:
+        log.warning("%s: dropped %d of %d pair(s) that check would refuse: %s", name, len(bad), len(pairs),
+                    "; ".join(bad))
+        if dropped is not None:
+            dropped.extend(bad)
+    pairs = kept
     chunks = [pairs[i : i + pairs_per_shard] for i in range(0, len(pairs), pairs_per_shard)]
     for k, chunk in enumerate(tqdm(chunks, desc=name, unit="shard", disable=not progress or len(chunks) < 2)):
         path = out / f"{name}_{k:03d}.h5"
         paths.append(path)
         h = hashlib.sha256(settings.encode())
-        digests: dict[str, str] = {}
         for a, b, overlap in chunk:
-            for key in (a, b):
-                if key not in digests:
-                    digests[key] = _record_digest(load(key))
             h.update(json.dumps([digests[a], digests[b], float(overlap)]).encode())
         fingerprint = h.hexdigest()
         if _existing_shard(path, fingerprint, source_id):
@@ -334,7 +356,8 @@ def convert_megadepth(
         dirs = [d for d in dirs if d.parent.parent.name in set(scenes)]
     if not dirs:
         raise ValueError(f"no <scene>/dense*/aligned folders under {root}")
-    stats = {"scenes": 0, "pairs": 0, "dropped_rotation": 0, "dropped_missing": 0, "shards": []}
+    stats = {"scenes": 0, "pairs": 0, "dropped_rotation": 0, "dropped_missing": 0, "dropped_degenerate": [],
+             "shards": []}
     for aligned in dirs:
         scene = f"{aligned.parent.parent.name}_{aligned.parent.name}"
         for req in ("img_cam.txt", "pairs.txt", "images"):
@@ -357,14 +380,16 @@ def convert_megadepth(
             return load_image_record(aligned / "images" / name, name, scene, c["K"], c["T_w2c"], max_size,
                                      depth=_megadepth_depth(aligned, name))
 
+        n_dropped = len(stats["dropped_degenerate"])
         if pairs:
             stats["shards"] += write_pair_shards(
                 out, scene, pairs, load, pairs_per_shard, num_keypoints,
                 attrs={"source": "megadepth", "scene": scene}, progress=progress,
                 source_id=str(aligned.resolve()),
-                options={"max_size": max_size, "max_rotation_deg": max_rotation_deg, "pixel_offset": pixel_offset})
+                options={"max_size": max_size, "max_rotation_deg": max_rotation_deg, "pixel_offset": pixel_offset},
+                dropped=stats["dropped_degenerate"])
         stats["scenes"] += 1
-        stats["pairs"] += len(pairs)
+        stats["pairs"] += len(pairs) - (len(stats["dropped_degenerate"]) - n_dropped)
     return stats
 
 
@@ -452,12 +477,13 @@ def convert_colmap(
         c = cams[int(key)]
         return load_image_record(images / c["name"], c["name"], scene, c["K"], c["T_w2c"], max_size)
 
+    dropped: list[str] = []
     shards = write_pair_shards(
         out, scene, pairs, load, pairs_per_shard, num_keypoints, attrs={"source": "colmap", "scene": scene},
         progress=progress, source_id=str(model.resolve()),
         options={"min_shared": min_shared, "max_pairs": max_pairs, "max_size": max_size,
-                 "max_rotation_deg": max_rotation_deg, "pixel_offset": pixel_offset}) if pairs else []
-    return {"images": len(cams), "pairs": len(pairs), "shards": shards}
+                 "max_rotation_deg": max_rotation_deg, "pixel_offset": pixel_offset}, dropped=dropped) if pairs else []
+    return {"images": len(cams), "pairs": len(pairs) - len(dropped), "dropped_degenerate": dropped, "shards": shards}
 
 
 # -- SuperGlue pairs file ----------------------------------------------------------------------------------------
@@ -540,7 +566,9 @@ def convert_pairs_file(
         except ValueError as e:
             raise ValueError(f"{pairs}: {e}") from e
 
+    dropped: list[str] = []
     shards = write_pair_shards(out, f"{scene}_{pairs.stem}", out_pairs, load, pairs_per_shard, num_keypoints,
                                attrs={"source": "pairs_file", "scene": scene}, progress=progress,
-                               source_id=str(pairs.resolve()), options={"max_size": max_size})
-    return {"pairs": len(out_pairs), "images": len(keyed), "inconsistent": len(bad), "shards": shards}
+                               source_id=str(pairs.resolve()), options={"max_size": max_size}, dropped=dropped)
+    return {"pairs": len(out_pairs) - len(dropped), "images": len(keyed), "inconsistent": len(bad),
+            "dropped_degenerate": dropped, "shards": shards}

@@ -37,7 +37,7 @@ import h5py
 import numpy as np
 
 from capslight.data.converters import ImageRecord, covisible_pairs, load_image_record, write_pair_shards
-from capslight.data.shards import ShardReader
+from capslight.data.shards import ShardReader, validate_pair
 
 __all__ = [
     "IMAGE_EXTENSIONS",
@@ -256,16 +256,26 @@ def select_pairs(
     pairs_per_image: int | None = 20,
     min_rotation_deg: float = 0.0,
     max_rotation_deg: float | None = 80.0,
+    dropped: list[str] | None = None,
 ) -> list[dict[str, Any]]:
     """Covisible pairs: at least ``min_shared`` shared 3D points, relative rotation in the range.
 
     Each image keeps its ``pairs_per_image`` partners with most shared points (a pair is kept when either image
     keeps it). Returns dicts ``{"a", "b" (image ids), "shared", "overlap" (shared / min points of either image),
-    "rotation_deg"}``, most shared first.
+    "rotation_deg"}``, most shared first. A pair without baseline (e.g. a photo and its byte-identical copy, which
+    SfM registers at one pose) is dropped before the cut, with a warning naming both images, and listed in
+    ``dropped`` when a list is given: ``capslight-data check`` and the loader refuse such a pair.
     """
     ids = sorted(imgs)
     cand = covisible_pairs({i: set(imgs[i].point_ids.tolist()) for i in ids},
                            {i: imgs[i].T_w2c[:3, :3] for i in ids}, min_shared, min_rotation_deg, max_rotation_deg)
+    bad = {(c["a"], c["b"]): validate_pair(0, 1, 2, imgs[c["a"]].T_w2c, imgs[c["b"]].T_w2c) for c in cand}
+    named = [f"{imgs[a].name} - {imgs[b].name}: {why}" for (a, b), why in bad.items() if why]
+    if named:
+        log.warning("dropped %d pair(s) that check would refuse: %s", len(named), "; ".join(named))
+        if dropped is not None:
+            dropped.extend(named)
+        cand = [c for c in cand if not bad[(c["a"], c["b"])]]
     if pairs_per_image is None:
         return cand
     keep: set[tuple[int, int]] = set()
@@ -447,7 +457,8 @@ def photos_to_shards(
                   seed=seed, camera_model=camera_model, single_camera=single_camera, progress=progress,
                   verbose=verbose)
     imgs = posed_images(sfm["model"])
-    pairs = select_pairs(imgs, min_shared, pairs_per_image, min_rotation_deg, max_rotation_deg)
+    degenerate: list[str] = []
+    pairs = select_pairs(imgs, min_shared, pairs_per_image, min_rotation_deg, max_rotation_deg, dropped=degenerate)
     if not pairs:
         raise PhotosError(f"images={images}: {len(imgs)} image(s) registered but no pair shares >= {min_shared} 3D "
                           f"points with a rotation in [{min_rotation_deg}, {max_rotation_deg}] degrees")
@@ -497,6 +508,7 @@ def photos_to_shards(
         "mean_track_length": round(float(np.mean(tracks)), 3) if tracks else 0.0,
         "mean_reprojection_error_px": round(float(model.compute_mean_reprojection_error()), 3),
         "pairs": {k: len(v) for k, v in split_pairs.items()},
+        "dropped_degenerate": degenerate,
         "rotation_deg": _stats(rots),
         "shared_points": _stats([p["shared"] for p in pairs]),
         "images_in_pairs": len(stored_K),
@@ -552,6 +564,9 @@ def format_summary(s: dict[str, Any]) -> str:
     ]
     if s["unregistered"]:
         lines.append(f"  NOT registered ({len(s['unregistered'])}): {', '.join(s['unregistered'])}")
+    if s.get("dropped_degenerate"):
+        lines.append(f"  DROPPED pairs without baseline ({len(s['dropped_degenerate'])}, duplicate photos?): "
+                     f"{'; '.join(s['dropped_degenerate'])}")
     lines.append(f"  shards: {', '.join(s['shards']['train'] + s['shards']['val'])}")
     lines.append(f"  SfM points (depth-free ground truth): {s['points']}; summary: "
                  f"{Path(s['points']).parent.parent / 'summary.json'}  ({s['seconds']} s)")

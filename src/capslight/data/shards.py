@@ -116,8 +116,10 @@ def validate_pair(image0: int, image1: int, num_images: int, T0: np.ndarray | No
     :func:`validate_pose`.
     """
     a, b = int(image0), int(image1)
-    if not (0 <= a < num_images and 0 <= b < num_images) or a == b:
-        return f"bad image indices ({a}, {b})"
+    if not (0 <= a < num_images and 0 <= b < num_images):
+        return f"bad image indices ({a}, {b}) for {num_images} images"
+    if a == b:
+        return f"a self pair (image {a} with itself)"
     if T0 is None or T1 is None:
         return None
     T0, T1 = np.asarray(T0, np.float64), np.asarray(T1, np.float64)
