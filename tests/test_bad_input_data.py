@@ -167,6 +167,20 @@ def test_loader_refuses_what_check_refuses(tmp_path, case):
     assert ei.value.key == bad and ei.value.pair == "s.h5:0" and isinstance(ei.value.__cause__, ShardError)
 
 
+@pytest.mark.parametrize("case", ["inf_depth", "negative_depth", "zero_depth"])
+def test_shards_benchmark_skips_pairs_whose_depth_has_no_valid_value(tmp_path, case):
+    from capslight.benchmarks.shards import evaluate_shards, format_markdown
+    from capslight.features.classical import SiftMethod
+
+    p = _shard(tmp_path / "s.h5", np.random.default_rng(7))  # pairs (0, 1), (1, 2)
+    _break(case, p)  # image 0's depth: pair 0 has no ground truth at all
+    res = evaluate_shards([p], {"sift": SiftMethod()}, num_keypoints=64, progress=False)
+    assert res["num_pairs"] == 1 and res["skipped_invalid_depth"] == 1
+    assert res["skipped_pairs"] == ["s.h5:0: depth/000000: depth has no positive finite value (all zero, negative, "
+                                    "inf or NaN)"]
+    assert "Skipped 1 pair(s) whose depth has no positive finite value: s.h5:0." in format_markdown(res)
+
+
 def test_writer_refuses_a_pair_without_baseline(tmp_path):
     img = np.zeros((16, 16, 3), np.uint8)
     with ShardWriter(tmp_path / "s.h5") as w:

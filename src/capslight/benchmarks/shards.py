@@ -25,7 +25,7 @@ from capslight.benchmarks.base import BenchmarkConfig, register_benchmark
 from capslight.benchmarks.datasets import shard_paths
 from capslight.benchmarks.estimators import estimate_relative_pose
 from capslight.benchmarks.metrics import pose_auc, pose_errors, warp_with_depth
-from capslight.data.shards import ShardReader
+from capslight.data.shards import ShardReader, validate_depth
 from capslight.features.frames import match_best_frame
 from capslight.features.matching import mutual_nn_match
 from capslight.features.methods import Method
@@ -46,7 +46,10 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
 
     Returns ``{"num_pairs", "thresholds", "methods": {name: {"mma": [T], "num_matches", "num_valid_matches",
     "pose": {"acc_R@5", ..., "auc@5", ...}}}, "flat": {"<name>/mma@<t>": ..., ...}}``. Pairs without depth in
-    image 0 are skipped (counted in ``skipped_no_depth``).
+    image 0 are skipped (counted in ``skipped_no_depth``), and so are pairs with a depth map that has no positive
+    finite value (all zero, negative or inf: no keypoint could have ground truth, and scoring them would count every
+    match as wrong), counted in ``skipped_invalid_depth`` and named in ``skipped_pairs`` (``"<shard>:<pair>: <key>:
+    <problem>"``; ``capslight-data check`` flags those depth maps).
     """
     if not methods:
         raise ValueError("evaluate_shards needs at least one method")
@@ -56,6 +59,7 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
     sift = SiftDetector(num_keypoints, unique=True)  # one keypoint per location: every method describes locations
     acc = {m: {"correct": [], "matches": [], "valid": [], "err_R": [], "err_t": []} for m in methods}
     n_pairs = skipped = 0
+    skipped_pairs: list[str] = []
     todo = []
     for sp in paths:
         r = ShardReader(sp)
@@ -72,11 +76,17 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
             if depth0 is None:
                 skipped += 1
                 continue
-            im0, im1 = r.image(j0), r.image(j1)
             c0, c1 = r.camera(j0), r.camera(j1)
+            depth1 = r.depth(j1)
+            bad = [f"depth/{j:06d}: {why}" for j, d, c in ((j0, depth0, c0), (j1, depth1, c1)) if d is not None
+                   and (why := validate_depth(d, c["height"], c["width"]))]
+            if bad:
+                skipped_pairs.append(f"{r.path.name}:{i}: {'; '.join(bad)}")
+                continue
+            im0, im1 = r.image(j0), r.image(j1)
             T = relative_pose(c0["T_w2c"], c1["T_w2c"])
             k0, k1 = sift.detect(im0)[0], sift.detect(im1)[0]
-            gt1, valid = warp_with_depth(k0, depth0, c0["K"], c1["K"], T, im1.shape[:2], r.depth(j1))
+            gt1, valid = warp_with_depth(k0, depth0, c0["K"], c1["K"], T, im1.shape[:2], depth1)
             n_pairs += 1
             for name, method in methods.items():
                 d0 = np.asarray(method.describe(im0, k0), np.float32)
@@ -101,8 +111,9 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
             eR, et = pose_errors(T, *(est[:2] if est is not None else (None, None)))
             acc[name]["err_R"].append(eR)
             acc[name]["err_t"].append(et)
-    out: dict = {"num_pairs": n_pairs, "skipped_no_depth": skipped, "thresholds": thresholds,
-                 "num_keypoints": num_keypoints, "methods": {}, "flat": {}}
+    out: dict = {"num_pairs": n_pairs, "skipped_no_depth": skipped, "skipped_invalid_depth": len(skipped_pairs),
+                 "skipped_pairs": skipped_pairs, "thresholds": thresholds, "num_keypoints": num_keypoints,
+                 "methods": {}, "flat": {}}
     for name, a in acc.items():
         if not n_pairs:
             continue
@@ -136,6 +147,9 @@ def format_markdown(results: dict) -> str:
     lines.append("")
     lines.append(f"{results['num_pairs']} pairs, {results['num_keypoints']} SIFT keypoints per image, mutual NN; "
                  f"pose by OpenCV RANSAC on the essential matrix.")
+    if results.get("skipped_invalid_depth"):
+        lines.append(f"Skipped {results['skipped_invalid_depth']} pair(s) whose depth has no positive finite value: "
+                     f"{', '.join(p.split(': ', 1)[0] for p in results['skipped_pairs'])}.")
     return "\n".join(lines) + "\n"
 
 
