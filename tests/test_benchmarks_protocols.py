@@ -408,12 +408,34 @@ def test_bad_pose_ground_truth_is_refused_naming_file_and_line(tmp_path, case, m
         Tb[:3, :3] = Tb[:3, :3] @ np.diag([1, 1, -1])
     else:
         Tb[:3, 3] = 0
-    # line 1 a comment, line 2 a good pair, line 3 the bad one
-    (scene / "pairs_with_gt.txt").write_text(f"# header\n{_pairs_line(K, K, T)}\n{_pairs_line(K, K1, Tb)}\n")
+    # line 1 a comment, line 2 a good pair (the other direction: a pair may appear once), line 3 the bad one
+    good = _pairs_line(K, K, T, ("b.png", "a.png"))
+    (scene / "pairs_with_gt.txt").write_text(f"# header\n{good}\n{_pairs_line(K, K1, Tb)}\n")
     with pytest.raises(ValueError, match=match):
         samples_from_folder(scene)
     (scene / "pairs_with_gt.txt").write_text(f"{_pairs_line(K, K, T)}\n")
     assert len(samples_from_folder(scene)) == 1
+
+
+def test_a_repeated_pair_in_a_pose_pairs_file_is_refused_naming_both_lines(tmp_path):
+    from capslight.benchmarks.datasets import pose_samples
+
+    scene = tmp_path / "scene"
+    (scene / "images").mkdir(parents=True)
+    for n in ("a.png", "b.png", "c.png"):
+        cv2.imwrite(str(scene / "images" / n), np.zeros((48, 64, 3), np.uint8))
+    K = np.array([[50.0, 0, 32], [0, 50, 24], [0, 0, 1]])
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = _rot([0, 1, 0], 10), [1.0, 0, 0]
+    ab, ac = _pairs_line(K, K, T), _pairs_line(K, K, T, ("a.png", "c.png"))
+    ba = _pairs_line(K, K, T, ("b.png", "a.png"))
+    (scene / "pairs_with_gt.txt").write_text(f"# header\n{ab}\n{ac}\n\n{ab}\n")
+    with pytest.raises(ValueError, match=r"pairs_with_gt.txt:5: pair \(a.png, b.png\) repeats line 2"):
+        samples_from_folder(scene)
+    with pytest.raises(ValueError, match=r"pairs_with_gt.txt:5: pair \(a.png, b.png\) repeats line 2"):
+        pose_samples(tmp_path)  # a folder of scene folders
+    (scene / "pairs_with_gt.txt").write_text(f"{ab}\n{ac}\n{ba}\n")  # the reverse direction is another pair
+    assert len(samples_from_folder(scene)) == 3
 
 
 def test_bad_pose_ground_truth_in_a_shard_is_refused(tmp_path, tiny_synth):

@@ -2,7 +2,8 @@
 
 ``rot`` is an EXIF rotation (multiples of 90 degrees, as an integer 0..3); ``K`` is for the image as stored;
 ``T_0to1`` maps camera-0 coordinates to camera-1 coordinates (``X1 = R X0 + t``). Blank lines and lines
-starting with ``#`` are ignored.
+starting with ``#`` are ignored. A pair ``(name0, name1)`` may appear once: a repeated line would be scored (or
+trained on) twice, so it is refused, naming both lines.
 """
 
 from __future__ import annotations
@@ -57,17 +58,23 @@ def _parse_line(path: Path, lineno: int, line: str) -> PairRecord:
 
 
 def read_pairs_file(path: str | Path) -> list[PairRecord]:
-    """Read a SuperGlue-format pairs file; a malformed line raises ``ValueError`` naming file and line."""
+    """Read a SuperGlue-format pairs file; a malformed or repeated line raises ``ValueError`` naming file and line."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"pairs file not found: {path}")
     records = []
+    first: dict[tuple[str, str], int] = {}
     with path.open() as f:
         for lineno, line in enumerate(f, start=1):
             s = line.strip()
             if not s or s.startswith("#"):
                 continue
-            records.append(_parse_line(path, lineno, s))
+            r = _parse_line(path, lineno, s)
+            if (r.name0, r.name1) in first:
+                raise ValueError(f"{path}:{lineno}: pair ({r.name0}, {r.name1}) repeats line "
+                                 f"{first[(r.name0, r.name1)]} (it would be scored twice); remove one of the lines")
+            first[(r.name0, r.name1)] = lineno
+            records.append(r)
     return records
 
 
