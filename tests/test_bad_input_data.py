@@ -7,6 +7,7 @@ in the file, arrays rewritten with h5py, a build killed half-way).
 from __future__ import annotations
 
 import shutil
+from pathlib import Path
 
 import cv2
 import h5py
@@ -336,6 +337,63 @@ def test_killed_synth_is_refused_by_check_and_loader(tmp_path, monkeypatch):
     alone.mkdir()
     shutil.copy(first, alone / "x.h5")
     assert check_shard(alone / "x.h5") == []
+
+
+_HOLD_BUILD = """
+import sys, time
+from pathlib import Path
+from capslight.data import synth
+out, ready, go = (Path(a) for a in sys.argv[1:4])
+real = synth.build_synth_shard
+
+def held(*a, **k):  # the build holds its folder: it says so and waits to be let go
+    ready.touch()
+    while not go.exists():
+        time.sleep(0.05)
+    return real(*a, **k)
+
+synth.build_synth_shard = held
+synth.build_synth_dataset(out, seed=0, splits={"train": 4}, pairs_per_shard=4, num_keypoints=32, progress=False,
+                          image_size=(48, 64))
+"""
+
+
+def test_a_second_concurrent_synth_build_into_one_folder_refuses_naming_the_holder(tmp_path):
+    import os
+    import subprocess
+    import sys
+    import time
+
+    import capslight
+
+    out, ready, go = tmp_path / "ds", tmp_path / "ready", tmp_path / "go"
+    src = str(Path(capslight.__file__).resolve().parents[1])  # the children import this very capslight
+    env = {**os.environ, "HDF5_USE_FILE_LOCKING": "FALSE", "OMP_NUM_THREADS": "1",
+           "PYTHONPATH": os.pathsep.join([src, *filter(None, [os.environ.get("PYTHONPATH")])])}
+    first = subprocess.Popen([sys.executable, "-c", _HOLD_BUILD, str(out), str(ready), str(go)], env=env,
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(2400):  # a guard against a hung child, not a timing assertion
+            if ready.exists() or first.poll() is not None:
+                break
+            time.sleep(0.05)
+        assert ready.exists(), first.stderr.read() if first.poll() is not None else "first build never started"
+        second = subprocess.run([sys.executable, "-m", "capslight.data.cli", "synth", f"out={out}", "pairs=4",
+                                 "height=48", "width=64", "pairs_per_shard=4", "keypoints=32", "splits=train",
+                                 "workers=1"], env=env, capture_output=True, text=True, timeout=600)
+        assert second.returncode == 1, second.stderr
+        assert f"out={out} is being built by another capslight-data synth (pid {first.pid} on " in second.stderr
+        assert len(second.stderr.strip().splitlines()) == 1
+    finally:
+        go.touch()
+        rc = first.wait(timeout=600)
+    assert rc == 0, first.stderr.read()
+    assert main(["check", f"path={out}"]) == 0  # the build that reported success left a folder check passes
+    again = subprocess.run([sys.executable, "-m", "capslight.data.cli", "synth", f"out={out}", "pairs=4",
+                            "height=48", "width=64", "pairs_per_shard=4", "keypoints=32", "splits=train"],
+                           env=env, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr  # the lock went with the process that held it
+    assert "1 shard(s) kept from an earlier run" in again.stdout
 
 
 # -- item 12: messages ----------------------------------------------------------------------------------------------

@@ -11,9 +11,9 @@ Per view, illumination (light direction, ambient level), gain, gamma, colour tin
 camera moves around the scene so relative rotations run from a few degrees to ``max_rotation_deg`` (60).
 Train, val and test use disjoint photographs. Every shard is a pure function of ``(seed, split, shard index)``,
 so an interrupted build resumes by skipping finished shards and still yields the same dataset. A build marks its
-folder with ``.building`` while it runs and writes the manifest ``.complete`` (listing every shard with its
-fingerprint) last; readers refuse the shards of a folder without it, and a rebuild removes the synth shards it no
-longer produces.
+folder with ``.building`` while it runs (and holds a lock on ``.lock``: a second build into the folder refuses) and
+writes the manifest ``.complete`` (listing every shard with its fingerprint) last; readers refuse the shards of a
+folder without it, and a rebuild removes the synth shards it no longer produces.
 
 Generator levers (:class:`SynthOptions`, issue 10), each off by default so that the default dataset stays
 bit-identical: an extra camera roll about the optical axis per view (``max_inplane_deg``: in-plane rotation
@@ -31,8 +31,11 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import os
+import socket
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -717,53 +720,86 @@ def build_synth_dataset(
     if out.exists() and not out.is_dir():
         raise ValueError(f"out={out} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    (out / ".complete").unlink(missing_ok=True)
-    (out / BUILDING_MARKER).write_text("capslight-data synth is building this folder (or was killed)\n")
-    jobs = []
-    for split, n in splits.items():
-        n_shards = -(-int(n) // pairs_per_shard)
-        for k in range(n_shards):
-            quota = min(pairs_per_shard, int(n) - k * pairs_per_shard)
-            jobs.append((out / split / f"{split}_{k:03d}.h5", split, quota, seed, k, (h, w), num_keypoints,
-                         photometric, opts))
-    t0 = time.perf_counter()
-    todo, skipped = [], 0
-    for job in jobs:
-        if job[0].is_file() and _shard_matches(job):
-            skipped += 1
-        else:
-            todo.append(job)
-    bar = tqdm(total=sum(j[2] for j in todo), unit="pair", desc=f"synth -> {out}", disable=not progress)
-    if workers > 1 and len(todo) > 1:
-        import multiprocessing as mp
-        import queue
+    with _build_lock(out):
+        (out / ".complete").unlink(missing_ok=True)
+        (out / BUILDING_MARKER).write_text("capslight-data synth is building this folder (or was killed)\n")
+        jobs = []
+        for split, n in splits.items():
+            n_shards = -(-int(n) // pairs_per_shard)
+            for k in range(n_shards):
+                quota = min(pairs_per_shard, int(n) - k * pairs_per_shard)
+                jobs.append((out / split / f"{split}_{k:03d}.h5", split, quota, seed, k, (h, w), num_keypoints,
+                             photometric, opts))
+        t0 = time.perf_counter()
+        todo, skipped = [], 0
+        for job in jobs:
+            if job[0].is_file() and _shard_matches(job):
+                skipped += 1
+            else:
+                todo.append(job)
+        bar = tqdm(total=sum(j[2] for j in todo), unit="pair", desc=f"synth -> {out}", disable=not progress)
+        if workers > 1 and len(todo) > 1:
+            import multiprocessing as mp
+            import queue
 
-        ctx = mp.get_context("spawn")
-        with ctx.Manager() as manager, ctx.Pool(min(workers, len(todo))) as pool:
-            q = manager.Queue()
-            results = [pool.apply_async(_run_job, (job, q)) for job in todo]
-            while not all(r.ready() for r in results):
-                try:
-                    bar.update(q.get(timeout=0.5))
-                except queue.Empty:
-                    pass
-            for r in results:
-                r.get()  # re-raise a worker's exception here
-            while not q.empty():
-                bar.update(q.get())
-    else:
-        for job in todo:
-            _run_job(job, None, lambda: bar.update(1))
-    bar.close()
-    removed = _remove_stale(out, {job[0] for job in jobs})
-    summary = _summarise(out, splits, [job[0] for job in jobs], opts)
-    summary.update(seed=seed, image_size=[h, w], seconds=round(time.perf_counter() - t0, 1),
-                   shards_skipped=skipped, shards_removed=removed, generator_version=GENERATOR_VERSION)
-    if opts.changed():
-        summary["generator_options"] = opts.changed()
-    write_manifest(out / ".complete", {f"{j[1]}/{j[0].name}": _job_fingerprint(j) for j in jobs}, **summary)
-    (out / BUILDING_MARKER).unlink(missing_ok=True)
-    return summary
+            ctx = mp.get_context("spawn")
+            with ctx.Manager() as manager, ctx.Pool(min(workers, len(todo))) as pool:
+                q = manager.Queue()
+                results = [pool.apply_async(_run_job, (job, q)) for job in todo]
+                while not all(r.ready() for r in results):
+                    try:
+                        bar.update(q.get(timeout=0.5))
+                    except queue.Empty:
+                        pass
+                for r in results:
+                    r.get()  # re-raise a worker's exception here
+                while not q.empty():
+                    bar.update(q.get())
+        else:
+            for job in todo:
+                _run_job(job, None, lambda: bar.update(1))
+        bar.close()
+        removed = _remove_stale(out, {job[0] for job in jobs})
+        summary = _summarise(out, splits, [job[0] for job in jobs], opts)
+        summary.update(seed=seed, image_size=[h, w], seconds=round(time.perf_counter() - t0, 1),
+                       shards_skipped=skipped, shards_removed=removed, generator_version=GENERATOR_VERSION)
+        if opts.changed():
+            summary["generator_options"] = opts.changed()
+        write_manifest(out / ".complete", {f"{j[1]}/{j[0].name}": _job_fingerprint(j) for j in jobs}, **summary)
+        (out / BUILDING_MARKER).unlink(missing_ok=True)
+        return summary
+
+
+LOCK_FILE = ".lock"  # in the output folder; held (flock) by the build that writes the folder
+
+
+@contextmanager
+def _build_lock(out: Path):
+    """Hold an exclusive lock on ``out`` for one build; a second build into it refuses, naming the holder.
+
+    Two builds into one folder would write, skip and remove each other's shards, and the last manifest written need
+    not match the shards left (HDF5's own file locking, which may be off, does not cover that). ``flock`` is released
+    by the kernel when the holder exits, however it ends (SIGKILL included), so a killed build leaves no stale lock;
+    the lock file itself stays (removing it would let a third build lock a new file while a second holds the old).
+    """
+    import fcntl
+
+    path = out / LOCK_FILE
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        holder = os.read(fd, 512).decode(errors="replace").strip() or "a process that has not yet said who it is"
+        os.close(fd)
+        raise ValueError(f"out={out} is being built by another capslight-data synth ({holder}; lock {path}); wait "
+                         "for it to finish or build into another folder") from None
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()}, since {time.strftime('%Y-%m-%d %H:%M:%S')}"
+                      .encode(), 0)
+        yield
+    finally:
+        os.close(fd)
 
 
 _MIN_SIZE = 32  # smaller renders have too few pixels for the overlap test and SIFT to give pairs
