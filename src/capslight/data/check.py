@@ -88,7 +88,7 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
             key = f"encoded/{j:06d}"
             if key not in f:
                 problems.append((key, "missing key"))
-            elif not _reads(f, key, problems):
+            elif _reads(f, key, problems) is None:
                 pass
             elif decode:
                 try:
@@ -101,14 +101,14 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
             dk, kk = f"depth/{j:06d}", f"keypoints/{j:06d}"
             if has_d[j] and dk not in f:
                 problems.append((dk, "missing key"))
-            elif has_d[j] and _reads(f, dk, problems):
-                bad_d = validate_depth(f[dk][()], int(wh[j, 1]), int(wh[j, 0]))
+            elif has_d[j] and (d := _reads(f, dk, problems)) is not None:
+                bad_d = validate_depth(d, int(wh[j, 1]), int(wh[j, 0]))
                 if bad_d:
                     problems.append((dk, bad_d))
             if has_k[j] and kk not in f:
                 problems.append((kk, "missing key"))
-            elif has_k[j] and _reads(f, kk, problems):
-                bad_kp = validate_keypoints(f[kk][()])
+            elif has_k[j] and (kp := _reads(f, kk, problems)) is not None:
+                bad_kp = validate_keypoints(kp)
                 if bad_kp:
                     problems.append((kk, bad_kp))
         for i, (a, b) in enumerate(zip(p0, p1)):
@@ -180,14 +180,14 @@ def check_path(path: str | Path, decode: bool = True) -> tuple[str, list[tuple[s
     return "shard", check_shard(path, decode=decode)
 
 
-def _reads(f, key: str, problems: list[tuple[str, str]]) -> bool:
-    """Read a whole dataset (format 2 verifies its fletcher32 checksum); record a failure under ``key``."""
+def _reads(f, key: str, problems: list[tuple[str, str]]) -> np.ndarray | None:
+    """Read a whole dataset (format 2 verifies its fletcher32 checksum); ``None`` after recording a failure under
+    ``key``."""
     try:
-        f[key][()]
-        return True
+        return np.asarray(f[key][()])
     except (OSError, RuntimeError, ValueError) as e:
         problems.append((key, f"read failed, corrupt or checksum mismatch ({e})"))
-        return False
+        return None
 
 
 def shard_info(path: str | Path) -> dict:
