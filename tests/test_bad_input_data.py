@@ -7,6 +7,7 @@ in the file, arrays rewritten with h5py, a build killed half-way).
 from __future__ import annotations
 
 import shutil
+from pathlib import Path
 
 import cv2
 import h5py
@@ -131,6 +132,63 @@ def test_check_and_loader_name_bad_k_depth_keypoints_and_short_pairs(tmp_path):
     with pytest.raises(ShardError, match=r"\[pairs/image1\] shape \(1,\) does not match pairs/image0"):
         PosePairDataset(short, image_size=(48, 64), num_queries=8)
     assert _keys(check_shard(short)) == {"pairs/image1"}
+
+
+def _break(case, path):
+    """Rewrite one dataset of a good shard as a careless tool would; returns the key ``check`` must name."""
+    key, bad = {"non_rigid": ("images/T_w2c", "images/T_w2c[1]"), "self_pair": ("pairs/image1", "pairs[0]"),
+                "no_baseline": ("images/T_w2c", "pairs[0]"), "nan_keypoints": ("keypoints/000000", "keypoints/000000"),
+                }.get(case, ("depth/000000", "depth/000000"))
+    with h5py.File(path, "r") as f:
+        val = f[key][()]
+    if case == "non_rigid":  # image 1's rotation scaled by 1.1
+        val[1, :3, :3] *= 1.1
+    elif case == "self_pair":  # pair 0 = (0, 0)
+        val = np.array([0, 2], np.int32)
+    elif case == "no_baseline":  # image 1 where image 0 is (a photo and its copy)
+        val[1] = val[0]
+    elif case == "nan_keypoints":
+        val[3] = np.nan
+    else:  # the depth of image 0 all inf, negative or zero
+        val = np.full(val.shape, {"inf_depth": np.inf, "negative_depth": -2.0, "zero_depth": 0.0}[case], np.float16)
+    _rewrite(path, key, val)
+    return bad
+
+
+@pytest.mark.parametrize("case", ["non_rigid", "self_pair", "no_baseline", "nan_keypoints", "inf_depth",
+                                  "negative_depth", "zero_depth"])
+def test_loader_refuses_what_check_refuses(tmp_path, case):
+    p = _shard(tmp_path / "s.h5", np.random.default_rng(6))
+    assert check_shard(p) == []
+    bad = _break(case, p)
+    assert bad in _keys(check_shard(p))
+    ds = PosePairDataset(p, image_size=(48, 64), num_queries=8, max_bad_fraction=0.0)
+    with pytest.raises(BadDataError) as ei:
+        ds[0]
+    assert ei.value.key == bad and ei.value.pair == "s.h5:0" and isinstance(ei.value.__cause__, ShardError)
+
+
+@pytest.mark.parametrize("case", ["inf_depth", "negative_depth", "zero_depth"])
+def test_shards_benchmark_skips_pairs_whose_depth_has_no_valid_value(tmp_path, case):
+    from capslight.benchmarks.shards import evaluate_shards, format_markdown
+    from capslight.features.classical import SiftMethod
+
+    p = _shard(tmp_path / "s.h5", np.random.default_rng(7))  # pairs (0, 1), (1, 2)
+    _break(case, p)  # image 0's depth: pair 0 has no ground truth at all
+    res = evaluate_shards([p], {"sift": SiftMethod()}, num_keypoints=64, progress=False)
+    assert res["num_pairs"] == 1 and res["skipped_invalid_depth"] == 1
+    assert res["skipped_pairs"] == ["s.h5:0: depth/000000: depth has no positive finite value (all zero, negative, "
+                                    "inf or NaN)"]
+    assert "Skipped 1 pair(s) whose depth has no positive finite value: s.h5:0." in format_markdown(res)
+
+
+def test_writer_refuses_a_pair_without_baseline(tmp_path):
+    img = np.zeros((16, 16, 3), np.uint8)
+    with ShardWriter(tmp_path / "s.h5") as w:
+        a = w.add_image(img, np.diag([10.0, 10.0, 1.0]), np.eye(4), name="a.png", scene="s")
+        b = w.add_image(img, np.diag([10.0, 10.0, 1.0]), np.eye(4), name="a copy.png", scene="s")
+        with pytest.raises(ValueError, match=r"pair \('a.png', 'a copy.png'\): degenerate baseline"):
+            w.add_pair(a, b)
 
 
 def test_check_refuses_a_zero_pair_shard(tmp_path):
@@ -281,6 +339,63 @@ def test_killed_synth_is_refused_by_check_and_loader(tmp_path, monkeypatch):
     assert check_shard(alone / "x.h5") == []
 
 
+_HOLD_BUILD = """
+import sys, time
+from pathlib import Path
+from capslight.data import synth
+out, ready, go = (Path(a) for a in sys.argv[1:4])
+real = synth.build_synth_shard
+
+def held(*a, **k):  # the build holds its folder: it says so and waits to be let go
+    ready.touch()
+    while not go.exists():
+        time.sleep(0.05)
+    return real(*a, **k)
+
+synth.build_synth_shard = held
+synth.build_synth_dataset(out, seed=0, splits={"train": 4}, pairs_per_shard=4, num_keypoints=32, progress=False,
+                          image_size=(48, 64))
+"""
+
+
+def test_a_second_concurrent_synth_build_into_one_folder_refuses_naming_the_holder(tmp_path):
+    import os
+    import subprocess
+    import sys
+    import time
+
+    import capslight
+
+    out, ready, go = tmp_path / "ds", tmp_path / "ready", tmp_path / "go"
+    src = str(Path(capslight.__file__).resolve().parents[1])  # the children import this very capslight
+    env = {**os.environ, "HDF5_USE_FILE_LOCKING": "FALSE", "OMP_NUM_THREADS": "1",
+           "PYTHONPATH": os.pathsep.join([src, *filter(None, [os.environ.get("PYTHONPATH")])])}
+    first = subprocess.Popen([sys.executable, "-c", _HOLD_BUILD, str(out), str(ready), str(go)], env=env,
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(2400):  # a guard against a hung child, not a timing assertion
+            if ready.exists() or first.poll() is not None:
+                break
+            time.sleep(0.05)
+        assert ready.exists(), first.stderr.read() if first.poll() is not None else "first build never started"
+        second = subprocess.run([sys.executable, "-m", "capslight.data.cli", "synth", f"out={out}", "pairs=4",
+                                 "height=48", "width=64", "pairs_per_shard=4", "keypoints=32", "splits=train",
+                                 "workers=1"], env=env, capture_output=True, text=True, timeout=600)
+        assert second.returncode == 1, second.stderr
+        assert f"out={out} is being built by another capslight-data synth (pid {first.pid} on " in second.stderr
+        assert len(second.stderr.strip().splitlines()) == 1
+    finally:
+        go.touch()
+        rc = first.wait(timeout=600)
+    assert rc == 0, first.stderr.read()
+    assert main(["check", f"path={out}"]) == 0  # the build that reported success left a folder check passes
+    again = subprocess.run([sys.executable, "-m", "capslight.data.cli", "synth", f"out={out}", "pairs=4",
+                            "height=48", "width=64", "pairs_per_shard=4", "keypoints=32", "splits=train"],
+                           env=env, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr  # the lock went with the process that held it
+    assert "1 shard(s) kept from an earlier run" in again.stdout
+
+
 # -- item 12: messages ----------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("arg", ["height=0", "width=-3", "workers=0", "keypoints=-1"])
 def test_synth_bad_args_one_clear_line(tmp_path, capsys, arg):
@@ -289,3 +404,20 @@ def test_synth_bad_args_one_clear_line(tmp_path, capsys, arg):
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert arg.split("=")[0] in err or "image_size" in err
     assert not (tmp_path / "x").exists()  # refused before anything is written
+
+
+def test_converters_drop_pairs_without_baseline_naming_them(tmp_path, caplog):
+    img, names, recs = _pairs_setup(tmp_path)
+    R = np.eye(4)
+    R[:3, :3] = cv2.Rodrigues(np.array([0.0, 0.2, 0.0]))[0]  # a pure rotation: no epipolar geometry
+    recs[1] = PairRecord(recs[1].name0, recs[1].name1, 0, 0, K_GOOD, K_GOOD, R)
+    recs.append(PairRecord(names[0], names[0], 0, 0, K_GOOD, K_GOOD, np.eye(4)))  # an image with itself
+    write_pairs_file(tmp_path / "pairs.txt", recs)
+    with caplog.at_level("WARNING"):
+        s = convert_pairs_file(tmp_path / "pairs.txt", img, tmp_path / "out", num_keypoints=16, progress=False)
+    assert s["pairs"] == 2 and s["dropped_degenerate"] == [
+        f"{names[1]} - {names[2]}: degenerate baseline (no translation between the views)",
+        f"{names[0]} - {names[0]}: a self pair (an image with itself)"]
+    assert f"{names[1]} - {names[2]}: degenerate baseline" in caplog.text
+    (shard,) = s["shards"]
+    assert len(ShardReader(shard)) == 2 and check_shard(shard) == []

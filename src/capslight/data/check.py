@@ -6,10 +6,21 @@ from pathlib import Path
 
 import numpy as np
 
-from capslight.data.shards import FORMAT_NAME, SUPPORTED_VERSIONS, ShardError, ShardReader, validate_intrinsics
-from capslight.geometry import relative_pose
+from capslight.data.shards import (
+    FORMAT_NAME,
+    SUPPORTED_VERSIONS,
+    ShardError,
+    ShardReader,
+    validate_depth,
+    validate_intrinsics,
+    validate_keypoints,
+    validate_pair,
+    validate_pose,
+)
 
-__all__ = ["check_shard", "shard_info"]
+__all__ = ["SFM_POINTS_FORMAT", "check_path", "check_shard", "check_points", "shard_info"]
+
+SFM_POINTS_FORMAT = "capslight-sfm-points"  # capslight.data.photos.write_points (out/sfm/points.h5)
 
 _REQUIRED = ("images/name", "images/scene", "images/width", "images/height", "images/K", "images/T_w2c",
              "images/has_depth", "images/has_keypoints", "pairs/image0", "pairs/image1", "pairs/scene",
@@ -23,8 +34,11 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
     multi-shard build's manifest lists the shard (an interrupted or stale build fails), at least one pair, every
     stored array reads back (format 2: its fletcher32 checksum holds), image payloads decode to the stored size,
     K is an intrinsics matrix of an image of that size (:func:`validate_intrinsics`), depth maps have the image's
-    shape, keypoints are ``(M, 2)``, poses are finite with orthonormal rotations, pairs reference valid images and
-    have a non-degenerate baseline (a pure rotation has no epipolar geometry).
+    shape and at least one positive finite value (:func:`validate_depth`), keypoints are finite ``(M, 2)``
+    (:func:`validate_keypoints`), poses are finite with orthonormal rotations (:func:`validate_pose`), pairs reference
+    two different valid images and have a non-degenerate baseline (:func:`validate_pair`: a pure rotation has no
+    epipolar geometry). The loader (:class:`capslight.data.dataset.PosePairDataset`) refuses a pair by the same
+    functions.
     """
     import h5py
 
@@ -68,15 +82,13 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
             bad_k = validate_intrinsics(K[j], int(wh[j, 0]), int(wh[j, 1]))
             if bad_k:
                 problems.append((f"images/K[{j}]", bad_k))
-            R = T[j, :3, :3]
-            if not np.isfinite(T[j]).all():
-                problems.append((f"images/T_w2c[{j}]", "non-finite pose"))
-            elif np.abs(R @ R.T - np.eye(3)).max() > 1e-4 or np.linalg.det(R) < 0:
-                problems.append((f"images/T_w2c[{j}]", "rotation is not orthonormal"))
+            bad_t = validate_pose(T[j])
+            if bad_t:
+                problems.append((f"images/T_w2c[{j}]", bad_t))
             key = f"encoded/{j:06d}"
             if key not in f:
                 problems.append((key, "missing key"))
-            elif not _reads(f, key, problems):
+            elif _reads(f, key, problems) is None:
                 pass
             elif decode:
                 try:
@@ -89,35 +101,93 @@ def check_shard(path: str | Path, decode: bool = True) -> list[tuple[str, str]]:
             dk, kk = f"depth/{j:06d}", f"keypoints/{j:06d}"
             if has_d[j] and dk not in f:
                 problems.append((dk, "missing key"))
-            elif has_d[j] and _reads(f, dk, problems) and f[dk].shape != (wh[j, 1], wh[j, 0]):
-                problems.append((dk, f"depth shape {f[dk].shape} != image shape {(int(wh[j, 1]), int(wh[j, 0]))}"))
+            elif has_d[j] and (d := _reads(f, dk, problems)) is not None:
+                bad_d = validate_depth(d, int(wh[j, 1]), int(wh[j, 0]))
+                if bad_d:
+                    problems.append((dk, bad_d))
             if has_k[j] and kk not in f:
                 problems.append((kk, "missing key"))
-            elif has_k[j] and _reads(f, kk, problems) and (f[kk].ndim != 2 or f[kk].shape[1] != 2):
-                problems.append((kk, f"keypoints must be (M, 2); got shape {f[kk].shape}"))
+            elif has_k[j] and (kp := _reads(f, kk, problems)) is not None:
+                bad_kp = validate_keypoints(kp)
+                if bad_kp:
+                    problems.append((kk, bad_kp))
         for i, (a, b) in enumerate(zip(p0, p1)):
-            if not (0 <= a < n and 0 <= b < n) or a == b:
-                problems.append((f"pairs[{i}]", f"bad image indices ({a}, {b})"))
-                continue
-            if not (np.isfinite(T[a]).all() and np.isfinite(T[b]).all()):
-                continue  # already reported per image
-            T01 = relative_pose(T[a], T[b])
-            C = [np.linalg.norm(-T[x, :3, :3].T @ T[x, :3, 3]) for x in (a, b)]
-            scale = max(1.0, float(np.mean(C)))
-            if np.linalg.norm(T01[:3, 3]) < 1e-6 * scale:
-                problems.append((f"pairs[{i}]", "degenerate baseline (no translation between the views)"))
+            ok = 0 <= a < n and 0 <= b < n
+            bad_p = validate_pair(a, b, n, T[a] if ok else None, T[b] if ok else None)
+            if bad_p:
+                problems.append((f"pairs[{i}]", bad_p))
     r.close()
     return problems
 
 
-def _reads(f, key: str, problems: list[tuple[str, str]]) -> bool:
-    """Read a whole dataset (format 2 verifies its fletcher32 checksum); record a failure under ``key``."""
+def check_points(path: str | Path) -> list[tuple[str, str]]:
+    """Validate an SfM points file (``out/sfm/points.h5`` of ``capslight-data photos``); ``[(key, problem)]``.
+
+    Checks: format name and version, the keys ``images/name``, ``obs/image``, ``obs/xy``, ``obs/point3d``, one
+    ``obs/*`` entry per observation, ``obs/xy`` finite ``(O, 2)``, ``obs/image`` indices into the names, unique
+    names.
+    """
+    import h5py
+
     try:
-        f[key][()]
-        return True
+        f = h5py.File(path, "r")
+    except OSError as e:
+        return [("file", f"cannot open as HDF5 ({e})")]
+    problems: list[tuple[str, str]] = []
+    with f:
+        if f.attrs.get("format") != SFM_POINTS_FORMAT:
+            return [("attrs/format", f"not a capslight SfM points file (format={f.attrs.get('format')!r})")]
+        if int(f.attrs.get("version", -1)) != 1:
+            return [("attrs/version", f"version {f.attrs.get('version')!r} is not supported (this capslight reads 1)")]
+        data = {}
+        for k in ("images/name", "obs/image", "obs/xy", "obs/point3d"):
+            if k not in f:
+                problems.append((k, "missing key"))
+                continue
+            try:
+                data[k] = f[k][()]
+            except (OSError, RuntimeError, ValueError) as e:
+                problems.append((k, f"read failed, corrupt ({e})"))
+        if problems:
+            return problems
+    names, img, xy, pid = data["images/name"], data["obs/image"], data["obs/xy"], data["obs/point3d"]
+    o = len(img)
+    if xy.shape != (o, 2):
+        problems.append(("obs/xy", f"shape {xy.shape} != {(o, 2)} (one (x, y) per obs/image entry)"))
+    elif not np.isfinite(xy).all():
+        problems.append(("obs/xy", f"{int((~np.isfinite(xy)).any(1).sum())} non-finite observation(s)"))
+    if pid.shape != (o,):
+        problems.append(("obs/point3d", f"shape {pid.shape} != {(o,)} (one id per obs/image entry)"))
+    if img.ndim != 1 or (o and (img.min() < 0 or img.max() >= len(names))):
+        problems.append(("obs/image", f"indices outside [0, {len(names)}) (the number of images/name)"))
+    if len(set(names.tolist())) != len(names):
+        problems.append(("images/name", "duplicate image names"))
+    return problems
+
+
+def check_path(path: str | Path, decode: bool = True) -> tuple[str, list[tuple[str, str]]]:
+    """``(kind, problems)`` of one ``.h5`` file: an SfM points file (``kind = "sfm-points"``, :func:`check_points`)
+    or else a shard (``kind = "shard"``, :func:`check_shard`)."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            is_points = f.attrs.get("format") == SFM_POINTS_FORMAT
+    except OSError:
+        is_points = False  # check_shard names the unreadable file
+    if is_points:
+        return "sfm-points", check_points(path)
+    return "shard", check_shard(path, decode=decode)
+
+
+def _reads(f, key: str, problems: list[tuple[str, str]]) -> np.ndarray | None:
+    """Read a whole dataset (format 2 verifies its fletcher32 checksum); ``None`` after recording a failure under
+    ``key``."""
+    try:
+        return np.asarray(f[key][()])
     except (OSError, RuntimeError, ValueError) as e:
         problems.append((key, f"read failed, corrupt or checksum mismatch ({e})"))
-        return False
+        return None
 
 
 def shard_info(path: str | Path) -> dict:
