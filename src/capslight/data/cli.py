@@ -19,6 +19,15 @@ Subcommands and their keys (defaults in brackets):
   single_camera=true keypoints=1024 overwrite=false verbose=false]`` — your own photos -> SfM -> shards
   (``out`` outside ``images``; ``overwrite=true`` replaces only an earlier photos output)
   (``capslight.data.photos``); prints a summary and writes ``out/summary.json``
+* ``corpus root=DIR out=DIR [val_scenes=a,b | val_fraction=0.2] [split_seed=0 strict=false verbose=false]
+  [photos keys: max_size=640 min_shared=30 pairs_per_image=20 min_rotation_deg=0 max_rotation_deg=80 seed=0
+  exhaustive_max=50 sequential_overlap=10 camera_model=SIMPLE_RADIAL single_camera=true keypoints=1024]`` — every
+  scene folder ``root/<scene>/images/`` through ``photos``, split by scene into ``out/train`` and ``out/val``; a
+  failing scene is named and the rest go on; a rerun keeps the scenes already built with the same images and
+  options; prints the table and writes ``out/summary.json`` and ``out/summary.md`` (``capslight.data.corpus``)
+* ``corpus-root manifest=FILE root=DIR [sources=DIR verify_only=false]`` — rebuild a corpus root from a manifest
+  (``conf/corpus/real_v1.yaml``) and checkouts ``sources/<owner>/<name>`` of its repositories, naming every sha256
+  mismatch; ``verify_only=true`` checks a root against the manifest
 * ``check path=GLOB [decode=true]`` — exits 1 naming every bad shard and key
 * ``info path=GLOB``
 
@@ -85,6 +94,14 @@ SPECS: dict[str, dict[str, tuple[Callable[[str], Any], Any]]] = {
                "exhaustive_max": (int, 50), "sequential_overlap": (int, 10), "camera_model": (str, "SIMPLE_RADIAL"),
                "single_camera": (_bool, True), "keypoints": (int, 1024), "overwrite": (_bool, False),
                "verbose": (_bool, False)},
+    "corpus": {"root": (str, _REQ), "out": (str, _REQ), "val_scenes": (_opt(_names), None),
+               "val_fraction": (_opt(float), None), "split_seed": (int, 0), "strict": (_bool, False),
+               "max_size": (_opt(int), 640), "min_shared": (int, 30), "pairs_per_image": (_opt(int), 20),
+               "min_rotation_deg": (float, 0.0), "max_rotation_deg": (_opt(float), 80.0), "seed": (int, 0),
+               "exhaustive_max": (int, 50), "sequential_overlap": (int, 10), "camera_model": (str, "SIMPLE_RADIAL"),
+               "single_camera": (_bool, True), "keypoints": (int, 1024), "verbose": (_bool, False)},
+    "corpus-root": {"manifest": (str, _REQ), "root": (str, _REQ), "sources": (_opt(str), None),
+                    "verify_only": (_bool, False)},
     "check": {"path": (str, _REQ), "decode": (_bool, True)},
     "info": {"path": (str, _REQ)},
 }
@@ -234,6 +251,14 @@ def run(cmd: str, a: dict) -> int:
         from capslight.data.photos import photos_main
 
         return photos_main(a)
+    if cmd == "corpus":
+        from capslight.data.corpus import corpus_main
+
+        return corpus_main(a)
+    if cmd == "corpus-root":
+        from capslight.data.corpus import corpus_root_main
+
+        return corpus_root_main(a)
     if cmd == "check":
         return _check(a)
     if cmd == "info":
