@@ -201,16 +201,17 @@ def _write_state(out: Path, state: dict[str, Any]) -> None:
 
 
 def _place(src: Path, dst: Path) -> None:
-    """``dst`` becomes ``src``'s content: a hard link (no second copy of the pixels), a copy where links fail."""
+    """``dst`` becomes ``src``'s content: a hard link (no second copy of the pixels), a copy where links fail.
+
+    No temporary name: ``dst`` is listed in the marker before it is written, so a copy cut short is a file the
+    next run vouches for and removes, where a stray temporary file would be refused as foreign."""
     dst.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dst.with_name(dst.name + ".tmp")
-    if tmp.exists():
-        tmp.unlink()
+    if dst.exists() or dst.is_symlink():
+        dst.unlink()
     try:
-        os.link(src, tmp)
+        os.link(src, dst)
     except OSError:
-        shutil.copy2(src, tmp)
-    tmp.replace(dst)
+        shutil.copy2(src, dst)
 
 
 # -- the build ---------------------------------------------------------------------------------------------------------
