@@ -530,6 +530,30 @@ def _cli(args, cwd, **kw):
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
 
 
+def _tree(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_a_refused_run_leaves_the_old_run_byte_identical(tmp_path, tiny_synth):
+    """capslight-train into the folder of a finished run, with another config: refused before Hydra's job starts,
+    so the old run's .hydra/ record, its log and every other file stay as they were."""
+    run = tmp_path / "run"
+    common = [f"hydra.run.dir={run}", f"data.root={tiny_synth}", *TINY, "trainer.val_check_interval=2",
+              "evaluation.enabled=false"]
+    p = _cli([*common, "trainer.max_steps=2"], cwd=tmp_path)
+    out, _ = p.communicate(timeout=300)
+    assert p.returncode == 0, out[-3000:]
+    before = _tree(run)
+    assert {".hydra/config.yaml", ".hydra/hydra.yaml", ".hydra/overrides.yaml", "train.log", "results.json",
+            "checkpoints/last.ckpt"} <= set(before)
+    for again in (["supervision=gt_l2", "trainer.max_steps=3"], ["ckpt_path=last", "trainer.max_steps=3"]):
+        p = _cli([*common, *again], cwd=tmp_path)
+        out, _ = p.communicate(timeout=300)
+        assert p.returncode == 1, out[-3000:]
+        assert f"RunDirError: hydra.run.dir={run} already holds a run (results.json, checkpoints" in out, out[-3000:]
+        assert _tree(run) == before
+
+
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_a_signal_saves_a_checkpoint_exits_non_zero_and_marks_results_partial(tmp_path, tiny_synth, sig, code):
     run = tmp_path / "run"

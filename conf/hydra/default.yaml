@@ -10,3 +10,6 @@ job:
 callbacks:
   aggregate:
     _target_: capslight.training.aggregate.AggregateResults
+  # before Hydra writes .hydra/ and the log file: a run folder that holds another run stays as it was
+  run_dir_guard:
+    _target_: capslight.training.resume.RunDirGuard

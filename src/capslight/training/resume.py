@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from capslight.config import TrainConfig
@@ -25,7 +26,7 @@ log = logging.getLogger(__name__)
 
 __all__ = ["CheckpointError", "ResumeConfigError", "RunDirError", "resolve_ckpt_path", "load_training_checkpoint",
            "config_differences", "flatten_keys", "key_covered",
-           "check_resume_config", "check_run_dir_is_new", "carry_metric_history",
+           "check_resume_config", "check_run_dir_is_new", "RunDirGuard", "carry_metric_history",
            "best_before_resume", "best_overall", "BEST_BEFORE_RESUME_KEY", "RESUME_FREE_KEYS", "RUN_OUTPUTS"]
 
 # Keys a resumed run may change without asking: where, how long and in which precision it runs (trainer.precision:
@@ -166,8 +167,9 @@ def check_resume_config(ckpt: dict[str, Any], cfg: DictConfig, path: Path) -> No
             f"resume_allow_config_change=[{','.join(d.split(':')[0] for d in diffs)}]")
 
 
-def check_run_dir_is_new(run_dir: Path, ckpt: Path | None) -> None:
-    """``run_dir`` must not hold another run's outputs (a resumed run included: it gets its own folder)."""
+def check_run_dir_is_new(run_dir: Path, ckpt: Path | None, key: str = "paths.output_dir") -> None:
+    """``run_dir`` must not hold another run's outputs (a resumed run included: it gets its own folder); ``key``:
+    the config key the folder came from, for the message."""
     if not _is_first_process() or not run_dir.is_dir():
         return
     held = [n for n in RUN_OUTPUTS if (run_dir / n).exists() and not ((run_dir / n).is_dir()
@@ -175,9 +177,32 @@ def check_run_dir_is_new(run_dir: Path, ckpt: Path | None) -> None:
     if held:
         what = f"resuming {ckpt} " if ckpt is not None else ""
         raise RunDirError(
-            f"paths.output_dir={run_dir} already holds a run ({', '.join(held)}); {what}would overwrite it. A run "
+            f"{key}={run_dir} already holds a run ({', '.join(held)}); {what}would overwrite it. A run "
             "(a resumed one too) writes into its own folder: leave hydra.run.dir at its default (a new "
             "timestamped folder; ckpt_path=last finds the newest sibling run) or give a new one")
+
+
+class RunDirGuard(Callback):
+    """Hydra callback: refuse a ``hydra.run.dir`` that holds another run before Hydra's job starts.
+
+    Hydra writes ``.hydra/{config,hydra,overrides}.yaml`` and opens the job's log file in the run folder before it
+    calls the task function, so :func:`check_run_dir_is_new` inside ``train()`` would refuse the run only after its
+    record of another config had replaced the old run's. ``on_run_start`` comes before any of that; ``train()``
+    still checks ``paths.output_dir`` (which may be set apart from ``hydra.run.dir``).
+
+    The refusal leaves as ``SystemExit`` (status 1, the :class:`RunDirError` message on stderr): Hydra turns an
+    ``Exception`` raised by a callback into a warning and starts the job anyway.
+    """
+
+    def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
+        run_dir = OmegaConf.select(config, "hydra.run.dir")
+        if run_dir is None:
+            return
+        ckpt = OmegaConf.select(config, "ckpt_path")
+        try:
+            check_run_dir_is_new(Path(str(run_dir)), Path(ckpt) if ckpt else None, key="hydra.run.dir")
+        except RunDirError as e:
+            raise SystemExit(f"{type(e).__name__}: {e}") from e
 
 
 def carry_metric_history(ckpt: Path, step: int, loggers: list[Any]) -> int:
