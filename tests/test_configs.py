@@ -89,6 +89,44 @@ def test_an_ablation_of_an_absent_term_and_bad_terms_fail_validation(overrides, 
         validate(_compose(overrides))
 
 
+# float keys that are null by default (each switches a quantity on) and keys typed Any that take a float
+OPTIONAL_FLOATS = ["supervision.terms.gt_l2", "supervision.terms.triplet", "supervision.cycle_max_px",
+                   "data.max_rotation_deg", "optim.ema_decay", "curriculum.window_frac_start",
+                   "trainer.gradient_clip_val", "trainer.val_check_interval", "trainer.limit_train_batches"]
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), float("-inf")])
+def test_every_float_hyper_parameter_must_be_finite_naming_the_key(bad):
+    """NaN passes every range check that only compares (each comparison is False) and then fails inside training
+    with torch's message; every float of the config, at NaN or +-inf, fails validation naming its key."""
+    import copy
+    import re
+
+    base = _compose(["supervision=pose_gt"])
+    flat = OmegaConf.to_container(base, resolve=False)
+
+    def floats(node, prefix=""):
+        for k, v in node.items():
+            if isinstance(v, dict):
+                yield from floats(v, f"{prefix}{k}.")
+            elif isinstance(v, float):
+                yield f"{prefix}{k}"
+
+    keys = sorted({*floats(flat), *OPTIONAL_FLOATS})
+    assert {"optim.lr", "optim.lr_gamma", "supervision.terms.epipolar", "model.matching.temperature"} <= set(keys)
+    validate(base)
+    for key in keys:
+        cfg = copy.deepcopy(base)
+        OmegaConf.update(cfg, key, bad)
+        with pytest.raises(ValueError, match=rf"{re.escape(key)}={bad}") as e:
+            validate(cfg)
+        assert str(e.value).count(f"{key}=") == 1, str(e.value)  # named once, not by two checks
+    cfg = copy.deepcopy(base)
+    cfg.evaluation.thresholds = [1.0, bad, 5.0]
+    with pytest.raises(ValueError, match=rf"evaluation\.thresholds\.1={bad} must be a finite number"):
+        validate(cfg)
+
+
 def test_misspelt_term_fails_at_compose_time_naming_it():
     with pytest.raises(ConfigCompositionException) as e:
         _compose(["supervision.terms.cylce=0.1"])

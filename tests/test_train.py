@@ -625,6 +625,7 @@ def test_ddp_two_cpu_processes(tmp_path, tiny_synth):
 
 @pytest.mark.parametrize("override, needle", [
     ("optim.lr=-1", r"optim\.lr"),
+    ("optim.lr=nan", r"optim\.lr=nan must be a finite number > 0"),
     ("callbacks.checkpoint_monitor=val/epipolar_pix",
      r"callbacks\.checkpoint_monitor='val/epipolar_pix' is not a metric this run logs \(did you mean val/epipolar_px"),
     ("trainer.val_check_interval=0", r"trainer\.val_check_interval=0"),

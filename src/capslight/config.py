@@ -388,8 +388,8 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
     if not 0 < c.model.matching.window_frac <= 1:
         errors.append(f"model.matching.window_frac={c.model.matching.window_frac} must be in (0, 1] (the window "
                       "cannot be larger than the fine map)")
-    if c.model.matching.temperature <= 0:
-        errors.append(f"model.matching.temperature={c.model.matching.temperature} must be > 0")
+    if not 0 < c.model.matching.temperature < math.inf:
+        errors.append(f"model.matching.temperature={c.model.matching.temperature} must be a finite number > 0")
     if c.model.matching.window_impl not in ("auto", "dense", "lowmem"):
         errors.append(f"model.matching.window_impl={c.model.matching.window_impl!r} is not auto|dense|lowmem")
     if c.model.matching.window_dense_max_elems < 0:
@@ -414,8 +414,10 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
         errors.append(str(e))
     errors += _supervision_errors(c.supervision, c.ablation)
     errors += _reference_switch_errors(c)
-    if c.optim.lr <= 0:
-        errors.append(f"optim.lr={c.optim.lr} must be > 0")
+    if not 0 < c.optim.lr < math.inf:  # written so that NaN fails too (every comparison with NaN is False)
+        errors.append(f"optim.lr={c.optim.lr} must be a finite number > 0")
+    if not 0 <= c.optim.weight_decay < math.inf:
+        errors.append(f"optim.weight_decay={c.optim.weight_decay} must be a finite number >= 0")
     if c.optim.lr_step <= 0 or not 0 < c.optim.lr_gamma <= 1:
         errors.append(f"optim.lr_step={c.optim.lr_step} must be > 0 and optim.lr_gamma={c.optim.lr_gamma} in (0, 1]")
     errors += _lever_errors(c)
@@ -445,14 +447,56 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
         errors.append(f"data.sift_fraction={c.data.sift_fraction} must be in [0, 1]")
     if c.data.batch_size <= 0:
         errors.append(f"data.batch_size={c.data.batch_size} must be > 0")
+    if not 0 <= c.data.max_bad_fraction <= 1:
+        errors.append(f"data.max_bad_fraction={c.data.max_bad_fraction} must be in [0, 1]")
+    if not 0 < c.data.depth_rel_tol < math.inf:
+        errors.append(f"data.depth_rel_tol={c.data.depth_rel_tol} must be a finite number > 0")
+    if c.data.max_rotation_deg is not None and not 0 < c.data.max_rotation_deg < math.inf:
+        errors.append(f"data.max_rotation_deg={c.data.max_rotation_deg} must be > 0 (degrees) or null")
     if c.logger.name not in LOGGER_SETS:
         errors.append(f"logger.name={c.logger.name!r} is not {'|'.join(LOGGER_SETS)}")
     fine_hw = (h // 4, w // 4)
-    win = max(1, round(min(fine_hw) * c.model.matching.window_frac))
+    frac = c.model.matching.window_frac
+    win = max(1, round(min(fine_hw) * frac)) if 0 < frac <= 1 else 1  # else named above
     if win > min(fine_hw):
         errors.append(f"fine window {win} is larger than the fine map {fine_hw}")
+    named = "\n".join(errors)
+    errors += [e for key, e in _nonfinite_errors(c) if f"{key}=" not in named]  # each key named once
     if errors:
         raise ValueError("invalid config:\n  " + "\n  ".join(errors))
+
+
+def _float_leaves(node: Any, prefix: str = ""):
+    """``(dotted key, value)`` for each float of a config given as a DictConfig, a dataclass or plain containers,
+    lists included (``evaluation.thresholds.1``). A leaf whose interpolation cannot be resolved here (e.g.
+    ``${hydra:...}`` outside a Hydra run) is skipped: it is no number."""
+    from dataclasses import is_dataclass
+
+    from omegaconf import ListConfig
+
+    if isinstance(node, DictConfig | dict):
+        keys = list(node.keys())
+    elif isinstance(node, ListConfig | list | tuple):
+        keys = list(range(len(node)))
+    elif is_dataclass(node):
+        keys = [f.name for f in fields(node)]
+    else:
+        if isinstance(node, float):
+            yield prefix[:-1], node
+        return
+    for k in keys:
+        try:
+            v = getattr(node, k) if is_dataclass(node) else node[k]
+        except Exception:  # an unresolvable interpolation
+            continue
+        yield from _float_leaves(v, f"{prefix}{k}.")
+
+
+def _nonfinite_errors(c: Any) -> list[tuple[str, str]]:
+    """``(key, message)`` for every float of the config that is NaN or infinite: no hyper-parameter means
+    anything at either (null switches a quantity off), and NaN passes a range check that compares, then fails
+    inside training with a message that names no key."""
+    return [(k, f"{k}={v} must be a finite number") for k, v in _float_leaves(c) if not math.isfinite(v)]
 
 
 def _lever_errors(c: Any) -> list[str]:
@@ -576,9 +620,14 @@ def _reference_switch_errors(c: Any) -> list[str]:
         errors.append(f"supervision.fine_mask_frac={sup.fine_mask_frac} must be in (0, 1]")
     if sup.cycle_max_px is not None and not 0 < sup.cycle_max_px < math.inf:
         errors.append(f"supervision.cycle_max_px={sup.cycle_max_px} must be > 0 or null")
+    for k in ("coarse_weight", "fine_weight"):
+        if not 0 <= getattr(sup, k) < math.inf:
+            errors.append(f"supervision.{k}={getattr(sup, k)} must be a finite weight >= 0")
+    if sup.coarse_mask_px is not None and not 0 < sup.coarse_mask_px < math.inf:
+        errors.append(f"supervision.coarse_mask_px={sup.coarse_mask_px} must be > 0 (pixels) or null")
     if not 0 < sup.std_floor < math.inf:
         errors.append(f"supervision.std_floor={sup.std_floor} must be > 0")
-    if c.model.matching.window == "reference":
+    if c.model.matching.window == "reference" and 0 < c.model.matching.window_frac <= 1:
         fh, fw = c.data.image_size[0] // 4, c.data.image_size[1] // 4
         f = c.model.matching.window_frac
         if min(int(f * fh), int(f * fw)) < 2:
