@@ -121,6 +121,7 @@ def test_a_short_run_learns_and_saves_the_final_state(tmp_path, tiny_synth):
     assert ck["global_step"] == 10
     (best,) = (tmp_path / "checkpoints").glob("best-*.ckpt")
     assert res["best_checkpoint"] == str(best) and best.name in ("best-4.ckpt", "best-8.ckpt")
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == [best.name, "last.ckpt"]
     # the evaluation scored the best checkpoint (evaluation.checkpoint=best, the default) and its table says so
     assert saved["evaluated_checkpoint"] == str(best)
     assert f"scored: checkpoint {best.name} of step {best.stem.split('-')[1]})" in (tmp_path / "results.md").read_text()
@@ -176,6 +177,22 @@ def test_evaluation_of_the_last_checkpoint_scores_the_final_weights(tmp_path, ti
         [res["evaluation"]["flat"][f"caps/mma@{t}"] for t in (1, 3, 5)])
     with pytest.raises(ValueError, match=re.escape("evaluation.checkpoint='final' is not one of best|last")):
         _train(tmp_path / "bad", tiny_synth, ["evaluation.checkpoint=final"])
+
+
+def test_a_run_without_validation_names_no_best_checkpoint_and_scores_the_last(tmp_path, tiny_synth, caplog):
+    """No validation step (val_check_interval beyond max_steps): the monitor never chose a checkpoint, so there is
+    no best one; results.json says so, the evaluation scores last.ckpt, and last.ckpt is the only file (no
+    duplicate last-v1.ckpt passing for the best)."""
+    res = _train(tmp_path, tiny_synth, ["trainer.max_steps=2", "trainer.val_check_interval=100",
+                                        "evaluation.per_level=false", "evaluation.curve_every_n_steps=0"])
+    last = tmp_path / "checkpoints/last.ckpt"
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == ["last.ckpt"]
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert saved["best_checkpoint"] is None and saved["last_checkpoint"] == str(last)
+    assert "no best checkpoint: val/epipolar_px was never logged (no validation ran)" in saved["best_checkpoint_note"]
+    assert saved["best_checkpoint_note"] in caplog.text
+    assert saved["evaluated_checkpoint"] == str(last) and res["global_step"] == 2
+    assert "scored: checkpoint last.ckpt of step 2)" in (tmp_path / "results.md").read_text()
 
 
 def test_evaluation_has_coarse_and_fine_rows_by_default(tmp_path, tiny_synth):

@@ -58,10 +58,10 @@ def build_loggers(cfg: DictConfig, run_dir: Path, resumed_from: Path | None = No
 
 
 def _checkpoint(cfg: DictConfig, run_dir: Path):
-    from lightning.pytorch.callbacks import ModelCheckpoint
+    from capslight.training.callbacks import BestCheckpoint
 
     cc = cfg.callbacks
-    return ModelCheckpoint(dirpath=run_dir / "checkpoints", filename="best-{step}", monitor=cc.checkpoint_monitor,
+    return BestCheckpoint(dirpath=run_dir / "checkpoints", filename="best-{step}", monitor=cc.checkpoint_monitor,
                            mode=cc.checkpoint_mode, save_last=cc.save_last, save_top_k=cc.save_top_k,
                            every_n_train_steps=cc.every_n_train_steps, auto_insert_metric_name=False)
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import lightning as L
 import numpy as np
 import torch
-from lightning.pytorch.callbacks import Timer
+from lightning.pytorch.callbacks import ModelCheckpoint, Timer
 
 from capslight.training.resume import BEST_BEFORE_RESUME_KEY
 
@@ -40,6 +40,28 @@ class FinalCheckpoint(L.Callback):
         if trainer.fast_dev_run:
             return
         trainer.save_checkpoint(self.ckpt_dir / "last.ckpt")
+
+
+class BestCheckpoint(ModelCheckpoint):
+    """Lightning's ``ModelCheckpoint`` (the best by the monitor, and ``last.ckpt`` beside each new best) minus its
+    own ``last.ckpt`` at the end of fit, which :class:`FinalCheckpoint` writes: a second writer of that name made a
+    duplicate ``last-v1.ckpt``, and in a run that never validated that duplicate passed for the best checkpoint.
+
+    Built with ``enable_version_counter=False``: a run folder is always new (``resume.check_run_dir_is_new``), so a
+    checkpoint name already there is this run's own earlier save (``last.ckpt`` of :class:`SignalCheckpoint`), to
+    be replaced, not kept beside a ``-v1`` copy.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(enable_version_counter=False, **kwargs)
+
+    def _generate_state_key(self, **kwargs) -> str:
+        # Lightning's own class name: a checkpoint's state for it is this one's and back (a resume restores it by
+        # this key; resume.best_before_resume reads it)
+        return f"{ModelCheckpoint.__qualname__}{kwargs!r}"
+
+    def on_train_end(self, trainer, pl_module) -> None:
+        return
 
 
 class CarryBestBeforeResume(L.Callback):

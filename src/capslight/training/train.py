@@ -126,18 +126,23 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         results["input_norm_switch"] = module.input_norm_switch
     best, score = None, None
     for cb in trainer.checkpoint_callbacks:
-        best = getattr(cb, "best_model_path", None) or getattr(cb, "last_model_path", None) or best
+        # only a checkpoint the monitor chose is a best one (a run that never validated has none)
         if getattr(cb, "monitor", None) == monitor and getattr(cb, "best_model_score", None) is not None:
-            score = float(cb.best_model_score)
+            best, score = getattr(cb, "best_model_path", None) or None, float(cb.best_model_score)
     # a resumed run's best is over its whole history, not only since the resume (resume.best_before_resume)
-    best, note = best_overall(best or None, score, before, mode)
+    best, note = best_overall(best, score, before, mode)
     results["best_checkpoint"] = best or None
-    if note:
-        results["best_checkpoint_note"] = note
     last = run_dir / "checkpoints" / "last.ckpt"
     results["last_checkpoint"] = str(last) if last.is_file() else None
-    # what the post-training evaluation scores (evaluation.checkpoint); None: the weights in memory, the final ones
-    evaluated = best if cfg.evaluation.checkpoint == "best" else results["last_checkpoint"]
+    if not best and cfg.train and not cfg.trainer.fast_dev_run:
+        note = "; ".join(filter(None, [note, f"no best checkpoint: {monitor} was never logged (no validation ran)"
+                                       + (", the last checkpoint stands in for it" if last.is_file() else "")]))
+        log.warning(note)
+    if note:
+        results["best_checkpoint_note"] = note
+    # what the post-training evaluation scores (evaluation.checkpoint, the last one when there is no best); None:
+    # the weights in memory, the final ones
+    evaluated = (best if cfg.evaluation.checkpoint == "best" else None) or results["last_checkpoint"]
     curve = next((cb for cb in callbacks if type(cb).__name__ == "LearningCurve"), None)
     if curve is not None and curve.points:
         results["learning_curve"] = {"png": str(curve.out_png), "sift": curve.sift, "points": curve.points,
