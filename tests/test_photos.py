@@ -281,6 +281,29 @@ def test_init_from_takes_the_checkpoints_network_and_names_each_change():
     assert bare.model.coarse_stride == 16
 
 
+def test_a_stored_config_is_read_as_data(monkeypatch):
+    """as_data escapes every interpolation of a stored config, so OmegaConf reads each string as itself (with the
+    backslashes before a ``${`` kept), and adopt_checkpoint_model never runs a resolver of the checkpoint's."""
+    from omegaconf import OmegaConf
+
+    from capslight.training.init_from import as_data
+
+    monkeypatch.setenv("CAPSLIGHT_TEST_SECRET", "instance")
+    tricky = ["${oc.env:CAPSLIGHT_TEST_SECRET}", "\\${oc.env:HOME}", "a\\b${x}", "x${a.b}y\\\\${c}", "plain\\",
+              "no interpolation"]
+    node = OmegaConf.create(as_data({"s": tricky, "n": {"t": tricky[0]}, "f": 1.5}))
+    assert OmegaConf.to_container(node, resolve=True) == {"s": tricky, "n": {"t": tricky[0]}, "f": 1.5}
+    cfg = _run_cfg()
+    stored = {**TRAINED_MODEL, "input_norm": "${oc.env:CAPSLIGHT_TEST_SECRET}"}
+    changed = adopt_checkpoint_model(cfg, {"hyper_parameters": {"cfg": {"model": stored}}}, "x.ckpt")
+    assert "model.input_norm: 'imagenet' -> '${oc.env:CAPSLIGHT_TEST_SECRET}'" in changed
+    assert cfg.model.input_norm == "${oc.env:CAPSLIGHT_TEST_SECRET}"
+    typed = {**TRAINED_MODEL, "coarse_stride": "${oc.env:CAPSLIGHT_TEST_STRIDE}"}
+    monkeypatch.setenv("CAPSLIGHT_TEST_STRIDE", "8")
+    with pytest.raises(InitFromError, match=r"x.ckpt: its model config does not fit .*coarse_stride"):
+        adopt_checkpoint_model(_run_cfg(), {"hyper_parameters": {"cfg": {"model": typed}}}, "x.ckpt")
+
+
 def test_init_model_from_run_keeps_the_runs_value_and_refuses_a_key_it_does_not_know():
     cfg = _run_cfg(init_model_from_run=["model.input_norm", "model.matching"])
     changed = adopt_checkpoint_model(cfg, {"hyper_parameters": {"cfg": {"model": TRAINED_MODEL}}}, "x.ckpt")

@@ -442,6 +442,27 @@ def test_a_resumed_run_keeps_the_best_checkpoint_from_before_the_resume(tmp_path
     assert "best_checkpoint_note" not in first
 
 
+def test_init_from_reads_a_stored_config_as_data_never_resolving_it(tmp_path, tiny_synth, monkeypatch, caplog):
+    """A checkpoint's stored model config is data: an interpolation written into it (``${oc.env:VAR}``) is that
+    string, refused as a value where it is no valid one, so no environment variable's value reaches the run's
+    config, its results or its log (with VAR a valid input_norm the run trained on the variable's value)."""
+    _train(tmp_path / "a", tiny_synth, ["trainer.max_steps=1", "trainer.val_check_interval=1",
+                                        "evaluation.enabled=false"])
+    ck = torch.load(tmp_path / "a/checkpoints/last.ckpt", map_location="cpu", weights_only=True)
+    ck["hyper_parameters"]["cfg"]["model"]["input_norm"] = "${oc.env:CAPSLIGHT_TEST_SECRET}"
+    torch.save(ck, tmp_path / "doctored.ckpt")
+    for value in ("instance", "s3cr3t-token"):
+        monkeypatch.setenv("CAPSLIGHT_TEST_SECRET", value)
+        caplog.clear()
+        with pytest.raises(ValueError, match=re.escape(
+                "model.input_norm='${oc.env:CAPSLIGHT_TEST_SECRET}' is not one of imagenet|instance")) as e:
+            _train(tmp_path / f"b-{value}", tiny_synth, ["trainer.max_steps=1", "evaluation.enabled=false",
+                                                         f"init_from={tmp_path / 'doctored.ckpt'}"])
+        assert "s3cr3t" not in str(e.value) and "s3cr3t" not in caplog.text
+        assert "model.input_norm: 'imagenet' -> '${oc.env:CAPSLIGHT_TEST_SECRET}'" in caplog.text
+        assert not (tmp_path / f"b-{value}" / "results.json").exists()
+
+
 def test_checkpoint_errors_name_the_file_and_a_pickle_never_runs(tmp_path, tiny_synth, monkeypatch):
     import pickle
 

@@ -15,13 +15,14 @@ that overrode the run's config, and keeps the run's value only for the keys ``in
 from __future__ import annotations
 
 import logging
+import re
 from pathlib import Path
 from typing import Any
 
 import torch
 
-__all__ = ["InitFromError", "RUN_MODEL_KEYS", "read_init_checkpoint", "adopt_checkpoint_model", "load_init_weights",
-           "network_state", "apply_init_from"]
+__all__ = ["InitFromError", "RUN_MODEL_KEYS", "read_init_checkpoint", "as_data", "adopt_checkpoint_model",
+           "load_init_weights", "network_state", "apply_init_from"]
 
 log = logging.getLogger(__name__)
 
@@ -29,6 +30,7 @@ log = logging.getLogger(__name__)
 # ImageNet initialisation is replaced by the checkpoint's tensors anyway (and its file may not exist here); the
 # memory format and the fine window's implementation give the same function.
 RUN_MODEL_KEYS = ("backbone.weights", "channels_last", "matching.window_impl", "matching.window_dense_max_elems")
+_INTERPOLATION_START = re.compile(r"(\\*)\$\{")  # the backslashes before a "${" and the "${"
 
 
 class InitFromError(ValueError):
@@ -71,6 +73,23 @@ def read_init_checkpoint(path: str | Path) -> Any:
                             f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
 
 
+def as_data(node: Any) -> Any:
+    r"""``node`` (plain containers, e.g. a checkpoint's stored config) with every ``${`` of its strings escaped, so
+    that OmegaConf reads each string as itself: a stored config is data, and resolving it would run its resolvers
+    (``${oc.env:VAR}`` puts an environment variable's value into this run's config, results and log).
+
+    A run saves its config resolved, so a stored string holds an interpolation only when someone wrote one in. The
+    escape doubles the backslashes before ``${`` and adds one (OmegaConf's rule: ``\\${`` is a backslash then an
+    interpolation, ``\${`` a literal ``${``)."""
+    if isinstance(node, dict):
+        return {k: as_data(v) for k, v in node.items()}
+    if isinstance(node, list | tuple):
+        return [as_data(v) for v in node]
+    if isinstance(node, str):
+        return _INTERPOLATION_START.sub(lambda m: m.group(1) * 2 + "\\${", node)
+    return node
+
+
 def adopt_checkpoint_model(cfg: Any, ckpt: Any, path: str | Path) -> list[str]:
     """Set ``cfg.model`` (in place) to the ``init_from`` checkpoint's model, so that the run trains the network
     the tensors belong to. Returns ``"model.KEY: run -> checkpoint"`` for each key it changed (also logged as a
@@ -100,13 +119,18 @@ def adopt_checkpoint_model(cfg: Any, ckpt: Any, path: str | Path) -> list[str]:
         log.info("init_from=%s has no stored model config (a bare state dict): the run's model config stands", path)
         return []
     try:
-        adopted = OmegaConf.merge(OmegaConf.structured(ModelConfig), stored)
+        adopted = OmegaConf.merge(OmegaConf.structured(ModelConfig), as_data(stored))
+        # a stored string in a typed field (an int, a float) fails its type here, where it is read
+        flat = flatten_keys(OmegaConf.to_container(adopted, resolve=True))
     except Exception as e:  # omegaconf's ConfigKeyError / ValidationError: the message names the key
+        lines = str(e).splitlines()
+        where = next((ln.strip() for ln in lines if ln.strip().startswith("full_key:")), "")
         raise InitFromError(f"init_from={path}: its model config does not fit this version's schema "
-                            f"({type(e).__name__}: {str(e).splitlines()[0]})") from None
+                            f"({type(e).__name__}: {lines[0] if lines else ''}{'; ' + where if where else ''})"
+                            ) from None
     run_wins = (*RUN_MODEL_KEYS, *(k[len("model."):] for k in keep))
     changed = []
-    for k, v in sorted(flatten_keys(OmegaConf.to_container(adopted, resolve=True)).items()):
+    for k, v in sorted(flat.items()):
         if key_covered(k, run_wins):
             OmegaConf.update(adopted, k, flat_run[k])
         elif v != flat_run.get(k):
