@@ -45,6 +45,27 @@ def _write_small_shard(path, rng):
     return imgs, K, Ts, depth, kps
 
 
+def test_a_shard_fingerprint_is_its_builds_or_a_hash_of_its_content(tmp_path):
+    """A shard without a build fingerprint is identified by its pairs, cameras and names: the same content gives
+    the same fingerprint wherever it lies; one moved pose or a shard of a build gives another."""
+    import shutil
+
+    _write_small_shard(tmp_path / "a.h5", np.random.default_rng(0))
+    fp = ShardReader(tmp_path / "a.h5").fingerprint()
+    assert fp.startswith("sha256:")
+    (tmp_path / "moved").mkdir()
+    shutil.copy(tmp_path / "a.h5", tmp_path / "moved" / "b.h5")
+    assert ShardReader(tmp_path / "moved" / "b.h5").fingerprint() == fp
+    with h5py.File(tmp_path / "moved" / "b.h5", "a") as f:
+        T = f["images/T_w2c"][()]
+        T[1, 0, 3] += 1e-3
+        f["images/T_w2c"][...] = T
+    assert ShardReader(tmp_path / "moved" / "b.h5").fingerprint() not in (fp, None)
+    with h5py.File(tmp_path / "a.h5", "a") as f:
+        f.attrs["fingerprint"] = "abc123"
+    assert ShardReader(tmp_path / "a.h5").fingerprint() == "abc123"
+
+
 def test_shard_round_trip(tmp_path):
     rng = np.random.default_rng(0)
     path = tmp_path / "s.h5"

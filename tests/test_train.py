@@ -396,6 +396,45 @@ def test_resume_refuses_a_changed_config_and_never_writes_into_another_run(tmp_p
                                               extra])
 
 
+def test_resume_refuses_data_rebuilt_with_other_content(tmp_path, tiny_synth):
+    """data.root rebuilt with another seed, same config: the checkpoint's data fingerprint (also in results.json)
+    differs, so the resume is refused, naming data.root and both fingerprints, before anything is written. The same
+    content moved elsewhere resumes (the fingerprint is of content, not of paths); an explicit allowance resumes on
+    the other data and records its fingerprint."""
+    import shutil
+
+    from capslight.data.synth import build_synth_dataset
+    from capslight.training.resume import DATA_FINGERPRINT_KEY, ResumeConfigError
+
+    root = tmp_path / "data"
+    shutil.copytree(tiny_synth, root)
+    common = ["trainer.val_check_interval=100", "evaluation.enabled=false", f"data.root={root}"]
+    first = _train(tmp_path / "first", tiny_synth, [*common, "trainer.max_steps=2"])
+    fp = first["data_fingerprint"]
+    assert set(fp) == {"train", "val"} and fp["train"] != fp["val"]
+    assert json.loads((tmp_path / "first/results.json").read_text())["data_fingerprint"] == fp
+    ck = tmp_path / "first/checkpoints/last.ckpt"
+    assert torch.load(ck, map_location="cpu", weights_only=True)[DATA_FINGERPRINT_KEY] == fp
+    shutil.rmtree(root)
+    build_synth_dataset(root, seed=1, splits={"train": 4, "val": 2, "test": 2}, progress=False)
+    resume = [*common, "trainer.max_steps=3", f"ckpt_path={ck}"]
+    with pytest.raises(ResumeConfigError) as e:
+        _train(tmp_path / "second", tiny_synth, resume)
+    msg = str(e.value)
+    assert f"ckpt_path={ck}: data.root={root} does not hold the data the checkpoint's run trained on" in msg
+    assert f"train: {fp['train']} -> " in msg and f"val: {fp['val']} -> " in msg
+    assert "resume_allow_config_change=[data.fingerprint]" in msg
+    assert not (tmp_path / "second").exists()
+    # the same content elsewhere (data.root and the globs under it allowed to change): the same fingerprints
+    moved = _train(tmp_path / "third", tiny_synth, [*resume, f"data.root={tiny_synth}",
+                                                    "resume_allow_config_change=[data.root,data.train_shards,data.val_shards,data.test_shards]"])
+    assert moved["global_step"] == 3 and moved["data_fingerprint"] == fp
+    allowed = _train(tmp_path / "fourth", tiny_synth, [*resume, "resume_allow_config_change=[data.fingerprint]"])
+    assert allowed["global_step"] == 3 and allowed["data_fingerprint"]["train"] != fp["train"]
+    assert torch.load(tmp_path / "fourth/checkpoints/last.ckpt", map_location="cpu",
+                      weights_only=True)[DATA_FINGERPRINT_KEY] == allowed["data_fingerprint"]
+
+
 def test_a_resumed_run_keeps_the_best_checkpoint_from_before_the_resume(tmp_path, tiny_synth):
     """Lightning's ModelCheckpoint restarts its best in a resumed run's new folder; the run's best (what its
     evaluation scores) stays the best over the whole history, also after a resume of the resume, and a best that

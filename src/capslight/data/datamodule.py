@@ -80,6 +80,12 @@ class PosePairDataModule(L.LightningDataModule):
                 for split, ds in (("train", self.train_set), ("val", self.val_set), ("test", self.test_set))
                 if ds is not None}
 
+    def fingerprints(self) -> dict[str, str]:
+        """``{split: PosePairDataset.fingerprint()}`` for the splits set up: the content a run trained (and chose its
+        best checkpoint) on, recorded in its checkpoints and ``results.json`` and checked on a resume."""
+        return {split: ds.fingerprint() for split, ds in (("train", self.train_set), ("val", self.val_set),
+                                                           ("test", self.test_set)) if ds is not None}
+
     def _loader(self, ds: PosePairDataset, train: bool) -> DataLoader:
         workers = int(cfg_get(self.cfg, "num_workers", 0))
         bs = int(cfg_get(self.cfg, "batch_size", 4))

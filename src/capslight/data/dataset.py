@@ -271,6 +271,14 @@ class PosePairDataset(Dataset):
         self._bad = mp.Array("l", len(self.readers))
         self._seen = mp.Value("l", 0)
 
+    def fingerprint(self) -> str:
+        """One hash of the content of this set's shards, in the order their pairs are indexed (each shard's
+        :meth:`ShardReader.fingerprint`; the folder the shards lie in is not part of it, so moved data keeps it)."""
+        import hashlib
+        import json
+
+        return hashlib.sha256(json.dumps([r.fingerprint() for r in self.readers]).encode()).hexdigest()
+
     # -- bad-sample accounting ------------------------------------------------------------------------------------
     @property
     def bad_samples(self) -> int:

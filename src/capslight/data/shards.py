@@ -496,6 +496,38 @@ class ShardReader:
     def attrs(self) -> dict[str, Any]:
         return dict(self._file().attrs)
 
+    def fingerprint(self) -> str:
+        """The identity of the shard's content: ``attrs["fingerprint"]`` when its build wrote one (converters and
+        ``synth``: a hash of the build's input and options, checked against the build's manifest), else
+        ``"sha256:<hex>"`` of its per-image, per-pair and scene arrays (names, cameras, pairs) and the shapes of its
+        encoded images, depth maps and keypoints: metadata only, no image is decoded."""
+        import hashlib
+
+        f = self._file()
+        try:
+            fp = f.attrs.get("fingerprint")
+            if fp:
+                return fp.decode() if isinstance(fp, bytes) else str(fp)
+            h = hashlib.sha256()
+            for group in ("images", "pairs", "scenes", "encoded", "depth", "keypoints"):
+                if group not in f:
+                    continue
+                for name in sorted(f[group]):
+                    d = f[group][name]
+                    h.update(f"{group}/{name}:{d.dtype}:{d.shape}".encode())
+                    if group not in ("images", "pairs", "scenes"):  # only O(images + pairs) values are read
+                        continue
+                    values = np.asarray(d[()])
+                    if values.dtype.kind == "O":  # strings: their bytes (an object array's are pointers)
+                        h.update(b"\0".join(v if isinstance(v, bytes) else str(v).encode() for v in values.ravel()))
+                    else:
+                        h.update(np.ascontiguousarray(values).tobytes())
+            return "sha256:" + h.hexdigest()
+        except (OSError, RuntimeError, ValueError, KeyError) as e:
+            raise ShardError(self.path, "fingerprint", f"read failed ({e})") from None
+        finally:
+            self.close()
+
     def _check_pair(self, i: int) -> int:
         if not 0 <= i < self._num_pairs:
             raise IndexError(f"{self.path}: pair index {i} out of range [0, {self._num_pairs})")

@@ -12,7 +12,7 @@ import numpy as np
 import torch
 from lightning.pytorch.callbacks import ModelCheckpoint, Timer
 
-from capslight.training.resume import BEST_BEFORE_RESUME_KEY
+from capslight.training.resume import BEST_BEFORE_RESUME_KEY, DATA_FINGERPRINT_KEY
 
 log = logging.getLogger(__name__)
 
@@ -73,6 +73,17 @@ class CarryBestBeforeResume(L.Callback):
 
     def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict) -> None:
         checkpoint[BEST_BEFORE_RESUME_KEY] = self.before
+
+
+class RecordDataFingerprint(L.Callback):
+    """Writes the fingerprints of the run's data (``PosePairDataModule.fingerprints``) into every checkpoint it
+    saves, so that a resume can tell whether ``data.root`` still holds that data (``resume.check_resume_data``)."""
+
+    def __init__(self, fingerprints: dict[str, str]):
+        self.fingerprints = dict(fingerprints)
+
+    def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict) -> None:
+        checkpoint[DATA_FINGERPRINT_KEY] = dict(self.fingerprints)
 
 
 class SignalCheckpoint(L.Callback):

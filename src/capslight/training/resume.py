@@ -27,7 +27,8 @@ log = logging.getLogger(__name__)
 __all__ = ["CheckpointError", "ResumeConfigError", "RunDirError", "resolve_ckpt_path", "load_training_checkpoint",
            "config_differences", "flatten_keys", "key_covered",
            "check_resume_config", "check_run_dir_is_new", "RunDirGuard", "carry_metric_history",
-           "best_before_resume", "best_overall", "BEST_BEFORE_RESUME_KEY", "RESUME_FREE_KEYS", "RUN_OUTPUTS"]
+           "best_before_resume", "best_overall", "check_resume_data", "BEST_BEFORE_RESUME_KEY", "DATA_FINGERPRINT_KEY",
+           "DATA_FINGERPRINT_ALLOW", "RESUME_FREE_KEYS", "RUN_OUTPUTS"]
 
 # Keys a resumed run may change without asking: where, how long and in which precision it runs (trainer.precision:
 # `auto` resolves per machine, and a run moved to another machine may resume), what it logs and evaluates. Anything
@@ -43,6 +44,10 @@ RESUME_FREE_KEYS = (
 )
 # The key, in every checkpoint a resumed run saves, of the best monitored checkpoint of the runs before it
 BEST_BEFORE_RESUME_KEY = "capslight_best_before_resume"
+# The key, in every checkpoint, of the fingerprints of the data the run trained on ({split: hash},
+# PosePairDataModule.fingerprints); `resume_allow_config_change=[data.fingerprint]` allows a resume on other data.
+DATA_FINGERPRINT_KEY = "capslight_data_fingerprint"
+DATA_FINGERPRINT_ALLOW = "data.fingerprint"
 # What a run writes into its folder; a folder holding any of these belongs to another run.
 RUN_OUTPUTS = ("results.json", "results.md", "evaluation.json", "checkpoints", "csv", "tb", "wandb", "figures",
                "learning_curve.png")
@@ -165,6 +170,35 @@ def check_resume_config(ckpt: dict[str, Any], cfg: DictConfig, path: Path) -> No
             + "\n  ".join(diffs)
             + "\nResume with the checkpoint's config, or allow the change explicitly, e.g. "
             f"resume_allow_config_change=[{','.join(d.split(':')[0] for d in diffs)}]")
+
+
+def check_resume_data(ckpt: dict[str, Any], fingerprints: dict[str, str], cfg: DictConfig, path: Path) -> None:
+    """Refuse to resume ``path`` on other data than its run trained on: the same config can read other content
+    (``data.root`` rebuilt with another seed or source), and the run would go on with other pairs without a word.
+
+    ``fingerprints``: this run's (``PosePairDataModule.fingerprints``); the checkpoint's are under
+    :data:`DATA_FINGERPRINT_KEY`. A checkpoint without them (saved before they were recorded) resumes, with a warning.
+    ``resume_allow_config_change`` with ``data.fingerprint`` (or ``data``) allows the change."""
+    old = ckpt.get(DATA_FINGERPRINT_KEY)
+    if not isinstance(old, dict):
+        log.warning("ckpt_path=%s records no data fingerprint: cannot check that data.root=%s holds the data its "
+                    "run trained on", path, cfg.data.root)
+        return
+    diffs = [f"{split}: {old.get(split, '<absent>')} -> {fingerprints.get(split, '<absent>')}"
+             for split in sorted(set(old) | set(fingerprints)) if old.get(split) != fingerprints.get(split)]
+    if not diffs:
+        return
+    if key_covered(DATA_FINGERPRINT_ALLOW, list(cfg.resume_allow_config_change or [])):
+        log.warning("ckpt_path=%s: resuming on other data than its run's (resume_allow_config_change):\n  %s",
+                    path, "\n  ".join(diffs))
+        return
+    old_root = ((ckpt.get("hyper_parameters") or {}).get("cfg") or {}).get("data", {}).get("root")
+    was = f" (the checkpoint's run read data.root={old_root})" if old_root != cfg.data.root else ""
+    raise ResumeConfigError(
+        f"ckpt_path={path}: data.root={cfg.data.root} does not hold the data the checkpoint's run trained on{was}; "
+        "its shards' fingerprints differ (checkpoint -> now):\n  " + "\n  ".join(diffs)
+        + "\nResume on the data it trained on (rebuilt with the same command and seed, it has the same "
+        f"fingerprints), or allow the change explicitly: resume_allow_config_change=[{DATA_FINGERPRINT_ALLOW}]")
 
 
 def check_run_dir_is_new(run_dir: Path, ckpt: Path | None, key: str = "paths.output_dir") -> None:

@@ -31,6 +31,7 @@ from capslight.training.resume import (
     best_overall,
     carry_metric_history,
     check_resume_config,
+    check_resume_data,
     check_run_dir_is_new,
     load_training_checkpoint,
     resolve_ckpt_path,
@@ -62,6 +63,13 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         stored = load_training_checkpoint(ckpt)  # weights-only; names the file when it cannot be read
         check_resume_config(stored, cfg, ckpt)
     check_run_dir_is_new(run_dir, ckpt)
+    datamodule = PosePairDataModule(cfg.data, seed=cfg.seed)
+    data_fingerprints = None
+    if cfg.train:  # the data's identity, before anything is written: a resume on other content is refused
+        datamodule.setup("fit")
+        data_fingerprints = datamodule.fingerprints()
+        if stored is not None:
+            check_resume_data(stored, data_fingerprints, cfg, ckpt)
     run_dir.mkdir(parents=True, exist_ok=True)
     init = None
     if cfg.init_from is not None and ckpt is None:  # fine-tuning: the checkpoint's network, a fresh optimizer
@@ -73,7 +81,6 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     module = CAPSModule(cfg)
     module.check_monitor(cfg.callbacks.checkpoint_monitor)  # a misspelt monitor fails now, not at validation
     apply_init_from(cfg, module.net, resuming=ckpt is not None, ckpt=init)
-    datamodule = PosePairDataModule(cfg.data, seed=cfg.seed)
     loggers = build_loggers(cfg, run_dir, resumed_from=ckpt)
     if ckpt is not None:
         carry_metric_history(ckpt, int(stored.get("global_step", 0)), loggers)
@@ -84,6 +91,10 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         from capslight.training.callbacks import CarryBestBeforeResume
 
         callbacks.append(CarryBestBeforeResume(before))
+    if data_fingerprints is not None:
+        from capslight.training.callbacks import RecordDataFingerprint
+
+        callbacks.append(RecordDataFingerprint(data_fingerprints))
     trainer_kwargs = OmegaConf.to_container(cfg.trainer, resolve=True)
     trainer_kwargs["precision"], why = resolve_precision(trainer_kwargs["precision"], trainer_kwargs["accelerator"])
     log.info("precision %s (%s)", trainer_kwargs["precision"], why)
@@ -121,6 +132,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         signum is not None or (short and not out_of_time))
     results["train_metrics"] = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
     results["data"] = datamodule.summary()  # the shards this run read, e.g. a pooled training set's parts
+    results["data_fingerprint"] = data_fingerprints  # their content (resume.check_resume_data)
     results["nonfinite_steps"] = module.nonfinite_total
     if module.input_norm_switch is not None:  # curriculum.input_norm_to: the step the input switched at
         results["input_norm_switch"] = module.input_norm_switch
