@@ -339,7 +339,8 @@ class TrainConfig:
     # null | last (the newest last.ckpt of this run folder or its siblings) | a path. A resumed run writes into its
     # own new folder and refuses a config that differs from the checkpoint's (capslight.training.resume).
     ckpt_path: str | None = None
-    # Keys (or prefixes: `data`) a resume may change beyond the free ones (run length, logging, paths).
+    # Keys (or prefixes: `data`) a resume may change beyond the free ones (run length, logging, paths);
+    # `data.fingerprint`: the content under data.root, which a resume otherwise must find unchanged.
     resume_allow_config_change: list[str] = field(default_factory=list)
     # The value `capslight-train` returns to a Hydra sweeper: a key of the post-training evaluation's metrics.
     optimized_metric: str | None = "caps/mma@3"
