@@ -44,8 +44,8 @@ class FinalCheckpoint(L.Callback):
 
 class BestCheckpoint(ModelCheckpoint):
     """Lightning's ``ModelCheckpoint`` (the best by the monitor, and ``last.ckpt`` beside each new best) minus its
-    own ``last.ckpt`` at the end of fit, which :class:`FinalCheckpoint` writes: a second writer of that name made a
-    duplicate ``last-v1.ckpt``, and in a run that never validated that duplicate passed for the best checkpoint.
+    own ``last.ckpt`` at the end of fit, which :class:`FinalCheckpoint` writes: a second writer of that name would
+    add a duplicate ``last-v1.ckpt``, which in a run that never validated would pass for the best checkpoint.
 
     Built with ``enable_version_counter=False``: a run folder is always new (``resume.check_run_dir_is_new``), so a
     checkpoint name already there is this run's own earlier save (``last.ckpt`` of :class:`SignalCheckpoint`), to
