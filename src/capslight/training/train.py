@@ -63,14 +63,6 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         stored = load_training_checkpoint(ckpt)  # weights-only; names the file when it cannot be read
         check_resume_config(stored, cfg, ckpt)
     check_run_dir_is_new(run_dir, ckpt)
-    datamodule = PosePairDataModule(cfg.data, seed=cfg.seed)
-    data_fingerprints = None
-    if cfg.train:  # the data's identity, before anything is written: a resume on other content is refused
-        datamodule.setup("fit")
-        data_fingerprints = datamodule.fingerprints()
-        if stored is not None:
-            check_resume_data(stored, data_fingerprints, cfg, ckpt)
-    run_dir.mkdir(parents=True, exist_ok=True)
     init = None
     if cfg.init_from is not None and ckpt is None:  # fine-tuning: the checkpoint's network, a fresh optimizer
         init = read_init_checkpoint(cfg.init_from)
@@ -81,6 +73,14 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     module = CAPSModule(cfg)
     module.check_monitor(cfg.callbacks.checkpoint_monitor)  # a misspelt monitor fails now, not at validation
     apply_init_from(cfg, module.net, resuming=ckpt is not None, ckpt=init)
+    datamodule = PosePairDataModule(cfg.data, seed=cfg.seed)
+    data_fingerprints = None
+    if cfg.train:  # the data's identity, before anything is written: a resume on other content is refused
+        datamodule.setup("fit")
+        data_fingerprints = datamodule.fingerprints()
+        if stored is not None:
+            check_resume_data(stored, data_fingerprints, cfg, ckpt)
+    run_dir.mkdir(parents=True, exist_ok=True)
     loggers = build_loggers(cfg, run_dir, resumed_from=ckpt)
     if ckpt is not None:
         carry_metric_history(ckpt, int(stored.get("global_step", 0)), loggers)
