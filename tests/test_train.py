@@ -121,6 +121,7 @@ def test_a_short_run_learns_and_saves_the_final_state(tmp_path, tiny_synth):
     assert ck["global_step"] == 10
     (best,) = (tmp_path / "checkpoints").glob("best-*.ckpt")
     assert res["best_checkpoint"] == str(best) and best.name in ("best-4.ckpt", "best-8.ckpt")
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == [best.name, "last.ckpt"]
     # the evaluation scored the best checkpoint (evaluation.checkpoint=best, the default) and its table says so
     assert saved["evaluated_checkpoint"] == str(best)
     assert f"scored: checkpoint {best.name} of step {best.stem.split('-')[1]})" in (tmp_path / "results.md").read_text()
@@ -176,6 +177,22 @@ def test_evaluation_of_the_last_checkpoint_scores_the_final_weights(tmp_path, ti
         [res["evaluation"]["flat"][f"caps/mma@{t}"] for t in (1, 3, 5)])
     with pytest.raises(ValueError, match=re.escape("evaluation.checkpoint='final' is not one of best|last")):
         _train(tmp_path / "bad", tiny_synth, ["evaluation.checkpoint=final"])
+
+
+def test_a_run_without_validation_names_no_best_checkpoint_and_scores_the_last(tmp_path, tiny_synth, caplog):
+    """No validation step (val_check_interval beyond max_steps): the monitor never chose a checkpoint, so there is
+    no best one; results.json says so, the evaluation scores last.ckpt, and last.ckpt is the only file (no
+    duplicate last-v1.ckpt passing for the best)."""
+    res = _train(tmp_path, tiny_synth, ["trainer.max_steps=2", "trainer.val_check_interval=100",
+                                        "evaluation.per_level=false", "evaluation.curve_every_n_steps=0"])
+    last = tmp_path / "checkpoints/last.ckpt"
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == ["last.ckpt"]
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert saved["best_checkpoint"] is None and saved["last_checkpoint"] == str(last)
+    assert "no best checkpoint: val/epipolar_px was never logged (no validation ran)" in saved["best_checkpoint_note"]
+    assert saved["best_checkpoint_note"] in caplog.text
+    assert saved["evaluated_checkpoint"] == str(last) and res["global_step"] == 2
+    assert "scored: checkpoint last.ckpt of step 2)" in (tmp_path / "results.md").read_text()
 
 
 def test_evaluation_has_coarse_and_fine_rows_by_default(tmp_path, tiny_synth):
@@ -379,6 +396,45 @@ def test_resume_refuses_a_changed_config_and_never_writes_into_another_run(tmp_p
                                               extra])
 
 
+def test_resume_refuses_data_rebuilt_with_other_content(tmp_path, tiny_synth):
+    """data.root rebuilt with another seed, same config: the checkpoint's data fingerprint (also in results.json)
+    differs, so the resume is refused, naming data.root and both fingerprints, before anything is written. The same
+    content moved elsewhere resumes (the fingerprint is of content, not of paths); an explicit allowance resumes on
+    the other data and records its fingerprint."""
+    import shutil
+
+    from capslight.data.synth import build_synth_dataset
+    from capslight.training.resume import DATA_FINGERPRINT_KEY, ResumeConfigError
+
+    root = tmp_path / "data"
+    shutil.copytree(tiny_synth, root)
+    common = ["trainer.val_check_interval=100", "evaluation.enabled=false", f"data.root={root}"]
+    first = _train(tmp_path / "first", tiny_synth, [*common, "trainer.max_steps=2"])
+    fp = first["data_fingerprint"]
+    assert set(fp) == {"train", "val"} and fp["train"] != fp["val"]
+    assert json.loads((tmp_path / "first/results.json").read_text())["data_fingerprint"] == fp
+    ck = tmp_path / "first/checkpoints/last.ckpt"
+    assert torch.load(ck, map_location="cpu", weights_only=True)[DATA_FINGERPRINT_KEY] == fp
+    shutil.rmtree(root)
+    build_synth_dataset(root, seed=1, splits={"train": 4, "val": 2, "test": 2}, progress=False)
+    resume = [*common, "trainer.max_steps=3", f"ckpt_path={ck}"]
+    with pytest.raises(ResumeConfigError) as e:
+        _train(tmp_path / "second", tiny_synth, resume)
+    msg = str(e.value)
+    assert f"ckpt_path={ck}: data.root={root} does not hold the data the checkpoint's run trained on" in msg
+    assert f"train: {fp['train']} -> " in msg and f"val: {fp['val']} -> " in msg
+    assert "resume_allow_config_change=[data.fingerprint]" in msg
+    assert not (tmp_path / "second").exists()
+    # the same content elsewhere (data.root and the globs under it allowed to change): the same fingerprints
+    moved = _train(tmp_path / "third", tiny_synth, [*resume, f"data.root={tiny_synth}",
+                                                    "resume_allow_config_change=[data.root,data.train_shards,data.val_shards,data.test_shards]"])
+    assert moved["global_step"] == 3 and moved["data_fingerprint"] == fp
+    allowed = _train(tmp_path / "fourth", tiny_synth, [*resume, "resume_allow_config_change=[data.fingerprint]"])
+    assert allowed["global_step"] == 3 and allowed["data_fingerprint"]["train"] != fp["train"]
+    assert torch.load(tmp_path / "fourth/checkpoints/last.ckpt", map_location="cpu",
+                      weights_only=True)[DATA_FINGERPRINT_KEY] == allowed["data_fingerprint"]
+
+
 def test_a_resumed_run_keeps_the_best_checkpoint_from_before_the_resume(tmp_path, tiny_synth):
     """Lightning's ModelCheckpoint restarts its best in a resumed run's new folder; the run's best (what its
     evaluation scores) stays the best over the whole history, also after a resume of the resume, and a best that
@@ -423,6 +479,27 @@ def test_a_resumed_run_keeps_the_best_checkpoint_from_before_the_resume(tmp_path
     assert first_best in fifth["best_checkpoint_note"] and second_best in fifth["best_checkpoint_note"]
     # without a resume nothing changes: the run's own best, no note
     assert "best_checkpoint_note" not in first
+
+
+def test_init_from_reads_a_stored_config_as_data_never_resolving_it(tmp_path, tiny_synth, monkeypatch, caplog):
+    """A checkpoint's stored model config is data: an interpolation written into it (``${oc.env:VAR}``) is that
+    string, refused as a value where it is no valid one, so no environment variable's value reaches the run's
+    config, its results or its log (with VAR a valid input_norm the run trained on the variable's value)."""
+    _train(tmp_path / "a", tiny_synth, ["trainer.max_steps=1", "trainer.val_check_interval=1",
+                                        "evaluation.enabled=false"])
+    ck = torch.load(tmp_path / "a/checkpoints/last.ckpt", map_location="cpu", weights_only=True)
+    ck["hyper_parameters"]["cfg"]["model"]["input_norm"] = "${oc.env:CAPSLIGHT_TEST_SECRET}"
+    torch.save(ck, tmp_path / "doctored.ckpt")
+    for value in ("instance", "s3cr3t-token"):
+        monkeypatch.setenv("CAPSLIGHT_TEST_SECRET", value)
+        caplog.clear()
+        with pytest.raises(ValueError, match=re.escape(
+                "model.input_norm='${oc.env:CAPSLIGHT_TEST_SECRET}' is not one of imagenet|instance")) as e:
+            _train(tmp_path / f"b-{value}", tiny_synth, ["trainer.max_steps=1", "evaluation.enabled=false",
+                                                         f"init_from={tmp_path / 'doctored.ckpt'}"])
+        assert "s3cr3t" not in str(e.value) and "s3cr3t" not in caplog.text
+        assert "model.input_norm: 'imagenet' -> '${oc.env:CAPSLIGHT_TEST_SECRET}'" in caplog.text
+        assert not (tmp_path / f"b-{value}" / "results.json").exists()
 
 
 def test_checkpoint_errors_name_the_file_and_a_pickle_never_runs(tmp_path, tiny_synth, monkeypatch):
@@ -530,6 +607,30 @@ def _cli(args, cwd, **kw):
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
 
 
+def _tree(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_a_refused_run_leaves_the_old_run_byte_identical(tmp_path, tiny_synth):
+    """capslight-train into the folder of a finished run, with another config: refused before Hydra's job starts,
+    so the old run's .hydra/ record, its log and every other file stay as they were."""
+    run = tmp_path / "run"
+    common = [f"hydra.run.dir={run}", f"data.root={tiny_synth}", *TINY, "trainer.val_check_interval=2",
+              "evaluation.enabled=false"]
+    p = _cli([*common, "trainer.max_steps=2"], cwd=tmp_path)
+    out, _ = p.communicate(timeout=300)
+    assert p.returncode == 0, out[-3000:]
+    before = _tree(run)
+    assert {".hydra/config.yaml", ".hydra/hydra.yaml", ".hydra/overrides.yaml", "train.log", "results.json",
+            "checkpoints/last.ckpt"} <= set(before)
+    for again in (["supervision=gt_l2", "trainer.max_steps=3"], ["ckpt_path=last", "trainer.max_steps=3"]):
+        p = _cli([*common, *again], cwd=tmp_path)
+        out, _ = p.communicate(timeout=300)
+        assert p.returncode == 1, out[-3000:]
+        assert f"RunDirError: hydra.run.dir={run} already holds a run (results.json, checkpoints" in out, out[-3000:]
+        assert _tree(run) == before
+
+
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_a_signal_saves_a_checkpoint_exits_non_zero_and_marks_results_partial(tmp_path, tiny_synth, sig, code):
     run = tmp_path / "run"
@@ -601,6 +702,7 @@ def test_ddp_two_cpu_processes(tmp_path, tiny_synth):
 
 @pytest.mark.parametrize("override, needle", [
     ("optim.lr=-1", r"optim\.lr"),
+    ("optim.lr=nan", r"optim\.lr=nan must be a finite number > 0"),
     ("callbacks.checkpoint_monitor=val/epipolar_pix",
      r"callbacks\.checkpoint_monitor='val/epipolar_pix' is not a metric this run logs \(did you mean val/epipolar_px"),
     ("trainer.val_check_interval=0", r"trainer\.val_check_interval=0"),

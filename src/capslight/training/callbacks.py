@@ -10,9 +10,9 @@ from pathlib import Path
 import lightning as L
 import numpy as np
 import torch
-from lightning.pytorch.callbacks import Timer
+from lightning.pytorch.callbacks import ModelCheckpoint, Timer
 
-from capslight.training.resume import BEST_BEFORE_RESUME_KEY
+from capslight.training.resume import BEST_BEFORE_RESUME_KEY, DATA_FINGERPRINT_KEY
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +42,28 @@ class FinalCheckpoint(L.Callback):
         trainer.save_checkpoint(self.ckpt_dir / "last.ckpt")
 
 
+class BestCheckpoint(ModelCheckpoint):
+    """Lightning's ``ModelCheckpoint`` (the best by the monitor, and ``last.ckpt`` beside each new best) minus its
+    own ``last.ckpt`` at the end of fit, which :class:`FinalCheckpoint` writes: a second writer of that name would
+    add a duplicate ``last-v1.ckpt``, which in a run that never validated would pass for the best checkpoint.
+
+    Built with ``enable_version_counter=False``: a run folder is always new (``resume.check_run_dir_is_new``), so a
+    checkpoint name already there is this run's own earlier save (``last.ckpt`` of :class:`SignalCheckpoint`), to
+    be replaced, not kept beside a ``-v1`` copy.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(enable_version_counter=False, **kwargs)
+
+    def _generate_state_key(self, **kwargs) -> str:
+        # Lightning's own class name: a checkpoint's state for it is this one's and back (a resume restores it by
+        # this key; resume.best_before_resume reads it)
+        return f"{ModelCheckpoint.__qualname__}{kwargs!r}"
+
+    def on_train_end(self, trainer, pl_module) -> None:
+        return
+
+
 class CarryBestBeforeResume(L.Callback):
     """Writes the best checkpoints of the runs before a resume (``resume.best_before_resume``) into every checkpoint
     this run saves, so that a resume of this run still knows them (Lightning's own best restarts in a new folder)."""
@@ -51,6 +73,17 @@ class CarryBestBeforeResume(L.Callback):
 
     def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict) -> None:
         checkpoint[BEST_BEFORE_RESUME_KEY] = self.before
+
+
+class RecordDataFingerprint(L.Callback):
+    """Writes the fingerprints of the run's data (``PosePairDataModule.fingerprints``) into every checkpoint it
+    saves, so that a resume can tell whether ``data.root`` still holds that data (``resume.check_resume_data``)."""
+
+    def __init__(self, fingerprints: dict[str, str]):
+        self.fingerprints = dict(fingerprints)
+
+    def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict) -> None:
+        checkpoint[DATA_FINGERPRINT_KEY] = dict(self.fingerprints)
 
 
 class SignalCheckpoint(L.Callback):

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from capslight.config import TrainConfig
@@ -25,8 +26,9 @@ log = logging.getLogger(__name__)
 
 __all__ = ["CheckpointError", "ResumeConfigError", "RunDirError", "resolve_ckpt_path", "load_training_checkpoint",
            "config_differences", "flatten_keys", "key_covered",
-           "check_resume_config", "check_run_dir_is_new", "carry_metric_history",
-           "best_before_resume", "best_overall", "BEST_BEFORE_RESUME_KEY", "RESUME_FREE_KEYS", "RUN_OUTPUTS"]
+           "check_resume_config", "check_run_dir_is_new", "RunDirGuard", "carry_metric_history",
+           "best_before_resume", "best_overall", "check_resume_data", "BEST_BEFORE_RESUME_KEY", "DATA_FINGERPRINT_KEY",
+           "DATA_FINGERPRINT_ALLOW", "RESUME_FREE_KEYS", "RUN_OUTPUTS"]
 
 # Keys a resumed run may change without asking: where, how long and in which precision it runs (trainer.precision:
 # `auto` resolves per machine, and a run moved to another machine may resume), what it logs and evaluates. Anything
@@ -42,6 +44,10 @@ RESUME_FREE_KEYS = (
 )
 # The key, in every checkpoint a resumed run saves, of the best monitored checkpoint of the runs before it
 BEST_BEFORE_RESUME_KEY = "capslight_best_before_resume"
+# The key, in every checkpoint, of the fingerprints of the data the run trained on ({split: hash},
+# PosePairDataModule.fingerprints); `resume_allow_config_change=[data.fingerprint]` allows a resume on other data.
+DATA_FINGERPRINT_KEY = "capslight_data_fingerprint"
+DATA_FINGERPRINT_ALLOW = "data.fingerprint"
 # What a run writes into its folder; a folder holding any of these belongs to another run.
 RUN_OUTPUTS = ("results.json", "results.md", "evaluation.json", "checkpoints", "csv", "tb", "wandb", "figures",
                "learning_curve.png")
@@ -166,8 +172,38 @@ def check_resume_config(ckpt: dict[str, Any], cfg: DictConfig, path: Path) -> No
             f"resume_allow_config_change=[{','.join(d.split(':')[0] for d in diffs)}]")
 
 
-def check_run_dir_is_new(run_dir: Path, ckpt: Path | None) -> None:
-    """``run_dir`` must not hold another run's outputs (a resumed run included: it gets its own folder)."""
+def check_resume_data(ckpt: dict[str, Any], fingerprints: dict[str, str], cfg: DictConfig, path: Path) -> None:
+    """Refuse to resume ``path`` on other data than its run trained on: the same config can read other content
+    (``data.root`` rebuilt with another seed or source), and the run would go on with other pairs without a word.
+
+    ``fingerprints``: this run's (``PosePairDataModule.fingerprints``); the checkpoint's are under
+    :data:`DATA_FINGERPRINT_KEY`. A checkpoint without them (saved before they were recorded) resumes, with a warning.
+    ``resume_allow_config_change`` with ``data.fingerprint`` (or ``data``) allows the change."""
+    old = ckpt.get(DATA_FINGERPRINT_KEY)
+    if not isinstance(old, dict):
+        log.warning("ckpt_path=%s records no data fingerprint: cannot check that data.root=%s holds the data its "
+                    "run trained on", path, cfg.data.root)
+        return
+    diffs = [f"{split}: {old.get(split, '<absent>')} -> {fingerprints.get(split, '<absent>')}"
+             for split in sorted(set(old) | set(fingerprints)) if old.get(split) != fingerprints.get(split)]
+    if not diffs:
+        return
+    if key_covered(DATA_FINGERPRINT_ALLOW, list(cfg.resume_allow_config_change or [])):
+        log.warning("ckpt_path=%s: resuming on other data than its run's (resume_allow_config_change):\n  %s",
+                    path, "\n  ".join(diffs))
+        return
+    old_root = ((ckpt.get("hyper_parameters") or {}).get("cfg") or {}).get("data", {}).get("root")
+    was = f" (the checkpoint's run read data.root={old_root})" if old_root != cfg.data.root else ""
+    raise ResumeConfigError(
+        f"ckpt_path={path}: data.root={cfg.data.root} does not hold the data the checkpoint's run trained on{was}; "
+        "its shards' fingerprints differ (checkpoint -> now):\n  " + "\n  ".join(diffs)
+        + "\nResume on the data it trained on (rebuilt with the same command and seed, it has the same "
+        f"fingerprints), or allow the change explicitly: resume_allow_config_change=[{DATA_FINGERPRINT_ALLOW}]")
+
+
+def check_run_dir_is_new(run_dir: Path, ckpt: Path | None, key: str = "paths.output_dir") -> None:
+    """``run_dir`` must not hold another run's outputs (a resumed run included: it gets its own folder); ``key``:
+    the config key the folder came from, for the message."""
     if not _is_first_process() or not run_dir.is_dir():
         return
     held = [n for n in RUN_OUTPUTS if (run_dir / n).exists() and not ((run_dir / n).is_dir()
@@ -175,9 +211,32 @@ def check_run_dir_is_new(run_dir: Path, ckpt: Path | None) -> None:
     if held:
         what = f"resuming {ckpt} " if ckpt is not None else ""
         raise RunDirError(
-            f"paths.output_dir={run_dir} already holds a run ({', '.join(held)}); {what}would overwrite it. A run "
+            f"{key}={run_dir} already holds a run ({', '.join(held)}); {what}would overwrite it. A run "
             "(a resumed one too) writes into its own folder: leave hydra.run.dir at its default (a new "
             "timestamped folder; ckpt_path=last finds the newest sibling run) or give a new one")
+
+
+class RunDirGuard(Callback):
+    """Hydra callback: refuse a ``hydra.run.dir`` that holds another run before Hydra's job starts.
+
+    Hydra writes ``.hydra/{config,hydra,overrides}.yaml`` and opens the job's log file in the run folder before it
+    calls the task function, so :func:`check_run_dir_is_new` inside ``train()`` would refuse the run only after its
+    record of another config had replaced the old run's. ``on_run_start`` comes before any of that; ``train()``
+    still checks ``paths.output_dir`` (which may be set apart from ``hydra.run.dir``).
+
+    The refusal leaves as ``SystemExit`` (status 1, the :class:`RunDirError` message on stderr): Hydra turns an
+    ``Exception`` raised by a callback into a warning and starts the job anyway.
+    """
+
+    def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
+        run_dir = OmegaConf.select(config, "hydra.run.dir")
+        if run_dir is None:
+            return
+        ckpt = OmegaConf.select(config, "ckpt_path")
+        try:
+            check_run_dir_is_new(Path(str(run_dir)), Path(ckpt) if ckpt else None, key="hydra.run.dir")
+        except RunDirError as e:
+            raise SystemExit(f"{type(e).__name__}: {e}") from e
 
 
 def carry_metric_history(ckpt: Path, step: int, loggers: list[Any]) -> int:
