@@ -58,6 +58,21 @@ train: setup data ## Train the CPU recipe (experiment=cpu_default) on the embedd
 train-long: setup data ## make train's recipe longer (experiment=train_long: 4400 steps within 75 min of training), learning curve and SIFT table
 	$(VENV)/bin/capslight-train experiment=train_long data.root=$(DATA) $(ARGS)
 
+# The real corpus (docs/real-corpus.md): CORPUS holds scene folders (default: the 6 collections of
+# ../shared/data/train_photos; the full real_v1 corpus is rebuilt from conf/corpus/real_v1.yaml), VAL_SCENES are held
+# out of training. The shards go to REAL_DATA.
+CORPUS     ?= ../shared/data/train_photos
+VAL_SCENES ?= et
+REAL_DATA  ?= data/real
+NOW        := $(shell date +%Y-%m-%d_%H-%M-%S)
+REAL_RUN   ?= outputs/train/real/$(NOW)
+real-data: setup ## Build the real corpus's pose shards: make real-data [CORPUS=dir VAL_SCENES=a,b REAL_DATA=dir]
+	$(VENV)/bin/capslight-data corpus root=$(CORPUS) out=$(REAL_DATA) val_scenes=$(VAL_SCENES)
+
+train-real: setup data real-data ## Learn from real photos (experiment=real: the shipped weights + corpus + embedded pairs), then make eval-real
+	$(VENV)/bin/capslight-train experiment=real data.root=$(REAL_DATA) hydra.run.dir=$(REAL_RUN) $(ARGS)
+	$(MAKE) --no-print-directory eval-real CKPT=$(REAL_RUN)/checkpoints/last.ckpt REAL=$(REAL)
+
 levers: setup data-levers ## Issue 10's lever sweep: one training lever at a time vs the CPU default, aggregated table
 	$(VENV)/bin/capslight-train -m experiment=levers data.root=$(DATA) $(ARGS)
 
@@ -73,20 +88,21 @@ REAL   ?= ../shared/data
 CKPT   ?=
 # FRAMES=1: CAPS with the test-time frame search (not the paper's; README "Rotation and zoom at test time").
 FRAME_ARGS = 'method.frame_rotations_deg=[0,45,-45,90,-90]' 'method.frame_scales=[1,1.41,2,0.71,0.5]'
-EVAL_REAL_ARGS = benchmark.resize=640 benchmark.max_keypoints=1024 'methods=[caps,sift]' ckpt=$(CKPT) \
+EVAL_REAL_ARGS = benchmark.resize=640 benchmark.max_keypoints=1024 'methods=[caps,sift]' $(if $(CKPT),ckpt=$(CKPT)) \
   $(if $(FRAMES),$(FRAME_ARGS)) $(ARGS)
-eval-real: setup ## CAPS vs SIFT on ../shared/data: make eval-real CKPT=run/checkpoints/last.ckpt [FRAMES=1] [OUT=dir] [REAL=dir]
-	@test -n "$(CKPT)" || { echo "error: eval-real needs CKPT=path/to/a/capslight/checkpoint.ckpt"; exit 2; }
-	@test -f "$(CKPT)" || { echo "error: CKPT=$(CKPT) is not a file"; exit 2; }
-	@test -d "$(REAL)/homography" -a -d "$(REAL)/pose" || { echo "error: $(REAL)/homography or $(REAL)/pose not found (REAL=...)"; exit 2; }
-	$(eval OUT ?= $(abspath $(dir $(CKPT))..)/eval_real$(if $(FRAMES),_frames))
+eval-real: setup ## CAPS vs SIFT on ../shared/data: make eval-real [CKPT=run/checkpoints/last.ckpt (default: the shipped weights)] [FRAMES=1] [OUT=dir] [REAL=dir]
+	@test -z "$(CKPT)" -o -f "$(CKPT)" || { echo "error: CKPT=$(CKPT) is not a file"; exit 2; }
+	@test -d "$(REAL)/homography" -a -d "$(REAL)/pose" -a -d "$(REAL)/sfm/sacre_coeur" || { echo "error: $(REAL)/homography, $(REAL)/pose or $(REAL)/sfm/sacre_coeur not found (REAL=...)"; exit 2; }
+	$(eval OUT ?= $(if $(CKPT),$(abspath $(dir $(CKPT))..),outputs/pretrained)/eval_real$(if $(FRAMES),_frames))
 	$(VENV)/bin/capslight-eval benchmark=hpatches benchmark.root=$(REAL)/homography $(EVAL_REAL_ARGS) \
 	  output_dir=$(OUT)/hpatches
 	for scene in strecha_fountain_p11 strecha_herz_jesus_p8; do \
 	  $(VENV)/bin/capslight-eval benchmark=pose benchmark.root=$(REAL)/pose/$$scene $(EVAL_REAL_ARGS) \
 	    output_dir=$(OUT)/pose_$$scene || exit 1; \
 	done
-	cat $(OUT)/hpatches/results.md $(OUT)/pose_*/results.md > $(OUT)/summary.md
+	$(VENV)/bin/capslight-eval benchmark=sfm benchmark.root=$(REAL)/sfm/sacre_coeur benchmark.seed=0 $(EVAL_REAL_ARGS) \
+	  output_dir=$(OUT)/sfm_sacre_coeur
+	cat $(OUT)/hpatches/results.md $(OUT)/pose_*/results.md $(OUT)/sfm_sacre_coeur/results.md > $(OUT)/summary.md
 	@echo "[capslight] CAPS vs SIFT on $(REAL): $(OUT)/summary.md"
 
 weights: setup ## The shipped weights from a checkpoint: make weights CKPT=run/checkpoints/last.ckpt PROVENANCE=file.json
@@ -117,4 +133,4 @@ clean: ## Remove the venv, generated data and run outputs
 	rm -rf $(VENV) outputs multirun data .pytest_cache build
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +
 
-.PHONY: help setup data data-levers train train-long levers fidelity ablate weights eval eval-real test test-slow bench mutate lint clean
+.PHONY: help setup data data-levers real-data train-real train train-long levers fidelity ablate weights eval eval-real test test-slow bench mutate lint clean

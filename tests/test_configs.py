@@ -282,9 +282,9 @@ def test_cluster_launcher_composes():
 
 
 @pytest.mark.parametrize("args, needle", [
-    ([], "eval-real needs CKPT="),
     (["CKPT=/nonexistent/last.ckpt"], "CKPT=/nonexistent/last.ckpt is not a file"),
     (["CKPT=pyproject.toml", "REAL=/nonexistent"], "/nonexistent/homography"),
+    (["REAL=/nonexistent"], "/nonexistent/sfm/sacre_coeur"),  # no CKPT: the shipped weights, the data checked
 ])
 def test_make_eval_real_names_what_is_missing(args, needle):
     """`make eval-real` stops before any evaluation, naming the missing checkpoint or data folder."""

@@ -440,3 +440,40 @@ def test_finetune_on_the_photos_from_a_checkpoint(photos_out, tmp_path):
     for k, v in ck["state_dict"].items():
         if k.startswith("net.") and k[4:] in params:
             assert torch.allclose(v, params[k[4:]], atol=1e-6), k
+
+
+def test_experiment_real_starts_from_a_weights_file_on_the_photos(photos_out, tmp_path):
+    """experiment=real end to end on a photos output: init_from a capslight weights file (the shipped file's
+    format; init_from=pretrained names the shipped one) trains from exactly its float16 weights, as its network."""
+    from hydra import compose, initialize_config_dir
+
+    from capslight.config import register_configs
+    from capslight.pretrained import export_weights
+    from capslight.training.train import train
+    from tests.conftest import CONF_DIR
+
+    register_configs()
+    torch.manual_seed(4)
+    src = _net()
+    _lightning_ckpt(tmp_path / "base.ckpt", src, coarse_stride=8, input_norm="instance")
+    weights = export_weights(tmp_path / "base.ckpt", tmp_path / "w.pt")
+    tiny = ["data.image_size=[96,128]", "data.num_queries=32", "data.batch_size=2", "model.channels_last=false",
+            "trainer.enable_progress_bar=false", "logger=csv", "trainer.max_steps=1", "trainer.val_check_interval=1",
+            "trainer.limit_val_batches=1", "optim.lr=1e-12", "optim.ema_decay=null", "data.extra_train_shards=[]",
+            "evaluation.enabled=false", "evaluation.curve_every_n_steps=0"]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        default = compose(config_name="train", overrides=["experiment=real"])
+        cfg = compose(config_name="train", overrides=["experiment=real", f"init_from={weights}",
+                                                      f"data.root={photos_out}", f"paths.output_dir={tmp_path / 'run'}",
+                                                      *tiny])
+    assert default.init_from == "pretrained" and default.supervision.name == "pose"
+    assert list(default.data.extra_train_shards) == ["data/synth/train/*.h5"]
+    res = train(cfg)
+    assert res["global_step"] == 1
+    assert res["config"]["model"]["coarse_stride"] == 8 and res["config"]["model"]["input_norm"] == "instance"
+    ck = torch.load(tmp_path / "run" / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)
+    params = dict(src.named_parameters())
+    for k, v in ck["state_dict"].items():
+        if k.startswith("net.") and k[4:] in params:
+            # the file's float16 values (up to the 1e-12 step), not the checkpoint's float32 ones
+            torch.testing.assert_close(v, params[k[4:]].detach().half().float(), rtol=0, atol=1e-8, msg=k)

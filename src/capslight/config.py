@@ -316,6 +316,9 @@ class EvalAfterTrainConfig:
     curve_every_n_steps: int | None = None
     curve_pairs: int = 20  # the first pairs of the val split (with depth)
     curve_num_keypoints: int = 512
+    # the shards the curve scores (a glob; they need depth): null: data.val_shards. A run whose validation split has
+    # no depth (SfM poses of photos) draws its curve on another split with depth, e.g. the embedded val split.
+    curve_shards: str | None = None
 
 
 @dataclass
@@ -346,6 +349,7 @@ class TrainConfig:
     optimized_metric: str | None = "caps/mma@3"
     # A checkpoint whose network weights start this run (fine-tuning, experiment=finetune): weights only, a fresh
     # optimizer and schedule (training/init_from.py). Ignored when ckpt_path resumes a run (that restores all).
+    # A capslight weights file works too; `pretrained` names the weights that ship with the package.
     init_from: str | None = None
     # With init_from the network is the checkpoint's: its `model` section replaces the run's (each key that changes
     # is logged). Keys listed here (model.input_norm, or a prefix: model.matching) keep the run's value instead.

@@ -102,7 +102,7 @@ def _learning_curve(cfg: DictConfig, run_dir: Path):
     from capslight.training.curve import LearningCurve
 
     e = cfg.evaluation
-    return LearningCurve(sorted(glob.glob(cfg.data.val_shards)), run_dir / "learning_curve.png",
+    return LearningCurve(sorted(glob.glob(e.curve_shards or cfg.data.val_shards)), run_dir / "learning_curve.png",
                          e.curve_every_n_steps, num_pairs=e.curve_pairs, num_keypoints=e.curve_num_keypoints,
                          title=f"{cfg.experiment_name}: {cfg.supervision.name}, {cfg.ablation.name}, seed {cfg.seed}")
 

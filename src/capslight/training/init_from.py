@@ -61,16 +61,34 @@ def _trained_with(ckpt: Any) -> str:
         return ""
 
 
+PRETRAINED = "pretrained"  # init_from=pretrained: the weights that ship with the package (capslight.pretrained)
+
+
 def read_init_checkpoint(path: str | Path) -> Any:
-    """The ``init_from`` file, read weights-only; :class:`InitFromError` naming it when missing or unreadable."""
-    p = Path(path)
+    """The ``init_from`` file, read weights-only; :class:`InitFromError` naming it when missing or unreadable.
+
+    A capslight weights file (:mod:`capslight.pretrained`, ``init_from=pretrained`` for the shipped one) is checked
+    by its own reader and returned in a Lightning checkpoint's layout (``net.*`` tensors, the stored model config).
+    """
+    from capslight.pretrained import DEFAULT_WEIGHTS, FORMAT, PretrainedWeightsError, read_weights
+
+    p = DEFAULT_WEIGHTS if str(path) == PRETRAINED else Path(path)
     if not p.is_file():
-        raise InitFromError(f"init_from={path}: no such checkpoint file")
+        raise InitFromError(f"init_from={path}: no such checkpoint file" + (f" ({p})" if p != Path(path) else ""))
     try:
-        return torch.load(p, map_location="cpu", weights_only=True)
+        ckpt = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as e:  # pickle/zip errors of every kind: a truncated file, a non-checkpoint, unsafe globals
         raise InitFromError(f"init_from={path}: cannot be read as a weights-only checkpoint "
                             f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
+    if isinstance(ckpt, dict) and ckpt.get("format") == FORMAT:
+        try:
+            doc = read_weights(p)
+        except PretrainedWeightsError as e:
+            raise InitFromError(f"init_from={path}: {e}") from None
+        return {"state_dict": {f"net.{k}": v.float() if v.is_floating_point() else v
+                               for k, v in doc["state_dict"].items()},
+                "hyper_parameters": {"cfg": {"model": doc["model"]}}}
+    return ckpt
 
 
 def as_data(node: Any) -> Any:
