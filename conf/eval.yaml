@@ -4,7 +4,7 @@ defaults:
   - eval_schema
   - benchmark: hpatches
   - method: sift
-  - matcher: mnn  # mnn | ratio | lightglue (method=disk|aliked)
+  - matcher: mnn  # mnn | ratio | lightglue (method=disk|aliked) | caps_soft (method=caps)
   - _self_
 
 hydra:

@@ -77,17 +77,21 @@ class RunContext:
 
 
 def sequence_matches(seq, method: Method, cache, match_kwargs: dict) -> tuple[list[dict], dict[int, np.ndarray]]:
-    """The features of the six images of an HPatches-layout ``seq`` and the matches ``(M, 2)`` of each pair
-    (1, k), ``{k: matches}`` for k = 2..6 (``match_kwargs``: :func:`~capslight.features.matchers.match_features`),
-    through ``cache`` (entries keyed by the image files' content)."""
-    from capslight.features.matchers import match_features
+    """The features of the six images of an HPatches-layout ``seq`` and the matches of each pair (1, k), ``{k:
+    matches}`` for k = 2..6 (``match_kwargs``: :func:`~capslight.features.matchers.match_features`; the arrays of
+    :func:`~capslight.features.matchers.pair_match_array`, read with
+    :func:`~capslight.features.matchers.match_points`), through ``cache`` (entries keyed by the image files'
+    content)."""
+    from capslight.features.matchers import pair_match_array
     from capslight.image import read_image
 
+    paths = seq.image_paths
     feats = [cache.features(f"{seq.name}/{i + 1}", lambda p=p: method.extract(read_image(p)), source=p)
-             for i, p in enumerate(seq.image_paths)]
-    matches = {k: cache.matches(f"{seq.name}/1_{k}", lambda k=k: match_features(
-        feats[0], feats[k - 1], match_kwargs, method).indices,
-        source=(seq.image_paths[0], seq.image_paths[k - 1])) for k in range(2, 7)}
+             for i, p in enumerate(paths)]
+    matches = {k: cache.matches(f"{seq.name}/1_{k}", lambda k=k: pair_match_array(
+        feats[0], feats[k - 1], match_kwargs, method,
+        images=(lambda: read_image(paths[0]), lambda k=k: read_image(paths[k - 1]))),
+        source=(paths[0], paths[k - 1])) for k in range(2, 7)}
     return feats, matches
 
 
@@ -221,14 +225,13 @@ def match_figure(root: str, method: Method, match_kwargs: dict, out_dir: Path) -
 
     from capslight.benchmarks.datasets import list_sequences, load_sequence
     from capslight.benchmarks.metrics import warp_points
-    from capslight.features.matchers import match_features
+    from capslight.features.matchers import match_points, pair_match_array
     from capslight.image import read_image
 
     seq = load_sequence(list_sequences(root)[0])
     im0, im1 = read_image(seq.image_paths[0]), read_image(seq.image_paths[1])
     f0, f1 = method.extract(im0), method.extract(im1)
-    m = match_features(f0, f1, match_kwargs, method).indices
-    p0, p1 = f0["keypoints"][m[:, 0]], f1["keypoints"][m[:, 1]]
+    p0, p1, _ = match_points(pair_match_array(f0, f1, match_kwargs, method, images=(im0, im1)), f0, f1)
     ok = np.linalg.norm(warp_points(p0, seq.homographies[2]) - p1, axis=1) <= 3
     h = max(im0.shape[0], im1.shape[0])
     canvas = np.zeros((h, im0.shape[1] + im1.shape[1], 3), np.uint8)
@@ -236,10 +239,10 @@ def match_figure(root: str, method: Method, match_kwargs: dict, out_dir: Path) -
     canvas[: im1.shape[0], im0.shape[1]:] = im1
     fig, ax = plt.subplots(figsize=(12, 12 * h / canvas.shape[1]))
     ax.imshow(canvas)
-    sel = np.random.default_rng(0).permutation(len(m))[:300]
+    sel = np.random.default_rng(0).permutation(len(p0))[:300]
     for i in sel:
         ax.plot([p0[i, 0], p1[i, 0] + im0.shape[1]], [p0[i, 1], p1[i, 1]], lw=0.5, color="lime" if ok[i] else "red")
-    ax.set_title(f"{method.name}: {seq.name} 1-2, {int(ok.sum())}/{len(m)} correct at 3 px")
+    ax.set_title(f"{method.name}: {seq.name} 1-2, {int(ok.sum())}/{len(p0)} correct at 3 px")
     ax.axis("off")
     p = out_dir / f"matches_{method.name}_{seq.name}.png"
     fig.savefig(p, dpi=80, bbox_inches="tight")

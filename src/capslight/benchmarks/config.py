@@ -57,7 +57,7 @@ class WandbConfig:
 class EvalConfig:
     benchmark: Any = MISSING  # the dataclass of the chosen benchmark (benchmark=<name>)
     method: MethodConfig = field(default_factory=MethodConfig)
-    matcher: Any = MISSING  # the dataclass of the chosen matcher (matcher=mnn|ratio|lightglue)
+    matcher: Any = MISSING  # the dataclass of the chosen matcher (matcher=mnn|ratio|lightglue|caps_soft)
     # Evaluate several methods in one run (one table, one row each) with the same settings; null: method.name.
     methods: list[str] | None = None
     ckpt: str | None = None  # capslight checkpoint for method caps; None: the shipped weights
@@ -133,10 +133,23 @@ def validate(cfg) -> None:
     if b.get("resize") is not None and b.resize <= 0:
         errors.append(f"benchmark.resize={b.resize} must be > 0 (or null: native size)")
     if OmegaConf.is_missing(cfg, "matcher"):  # a config built in code rather than composed from eval.yaml
-        errors.append("matcher must be set (matcher=mnn|ratio|lightglue; eval.yaml's default is mnn)")
+        errors.append("matcher must be set (matcher=mnn|ratio|lightglue|caps_soft; eval.yaml's default is mnn)")
     elif cfg.matcher.name != "mnn" and (m.ratio is not None or m.max_distance is not None):
         errors.append(f"method.ratio / method.max_distance apply to matcher=mnn, not matcher={cfg.matcher.name} "
                       f"(matcher=ratio matcher.ratio=R is the ratio test)")
+    if not OmegaConf.is_missing(cfg, "matcher") and cfg.matcher.name == "caps_soft":
+        from capslight.features.soft_matching import check_soft_options
+
+        others = [n for n in list(cfg.methods or [m.name]) if n != "caps"]
+        if others:
+            errors.append(f"matcher=caps_soft matches with the CAPS network: methods must all be caps, not {others}")
+        if b.name not in ("pose", "hpatches", "homography", "sfm"):
+            errors.append(f"matcher=caps_soft applies to benchmark=pose, hpatches, homography or sfm, not "
+                          f"benchmark={b.name} (it matches image pairs through their keypoints)")
+        try:
+            check_soft_options(cfg.matcher.sigma_max, cfg.matcher.top_k, cfg.matcher.cycle_px)
+        except ValueError as e:
+            errors.append(str(e))
     if m.ratio is not None and not 0 < m.ratio <= 1:
         errors.append(f"method.ratio={m.ratio} must be in (0, 1]")
     if errors:

@@ -19,6 +19,7 @@ from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, split_of
 from capslight.benchmarks.estimators import estimate_homography
 from capslight.benchmarks.metrics import corner_error
+from capslight.features.matchers import match_points
 
 __all__ = ["HomographyConfig", "Homography", "evaluate_homography", "summarize_homography"]
 
@@ -40,8 +41,8 @@ def evaluate_homography(root, method, *, epsilons=(1.0, 3.0, 5.0), backend: str 
         feats, matches = sequence_matches(seq, method, cache, match_kwargs)
         for k, m in matches.items():
             f0, f1 = feats[0], feats[k - 1]
-            H, inl = estimate_homography(f0["keypoints"][m[:, 0]], f1["keypoints"][m[:, 1]], backend=backend,
-                                         threshold_px=threshold_px)
+            xy0, xy1, _ = match_points(m, f0, f1)
+            H, inl = estimate_homography(xy0, xy1, backend=backend, threshold_px=threshold_px)
             err = corner_error(H, seq.homographies[k], tuple(int(v) for v in f0["image_hw"]))
             per_pair.append({"sequence": seq.name, "k": k, "split": split_of(seq.name), "corner_error": err,
                              "num_matches": int(len(m)), "num_inliers": int(inl.sum())})

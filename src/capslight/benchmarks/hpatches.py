@@ -2,7 +2,8 @@
 
 Protocol (Dusmanu et al., D2-Net, CVPR 2019, as used by CAPS Sec. 4.1): for every sequence and k = 2..6, all
 keypoints of images 1 and k, mutual nearest-neighbour matches, no ratio test; a match is correct at threshold t
-when the keypoint of image 1 warped by ``H_1_k`` lies within t pixels (``<=``) of its matched keypoint in image k.
+when the keypoint of image 1 warped by ``H_1_k`` lies within t pixels (``<=``) of its matched keypoint in image k
+(``matcher=caps_soft``: of its predicted point in image k).
 MMA at t is the per-pair fraction of correct matches averaged over pairs (a pair with no match scores 0), reported
 for the ``i_`` (illumination) and ``v_`` (viewpoint) splits, the other sequences, and overall, together with the
 mean number of features per image and of matches per pair.
@@ -19,6 +20,7 @@ from capslight.benchmarks.base import CurvesConfig, MethodBenchmark, register_be
 from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, mean_by_split, split_of
 from capslight.benchmarks.metrics import match_accuracy
+from capslight.features.matchers import match_points
 
 __all__ = ["HPatchesConfig", "HPatches", "evaluate_hpatches", "summarize_mma"]
 
@@ -40,7 +42,9 @@ def evaluate_hpatches(root, method, *, thresholds=tuple(range(1, 11)), match_kwa
         nfeat += [len(f["keypoints"]) for f in feats]
         for k, m in matches.items():
             f0, f1 = feats[0], feats[k - 1]
-            acc = match_accuracy(f0["keypoints"], f1["keypoints"], m, seq.homographies[k], thresholds)
+            xy0, xy1, _ = match_points(m, f0, f1)
+            acc = match_accuracy(xy0, xy1, np.repeat(np.arange(len(xy0))[:, None], 2, 1), seq.homographies[k],
+                                 thresholds)
             per_pair.append({"sequence": seq.name, "k": k, "split": split_of(seq.name),
                              "num_matches": int(len(m)), "accuracy": acc.tolist()})
     return summarize_mma(per_pair, thresholds, nfeat)

@@ -8,9 +8,11 @@
   hard [30, 60] degrees (larger rotations are reported as ``other``).
 * AUC (SuperGlue): of ``max(R error, t error)``, the area under the recall-vs-error curve up to 5/10/20 degrees,
   normalised by the threshold.
-* Estimation: essential matrix by RANSAC from mutual-NN matches, OpenCV (``findEssentialMat`` on calibrated
-  points + ``recoverPose``, as SuperGlue's ``estimate_pose``) or poselib (``estimate_relative_pose``); the
-  inlier threshold is given in pixels (converted for OpenCV by the mean focal length, as SuperGlue does).
+* Estimation: essential matrix by RANSAC from the matcher's matched points (mutual-NN keypoint pairs by default;
+  ``matcher=caps_soft``: keypoints of image 0 and their predicted points in image 1), OpenCV
+  (``findEssentialMat`` on calibrated points + ``recoverPose``, as SuperGlue's ``estimate_pose``) or poselib
+  (``estimate_relative_pose``); the inlier threshold is given in pixels (converted for OpenCV by the mean focal
+  length, as SuperGlue does).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import PoseSample, pose_samples
 from capslight.benchmarks.estimators import estimate_relative_pose
 from capslight.benchmarks.metrics import difficulty_of, pose_auc, pose_errors, rotation_error_deg
-from capslight.features.matchers import match_features
+from capslight.features.matchers import match_points, pair_match_array
 
 __all__ = ["PoseConfig", "Pose", "evaluate_pose", "summarize_pose"]
 
@@ -60,10 +62,12 @@ def evaluate_pose(samples: list[PoseSample], method, *, backend: str = "opencv",
     per_pair = []
     for s, f0, f1 in tqdm(_iter_features(samples, method, cache), total=len(samples),
                           desc=f"pose/{method.name}", disable=not progress):
-        m = cache.matches(s.key, lambda f0=f0, f1=f1: match_features(f0, f1, match_kwargs, method).indices,
+        # images are loaded only by a matcher that matches them (caps_soft) and only when not cached
+        m = cache.matches(s.key, lambda f0=f0, f1=f1, s=s: pair_match_array(f0, f1, match_kwargs, method,
+                                                                            images=(s.load0, s.load1)),
                           source=(s.source0, s.source1))
-        est = estimate_relative_pose(f0["keypoints"][m[:, 0]], f1["keypoints"][m[:, 1]], s.K0, s.K1,
-                                     backend=backend, threshold_px=threshold_px,
+        xy0, xy1, _ = match_points(m, f0, f1)
+        est = estimate_relative_pose(xy0, xy1, s.K0, s.K1, backend=backend, threshold_px=threshold_px,
                                      image_sizes=_sizes(f0, f1))
         R, t, inl = est if est is not None else (None, None, np.zeros(0, bool))
         err_R, err_t = pose_errors(s.T_0to1, R, t)

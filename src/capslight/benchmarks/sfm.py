@@ -2,7 +2,8 @@
 
 Pipeline: features of every image -> a COLMAP database (``pycolmap.import_images`` makes cameras/frames; one
 SIMPLE_RADIAL camera per image, as for internet photos), our keypoints (shifted by +0.5 px: COLMAP's origin is
-the top-left *corner*), mutual-NN matches of all pairs (no ratio test, as in the paper's Tab. 3),
+the top-left *corner*), mutual-NN matches of all pairs (no ratio test, as in the paper's Tab. 3; or the
+matcher's: ``matcher=caps_soft`` predicts points, which :func:`merge_point_matches` turns into keypoints),
 ``pycolmap.verify_matches`` (geometric verification), ``pycolmap.incremental_mapping``. Reported for the largest
 model: registered images, 3D points, observations, mean track length, mean reprojection error. Given a
 ground-truth COLMAP model, the reconstruction is Sim(3)-aligned to it by camera centres
@@ -24,10 +25,11 @@ from tqdm import tqdm
 from capslight.benchmarks.base import BenchmarkConfig, MethodBenchmark, markdown_table, register_benchmark
 from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.metrics import rotation_error_deg
-from capslight.features.matchers import match_features
+from capslight.features.matchers import pair_match_array
+from capslight.features.matching import PointMatches
 from capslight.image import list_images, read_image
 
-__all__ = ["SfmConfig", "Sfm", "run_sfm", "reconstruction_stats", "compare_to_gt"]
+__all__ = ["SfmConfig", "Sfm", "run_sfm", "reconstruction_stats", "compare_to_gt", "merge_point_matches"]
 
 
 def reconstruction_stats(rec) -> dict:
@@ -89,16 +91,86 @@ def compare_to_gt(rec, gt_path: str | Path, max_center_error: float = 0.1) -> di
             "center_error_mean": float(np.mean(err_c)), "center_error_median": float(np.median(err_c))}
 
 
+def _nearest(a: np.ndarray, b: np.ndarray, chunk: int = 4096) -> tuple[np.ndarray, np.ndarray]:
+    """Index ``(N,)`` of the nearest row of ``b (K, 2)`` to each row of ``a (N, 2)`` and its distance (inf, -1 when
+    ``b`` is empty)."""
+    idx = np.full(len(a), -1, np.int64)
+    dist = np.full(len(a), np.inf)
+    if len(b) == 0:
+        return idx, dist
+    for s in range(0, len(a), chunk):
+        d = np.linalg.norm(a[s : s + chunk, None, :].astype(np.float64) - b[None].astype(np.float64), axis=-1)
+        idx[s : s + chunk] = d.argmin(1)
+        dist[s : s + chunk] = d[np.arange(len(d)), idx[s : s + chunk]]
+    return idx, dist
+
+
+def merge_point_matches(keypoints: dict[str, np.ndarray], point_matches: dict[tuple[str, str], np.ndarray],
+                        merge_px: float = 2.0) -> tuple[dict[str, np.ndarray], dict[tuple[str, str], np.ndarray]]:
+    """Keypoints and keypoint matches for COLMAP from point matches (``matcher=caps_soft``).
+
+    ``keypoints``: ``{image: (N, 2)}`` the detected keypoints; ``point_matches``: ``{(a, b): (M, 4)}``
+    (:meth:`~capslight.features.matching.PointMatches.to_array`: keypoints of ``a`` to predicted points of ``b``).
+    A predicted point of image ``b`` within ``merge_px`` of one of ``b``'s own keypoints becomes that keypoint (so
+    tracks run on through the pairs where ``b``'s keypoints are the queries); the others, of all pairs into ``b``,
+    are quantised to a grid of ``merge_px`` cells, one new keypoint per cell at the mean of its points (appended
+    after the detected ones), so that predictions of one scene point from several images meet. A keypoint of
+    ``b`` predicted by two queries of one pair keeps the match of lower sigma (COLMAP's tracks need each keypoint
+    matched once per pair). Returns ``({image: (N + K, 2)}, {(a, b): (M', 2) int64 indices})``.
+    """
+    if not merge_px > 0:
+        raise ValueError(f"benchmark.merge_px={merge_px} must be > 0")
+    pms = {ab: PointMatches.from_array(a) for ab, a in point_matches.items()}
+    for a, b in pms:
+        for n in (a, b):
+            if n not in keypoints:
+                raise ValueError(f"point matches of pair ({a}, {b}) but no keypoints of image {n!r}")
+    out_kp = {n: np.asarray(k, np.float32).reshape(-1, 2) for n, k in keypoints.items()}
+    target: dict[tuple[str, str], np.ndarray] = {}
+    for n in keypoints:
+        into = [ab for ab in pms if ab[1] == n]
+        if not into:
+            continue
+        pts = np.concatenate([pms[ab].xy1 for ab in into]).reshape(-1, 2)
+        base = out_kp[n]
+        near, dist = _nearest(pts, base)
+        assign = np.where(dist <= merge_px, near, -1)
+        rest = np.flatnonzero(assign < 0)
+        if len(rest):
+            cells = np.floor(pts[rest] / merge_px).astype(np.int64)
+            uniq, inv = np.unique(cells, axis=0, return_inverse=True)
+            inv = inv.reshape(-1)
+            sums = np.zeros((len(uniq), 2))
+            np.add.at(sums, inv, pts[rest].astype(np.float64))
+            new = (sums / np.bincount(inv, minlength=len(uniq))[:, None]).astype(np.float32)
+            assign[rest] = len(base) + inv
+            out_kp[n] = np.concatenate([base, new])
+        off = 0
+        for ab in into:
+            target[ab] = assign[off : off + len(pms[ab])]
+            off += len(pms[ab])
+    out_m = {}
+    for ab, pm in pms.items():
+        j = target.get(ab, np.zeros(0, np.int64))
+        order = np.lexsort((pm.sigma, j))  # by keypoint of b, then sigma: the first of each keypoint is the best
+        first = np.r_[True, j[order][1:] != j[order][:-1]] if len(order) else np.zeros(0, bool)
+        keep = np.sort(order[first])
+        out_m[ab] = np.stack([pm.query[keep], j[keep]], 1).astype(np.int64).reshape(-1, 2)
+    return out_kp, out_m
+
+
 def run_sfm(image_dir: str | Path, method, *, work_dir: str | Path | None = None, match_kwargs=None, cache=None,
             gt_model: str | Path | None = None, min_num_matches: int = 15, progress: bool = True,
-            num_threads: int = 2, camera_model: str = "SIMPLE_RADIAL", seed: int | None = 0) -> dict:
+            num_threads: int = 2, camera_model: str = "SIMPLE_RADIAL", seed: int | None = 0,
+            merge_px: float = 2.0) -> dict:
     """Reconstruct ``image_dir`` with ``method``'s features; returns the stats dict (see the module docstring).
 
     ``work_dir`` keeps ``database.db`` and ``sparse/`` (default: a temporary folder, removed afterwards).
     ``seed`` fixes COLMAP's random numbers (the verification RANSAC's ``random_seed`` and the mapper's
     ``IncrementalPipelineOptions.random_seed``, which COLMAP hands to its mapper and triangulator) and maps on
     one thread (``num_threads`` then applies to unseeded runs only), so the same matches give the same
-    reconstruction; ``None``: COLMAP's default, a new seed each run.
+    reconstruction; ``None``: COLMAP's default, a new seed each run. ``merge_px``: how a point matcher's
+    (``caps_soft``) predicted points become keypoints (:func:`merge_point_matches`).
     """
     import pycolmap
 
@@ -125,17 +197,22 @@ def run_sfm(image_dir: str | Path, method, *, work_dir: str | Path | None = None
         pycolmap.Database.open(db_path).close()  # creates the schema; import_images needs an existing file
         pycolmap.import_images(db_path, image_dir, pycolmap.CameraMode.PER_IMAGE, names, opts)
         pairs = list(itertools.combinations(names, 2))
+        matches = {(a, b): cache.matches(f"{a}__{b}", lambda a=a, b=b: pair_match_array(
+            feats[a], feats[b], match_kwargs, method,
+            images=(lambda: read_image(image_dir / a), lambda: read_image(image_dir / b))),
+            source=(image_dir / a, image_dir / b))
+            for a, b in tqdm(pairs, desc=f"sfm/{method.name} matching", disable=not progress)}
+        keypoints = {n: feats[n]["keypoints"] for n in names}
+        if any(np.issubdtype(m.dtype, np.floating) for m in matches.values()):  # predicted points: new keypoints
+            keypoints, matches = merge_point_matches(keypoints, matches, merge_px)
         with pycolmap.Database.open(db_path) as db:
             ids = {im.name: im.image_id for im in db.read_all_images()}
             missing = [n for n in names if n not in ids]
             if missing:
                 raise ValueError(f"pycolmap could not import {missing} from {image_dir}")
             for n in names:
-                db.write_keypoints(ids[n], np.ascontiguousarray(feats[n]["keypoints"] + 0.5, np.float32))
-            for a, b in tqdm(pairs, desc=f"sfm/{method.name} matching", disable=not progress):
-                m = cache.matches(f"{a}__{b}", lambda a=a, b=b: match_features(
-                    feats[a], feats[b], match_kwargs, method).indices,
-                    source=(image_dir / a, image_dir / b))
+                db.write_keypoints(ids[n], np.ascontiguousarray(keypoints[n] + 0.5, np.float32))
+            for (a, b), m in matches.items():
                 db.write_matches(ids[a], ids[b], np.ascontiguousarray(m, np.uint32).reshape(-1, 2))
         pairs_path = work_dir / "pairs.txt"
         pairs_path.write_text("".join(f"{a} {b}\n" for a, b in pairs))
@@ -175,6 +252,8 @@ class SfmConfig(BenchmarkConfig):
     gt_model: str | None = None  # ground-truth COLMAP model to align to
     min_num_matches: int = 15  # COLMAP's mapper option
     seed: int | None = 0  # COLMAP's random seed (verification RANSAC and mapper): repeatable numbers; null: random
+    # matcher=caps_soft: a predicted point within merge_px of a keypoint becomes it, the others merge on a merge_px grid
+    merge_px: float = 2.0
 
 
 @register_benchmark
@@ -191,7 +270,8 @@ class Sfm(MethodBenchmark):
     def evaluate(self, cfg, method, ctx, cache, data):
         return run_sfm(data, method, work_dir=Path(ctx.output_dir) / f"sfm_{method.name}",
                        match_kwargs=ctx.match_kwargs, cache=cache, gt_model=cfg.gt_model,
-                       min_num_matches=cfg.min_num_matches, progress=ctx.progress, seed=cfg.seed)
+                       min_num_matches=cfg.min_num_matches, progress=ctx.progress, seed=cfg.seed,
+                       merge_px=cfg.merge_px)
 
     def table(self, results):
         head = ["method", "#registered", "#points3D", "#observations", "track length", "reproj. err (px)",

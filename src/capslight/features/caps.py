@@ -9,6 +9,7 @@ features bilinearly interpolated at the keypoints, each L2-normalised and concat
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,7 @@ from capslight.features.matching import Matches, mutual_nn_match
 from capslight.image import normalize, resize_longer_side, scale_points, to_tensor
 from capslight.keypoints import DETECTORS, detect_keypoints, grid_points
 
-__all__ = ["CAPS", "match_pair", "load_checkpoint_net", "read_checkpoint"]
+__all__ = ["CAPS", "DenseMaps", "match_pair", "load_checkpoint_net", "read_checkpoint"]
 
 
 def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
@@ -88,6 +89,24 @@ def _to_input(image: np.ndarray | torch.Tensor) -> tuple[torch.Tensor, np.ndarra
         u8 = (image.detach().clamp(0, 1) * 255).round().byte().permute(1, 2, 0).cpu().numpy()
         return normalize(image.float().cpu()), u8
     raise ValueError(f"image must be a numpy array or a torch tensor; got {type(image).__name__}")
+
+
+@dataclass
+class DenseMaps:
+    """One image's dense maps as the network saw it (:meth:`CAPS.dense_maps`).
+
+    Attributes:
+        feats: ``{"coarse": (1, Cc, hc, wc), "fine": (1, Cf, h4, w4)}`` (:meth:`CAPSNet.features`).
+        hw: ``(H', W')`` of the network's input (the image after ``resize``).
+        scale: ``(sx, sy) = (W' / W, H' / H)``: the given image's pixels map to the input's by
+            :func:`~capslight.image.scale_points`.
+        image_hw: ``(H, W)`` of the given image.
+    """
+
+    feats: dict[str, torch.Tensor]
+    hw: tuple[int, int]
+    scale: tuple[float, float]
+    image_hw: tuple[int, int]
 
 
 class CAPS:
@@ -218,6 +237,47 @@ class CAPS:
                 outs[i] = out
         results = [outs[i] for i in range(len(images))]
         return results if batched else results[0]
+
+    @torch.no_grad()
+    def dense_maps(self, image) -> DenseMaps:
+        """The network's maps of one image (uint8 ``(H, W, 3)`` RGB or a float ``(3, H, W)`` tensor in [0, 1]),
+        after this extractor's ``resize``."""
+        t, u8 = _to_input(image)
+        given_hw = tuple(int(v) for v in t.shape[-2:])
+        scale = (1.0, 1.0)
+        if self.resize is not None:
+            small, scale = resize_longer_side(u8, self.resize)
+            t = normalize(to_tensor(small))
+        feats = self.net.features(t[None].to(self.device))
+        return DenseMaps(feats, tuple(int(v) for v in t.shape[-2:]), scale, given_hw)
+
+    @torch.no_grad()
+    def soft_match(self, maps0: DenseMaps, maps1: DenseMaps, xy0, chunk: int = 1024) -> dict[str, np.ndarray]:
+        """The network's coarse-to-fine soft matches of points ``xy0 (N, 2)`` of image 0 (its given pixels) in
+        image 1 (:meth:`CAPSNet.soft_match_features`, ``chunk`` queries at a time).
+
+        Returns ``xy1 (N, 2)`` f32, the expected match in image 1's given pixels (anywhere in its maps' extent,
+        which the backbone's padding can take past the image's border), ``sigma (N,)`` f32, the fine distribution's
+        uncertainty, the square root of its total variance (the paper's sigma, whatever the network's ``std_mode``),
+        in image 1's given pixels (the network's pixels times the mean of ``1 / sx``, ``1 / sy``), and ``inside
+        (N,)`` bool, ``xy1`` within image 1 (``[-0.5, W - 0.5] x [-0.5, H - 0.5]``).
+        """
+        if chunk < 1:
+            raise ValueError(f"chunk={chunk} must be >= 1")
+        pts = scale_points(self._given(xy0), maps0.scale)
+        xy1 = np.zeros((len(pts), 2), np.float32)
+        std = np.zeros(len(pts), np.float32)
+        for s in range(0, len(pts), chunk):
+            q = torch.from_numpy(np.ascontiguousarray(pts[s : s + chunk])).to(self.device)[None]
+            out = self.net.soft_match_features(maps0.feats, maps1.feats, q)
+            xy1[s : s + chunk] = out["xy1"][0].float().cpu().numpy()
+            std[s : s + chunk] = out["var1"][0].float().clamp_min(0).sqrt().cpu().numpy()
+        sx, sy = maps1.scale
+        xy1 = scale_points(xy1, (1.0 / sx, 1.0 / sy))
+        sigma = (std * np.float32((1.0 / sx + 1.0 / sy) / 2.0)).astype(np.float32)
+        h, w = maps1.image_hw
+        inside = (xy1[:, 0] >= -0.5) & (xy1[:, 0] <= w - 0.5) & (xy1[:, 1] >= -0.5) & (xy1[:, 1] <= h - 0.5)
+        return {"xy1": xy1, "sigma": sigma, "inside": inside}
 
     def with_coarse_weight(self, coarse_weight: float, key: str = "coarse_weight") -> CAPS:
         """This extractor (the same network, not a copy of it) with another coarse weight; ``self`` is unchanged.

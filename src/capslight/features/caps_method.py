@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections import deque
+import hashlib
+from collections import OrderedDict, deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -13,7 +14,11 @@ from capslight.features.frames import FRAME_DESCRIPTORS, SELECT_RATIO, frame_gri
 from capslight.features.methods import FeatureMethod, MethodConfig, file_fingerprint, register_method
 from capslight.image import resize_longer_side, scale_points
 
-__all__ = ["CapsConfig", "CapsMethod"]
+__all__ = ["CapsConfig", "CapsMethod", "DENSE_MAPS_MEMO"]
+
+# images whose dense maps CapsMethod.dense_maps keeps (matcher=caps_soft: the images of a scene recur across pairs;
+# ~10 MB each at 640 px with 128 + 128 channels)
+DENSE_MAPS_MEMO = 16
 
 
 def _shipped_weights():
@@ -72,6 +77,27 @@ class CapsMethod(FeatureMethod):
         # remembering two calls (holding the arrays keeps their identities from being reused) lets the level views
         # cost no forward pass.
         self._recent: deque[tuple] = deque(maxlen=2)
+        self._maps: OrderedDict[tuple, object] = OrderedDict()  # dense_maps memo: image content -> DenseMaps
+
+    def dense_maps(self, image: np.ndarray):
+        """The network's :class:`~capslight.features.caps.DenseMaps` of a uint8 ``(H, W, 3)`` image at this method's
+        ``resize`` (``scale`` maps the given image's pixels to the network's), for ``matcher=caps_soft``. The last
+        :data:`DENSE_MAPS_MEMO` images are remembered by content, so an image that recurs across pairs goes through
+        the network once."""
+        from capslight.features.caps import DenseMaps
+
+        image = np.ascontiguousarray(image)
+        key = (image.shape, image.dtype.str, hashlib.blake2b(image.tobytes(), digest_size=16).hexdigest())
+        if key in self._maps:
+            self._maps.move_to_end(key)
+            return self._maps[key]
+        small, s = resize_longer_side(image, self.cfg.resize)
+        m = self.caps.dense_maps(small)
+        maps = DenseMaps(m.feats, m.hw, (s[0] * m.scale[0], s[1] * m.scale[1]), tuple(image.shape[:2]))
+        self._maps[key] = maps
+        while len(self._maps) > DENSE_MAPS_MEMO:
+            self._maps.popitem(last=False)
+        return maps
 
     @property
     def min_side(self) -> int:

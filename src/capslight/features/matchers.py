@@ -1,11 +1,16 @@
 """Matchers, a config group (``conf/matcher/``): ``mnn`` (mutual nearest neighbours, the paper's protocols),
-``ratio`` (Lowe's ratio test, mutual by default) and ``lightglue`` (kornia's LightGlue with the weights of the
-``peers`` extra, for DISK and ALIKED features).
+``ratio`` (Lowe's ratio test, mutual by default), ``lightglue`` (kornia's LightGlue with the weights of the
+``peers`` extra, for DISK and ALIKED features) and ``caps_soft`` (CAPS's own coarse-to-fine soft matching with
+its uncertainty, for method caps: :mod:`capslight.features.soft_matching`).
 
 A matcher is a callable ``matcher(feats0, feats1) -> Matches`` on two feature dicts as every capslight method
 returns them (``keypoints (N, 2)`` px, ``descriptors (N, D)``, ``image_hw (2,)``), with ``config()`` (a JSON-able
-dict for cache keys). Each matcher has its own typed config dataclass (``MATCHERS`` maps the group's option names
-to them); :func:`build_matcher` builds one from such a config.
+dict for cache keys). A matcher with ``needs_images = True`` (``caps_soft``) also takes the two images,
+``matcher(feats0, feats1, images=(image0, image1))``, and returns :class:`PointMatches` (keypoints of image 0 to
+predicted points of image 1) instead. Each matcher has its own typed config dataclass (``MATCHERS`` maps the
+group's option names to them); :func:`build_matcher` builds one from such a config. :func:`pair_match_array` and
+:func:`match_points` are what the benchmarks use: one cacheable array per pair and the matched points from it,
+whatever the matcher.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from capslight.features.frames import FRAME_DESCRIPTORS, match_best_frame
-from capslight.features.matching import Matches, mutual_nn_match
+from capslight.features.matching import Matches, PointMatches, mutual_nn_match
 
 __all__ = [
     "Matcher",
@@ -24,8 +29,12 @@ __all__ = [
     "MNNMatcherConfig",
     "RatioMatcherConfig",
     "LightGlueMatcherConfig",
+    "CapsSoftMatcherConfig",
     "NNMatcher",
     "LightGlueMatcher",
+    "CapsSoftMatcher",
+    "pair_match_array",
+    "match_points",
     "MATCHERS",
     "build_matcher",
     "match_features",
@@ -77,6 +86,18 @@ class LightGlueMatcherConfig:
     filter_threshold: float = 0.1  # LightGlue's match confidence threshold
     depth_confidence: float = 0.95  # early stopping (-1: off)
     width_confidence: float = 0.99  # point pruning (-1: off)
+
+
+@dataclass
+class CapsSoftMatcherConfig:
+    """CAPS's coarse-to-fine soft matches of image 0's keypoints anywhere in image 1, with sigma (method caps only;
+    :mod:`capslight.features.soft_matching`). Pixels of the given images; null: that filter off."""
+
+    name: str = "caps_soft"
+    sigma_max: float | None = None  # keep sigma <= sigma_max (px)
+    top_k: int | None = None  # then the top_k lowest sigmas
+    cycle_px: float | None = 4.0  # forward-backward check: the match predicted back lands within cycle_px (px)
+    chunk: int = 1024  # queries per network matching call (memory: chunk * fine map cells scores)
 
 
 @dataclass
@@ -148,10 +169,54 @@ class LightGlueMatcher:
                 "weights": weights_identity(self.weights, LIGHTGLUE_WEIGHTS[self.features])}
 
 
+class CapsSoftMatcher:
+    """``matcher=caps_soft``: :func:`~capslight.features.soft_matching.caps_soft_match` with the network of a
+    ``caps`` method (its ``CapsMethod.dense_maps`` memo: each image through the network once)."""
+
+    needs_images = True
+
+    def __init__(self, method, sigma_max: float | None = None, top_k: int | None = None,
+                 cycle_px: float | None = 4.0, chunk: int = 1024, name: str = "caps_soft"):
+        from capslight.features.soft_matching import check_soft_options
+
+        if not hasattr(method, "dense_maps") or getattr(method, "caps", None) is None:
+            raise ValueError(f"matcher=caps_soft needs method caps (the CAPS network matches), not method "
+                             f"{getattr(method, 'name', method)!r}")
+        if getattr(method, "frames", None) is not None:
+            raise ValueError("matcher=caps_soft does not search the frames of method.frame_rotations_deg / "
+                             "method.frame_scales; turn the frame search off or use matcher=mnn")
+        check_soft_options(sigma_max, top_k, cycle_px)
+        if chunk < 1:
+            raise ValueError(f"matcher.chunk={chunk} must be >= 1")
+        self.name, self.method = name, method
+        self.sigma_max = None if sigma_max is None else float(sigma_max)
+        self.top_k = None if top_k is None else int(top_k)
+        self.cycle_px = None if cycle_px is None else float(cycle_px)
+        self.chunk = int(chunk)
+
+    def __call__(self, feats0: dict, feats1: dict, images=None) -> PointMatches:
+        from capslight.features.soft_matching import caps_soft_match
+
+        if images is None or len(images) != 2:
+            raise ValueError("matcher=caps_soft matches the images themselves: call it with images=(image0, image1)")
+        maps = [self.method.dense_maps(im() if callable(im) else im) for im in images]
+        for i, (f, mp) in enumerate(zip((feats0, feats1), maps)):
+            hw = tuple(int(v) for v in f.get("image_hw", mp.image_hw))
+            if hw != tuple(mp.image_hw):
+                raise ValueError(f"matcher=caps_soft: image {i} is {mp.image_hw[1]}x{mp.image_hw[0]} but its "
+                                 f"features were extracted from a {hw[1]}x{hw[0]} image")
+        return caps_soft_match(self.method.caps, maps[0], maps[1], feats0["keypoints"], sigma_max=self.sigma_max,
+                               top_k=self.top_k, cycle_px=self.cycle_px, chunk=self.chunk)
+
+    def config(self) -> dict[str, Any]:
+        return {"name": self.name, "sigma_max": self.sigma_max, "top_k": self.top_k, "cycle_px": self.cycle_px}
+
+
 MATCHERS: dict[str, type] = {
     "mnn": MNNMatcherConfig,
     "ratio": RatioMatcherConfig,
     "lightglue": LightGlueMatcherConfig,
+    "caps_soft": CapsSoftMatcherConfig,
 }
 
 
@@ -165,6 +230,9 @@ def build_matcher(cfg, method=None) -> Matcher:
     if name in ("mnn", "ratio"):
         return NNMatcher(name=name, mutual=bool(get("mutual", True)), ratio=get("ratio"),
                          max_distance=get("max_distance"))
+    if name == "caps_soft":
+        return CapsSoftMatcher(method, sigma_max=get("sigma_max"), top_k=get("top_k"), cycle_px=get("cycle_px", 4.0),
+                               chunk=int(get("chunk", 1024)))
     features = get("features") or getattr(method, "lightglue", None)
     if features is None:
         raise ValueError(
@@ -180,15 +248,40 @@ def build_matcher(cfg, method=None) -> Matcher:
                             width_confidence=get("width_confidence", 0.99))
 
 
-def match_features(feats0: dict, feats1: dict, match: dict | None = None, method=None) -> Matches:
+def match_features(feats0: dict, feats1: dict, match: dict | None = None, method=None,
+                   images=None) -> Matches | PointMatches:
     """Match two feature dicts with the matcher that ``match`` describes: a matcher config with ``name`` (a JSON-able
     dict, so it can key a prediction cache), or, without ``name``, :func:`mutual_nn_match`'s keywords (``ratio``,
     ``max_distance``, ``mutual``: the mutual-NN matcher). ``method``: the method that made the features (it picks
-    LightGlue's weights)."""
+    LightGlue's weights; the network of ``caps_soft``). ``images``: the two images (arrays, or callables that load
+    them, called only by a matcher that needs them: ``caps_soft``, which returns :class:`PointMatches`)."""
     match = dict(match or {})
     if "name" not in match:
         match = {"name": "mnn", **match}
-    return build_matcher(match, method)(feats0, feats1)
+    matcher = build_matcher(match, method)
+    if getattr(matcher, "needs_images", False):
+        return matcher(feats0, feats1, images=images)
+    return matcher(feats0, feats1)
+
+
+def pair_match_array(feats0: dict, feats1: dict, match: dict | None = None, method=None, images=None) -> np.ndarray:
+    """:func:`match_features` as one array, the prediction cache's entry of a pair: ``(M, 2)`` int64 keypoint
+    indices (:class:`Matches`) or ``(M, 4)`` float64 point matches (:meth:`PointMatches.to_array`)."""
+    m = match_features(feats0, feats1, match, method, images)
+    return m.to_array() if isinstance(m, PointMatches) else np.asarray(m.indices, np.int64)
+
+
+def match_points(matches: np.ndarray, feats0: dict, feats1: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The matched points ``(xy0 (M, 2), xy1 (M, 2), sigma (M,) or None)`` of a :func:`pair_match_array` array:
+    keypoint pairs for ``(M, 2)`` integer indices (sigma None), image 0's keypoints and the predicted points of
+    image 1 for ``(M, 4)`` float point matches."""
+    a = np.asarray(matches)
+    k0 = np.asarray(feats0["keypoints"], np.float32).reshape(-1, 2)
+    if np.issubdtype(a.dtype, np.integer) or (a.ndim == 2 and a.shape[1] == 2 and len(a) == 0):
+        a = a.reshape(-1, 2).astype(np.int64)
+        return k0[a[:, 0]], np.asarray(feats1["keypoints"], np.float32).reshape(-1, 2)[a[:, 1]], None
+    pm = PointMatches.from_array(a)
+    return k0[pm.query], pm.xy1, pm.sigma
 
 
 def register_matcher_configs(group: str = "matcher") -> None:

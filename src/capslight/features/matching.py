@@ -11,7 +11,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-__all__ = ["Matches", "mutual_nn_match", "pairwise_sq_distances", "unpack_binary"]
+__all__ = ["Matches", "PointMatches", "POINT_MATCH_COLUMNS", "mutual_nn_match", "pairwise_sq_distances",
+           "unpack_binary"]
+
+# the columns of PointMatches.to_array (a float64 (M, 4) array: the prediction cache's form of point matches)
+POINT_MATCH_COLUMNS = ("query", "x1", "y1", "sigma")
 
 
 @dataclass
@@ -32,6 +36,51 @@ class Matches:
     def scores(self) -> np.ndarray:
         """A similarity in (0, 1] per match, monotone in the distance (hloc's ``matching_scores0``)."""
         return (1.0 / (1.0 + self.distances)).astype(np.float32)
+
+
+@dataclass
+class PointMatches:
+    """Matches of keypoints of image 0 to predicted points of image 1 (not to its keypoints): ``matcher=caps_soft``.
+
+    ``query (M,)`` int64 indices into keypoints 0, ``xy1 (M, 2)`` f32 the predicted locations in image 1 (pixels,
+    capslight's origin: the centre of the top-left pixel), ``sigma (M,)`` f32 each prediction's uncertainty
+    (pixels of image 1) and ``cycle_error (M,)`` f32 the forward-backward distance in image 0 (pixels; NaN where
+    the check was off).
+    """
+
+    query: np.ndarray
+    xy1: np.ndarray
+    sigma: np.ndarray
+    cycle_error: np.ndarray
+
+    def __post_init__(self):
+        m = len(self.query)
+        for name in ("xy1", "sigma", "cycle_error"):
+            v = getattr(self, name)
+            if len(v) != m or (name == "xy1" and np.asarray(v).shape != (m, 2)):
+                raise ValueError(f"PointMatches.{name} has shape {np.asarray(v).shape} for {m} queries")
+
+    def __len__(self) -> int:
+        return int(len(self.query))
+
+    def scores(self) -> np.ndarray:
+        """A confidence in (0, 1] per match, decreasing in sigma: ``1 / (1 + sigma)``."""
+        return (1.0 / (1.0 + self.sigma)).astype(np.float32)
+
+    def to_array(self) -> np.ndarray:
+        """``(M, 4)`` float64, columns :data:`POINT_MATCH_COLUMNS` (the cycle error is not kept)."""
+        return np.concatenate([np.asarray(self.query, np.float64)[:, None], np.asarray(self.xy1, np.float64),
+                               np.asarray(self.sigma, np.float64)[:, None]], 1).reshape(-1, 4)
+
+    @classmethod
+    def from_array(cls, a: np.ndarray) -> PointMatches:
+        """Inverse of :meth:`to_array` (``cycle_error`` NaN)."""
+        a = np.asarray(a)
+        if a.ndim != 2 or a.shape[1] != 4 or not np.issubdtype(a.dtype, np.floating):
+            raise ValueError(f"point matches must be a float (M, 4) array {POINT_MATCH_COLUMNS}; got {a.dtype} "
+                             f"{a.shape}")
+        return cls(a[:, 0].astype(np.int64), a[:, 1:3].astype(np.float32), a[:, 3].astype(np.float32),
+                   np.full(len(a), np.nan, np.float32))
 
 
 def unpack_binary(desc: torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,90 @@
+"""CAPS's own matcher at test time (``matcher=caps_soft``): the training-time soft matching with its uncertainty.
+
+For each keypoint of image 0 the network predicts its match in image 1 as in training (Sec. 3.2-3.3): the coarse
+distribution over the whole coarse map of image 1, the fine distribution in the window at the coarse peak, the
+match = the fine expectation, anywhere in image 1 (not only at its keypoints), and sigma = the square root of
+the fine distribution's total variance (the trace of its covariance). Matches are then filtered:
+
+* ``sigma_max``: keep ``sigma <= sigma_max``;
+* ``cycle_px``: the forward-backward check: the predicted point is matched back into image 0 by the same
+  coarse-to-fine search (from scratch: the coarse search over the whole of image 0, not the training cycle's
+  window at the query) and the match is kept when it lands within ``cycle_px`` of the query;
+* ``top_k``: then the ``top_k`` lowest sigmas.
+
+A prediction outside image 1 (the backbone's padding extends the maps past the border) is dropped. All pixel
+quantities (``xy1``, ``sigma``, ``sigma_max``, ``cycle_px``) are in pixels of the *given* images, as keypoints are
+(with ``resize``, the network's pixels scaled back). Functional core: :func:`select_soft_matches` and
+:func:`caps_soft_match`; :class:`CapsSoftMatcher` (in :mod:`capslight.features.matchers`) is the thin matcher.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from capslight.features.matching import PointMatches
+
+__all__ = ["select_soft_matches", "caps_soft_match", "check_soft_options"]
+
+
+def check_soft_options(sigma_max: float | None, top_k: int | None, cycle_px: float | None,
+                       prefix: str = "matcher.") -> None:
+    """``ValueError`` naming the key for a threshold that is not > 0 (None: off)."""
+    for key, v in (("sigma_max", sigma_max), ("top_k", top_k), ("cycle_px", cycle_px)):
+        if v is not None and not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{prefix}{key}={v} must be > 0 (or null: off)")
+    if top_k is not None and int(top_k) != top_k:
+        raise ValueError(f"{prefix}top_k={top_k} must be an integer")
+
+
+def select_soft_matches(sigma: np.ndarray, *, valid: np.ndarray | None = None, cycle_error: np.ndarray | None = None,
+                        sigma_max: float | None = None, top_k: int | None = None,
+                        cycle_px: float | None = None) -> np.ndarray:
+    """Indices ``(M,)`` (ascending) of the predictions ``sigma (N,)`` that pass the filters.
+
+    ``valid (N,)`` bool: candidates at all (default: all); ``sigma <= sigma_max``; ``cycle_error (N,) <= cycle_px``
+    (NaN fails; ``cycle_error`` is needed when ``cycle_px`` is set); then of those the ``top_k`` smallest sigmas
+    (ties: the lower index). None: that filter off.
+    """
+    check_soft_options(sigma_max, top_k, cycle_px, prefix="")
+    sigma = np.asarray(sigma, np.float64).reshape(-1)
+    keep = np.isfinite(sigma) if valid is None else np.asarray(valid, bool) & np.isfinite(sigma)
+    if keep.shape != sigma.shape:
+        raise ValueError(f"valid has shape {keep.shape} for {len(sigma)} predictions")
+    if sigma_max is not None:
+        keep &= sigma <= sigma_max
+    if cycle_px is not None:
+        if cycle_error is None:
+            raise ValueError("cycle_px is set but no cycle_error was given")
+        err = np.asarray(cycle_error, np.float64).reshape(-1)
+        if err.shape != sigma.shape:
+            raise ValueError(f"cycle_error has shape {err.shape} for {len(sigma)} predictions")
+        keep &= np.nan_to_num(err, nan=np.inf) <= cycle_px
+    idx = np.flatnonzero(keep)
+    if top_k is not None and len(idx) > top_k:
+        order = np.argsort(sigma[idx], kind="stable")[: int(top_k)]
+        idx = np.sort(idx[order])
+    return idx
+
+
+def caps_soft_match(caps, maps0, maps1, keypoints0: np.ndarray, *, sigma_max: float | None = None,
+                    top_k: int | None = None, cycle_px: float | None = None, chunk: int = 1024) -> PointMatches:
+    """Soft matches of ``keypoints0 (N, 2)`` (pixels of image 0) in image 1 (module docstring).
+
+    ``caps``: a :class:`~capslight.features.caps.CAPS`; ``maps0`` / ``maps1``: its
+    :meth:`~capslight.features.caps.CAPS.dense_maps` of the two images. The backward search runs only for the
+    predictions that pass the inside and ``sigma_max`` filters, from each prediction clamped into image 1.
+    """
+    check_soft_options(sigma_max, top_k, cycle_px)
+    kp0 = np.asarray(keypoints0, np.float32).reshape(-1, 2)
+    fwd = caps.soft_match(maps0, maps1, kp0, chunk=chunk)
+    cycle = np.full(len(kp0), np.nan, np.float32)
+    if cycle_px is not None:
+        cand = select_soft_matches(fwd["sigma"], valid=fwd["inside"], sigma_max=sigma_max)
+        if len(cand):
+            h, w = maps1.image_hw
+            start = np.clip(fwd["xy1"][cand], -0.5, [w - 0.5, h - 0.5]).astype(np.float32)
+            bwd = caps.soft_match(maps1, maps0, start, chunk=chunk)
+            cycle[cand] = np.linalg.norm(bwd["xy1"] - kp0[cand], axis=1)
+    idx = select_soft_matches(fwd["sigma"], valid=fwd["inside"], cycle_error=cycle if cycle_px is not None else None,
+                              sigma_max=sigma_max, top_k=top_k, cycle_px=cycle_px)
+    return PointMatches(idx.astype(np.int64), fwd["xy1"][idx], fwd["sigma"][idx], cycle[idx])
