@@ -12,10 +12,9 @@ from capslight.features.caps import DenseMaps
 from capslight.features.caps_method import CapsMethod
 from capslight.features.matchers import match_features, match_points, pair_match_array
 from capslight.features.matching import PointMatches
-from capslight.features.soft_matching import caps_soft_match, select_soft_matches
+from capslight.features.soft_matching import caps_soft_match, nearest_points, select_soft_matches
 from capslight.models.caps_net import CAPSNet
-
-from test_features_caps import MODEL_CFG, _texture  # noqa: E402  (tests/ is on the path under pytest)
+from tests.test_features_caps import MODEL_CFG, _texture
 
 
 @pytest.fixture(scope="module")
@@ -122,6 +121,15 @@ def test_sigma_cycle_and_top_k_filters_by_hand():
             select_soft_matches(sigma, cycle_error=cyc, **kw)
     with pytest.raises(ValueError, match="cycle_error"):
         select_soft_matches(sigma, cycle_px=1.0)
+
+
+def test_nearest_points_by_hand_and_chunked():
+    pts = np.array([[0.0, 0.0], [10.0, 0.0]])
+    idx, dist = nearest_points(np.array([[1.0, 1.0], [9.0, 0.0], [5.0, 0.0]]), pts, chunk=2)
+    assert idx.tolist() == [0, 1, 0]  # a tie: the first
+    np.testing.assert_allclose(dist, [np.sqrt(2), 1.0, 5.0])
+    idx, dist = nearest_points(np.zeros((2, 2)), np.zeros((0, 2)))
+    assert idx.tolist() == [-1, -1] and np.isinf(dist).all()
 
 
 def test_caps_soft_match_chunks_like_one_call_and_the_cycle_check_filters(tiny_net):

@@ -27,6 +27,7 @@ from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.metrics import rotation_error_deg
 from capslight.features.matchers import pair_match_array
 from capslight.features.matching import PointMatches
+from capslight.features.soft_matching import nearest_points
 from capslight.image import list_images, read_image
 
 __all__ = ["SfmConfig", "Sfm", "run_sfm", "reconstruction_stats", "compare_to_gt", "merge_point_matches"]
@@ -91,20 +92,6 @@ def compare_to_gt(rec, gt_path: str | Path, max_center_error: float = 0.1) -> di
             "center_error_mean": float(np.mean(err_c)), "center_error_median": float(np.median(err_c))}
 
 
-def _nearest(a: np.ndarray, b: np.ndarray, chunk: int = 4096) -> tuple[np.ndarray, np.ndarray]:
-    """Index ``(N,)`` of the nearest row of ``b (K, 2)`` to each row of ``a (N, 2)`` and its distance (inf, -1 when
-    ``b`` is empty)."""
-    idx = np.full(len(a), -1, np.int64)
-    dist = np.full(len(a), np.inf)
-    if len(b) == 0:
-        return idx, dist
-    for s in range(0, len(a), chunk):
-        d = np.linalg.norm(a[s : s + chunk, None, :].astype(np.float64) - b[None].astype(np.float64), axis=-1)
-        idx[s : s + chunk] = d.argmin(1)
-        dist[s : s + chunk] = d[np.arange(len(d)), idx[s : s + chunk]]
-    return idx, dist
-
-
 def merge_point_matches(keypoints: dict[str, np.ndarray], point_matches: dict[tuple[str, str], np.ndarray],
                         merge_px: float = 2.0) -> tuple[dict[str, np.ndarray], dict[tuple[str, str], np.ndarray]]:
     """Keypoints and keypoint matches for COLMAP from point matches (``matcher=caps_soft``).
@@ -133,7 +120,7 @@ def merge_point_matches(keypoints: dict[str, np.ndarray], point_matches: dict[tu
             continue
         pts = np.concatenate([pms[ab].xy1 for ab in into]).reshape(-1, 2)
         base = out_kp[n]
-        near, dist = _nearest(pts, base)
+        near, dist = nearest_points(pts, base)
         assign = np.where(dist <= merge_px, near, -1)
         rest = np.flatnonzero(assign < 0)
         if len(rest):

@@ -23,7 +23,7 @@ import numpy as np
 
 from capslight.features.matching import PointMatches
 
-__all__ = ["select_soft_matches", "caps_soft_match", "check_soft_options"]
+__all__ = ["select_soft_matches", "caps_soft_match", "check_soft_options", "nearest_points"]
 
 
 def check_soft_options(sigma_max: float | None, top_k: int | None, cycle_px: float | None,
@@ -34,6 +34,22 @@ def check_soft_options(sigma_max: float | None, top_k: int | None, cycle_px: flo
             raise ValueError(f"{prefix}{key}={v} must be > 0 (or null: off)")
     if top_k is not None and int(top_k) != top_k:
         raise ValueError(f"{prefix}top_k={top_k} must be an integer")
+
+
+def nearest_points(xy: np.ndarray, points: np.ndarray, chunk: int = 4096) -> tuple[np.ndarray, np.ndarray]:
+    """For each row of ``xy (N, 2)`` the index ``(N,)`` int64 of the nearest row of ``points (K, 2)`` and its
+    distance ``(N,)`` float64 (-1 and inf when ``points`` is empty); ``chunk`` rows of ``xy`` at a time."""
+    xy = np.asarray(xy, np.float64).reshape(-1, 2)
+    points = np.asarray(points, np.float64).reshape(-1, 2)
+    idx = np.full(len(xy), -1, np.int64)
+    dist = np.full(len(xy), np.inf)
+    if len(points) == 0:
+        return idx, dist
+    for s in range(0, len(xy), chunk):
+        d = np.linalg.norm(xy[s : s + chunk, None, :] - points[None], axis=-1)
+        idx[s : s + chunk] = d.argmin(1)
+        dist[s : s + chunk] = d[np.arange(len(d)), idx[s : s + chunk]]
+    return idx, dist
 
 
 def select_soft_matches(sigma: np.ndarray, *, valid: np.ndarray | None = None, cycle_error: np.ndarray | None = None,
