@@ -53,6 +53,27 @@ def test_soft_match_features_is_the_training_forward_and_batches_like_a_loop(c2f
         torch.testing.assert_close(one["var1"][0], soft["var1"][i])
 
 
+def test_a_test_time_temperature_is_the_network_at_that_temperature(tiny_net):
+    f0, f1 = _feats(tiny_net, 1), _feats(tiny_net, 2)
+    q = torch.rand(1, 5, 2) * torch.tensor([127.0, 95.0])
+    hot = CAPSNet.from_config({**MODEL_CFG, "matching": {**MODEL_CFG["matching"], "temperature": 0.03}}).eval()
+    hot.load_state_dict(tiny_net.state_dict())
+    with torch.no_grad():
+        a = tiny_net.soft_match_features(f0, f1, q, temperature=0.03)
+        b = hot.soft_match_features(f0, f1, q)
+        c = tiny_net.soft_match_features(f0, f1, q)
+    torch.testing.assert_close(a["xy1"], b["xy1"])
+    torch.testing.assert_close(a["var1"], b["var1"])
+    assert tiny_net.matcher.temperature == 0.1 and not torch.allclose(a["var1"], c["var1"])
+    with pytest.raises(ValueError, match="temperature"):
+        tiny_net.soft_match_features(f0, f1, q, temperature=0.0)
+    caps = CAPS(tiny_net, device="cpu")
+    m0 = DenseMaps(f0, (96, 128), (1.0, 1.0), (96, 128))
+    m1 = DenseMaps(f1, (96, 128), (1.0, 1.0), (96, 128))
+    r = caps.soft_match(m0, m1, q[0].numpy(), temperature_factor=0.3)
+    np.testing.assert_allclose(r["sigma"] ** 2, a["var1"][0].numpy(), rtol=1e-4)
+
+
 def _two_peak_maps():
     """A 128x128 image pair whose analytic soft match is known: the query's descriptor e0 sits at two fine cells of
     image 1, (row 5, col 6) and (row 5, col 8) (pixel centres (25.5, 21.5) and (33.5, 21.5)), inside the fine window

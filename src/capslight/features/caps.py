@@ -252,9 +252,11 @@ class CAPS:
         return DenseMaps(feats, tuple(int(v) for v in t.shape[-2:]), scale, given_hw)
 
     @torch.no_grad()
-    def soft_match(self, maps0: DenseMaps, maps1: DenseMaps, xy0, chunk: int = 1024) -> dict[str, np.ndarray]:
+    def soft_match(self, maps0: DenseMaps, maps1: DenseMaps, xy0, chunk: int = 1024,
+                   temperature_factor: float = 1.0) -> dict[str, np.ndarray]:
         """The network's coarse-to-fine soft matches of points ``xy0 (N, 2)`` of image 0 (its given pixels) in
-        image 1 (:meth:`CAPSNet.soft_match_features`, ``chunk`` queries at a time).
+        image 1 (:meth:`CAPSNet.soft_match_features`, ``chunk`` queries at a time), at the network's softmax
+        temperature times ``temperature_factor`` (< 1 sharpens the distributions).
 
         Returns ``xy1 (N, 2)`` f32, the expected match in image 1's given pixels (anywhere in its maps' extent,
         which the backbone's padding can take past the image's border), ``sigma (N,)`` f32, the fine distribution's
@@ -264,12 +266,15 @@ class CAPS:
         """
         if chunk < 1:
             raise ValueError(f"chunk={chunk} must be >= 1")
+        if not temperature_factor > 0:
+            raise ValueError(f"temperature_factor={temperature_factor} must be > 0")
+        temperature = None if temperature_factor == 1.0 else self.net.matcher.temperature * temperature_factor
         pts = scale_points(self._given(xy0), maps0.scale)
         xy1 = np.zeros((len(pts), 2), np.float32)
         std = np.zeros(len(pts), np.float32)
         for s in range(0, len(pts), chunk):
             q = torch.from_numpy(np.ascontiguousarray(pts[s : s + chunk])).to(self.device)[None]
-            out = self.net.soft_match_features(maps0.feats, maps1.feats, q)
+            out = self.net.soft_match_features(maps0.feats, maps1.feats, q, temperature)
             xy1[s : s + chunk] = out["xy1"][0].float().cpu().numpy()
             std[s : s + chunk] = out["var1"][0].float().clamp_min(0).sqrt().cpu().numpy()
         sx, sy = maps1.scale

@@ -98,6 +98,9 @@ class CapsSoftMatcherConfig:
     top_k: int | None = None  # then the top_k lowest sigmas
     cycle_px: float | None = 4.0  # forward-backward check: the match predicted back lands within cycle_px (px)
     chunk: int = 1024  # queries per network matching call (memory: chunk * fine map cells scores)
+    # the softmax temperature at test time as a factor of the network's (< 1: sharper distributions, whose
+    # expectation leans less toward the fine window's centre; sigma is of the same distribution)
+    temperature_factor: float = 1.0
 
 
 @dataclass
@@ -176,7 +179,8 @@ class CapsSoftMatcher:
     needs_images = True
 
     def __init__(self, method, sigma_max: float | None = None, top_k: int | None = None,
-                 cycle_px: float | None = 4.0, chunk: int = 1024, name: str = "caps_soft"):
+                 cycle_px: float | None = 4.0, chunk: int = 1024, temperature_factor: float = 1.0,
+                 name: str = "caps_soft"):
         from capslight.features.soft_matching import check_soft_options
 
         if not hasattr(method, "dense_maps") or getattr(method, "caps", None) is None:
@@ -188,7 +192,10 @@ class CapsSoftMatcher:
         check_soft_options(sigma_max, top_k, cycle_px)
         if chunk < 1:
             raise ValueError(f"matcher.chunk={chunk} must be >= 1")
+        if not (np.isfinite(temperature_factor) and temperature_factor > 0):
+            raise ValueError(f"matcher.temperature_factor={temperature_factor} must be > 0")
         self.name, self.method = name, method
+        self.temperature_factor = float(temperature_factor)
         self.sigma_max = None if sigma_max is None else float(sigma_max)
         self.top_k = None if top_k is None else int(top_k)
         self.cycle_px = None if cycle_px is None else float(cycle_px)
@@ -206,10 +213,12 @@ class CapsSoftMatcher:
                 raise ValueError(f"matcher=caps_soft: image {i} is {mp.image_hw[1]}x{mp.image_hw[0]} but its "
                                  f"features were extracted from a {hw[1]}x{hw[0]} image")
         return caps_soft_match(self.method.caps, maps[0], maps[1], feats0["keypoints"], sigma_max=self.sigma_max,
-                               top_k=self.top_k, cycle_px=self.cycle_px, chunk=self.chunk)
+                               top_k=self.top_k, cycle_px=self.cycle_px, chunk=self.chunk,
+                               temperature_factor=self.temperature_factor)
 
     def config(self) -> dict[str, Any]:
-        return {"name": self.name, "sigma_max": self.sigma_max, "top_k": self.top_k, "cycle_px": self.cycle_px}
+        return {"name": self.name, "sigma_max": self.sigma_max, "top_k": self.top_k, "cycle_px": self.cycle_px,
+                "temperature_factor": self.temperature_factor}
 
 
 MATCHERS: dict[str, type] = {
@@ -232,7 +241,7 @@ def build_matcher(cfg, method=None) -> Matcher:
                          max_distance=get("max_distance"))
     if name == "caps_soft":
         return CapsSoftMatcher(method, sigma_max=get("sigma_max"), top_k=get("top_k"), cycle_px=get("cycle_px", 4.0),
-                               chunk=int(get("chunk", 1024)))
+                               chunk=int(get("chunk", 1024)), temperature_factor=float(get("temperature_factor", 1.0)))
     features = get("features") or getattr(method, "lightglue", None)
     if features is None:
         raise ValueError(

@@ -83,8 +83,10 @@ def select_soft_matches(sigma: np.ndarray, *, valid: np.ndarray | None = None, c
 
 
 def caps_soft_match(caps, maps0, maps1, keypoints0: np.ndarray, *, sigma_max: float | None = None,
-                    top_k: int | None = None, cycle_px: float | None = None, chunk: int = 1024) -> PointMatches:
-    """Soft matches of ``keypoints0 (N, 2)`` (pixels of image 0) in image 1 (module docstring).
+                    top_k: int | None = None, cycle_px: float | None = None, chunk: int = 1024,
+                    temperature_factor: float = 1.0) -> PointMatches:
+    """Soft matches of ``keypoints0 (N, 2)`` (pixels of image 0) in image 1 (module docstring), both directions at
+    the network's temperature times ``temperature_factor``.
 
     ``caps``: a :class:`~capslight.features.caps.CAPS`; ``maps0`` / ``maps1``: its
     :meth:`~capslight.features.caps.CAPS.dense_maps` of the two images. The backward search runs only for the
@@ -92,14 +94,14 @@ def caps_soft_match(caps, maps0, maps1, keypoints0: np.ndarray, *, sigma_max: fl
     """
     check_soft_options(sigma_max, top_k, cycle_px)
     kp0 = np.asarray(keypoints0, np.float32).reshape(-1, 2)
-    fwd = caps.soft_match(maps0, maps1, kp0, chunk=chunk)
+    fwd = caps.soft_match(maps0, maps1, kp0, chunk=chunk, temperature_factor=temperature_factor)
     cycle = np.full(len(kp0), np.nan, np.float32)
     if cycle_px is not None:
         cand = select_soft_matches(fwd["sigma"], valid=fwd["inside"], sigma_max=sigma_max)
         if len(cand):
             h, w = maps1.image_hw
             start = np.clip(fwd["xy1"][cand], -0.5, [w - 0.5, h - 0.5]).astype(np.float32)
-            bwd = caps.soft_match(maps1, maps0, start, chunk=chunk)
+            bwd = caps.soft_match(maps1, maps0, start, chunk=chunk, temperature_factor=temperature_factor)
             cycle[cand] = np.linalg.norm(bwd["xy1"] - kp0[cand], axis=1)
     idx = select_soft_matches(fwd["sigma"], valid=fwd["inside"], cycle_error=cycle if cycle_px is not None else None,
                               sigma_max=sigma_max, top_k=top_k, cycle_px=cycle_px)

@@ -28,6 +28,7 @@ matched over the whole fine map. Keys follow ``docs/contracts.md`` ("Network out
 
 from __future__ import annotations
 
+import copy
 import inspect
 import math
 from typing import Any
@@ -289,12 +290,14 @@ class CAPSNet(nn.Module):
 
     # ------------------------------------------------------------------------------------------ test time
     def soft_match_features(self, feats0: dict[str, torch.Tensor], feats1: dict[str, torch.Tensor],
-                            query0: torch.Tensor) -> dict[str, torch.Tensor]:
+                            query0: torch.Tensor, temperature: float | None = None) -> dict[str, torch.Tensor]:
         """The training-time soft matching of ``query0 (B, N, 2)`` into image 1, forward direction only.
 
         The forward half of :meth:`forward_from_features` (same values; differentiable in the maps): the coarse
         expectation over the whole coarse map of image 1, then the fine expectation in the window at the coarse
-        peak (``window_center``), or over the whole fine map without the coarse level. Returns ``xy1 (B, N, 2)``
+        peak (``window_center``), or over the whole fine map without the coarse level. ``temperature``: the
+        softmax temperature of both levels (None: the network's ``model.matching.temperature``; the coarse peak,
+        and so the window, does not depend on it). Returns ``xy1 (B, N, 2)``
         (pixels of the network's input, anywhere in the maps' extent, not at a keypoint), ``var1 (B, N)`` (the fine
         distribution's total variance, pixels^2) and ``std1 (B, N)`` (its
         :func:`~capslight.models.matching.match_std`: ``sqrt(var1)`` for ``std_mode=total_px``); with the coarse
@@ -302,15 +305,21 @@ class CAPSNet(nn.Module):
         """
         f0, f1 = feats0["fine"], feats1["fine"]
         check_points_inside("query0", query0, covered_hw(f0, FINE_STRIDE))
+        matcher = self.matcher
+        if temperature is not None:
+            if not temperature > 0:
+                raise ValueError(f"temperature={temperature} must be > 0")
+            matcher = copy.copy(self.matcher)  # the same settings at another temperature; the network's unchanged
+            matcher.temperature = float(temperature)
         d0_f = self._sample(f0, query0, "fine")
         out: dict[str, torch.Tensor] = {}
         if not self.coarse_to_fine:
-            fwd = self.matcher.full(d0_f, f1, FINE_STRIDE)
+            fwd = matcher.full(d0_f, f1, FINE_STRIDE)
         else:
-            fwd_c = self.matcher.full(self._sample(feats0["coarse"], query0, "coarse"), feats1["coarse"],
-                                      self.coarse_stride)
+            fwd_c = matcher.full(self._sample(feats0["coarse"], query0, "coarse"), feats1["coarse"],
+                                 self.coarse_stride)
             center1 = self._center(fwd_c)
-            fwd = self.matcher.window(d0_f, f1, center1, FINE_STRIDE)
+            fwd = matcher.window(d0_f, f1, center1, FINE_STRIDE)
             out.update(xy1_c=fwd_c.xy, std1_c=fwd_c.std, center1_f=center1)
         out.update(xy1=fwd.xy, var1=fwd.var, std1=fwd.std)
         return out
