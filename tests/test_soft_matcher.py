@@ -326,3 +326,52 @@ def test_sigma_is_bounded_by_the_fine_window(tiny_net):
 
     n = window_size(tuple(m.feats["fine"].shape[-2:]), tiny_net.window_frac)
     assert (r["sigma"] > 0).all() and (r["sigma"] <= np.sqrt(2) * 2 * (n - 1) + 1e-3).all()
+
+
+def test_best_per_target_and_snap_to_keypoints_by_hand():
+    from capslight.features.soft_matching import best_per_target, snap_to_keypoints
+
+    assert best_per_target(np.array([2, 0, 2, -1, 0]), np.array([1.0, 3.0, 0.5, 0.1, 3.0])).tolist() == [1, 2]
+    pm = PointMatches(np.array([0, 1, 2]), np.array([[10.5, 10.0], [10.0, 11.0], [40.0, 40.0]], np.float32),
+                      np.array([2.0, 1.0, 1.0], np.float32), np.zeros(3, np.float32))
+    idx, rows = snap_to_keypoints(pm, np.array([[0.0, 0.0], [10.0, 10.0]]), snap_px=2.0)
+    assert idx.tolist() == [[1, 1]] and rows.tolist() == [1]  # query 1 has the lower sigma; (40, 40) is too far
+    with pytest.raises(ValueError, match="snap_px"):
+        snap_to_keypoints(pm, np.zeros((1, 2)), 0.0)
+
+
+def test_export_writes_sigma_into_matches_h5_and_leaves_features_h5_as_mnn_writes_it(tmp_path, tiny_net):
+    import cv2
+    import h5py
+
+    from capslight.features.export import export
+
+    for i in range(2):
+        cv2.imwrite(str(tmp_path / f"{i}.png"), _texture(96, 128, seed=0))  # the same image twice
+    (tmp_path / "pairs.txt").write_text("0.png 1.png\n")
+    method = CapsMethod(caps=CAPS(tiny_net, device="cpu"), max_keypoints=50)
+    out = {}
+    for name, kw in (("mnn", {}), ("soft", {"name": "caps_soft", "cycle_px": None})):
+        d = tmp_path / name
+        export(tmp_path, d / "features.h5", method, pairs_path=tmp_path / "pairs.txt", matches_path=d / "matches.h5",
+               match_kwargs=kw, progress=False)
+        with h5py.File(d / "features.h5") as f, h5py.File(d / "matches.h5") as m:
+            out[name] = ({k: f["0.png"][k][()] for k in f["0.png"]}, {k: m["0.png/1.png"][k][()]
+                                                                      for k in m["0.png/1.png"]})
+    for k, v in out["mnn"][0].items():
+        np.testing.assert_array_equal(out["soft"][0][k], v)
+    assert "sigma0" not in out["mnn"][1]
+    g = out["soft"][1]
+    matched = g["matches0"] >= 0
+    assert matched.sum() > 0 and np.isnan(g["sigma0"][~matched]).all() and (g["sigma0"][matched] > 0).all()
+    np.testing.assert_allclose(g["matching_scores0"][matched], 1 / (1 + g["sigma0"][matched]), rtol=1e-6)
+    assert len(np.unique(g["matches0"][matched])) == matched.sum()  # each keypoint of image 1 once
+
+
+def test_export_cli_refuses_caps_soft_without_method_caps(tmp_path, capsys):
+    from capslight.features.export import main
+
+    with pytest.raises(SystemExit):
+        main(["--images", str(tmp_path), "--output", str(tmp_path / "f.h5"), "--method", "sift", "--matcher",
+              "caps_soft", "--pairs", str(tmp_path / "p.txt"), "--matches", str(tmp_path / "m.h5")])
+    assert "--matcher caps_soft needs --method caps" in capsys.readouterr().err

@@ -27,7 +27,7 @@ from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.metrics import rotation_error_deg
 from capslight.features.matchers import pair_match_array
 from capslight.features.matching import PointMatches
-from capslight.features.soft_matching import nearest_points
+from capslight.features.soft_matching import best_per_target, nearest_points
 from capslight.image import list_images, read_image
 
 __all__ = ["SfmConfig", "Sfm", "run_sfm", "reconstruction_stats", "compare_to_gt", "merge_point_matches"]
@@ -139,9 +139,7 @@ def merge_point_matches(keypoints: dict[str, np.ndarray], point_matches: dict[tu
     out_m = {}
     for ab, pm in pms.items():
         j = target.get(ab, np.zeros(0, np.int64))
-        order = np.lexsort((pm.sigma, j))  # by keypoint of b, then sigma: the first of each keypoint is the best
-        first = np.r_[True, j[order][1:] != j[order][:-1]] if len(order) else np.zeros(0, bool)
-        keep = np.sort(order[first])
+        keep = best_per_target(j, pm.sigma)
         out_m[ab] = np.stack([pm.query[keep], j[keep]], 1).astype(np.int64).reshape(-1, 2)
     return out_kp, out_m
 

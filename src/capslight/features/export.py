@@ -19,6 +19,10 @@ matches.h5: one group per pair named by hloc's ``names_to_pair``: each name with
 joined by the separator. Current hloc writes ``/`` (nested groups) and its ``find_pair`` also accepts the older
 ``_`` (``names_to_pair_old``) and either order; ``--pair-separator`` picks one. Each group holds ``matches0 (N0,)``
 int32 (index into image 1's keypoints, -1 when unmatched) and ``matching_scores0 (N0,)`` float32.
+``--matcher caps_soft`` (method caps): CAPS's soft matches with their sigma (:mod:`capslight.features.soft_matching`);
+features.h5 is unchanged, so each predicted point is snapped to image 1's nearest keypoint within ``--snap-px``
+(others dropped, each keypoint matched once, by the lowest sigma), ``matching_scores0`` is ``1 / (1 + sigma)`` and
+the group also holds ``sigma0 (N0,)`` float32 (pixels of image 1; NaN when unmatched).
 
 ``--frame-rotations`` / ``--frame-scales`` (method caps, with ``--pairs``) match each pair with the test-time frame
 search (:mod:`capslight.features.frames`; not the paper's): for photos that roll or zoom between views. The
@@ -49,6 +53,8 @@ import numpy as np
 from tqdm import tqdm
 
 from capslight.features.matchers import match_features
+from capslight.features.matching import PointMatches
+from capslight.features.soft_matching import snap_to_keypoints
 from capslight.image import list_images, read_image, resize_longer_side
 
 __all__ = ["names_to_pair", "read_image_pairs", "unique_rows", "write_features", "write_matches", "export", "main"]
@@ -118,8 +124,8 @@ def write_features(path: str | Path, name: str, feats: dict[str, np.ndarray], un
 
 
 def write_matches(path: str | Path, name0: str, name1: str, indices: np.ndarray, scores: np.ndarray, n0: int,
-                  separator: str = "/") -> str:
-    """Add one pair to an hloc ``matches.h5``; returns the pair key."""
+                  separator: str = "/", sigma: np.ndarray | None = None) -> str:
+    """Add one pair to an hloc ``matches.h5``; returns the pair key. ``sigma (M,)``: also ``sigma0 (N0,)``."""
     matches0 = np.full(n0, -1, np.int32)
     mscores0 = np.zeros(n0, np.float32)
     if len(indices):
@@ -132,6 +138,11 @@ def write_matches(path: str | Path, name0: str, name1: str, indices: np.ndarray,
         g = f.create_group(key)
         g.create_dataset("matches0", data=matches0)
         g.create_dataset("matching_scores0", data=mscores0)
+        if sigma is not None:
+            sigma0 = np.full(n0, np.nan, np.float32)
+            if len(indices):
+                sigma0[indices[:, 0]] = sigma
+            g.create_dataset("sigma0", data=sigma0)
     return key
 
 
@@ -265,8 +276,9 @@ def _features(method, image: np.ndarray, path: Path, empty: dict) -> tuple[dict[
 
 def export(image_dir: str | Path, features_path: str | Path, method, *, names: list[str] | None = None,
            pairs_path: str | Path | None = None, matches_path: str | Path | None = None, match_kwargs=None,
-           separator: str = "/", progress: bool = True) -> dict:
+           separator: str = "/", progress: bool = True, snap_px: float = 2.0) -> dict:
     """Extract ``method``'s features for the images and (with ``pairs_path``) match the listed pairs.
+    ``snap_px``: how far a ``caps_soft`` prediction may lie from the keypoint of image 1 it is written as.
 
     The outputs are checked before any image is read. An existing ``features.h5`` is added to: an image it holds
     already must come out the same (it is then kept as it is), else the export is refused naming the image and
@@ -324,15 +336,26 @@ def export(image_dir: str | Path, features_path: str | Path, method, *, names: l
         if no_features:
             out["no_features"] = no_features
         if pairs:
+            soft = (match_kwargs or {}).get("name") == "caps_soft"  # an image without keypoints has no maps to match
             with _partial(matches_path) as tmp:
                 replaced = 0
                 for a, b in tqdm(pairs, desc="match", disable=not progress):
                     for n in (a, b):
                         if n not in feats:
                             raise ValueError(f"{pairs_path}: pair ({a}, {b}) names {n!r}, which was not extracted")
-                    m = match_features(feats[a], feats[b], match_kwargs, method)
+                    if soft and min(len(feats[a]["keypoints"]), len(feats[b]["keypoints"])) == 0:
+                        m = PointMatches(np.zeros(0, np.int64), np.zeros((0, 2), np.float32),
+                                         np.zeros(0, np.float32), np.zeros(0, np.float32))
+                    else:
+                        m = match_features(feats[a], feats[b], match_kwargs, method, images=(
+                            lambda a=a: read_image(image_dir / a), lambda b=b: read_image(image_dir / b)))
                     replaced += bool(_keys(tmp, [names_to_pair(a, b, separator)]))
-                    write_matches(tmp, a, b, m.indices, m.scores(), len(feats[a]["keypoints"]), separator)
+                    if isinstance(m, PointMatches):  # predicted points onto image 1's keypoints: features.h5 stays
+                        idx, rows = snap_to_keypoints(m, feats[b]["keypoints"], snap_px)
+                        write_matches(tmp, a, b, idx, m.scores()[rows], len(feats[a]["keypoints"]), separator,
+                                      sigma=m.sigma[rows])
+                    else:
+                        write_matches(tmp, a, b, m.indices, m.scores(), len(feats[a]["keypoints"]), separator)
             out.update(matches=str(matches_path), num_pairs=len(pairs))
             if replaced:
                 out["replaced_pairs"] = replaced
@@ -383,8 +406,17 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--pairs", default=None, help="hloc pairs list (name0 name1 per line)")
     ap.add_argument("--matches", default=None, help="matches.h5 to write (with --pairs)")
     ap.add_argument("--ratio", type=float, default=None, help="ratio test (default: none, mutual NN only)")
-    ap.add_argument("--matcher", default="mnn", choices=["mnn", "lightglue"],
-                    help="mutual NN (with --ratio) or LightGlue (--method disk|aliked; scores are its confidences)")
+    ap.add_argument("--matcher", default="mnn", choices=["mnn", "lightglue", "caps_soft"],
+                    help="mutual NN (with --ratio), LightGlue (--method disk|aliked; scores are its confidences) or "
+                         "caps_soft (--method caps: the network's soft matches, with sigma0 in matches.h5)")
+    ap.add_argument("--sigma-max", type=float, default=None, help="caps_soft: keep sigma <= this (px)")
+    ap.add_argument("--top-k", type=int, default=None, help="caps_soft: then the k lowest sigmas")
+    ap.add_argument("--cycle-px", type=float, default=4.0,
+                    help="caps_soft: forward-backward check (px; 0: off)")
+    ap.add_argument("--temperature-factor", type=float, default=1.0,
+                    help="caps_soft: test-time softmax temperature as a factor of the network's")
+    ap.add_argument("--snap-px", type=float, default=2.0,
+                    help="caps_soft: a prediction is written as image 1's nearest keypoint within this (px)")
     ap.add_argument("--pair-separator", default="/", choices=["/", "_"],
                     help="hloc pair naming: '/' (current hloc) or '_' (names_to_pair_old)")
     a = ap.parse_args(argv)
@@ -406,9 +438,14 @@ def main(argv: list[str] | None = None) -> None:
                 if k not in ("ckpt", "device", "coarse_weight", "frame_rotations_deg", "frame_scales")}
     opts = {k: v for k, v in opts.items() if v is not None or k == "resize"}
     method = build_method(a.method, **opts)
-    out = export(a.images, a.output, method, pairs_path=a.pairs, matches_path=a.matches,
-                 match_kwargs={"ratio": a.ratio} if a.matcher == "mnn" else {"name": a.matcher},
-                 separator=a.pair_separator)
+    if a.matcher == "caps_soft" and a.method != "caps":
+        ap.error(f"--matcher caps_soft needs --method caps, not {a.method}")
+    match_kwargs = {"ratio": a.ratio} if a.matcher == "mnn" else {"name": a.matcher}
+    if a.matcher == "caps_soft":
+        match_kwargs.update(sigma_max=a.sigma_max, top_k=a.top_k, cycle_px=a.cycle_px or None,
+                            temperature_factor=a.temperature_factor)
+    out = export(a.images, a.output, method, pairs_path=a.pairs, matches_path=a.matches, match_kwargs=match_kwargs,
+                 separator=a.pair_separator, snap_px=a.snap_px)
     print(out)
 
 

@@ -23,7 +23,8 @@ import numpy as np
 
 from capslight.features.matching import PointMatches
 
-__all__ = ["select_soft_matches", "caps_soft_match", "check_soft_options", "nearest_points"]
+__all__ = ["select_soft_matches", "caps_soft_match", "check_soft_options", "nearest_points", "best_per_target",
+           "snap_to_keypoints"]
 
 
 def check_soft_options(sigma_max: float | None, top_k: int | None, cycle_px: float | None,
@@ -50,6 +51,30 @@ def nearest_points(xy: np.ndarray, points: np.ndarray, chunk: int = 4096) -> tup
         idx[s : s + chunk] = d.argmin(1)
         dist[s : s + chunk] = d[np.arange(len(d)), idx[s : s + chunk]]
     return idx, dist
+
+
+def best_per_target(target: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """Indices ``(M',)`` (ascending) of the rows of ``target (M,)`` (keypoint indices, -1: none) that keep each
+    target once: of the rows with one target, the lowest ``sigma (M,)`` (ties: the lower row); -1 rows are dropped."""
+    target = np.asarray(target, np.int64).reshape(-1)
+    sigma = np.asarray(sigma, np.float64).reshape(-1)
+    if target.shape != sigma.shape:
+        raise ValueError(f"target {target.shape} and sigma {sigma.shape} differ in length")
+    order = np.lexsort((np.arange(len(target)), sigma, target))  # by target, then sigma, then row
+    t = target[order]
+    first = np.r_[True, t[1:] != t[:-1]] if len(t) else np.zeros(0, bool)
+    return np.sort(order[first & (t >= 0)])
+
+
+def snap_to_keypoints(pm: PointMatches, keypoints1: np.ndarray, snap_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Point matches as keypoint matches: each predicted point of ``pm`` onto the nearest of ``keypoints1 (K, 2)``
+    within ``snap_px`` (the others dropped), each keypoint matched once (:func:`best_per_target`). Returns
+    ``(indices (M', 2) int64, row (M',) int64)``: keypoint index pairs and the rows of ``pm`` they come from."""
+    if not snap_px > 0:
+        raise ValueError(f"snap_px={snap_px} must be > 0")
+    near, dist = nearest_points(pm.xy1, keypoints1)
+    rows = best_per_target(np.where(dist <= snap_px, near, -1), pm.sigma)
+    return np.stack([np.asarray(pm.query, np.int64)[rows], near[rows]], 1).reshape(-1, 2), rows
 
 
 def select_soft_matches(sigma: np.ndarray, *, valid: np.ndarray | None = None, cycle_error: np.ndarray | None = None,
