@@ -198,6 +198,13 @@ def test_matcher_caps_soft_returns_point_matches_and_names_what_is_missing(tiny_
     np.testing.assert_allclose(xy0, f0["keypoints"][m.query])
     np.testing.assert_allclose(xy1, m.xy1)
     np.testing.assert_allclose(sigma, m.sigma)
+    snapped = match_features(f0, f1, {"name": "caps_soft", "cycle_px": None, "snap_px": 3.0}, method,
+                             images=(im0, im1))  # onto image 1's keypoints: index matches with sigma as distance
+    assert snapped.indices.shape[1] == 2 and len(snapped) <= len(m)
+    near = np.linalg.norm(f1["keypoints"][snapped.indices[:, 1]][:, None] - m.xy1[None], axis=-1).min(1)
+    assert (near <= 3.0 + 1e-4).all() and len(np.unique(snapped.indices[:, 1])) == len(snapped)
+    with pytest.raises(ValueError, match="matcher.snap_px"):
+        match_features(f0, f1, {"name": "caps_soft", "snap_px": 0.0}, method, images=(im0, im1))
     idx = pair_match_array(f0, f1, {"name": "mnn"}, method)  # index matches keep their (M, 2) form
     assert idx.dtype == np.int64 and match_points(idx, f0, f1)[2] is None
     with pytest.raises(ValueError, match="images=.image0, image1."):

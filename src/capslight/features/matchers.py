@@ -101,6 +101,10 @@ class CapsSoftMatcherConfig:
     # the softmax temperature at test time as a factor of the network's (< 1: sharper distributions, whose
     # expectation leans less toward the fine window's centre; sigma is of the same distribution)
     temperature_factor: float = 1.0
+    # null: the predicted points as they are (anywhere in image 1); a px value: each snapped to image 1's nearest
+    # keypoint within it (others dropped, each keypoint once by the lowest sigma): keypoint matches, as the export
+    # writes them
+    snap_px: float | None = None
 
 
 @dataclass
@@ -180,7 +184,7 @@ class CapsSoftMatcher:
 
     def __init__(self, method, sigma_max: float | None = None, top_k: int | None = None,
                  cycle_px: float | None = 4.0, chunk: int = 1024, temperature_factor: float = 1.0,
-                 name: str = "caps_soft"):
+                 snap_px: float | None = None, name: str = "caps_soft"):
         from capslight.features.soft_matching import check_soft_options
 
         if not hasattr(method, "dense_maps") or getattr(method, "caps", None) is None:
@@ -194,15 +198,18 @@ class CapsSoftMatcher:
             raise ValueError(f"matcher.chunk={chunk} must be >= 1")
         if not (np.isfinite(temperature_factor) and temperature_factor > 0):
             raise ValueError(f"matcher.temperature_factor={temperature_factor} must be > 0")
+        if snap_px is not None and not (np.isfinite(snap_px) and snap_px > 0):
+            raise ValueError(f"matcher.snap_px={snap_px} must be > 0 (or null: the predicted points as they are)")
         self.name, self.method = name, method
         self.temperature_factor = float(temperature_factor)
+        self.snap_px = None if snap_px is None else float(snap_px)
         self.sigma_max = None if sigma_max is None else float(sigma_max)
         self.top_k = None if top_k is None else int(top_k)
         self.cycle_px = None if cycle_px is None else float(cycle_px)
         self.chunk = int(chunk)
 
-    def __call__(self, feats0: dict, feats1: dict, images=None) -> PointMatches:
-        from capslight.features.soft_matching import caps_soft_match
+    def __call__(self, feats0: dict, feats1: dict, images=None) -> PointMatches | Matches:
+        from capslight.features.soft_matching import caps_soft_match, snap_to_keypoints
 
         if images is None or len(images) != 2:
             raise ValueError("matcher=caps_soft matches the images themselves: call it with images=(image0, image1)")
@@ -212,13 +219,18 @@ class CapsSoftMatcher:
             if hw != tuple(mp.image_hw):
                 raise ValueError(f"matcher=caps_soft: image {i} is {mp.image_hw[1]}x{mp.image_hw[0]} but its "
                                  f"features were extracted from a {hw[1]}x{hw[0]} image")
-        return caps_soft_match(self.method.caps, maps[0], maps[1], feats0["keypoints"], sigma_max=self.sigma_max,
-                               top_k=self.top_k, cycle_px=self.cycle_px, chunk=self.chunk,
-                               temperature_factor=self.temperature_factor)
+        pm = caps_soft_match(self.method.caps, maps[0], maps[1], feats0["keypoints"], sigma_max=self.sigma_max,
+                             top_k=self.top_k, cycle_px=self.cycle_px, chunk=self.chunk,
+                             temperature_factor=self.temperature_factor)
+        if self.snap_px is None:
+            return pm
+        idx, rows = snap_to_keypoints(pm, feats1["keypoints"], self.snap_px)
+        # distances: sigma (sorts like a dissimilarity); scores() is then 1 / (1 + sigma), as for PointMatches
+        return Matches(idx, pm.sigma[rows].astype(np.float32), np.ones(len(rows), np.float32))
 
     def config(self) -> dict[str, Any]:
         return {"name": self.name, "sigma_max": self.sigma_max, "top_k": self.top_k, "cycle_px": self.cycle_px,
-                "temperature_factor": self.temperature_factor}
+                "temperature_factor": self.temperature_factor, "snap_px": self.snap_px}
 
 
 MATCHERS: dict[str, type] = {
@@ -241,7 +253,8 @@ def build_matcher(cfg, method=None) -> Matcher:
                          max_distance=get("max_distance"))
     if name == "caps_soft":
         return CapsSoftMatcher(method, sigma_max=get("sigma_max"), top_k=get("top_k"), cycle_px=get("cycle_px", 4.0),
-                               chunk=int(get("chunk", 1024)), temperature_factor=float(get("temperature_factor", 1.0)))
+                               chunk=int(get("chunk", 1024)), temperature_factor=float(get("temperature_factor", 1.0)),
+                               snap_px=get("snap_px"))
     features = get("features") or getattr(method, "lightglue", None)
     if features is None:
         raise ValueError(
