@@ -9,5 +9,5 @@ sigma_max: null  # keep sigma <= sigma_max px
 top_k: null  # then the top_k lowest sigmas
 cycle_px: 4.0  # forward-backward check: predicted back from the match, it lands within cycle_px of the query
 chunk: 1024  # queries per network matching call
-temperature_factor: 1.0  # the test-time softmax temperature as a factor of the network's (< 1: sharper)
+temperature_factor: 0.1  # the test-time softmax temperature as a factor of the network's (< 1: sharper); 1: training's
 snap_px: null  # null: the predicted points anywhere in image 1; px: each snapped to image 1's nearest keypoint within it

@@ -413,7 +413,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--top-k", type=int, default=None, help="caps_soft: then the k lowest sigmas")
     ap.add_argument("--cycle-px", type=float, default=4.0,
                     help="caps_soft: forward-backward check (px; 0: off)")
-    ap.add_argument("--temperature-factor", type=float, default=1.0,
+    ap.add_argument("--temperature-factor", type=float, default=0.1,
                     help="caps_soft: test-time softmax temperature as a factor of the network's")
     ap.add_argument("--snap-px", type=float, default=2.0,
                     help="caps_soft: a prediction is written as image 1's nearest keypoint within this (px)")

@@ -99,8 +99,9 @@ class CapsSoftMatcherConfig:
     cycle_px: float | None = 4.0  # forward-backward check: the match predicted back lands within cycle_px (px)
     chunk: int = 1024  # queries per network matching call (memory: chunk * fine map cells scores)
     # the softmax temperature at test time as a factor of the network's (< 1: sharper distributions, whose
-    # expectation leans less toward the fine window's centre; sigma is of the same distribution)
-    temperature_factor: float = 1.0
+    # expectation leans less toward the fine window's centre; sigma is of the same distribution). 0.1: train_long's
+    # checkpoint at step 1200 (T = 0.05) gave herz-jesus pose AUC@10 43.6 against 26.6 at 1 (step 400: 41.3, 11.7)
+    temperature_factor: float = 0.1
     # null: the predicted points as they are (anywhere in image 1); a px value: each snapped to image 1's nearest
     # keypoint within it (others dropped, each keypoint once by the lowest sigma): keypoint matches, as the export
     # writes them
@@ -183,7 +184,7 @@ class CapsSoftMatcher:
     needs_images = True
 
     def __init__(self, method, sigma_max: float | None = None, top_k: int | None = None,
-                 cycle_px: float | None = 4.0, chunk: int = 1024, temperature_factor: float = 1.0,
+                 cycle_px: float | None = 4.0, chunk: int = 1024, temperature_factor: float = 0.1,
                  snap_px: float | None = None, name: str = "caps_soft"):
         from capslight.features.soft_matching import check_soft_options
 
@@ -253,7 +254,7 @@ def build_matcher(cfg, method=None) -> Matcher:
                          max_distance=get("max_distance"))
     if name == "caps_soft":
         return CapsSoftMatcher(method, sigma_max=get("sigma_max"), top_k=get("top_k"), cycle_px=get("cycle_px", 4.0),
-                               chunk=int(get("chunk", 1024)), temperature_factor=float(get("temperature_factor", 1.0)),
+                               chunk=int(get("chunk", 1024)), temperature_factor=float(get("temperature_factor", 0.1)),
                                snap_px=get("snap_px"))
     features = get("features") or getattr(method, "lightglue", None)
     if features is None:

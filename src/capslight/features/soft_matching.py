@@ -11,6 +11,12 @@ the fine distribution's total variance (the trace of its covariance). Matches ar
   window at the query) and the match is kept when it lands within ``cycle_px`` of the query;
 * ``top_k``: then the ``top_k`` lowest sigmas.
 
+``temperature_factor`` scales the softmax temperature of both searches (the matcher's default 0.1; 1 is training's):
+a trained network's fine distribution is broad (step 400 of train_long: median sigma 15-18 px at 640 px), and its
+expectation leans toward the window's centre, the coarse peak; a sharper one keeps the expectation's sub-cell
+interpolation near the fine peak. The matcher's ``snap_px`` (:func:`snap_to_keypoints`) moves each prediction
+onto image 1's nearest keypoint instead, as the hloc export has to.
+
 A prediction outside image 1 (the backbone's padding extends the maps past the border) is dropped. All pixel
 quantities (``xy1``, ``sigma``, ``sigma_max``, ``cycle_px``) are in pixels of the *given* images, as keypoints are
 (with ``resize``, the network's pixels scaled back). Functional core: :func:`select_soft_matches` and
