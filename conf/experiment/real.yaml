@@ -6,8 +6,8 @@
 # meets real textures and lighting without forgetting the synthetic geometry; validation is on the corpus's held-out
 # scenes (pose-only: val/epipolar_px), the learning curve and the post-training table on the embedded splits (they
 # have depth). `make train-real` then scores the final weights on ../shared/data (make eval-real).
-# The alternatives (from scratch on the corpus alone, the corpus alone from the shipped weights) and their measured
-# results are in docs/results/real.md.
+# The alternatives (from scratch on the corpus alone, the corpus alone from the shipped weights) and what has been
+# measured of each: docs/results/real.md.
 defaults:
   - cpu_default
   - override /supervision: pose
