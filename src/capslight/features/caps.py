@@ -21,55 +21,9 @@ from capslight.features.frames import FRAME_DESCRIPTORS, match_best_frame
 from capslight.features.matching import Matches, mutual_nn_match
 from capslight.image import normalize, resize_longer_side, scale_points, to_tensor
 from capslight.keypoints import DETECTORS, detect_keypoints, grid_points
+from capslight.pretrained import load_checkpoint_net, read_checkpoint  # re-exported: the API reads them here
 
 __all__ = ["CAPS", "DenseMaps", "match_pair", "load_checkpoint_net", "read_checkpoint"]
-
-
-def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
-    """A capslight Lightning checkpoint as a dict, read with ``weights_only=True`` (no arbitrary pickles);
-    ``ValueError`` naming the file when it is missing or unreadable."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"checkpoint file not found: {path}")
-    try:
-        return torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as e:  # a corrupt file or a pickle that needs arbitrary classes
-        raise ValueError(f"cannot read checkpoint {path} with weights_only=True: {e}") from e
-
-
-def load_checkpoint_net(path: str | Path, map_location: str | torch.device = "cpu"):
-    """Rebuild the ``CAPSNet`` of a capslight Lightning checkpoint (:func:`read_checkpoint`).
-
-    The layout (docs/contracts.md): ``state_dict`` keys ``net.*`` and ``hyper_parameters["cfg"]["model"]``.
-    """
-    from capslight.models.caps_net import CAPSNet
-
-    path = Path(path)
-    ckpt = read_checkpoint(path, map_location)
-    from capslight.pretrained import FORMAT, load_pretrained
-
-    if isinstance(ckpt, dict) and ckpt.get("format") == FORMAT:  # a weights file, checked by its own reader
-        net, model_cfg, _ = load_pretrained(path)
-        return net, model_cfg
-    try:
-        model_cfg = ckpt["hyper_parameters"]["cfg"]["model"]
-        state = ckpt["state_dict"]
-    except (KeyError, TypeError):
-        raise ValueError(
-            f"{path}: not a capslight checkpoint (needs state_dict and hyper_parameters.cfg.model)") from None
-    net_state = {k[len("net."):]: v for k, v in state.items() if k.startswith("net.")}
-    if not net_state:
-        raise ValueError(f"{path}: state_dict has no 'net.*' keys")
-    # the backbone's init weights are irrelevant here (the state dict overwrites them) and may not be on disk
-    model_cfg = {**model_cfg, "backbone": {**model_cfg.get("backbone", {}), "weights": None}}
-    try:
-        net = CAPSNet.from_config(model_cfg)
-        net.load_state_dict(net_state)
-    except (RuntimeError, ValueError, KeyError, TypeError) as e:
-        # e.g. a state dict of another backbone or other feature dims than hyper_parameters.cfg.model says
-        raise ValueError(f"{path}: its weights do not fit the network its model config describes "
-                         f"(backbone {model_cfg.get('backbone', {}).get('name')!r}): {e}") from e
-    return net, model_cfg
 
 
 def _to_input(image: np.ndarray | torch.Tensor) -> tuple[torch.Tensor, np.ndarray | None]:

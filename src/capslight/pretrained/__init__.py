@@ -1,4 +1,5 @@
-"""The CAPS weights that ship with the package: what ``CAPS()`` uses when no checkpoint is given.
+"""Network weights on disk: training checkpoints (:func:`load_checkpoint_net`) and the CAPS weights that ship with
+the package, what ``CAPS()`` uses when no checkpoint is given (:func:`load_pretrained`).
 
 The file (``capslight/pretrained/caps.pt``) is weights-only: a plain dict that ``torch.load(weights_only=True)``
 reads without running any pickle::
@@ -23,8 +24,8 @@ from typing import Any
 
 import torch
 
-__all__ = ["DEFAULT_WEIGHTS", "FORMAT", "PretrainedWeightsError", "export_weights", "load_pretrained",
-           "read_weights", "state_digest"]
+__all__ = ["DEFAULT_WEIGHTS", "FORMAT", "PretrainedWeightsError", "export_weights", "load_checkpoint_net",
+           "load_pretrained", "read_checkpoint", "read_weights", "state_digest"]
 
 FORMAT = "capslight-weights"
 VERSION = 1
@@ -45,14 +46,57 @@ def state_digest(state: dict[str, torch.Tensor]) -> str:
     return h.hexdigest()
 
 
+def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
+    """A capslight Lightning checkpoint as a dict, read with ``weights_only=True`` (no arbitrary pickles);
+    ``ValueError`` naming the file when it is missing or unreadable."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"checkpoint file not found: {path}")
+    try:
+        return torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as e:  # a corrupt file or a pickle that needs arbitrary classes
+        raise ValueError(f"cannot read checkpoint {path} with weights_only=True: {e}") from e
+
+
+def load_checkpoint_net(path: str | Path, map_location: str | torch.device = "cpu"):
+    """Rebuild the ``CAPSNet`` of a capslight Lightning checkpoint (:func:`read_checkpoint`).
+
+    The layout (docs/contracts.md): ``state_dict`` keys ``net.*`` and ``hyper_parameters["cfg"]["model"]``.
+    """
+    from capslight.models.caps_net import CAPSNet
+
+    path = Path(path)
+    ckpt = read_checkpoint(path, map_location)
+    if isinstance(ckpt, dict) and ckpt.get("format") == FORMAT:  # a weights file, checked by its own reader
+        net, model_cfg, _ = load_pretrained(path)
+        return net, model_cfg
+    try:
+        model_cfg = ckpt["hyper_parameters"]["cfg"]["model"]
+        state = ckpt["state_dict"]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"{path}: not a capslight checkpoint (needs state_dict and hyper_parameters.cfg.model)") from None
+    net_state = {k[len("net."):]: v for k, v in state.items() if k.startswith("net.")}
+    if not net_state:
+        raise ValueError(f"{path}: state_dict has no 'net.*' keys")
+    # the backbone's init weights are irrelevant here (the state dict overwrites them) and may not be on disk
+    model_cfg = {**model_cfg, "backbone": {**model_cfg.get("backbone", {}), "weights": None}}
+    try:
+        net = CAPSNet.from_config(model_cfg)
+        net.load_state_dict(net_state)
+    except (RuntimeError, ValueError, KeyError, TypeError) as e:
+        # e.g. a state dict of another backbone or other feature dims than hyper_parameters.cfg.model says
+        raise ValueError(f"{path}: its weights do not fit the network its model config describes "
+                         f"(backbone {model_cfg.get('backbone', {}).get('name')!r}): {e}") from e
+    return net, model_cfg
+
+
 def export_weights(ckpt: str | Path, out: str | Path, provenance: dict[str, Any] | None = None) -> Path:
     """A capslight training checkpoint -> a weights-only float16 file at ``out`` (atomic write); returns ``out``.
 
     The checkpoint's model (``net.*``: the EMA when the run kept one) and its model config are kept; the optimizer,
     the trained (non-EMA) weights and everything else are dropped.
     """
-    from capslight.features.caps import load_checkpoint_net
-
     net, model_cfg = load_checkpoint_net(ckpt)
     state = {k: (v.detach().to(torch.float16) if v.is_floating_point() else v.detach()).cpu().clone()
              for k, v in net.state_dict().items()}
