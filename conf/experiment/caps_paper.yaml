@@ -1,10 +1,9 @@
 # @package _global_
-# The paper's settings, run the authors' way: ResNet-50 with ImageNet weights, 500 queries, batch 6, MegaDepth
-# shards, GPU, and every switch toward the authors' implementation at its reference value (conf/fidelity/all.yaml,
-# the list capslight.config.REFERENCE_SWITCHES; docs/reference-differences.md has each one and the side-by-side
-# check). One difference is kept on purpose: capslight's pixel convention (pixel centres at integers,
-# align_corners=False, border padding for the query descriptors) instead of the authors' align_corners=True and
-# (w-1)/2 normalisation, an offset of up to half a feature cell (7.5 px at the borders of the coarse map).
+# The paper's settings, run the authors' way: ResNet-50 with their ImageNet weights (V1), 500 queries, batch 6,
+# MegaDepth shards, GPU in fp32, and every switch toward the authors' implementation at its reference value: issue
+# 9's (conf/fidelity/all.yaml, capslight.config.REFERENCE_SWITCHES) and those found since
+# (capslight.config.PAPER_SWITCHES: their pixel convention, one-pass variance, V1 weights, fp32, no channels_last).
+# docs/reference-differences.md has each one, the side-by-side check and what stays different (the data pipeline).
 defaults:
   - /fidelity: all  # before the overrides (Hydra wants those last)
   - override /model/backbone: resnet50
@@ -13,11 +12,14 @@ defaults:
 experiment_name: caps_paper
 model:
   backbone:
-    weights: imagenet
+    weights: imagenet_v1  # torchvision 0.2.2's pretrained=True (the authors'); "imagenet" would be V2
   matching:
     similarity: correlation
     window_frac: 0.125
     window_center: argmax  # the authors' use_nn: the fine window at the coarse nearest neighbour
+    variance: one_pass  # their E[u^2] - E[u]^2: in fp32 the std of a sharp match is rounding noise, as theirs
+  pixel_convention: reference  # align_corners=True, (w-1)/2 normalisation, zero padding, decoder up-sampling
+  channels_last: false
 supervision:
   terms:
     epipolar: 1.0
@@ -25,6 +27,7 @@ supervision:
   reweight: true
   coarse_weight: 1.0
   fine_weight: 1.0
+  norm_guard: reference  # their clamp of the epipolar line's normal and plain cycle norm
 data:
   batch_size: 6
   num_queries: 500
@@ -32,3 +35,5 @@ optim:
   lr: 1.0e-4
   lr_step: 80000
   lr_gamma: 0.5
+trainer:
+  precision: 32-true  # the authors trained in fp32 (trainer/gpu.yaml's auto would pick bf16-mixed)

@@ -26,8 +26,9 @@ BACKBONES = ("resnet18", "resnet34", "resnet50")
 @dataclass
 class BackboneConfig:
     name: str = "resnet18"  # resnet18 | resnet34 | resnet50 (torchvision), truncated after layer3
-    # null: random init (default, and every test); "imagenet": torchvision's weights API (needs the weights cached
-    # or a network); any other string: a local state-dict file of a torchvision ResNet.
+    # null: random init (default, and every test); "imagenet" (torchvision's DEFAULT: IMAGENET1K_V2 for ResNet-50),
+    # "imagenet_v1" (the authors': torchvision <= 0.12's pretrained=True), "imagenet_v2": torchvision's weights API
+    # (needs the weights cached or a network); any other string: a local state-dict file of a torchvision ResNet.
     weights: str | None = None
     coarse_dim: int = 128
     fine_dim: int = 128
@@ -55,6 +56,9 @@ class MatchingConfig:
     # on the query | capslight: from the coarse expectation, window at the coarse backward argmax
     cycle: str = "reference"
     window: str = "grid"  # grid: n x n cells (n even) | reference: int(f h) x int(f w) bilinear samples, zero padding
+    # std_mode=reference's per-axis variance: two_pass (sum p (u - E u)^2) | one_pass (the authors' E[u^2] - E[u]^2,
+    # which rounds to noise or the 1e-10 clamp in float32 for a sharp match; issue 36)
+    variance: str = "two_pass"
 
 
 @dataclass
@@ -82,6 +86,10 @@ class ModelConfig:
     # standardised over its own pixels first: invariant to a global gain and offset per channel, e.g. exposure;
     # issue 10 lever). In the network, so training and extraction agree; travels with the checkpoint.
     input_norm: str = "imagenet"
+    # capslight (pixel centres at integers, align_corners=False, w/2 normalisation, border padding of the sampled
+    # descriptors) | reference (the authors': align_corners=True, (w-1)/2 normalisation, zero padding); both set
+    # the decoder's up-sampling too (capslight.geometry). Travels with the checkpoint.
+    pixel_convention: str = "capslight"
 
 
 @dataclass
@@ -128,12 +136,15 @@ class SupervisionConfig:
     weight_norm: str = "batch"
     std_floor: float = 1e-3  # sigma clamped at this before 1/sigma (the authors: 1e-10)
     scale_by_image_side: bool = False  # divide every pixel term by the longer image side (the authors)
+    # smooth: sqrt(. + 1e-12) in the epipolar line's normal and the cycle distance | reference: the authors' line /
+    # max(|normal|, 1e-8) and plain cycle norm (issue 36: 2e-10 of the loss in float64)
+    norm_guard: str = "smooth"
 
 
 # Every switch toward the authors' implementation (issue 9; the table of docs/reference-differences.md): the
 # issue's item -> {config key: the authors' value}. experiment=caps_paper sets all of them (conf/fidelity/all.yaml),
 # +fidelity=<item> one item (the sweep conf/experiment/fidelity.yaml); tests/test_fidelity.py checks all three and
-# the doc against this list. Item 2 (the pixel convention) is a convention, kept; item 12 needs no switch.
+# the doc against this list. Item 2 (the pixel convention) is in PAPER_SWITCHES below; item 12 needs no switch.
 REFERENCE_SWITCHES: dict[str, dict[str, Any]] = {
     "matching": {"model.matching.normalize": False, "model.matching.temperature": 1.0},  # 1
     "std_mode": {"model.matching.std_mode": "reference"},  # 3
@@ -156,11 +167,24 @@ REFERENCE_SWITCHES: dict[str, dict[str, Any]] = {
 # baseline (conf/sweep_baseline/a19512b.yaml, used by experiment=fidelity and experiment=levers) keeps their
 # capslight values, CAPSLIGHT_VALUES, so that the measured tables reproduce.
 DEFAULT_IS_REFERENCE: tuple[str, ...] = ("cycle_path", "weight_norm", "pair_batchnorm", "query_pruning")
+
 CAPSLIGHT_VALUES: dict[str, Any] = {
     "model.matching.cycle": "capslight",
     "supervision.weight_norm": "pair",
     "model.pair_batchnorm": "joint",
     "data.query_pruning": "exact",
+}
+
+# The differences found after issue 9's sweep (issue 36; docs/reference-differences.md): the key -> the authors' value.
+# experiment=caps_paper sets each of them itself; conf/fidelity/all.yaml and the sweep (experiment=fidelity) do not,
+# so that the sweep's measured table reproduces. The defaults stay capslight's.
+PAPER_SWITCHES: dict[str, Any] = {
+    "model.pixel_convention": "reference",  # issue 9's item 2
+    "model.matching.variance": "one_pass",
+    "model.backbone.weights": "imagenet_v1",
+    "model.channels_last": False,  # the authors' NCHW: their convolutions' summation order, and faster in fp32 on a CPU
+    "trainer.precision": "32-true",
+    "supervision.norm_guard": "reference",
 }
 
 
@@ -402,6 +426,13 @@ def validate(cfg: DictConfig | TrainConfig) -> None:
     elif c.model.coarse_stride != 16 and cfg_get(c.supervision.terms, "triplet") is not None:
         # losses/terms.py samples the triplet term's coarse map at the fixed stride 16
         errors.append(f"model.coarse_stride={c.model.coarse_stride}: the triplet term supports only stride 16")
+    if c.model.pixel_convention not in ("capslight", "reference"):
+        errors.append(f"model.pixel_convention={c.model.pixel_convention!r} is not one of capslight|reference")
+    if c.model.matching.variance not in ("two_pass", "one_pass"):
+        errors.append(f"model.matching.variance={c.model.matching.variance!r} is not one of two_pass|one_pass")
+    elif c.model.matching.variance == "one_pass" and c.model.matching.std_mode != "reference":
+        errors.append("model.matching.variance=one_pass is the authors' form of std_mode=reference; "
+                      f"model.matching.std_mode={c.model.matching.std_mode!r}")
     if c.model.input_norm not in ("imagenet", "instance"):
         errors.append(f"model.input_norm={c.model.input_norm!r} is not one of imagenet|instance")
     if c.model.coarse_source not in ("layer3", "decoder"):
@@ -567,7 +598,8 @@ def _reference_switch_errors(c: Any) -> list[str]:
                "model.test_fine_search": (c.model.test_fine_search, ("window", "full")),
                "supervision.masks": (c.supervision.masks, ("capslight", "reference")),
                "supervision.cycle_weights": (c.supervision.cycle_weights, ("epipolar", "reference")),
-               "supervision.weight_norm": (c.supervision.weight_norm, ("pair", "batch"))}
+               "supervision.weight_norm": (c.supervision.weight_norm, ("pair", "batch")),
+               "supervision.norm_guard": (c.supervision.norm_guard, ("smooth", "reference"))}
     for key, (value, allowed) in choices.items():
         if value not in allowed:
             errors.append(f"{key}={value!r} is not one of {'|'.join(allowed)}")
@@ -592,5 +624,5 @@ __all__ = [
     "DataConfig", "ColorJitterConfig", "OptimConfig", "CurriculumConfig", "TrainerConfig", "LoggerConfig",
     "CallbacksConfig", "PathsConfig",
     "EvalAfterTrainConfig", "TrainConfig", "cfg_get", "register_configs", "validate", "MISSING", "TERM_NAMES",
-    "conf_search_path", "LOGGER_SETS", "max_time_seconds",
+    "conf_search_path", "LOGGER_SETS", "max_time_seconds", "PAPER_SWITCHES",
 ]

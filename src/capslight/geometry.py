@@ -12,6 +12,12 @@ Conventions (tested in ``tests/test_geometry.py``):
   :func:`pixel_to_normalized`: with ``align_corners=False`` the normalised range [-1, 1] spans the *edges* of the
   image, so the same normalised grid addresses the same physical point in the image and in every feature map whose
   size is the image size divided by its stride. This is why one convention serves all levels.
+* The authors' convention (``model.pixel_convention=reference``, the ``align_corners=True`` argument of the
+  functions below) keeps pixel centres at integers but normalises by ``(W - 1) / 2``: ``u = 2 x / (W - 1) - 1``,
+  so ``u = -1`` and ``u = 1`` are the centres of the first and last pixel *and* of the first and last cell of every
+  feature map (``grid_sample(..., align_corners=True)``). Cell ``j`` of a map of ``w`` cells over ``W`` pixels is
+  then centred on pixel ``j (W - 1) / (w - 1)``, not ``s j + (s - 1) / 2``: the levels disagree by up to half a
+  cell at the borders, and points outside the cell centres' hull are sampled with zero padding.
 * ``K`` maps camera coordinates to pixels in this convention; ``T_0to1`` maps camera-0 coordinates to camera-1
   coordinates (``X1 = R X0 + t``); ``F`` maps a point of image 0 to its epipolar line in image 1
   (``x1^T F x0 = 0``).
@@ -51,40 +57,69 @@ __all__ = [
 _Pose = TypeVar("_Pose", torch.Tensor, np.ndarray)
 
 
-def pixel_to_normalized(xy: torch.Tensor, size_hw: tuple[int, int]) -> torch.Tensor:
-    """Pixel coordinates ``(..., 2)`` to ``grid_sample`` coordinates for ``align_corners=False``.
+def pixel_to_normalized(xy: torch.Tensor, size_hw: tuple[int, int],
+                        align_corners: bool = ALIGN_CORNERS) -> torch.Tensor:
+    """Pixel coordinates ``(..., 2)`` to ``grid_sample`` coordinates of the same ``align_corners``.
 
-    ``u = (2 x + 1) / W - 1``: pixel centre 0 maps to ``-1 + 1/W`` and the left image edge (x = -0.5) to -1.
+    ``align_corners=False`` (capslight): ``u = (2 x + 1) / W - 1``: pixel centre 0 maps to ``-1 + 1/W`` and the left
+    image edge (x = -0.5) to -1. ``True`` (the authors'): ``u = (x - c) / c`` with ``c = (W - 1) / 2``: pixel centre 0
+    maps to -1 and pixel centre ``W - 1`` to 1 (their ``CAPSNet.normalize``, in its order of operations).
     """
     h, w = size_hw
+    if align_corners:
+        c = xy.new_tensor([(w - 1) / 2.0, (h - 1) / 2.0])
+        return (xy - c) / c
     scale = xy.new_tensor([2.0 / w, 2.0 / h])
     return (xy + 0.5) * scale - 1.0
 
 
-def normalized_to_pixel(uv: torch.Tensor, size_hw: tuple[int, int]) -> torch.Tensor:
-    """Inverse of :func:`pixel_to_normalized`."""
+def normalized_to_pixel(uv: torch.Tensor, size_hw: tuple[int, int],
+                        align_corners: bool = ALIGN_CORNERS) -> torch.Tensor:
+    """Inverse of :func:`pixel_to_normalized` (``True``: ``x = u c + c``, the authors' ``denormalize``)."""
     h, w = size_hw
+    if align_corners:
+        c = uv.new_tensor([(w - 1) / 2.0, (h - 1) / 2.0])
+        return uv * c + c
     scale = uv.new_tensor([w / 2.0, h / 2.0])
     return (uv + 1.0) * scale - 0.5
 
 
-def image_to_feature(xy: torch.Tensor, stride: int) -> torch.Tensor:
-    """Image pixel coordinates to feature-map cell coordinates of a map with the given stride."""
+def _cells_per_pixel(stride: int, map_hw: tuple[int, int] | None, like: torch.Tensor) -> torch.Tensor:
+    # align_corners=True: cell j of w cells sits at pixel j (W - 1) / (w - 1), W = w * stride (a 1-cell side: at 0)
+    if map_hw is None:
+        raise ValueError("align_corners=True needs map_hw: a cell's pixel depends on the map's size")
+    h, w = map_hw
+    return like.new_tensor([(w - 1) / max(w * stride - 1, 1), (h - 1) / max(h * stride - 1, 1)])
+
+
+def image_to_feature(xy: torch.Tensor, stride: int, align_corners: bool = ALIGN_CORNERS,
+                     map_hw: tuple[int, int] | None = None) -> torch.Tensor:
+    """Image pixel coordinates to feature-map cell coordinates of a map with the given stride (``align_corners=True``:
+    of the ``map_hw`` map over ``map_hw * stride`` pixels)."""
+    if align_corners:
+        return xy * _cells_per_pixel(stride, map_hw, xy)
     return (xy - (stride - 1) / 2.0) / stride
 
 
-def feature_to_image(uv: torch.Tensor, stride: int) -> torch.Tensor:
+def feature_to_image(uv: torch.Tensor, stride: int, align_corners: bool = ALIGN_CORNERS,
+                     map_hw: tuple[int, int] | None = None) -> torch.Tensor:
     """Feature-map cell coordinates to image pixel coordinates (inverse of :func:`image_to_feature`)."""
+    if align_corners:
+        k = _cells_per_pixel(stride, map_hw, uv)
+        return uv / torch.where(k > 0, k, torch.ones_like(k))
     return uv * stride + (stride - 1) / 2.0
 
 
-def sample_at_pixels(fmap: torch.Tensor, xy: torch.Tensor, image_hw: tuple[int, int]) -> torch.Tensor:
+def sample_at_pixels(fmap: torch.Tensor, xy: torch.Tensor, image_hw: tuple[int, int],
+                     align_corners: bool = ALIGN_CORNERS, padding_mode: str = "border") -> torch.Tensor:
     """Bilinearly sample a feature map at image pixel coordinates.
 
     Args:
         fmap: ``(B, C, h, w)`` feature map covering an image of size ``image_hw`` (``h = H / stride``).
         xy: ``(B, N, 2)`` pixel coordinates in the image.
         image_hw: ``(H, W)`` of the image that ``xy`` refers to.
+        align_corners, padding_mode: the pixel convention (module docstring): capslight's ``False`` with
+            ``border`` padding, the authors' ``True`` with ``zeros``.
 
     Returns:
         ``(B, N, C)`` features. At a cell centre this is exactly the map value there.
@@ -95,8 +130,10 @@ def sample_at_pixels(fmap: torch.Tensor, xy: torch.Tensor, image_hw: tuple[int, 
         )
     if fmap.shape[0] != xy.shape[0]:
         raise ValueError(f"batch sizes differ: fmap has {fmap.shape[0]}, xy has {xy.shape[0]}")
-    grid = pixel_to_normalized(xy, image_hw).to(fmap.dtype).unsqueeze(2)  # (B, N, 1, 2)
-    out = F_nn.grid_sample(fmap, grid, mode="bilinear", padding_mode="border", align_corners=ALIGN_CORNERS)
+    # in the wider of the two dtypes: float32 queries on a float64 map are normalised in float64
+    xy = xy.to(torch.promote_types(xy.dtype, fmap.dtype))
+    grid = pixel_to_normalized(xy, image_hw, align_corners).to(fmap.dtype).unsqueeze(2)  # (B, N, 1, 2)
+    out = F_nn.grid_sample(fmap, grid, mode="bilinear", padding_mode=padding_mode, align_corners=align_corners)
     return out.squeeze(3).transpose(1, 2)
 
 
@@ -273,8 +310,18 @@ def epipolar_lines(Fm: torch.Tensor, x0: torch.Tensor) -> torch.Tensor:
     return convert_points_to_homogeneous(x0) @ Fm.transpose(-1, -2)
 
 
-def point_line_distance(x1: torch.Tensor, lines: torch.Tensor, eps: float = 1e-12) -> torch.Tensor:
-    """Unsigned distance ``(B, N)`` in pixels of points ``x1 (B, N, 2)`` to lines ``(B, N, 3)`` (a x + b y + c = 0)."""
+def point_line_distance(x1: torch.Tensor, lines: torch.Tensor, eps: float = 1e-12,
+                        guard: str = "smooth") -> torch.Tensor:
+    """Unsigned distance ``(B, N)`` in pixels of points ``x1 (B, N, 2)`` to lines ``(B, N, 3)`` (a x + b y + c = 0).
+
+    ``guard``: ``smooth`` divides by ``sqrt(a^2 + b^2 + eps)``; ``reference`` (the authors') divides the line by
+    ``max(sqrt(a^2 + b^2), 1e-8)`` first. Both keep a degenerate line (a = b = 0) finite.
+    """
+    if guard == "reference":
+        unit = lines / torch.linalg.vector_norm(lines[..., :2], dim=-1, keepdim=True).clamp_min(1e-8)
+        return (unit[..., 0] * x1[..., 0] + unit[..., 1] * x1[..., 1] + unit[..., 2]).abs()
+    if guard != "smooth":
+        raise ValueError(f"guard={guard!r} is not one of smooth|reference")
     num = (lines[..., 0] * x1[..., 0] + lines[..., 1] * x1[..., 1] + lines[..., 2]).abs()
     # eps inside the sqrt keeps the gradient finite for a degenerate line (a = b = 0).
     return num / torch.sqrt(lines[..., 0] ** 2 + lines[..., 1] ** 2 + eps)

@@ -89,7 +89,7 @@ class CAPSLoss(nn.Module):
                  triplet_neg_radius_px: float = 16.0, triplet_num_neg: int = 1, masks: str = "capslight",
                  fine_mask_frac: float = 0.125, cycle_max_px: float | None = None, cycle_weights: str = "epipolar",
                  weight_norm: str = "batch", std_floor: float = STD_FLOOR, scale_by_image_side: bool = False,
-                 drop_terms: Iterable[str] = ()):
+                 norm_guard: str = "smooth", drop_terms: Iterable[str] = ()):
         super().__init__()
         self.terms = term_weights(DEFAULT_TERMS if terms is None else terms, drop_terms)
         for k, v in {"coarse_weight": coarse_weight, "fine_weight": fine_weight}.items():
@@ -107,7 +107,8 @@ class CAPSLoss(nn.Module):
         self.switches = LossSwitches(
             masks=masks, fine_mask_frac=float(fine_mask_frac),
             cycle_max_px=None if cycle_max_px is None else float(cycle_max_px), cycle_weights=cycle_weights,
-            weight_norm=weight_norm, std_floor=float(std_floor), scale_by_image_side=bool(scale_by_image_side))
+            weight_norm=weight_norm, std_floor=float(std_floor), scale_by_image_side=bool(scale_by_image_side),
+            norm_guard=norm_guard)
 
     @classmethod
     def from_config(cls, cfg: Any, drop_terms: Iterable[str] = ()) -> CAPSLoss:

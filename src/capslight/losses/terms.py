@@ -36,9 +36,10 @@ fine            ``d_f < 0.5 S`` and                     ``d_f < 0.025 S``
 term with the epipolar term's mask.) The GT terms keep capslight's masks (the authors have none). Also:
 ``cycle_max_px`` (cycle distances at or above it count 0), ``cycle_weights = reference`` (``1 / (sigma
 sigma_cycle)``, where sigma_cycle is the backward match's std), ``weight_norm = batch`` (the ``1 / sigma`` weights
-normalised over the whole batch), ``std_floor`` and ``scale_by_image_side`` (every pixel term divided by the longer
-image side). One cycle weight serves both levels (``supervision.terms.cycle``), as in the authors' code, whose
-``w_cycle_fine`` option is read nowhere.
+normalised over the whole batch), ``std_floor``, ``scale_by_image_side`` (every pixel term divided by the longer
+image side) and ``norm_guard = reference`` (the epipolar line divided by ``max(|normal|, 1e-8)`` and the plain
+cycle norm, instead of ``sqrt(. + 1e-12)`` in both). One cycle weight serves both levels
+(``supervision.terms.cycle``), as in the authors' code, whose ``w_cycle_fine`` option is read nowhere.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ from typing import Any
 import torch
 
 from capslight.losses.common import STD_FLOOR, WEIGHT_NORMS, finite_rows, safe_norm, sanitize
-from capslight.losses.epipolar import epipolar_distance, pose_level_terms
+from capslight.losses.epipolar import NORM_GUARDS, epipolar_distance, pose_level_terms
 from capslight.losses.gt_l2 import gt_l2_level_term
 from capslight.losses.triplet import triplet_level_term
 from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE
@@ -79,9 +80,11 @@ class LossSwitches:
     weight_norm: str = "pair"  # pair | batch (capslight.losses.common.weighted_mean)
     std_floor: float = STD_FLOOR  # sigma is clamped at this before 1 / sigma
     scale_by_image_side: bool = False  # every pixel term divided by the longer image side
+    norm_guard: str = "smooth"  # smooth: sqrt(. + 1e-12) in both norms | reference: the authors' forms
 
     def __post_init__(self) -> None:
-        for key, allowed in (("masks", MASKS), ("cycle_weights", CYCLE_WEIGHTS), ("weight_norm", WEIGHT_NORMS)):
+        for key, allowed in (("masks", MASKS), ("cycle_weights", CYCLE_WEIGHTS), ("weight_norm", WEIGHT_NORMS),
+                             ("norm_guard", NORM_GUARDS)):
             if getattr(self, key) not in allowed:
                 raise ValueError(f"supervision.{key}={getattr(self, key)!r} is not one of {'|'.join(allowed)}")
         if not 0 < self.fine_mask_frac <= 1:
@@ -178,7 +181,8 @@ class LossContext:
         for lvl in self.levels:
             xy = self.outputs[f"xy1_{LEVEL_SUFFIX[lvl]}"]
             ok = self.qmask & finite_rows(xy)
-            dist[lvl] = (epipolar_distance(sanitize(xy.detach(), ok), self.F, self.query0), ok)
+            dist[lvl] = (epipolar_distance(sanitize(xy.detach(), ok), self.F, self.query0, self.switches.norm_guard),
+                         ok)
         out = {}
         for lvl, (d, ok) in dist.items():
             epi = ok & (d < REF_EPIPOLAR_FRAC * short)
@@ -194,7 +198,8 @@ class LossContext:
             return self.reference_masks["fine"][0]
         if not self.use_cmask:
             return self.qmask
-        d_c = epipolar_distance(sanitize(self.center.detach(), self.c_ok), self.F, self.query0)
+        d_c = epipolar_distance(sanitize(self.center.detach(), self.c_ok), self.F, self.query0,
+                                self.switches.norm_guard)
         return self.qmask & self.c_ok & (d_c <= self.coarse_mask_px)
 
     @cached_property
@@ -225,7 +230,7 @@ class LossContext:
             self._pose[level] = pose_level_terms(
                 o[f"xy1_{s}"], o[f"std1_{s}"], o.get(f"xy0_{s}_cycle"), self.query0, self.F, mask, self.reweight,
                 cycle_mask=cycle_mask, cycle_std=cycle_std, cycle_max_px=sw.cycle_max_px,
-                weight_norm=sw.weight_norm, std_floor=sw.std_floor, population=self.qmask)
+                weight_norm=sw.weight_norm, std_floor=sw.std_floor, population=self.qmask, norm_guard=sw.norm_guard)
         return self._pose[level]
 
 

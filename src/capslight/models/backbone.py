@@ -9,9 +9,12 @@ Two decoders (``model.decoder``):
   convolutions at the lower resolution.
 * ``reference`` (the authors' ResUNet): every convolution has a bias and is followed by BatchNorm + ELU, heads
   included; each decoder stage up-samples x2 *first* and then applies its 3x3 convolution at the higher resolution;
-  fixed decoder widths 512 (stride 8) and 256 (stride 4); skip features come first in each concatenation. The
-  up-sampling keeps capslight's ``align_corners=False`` (the pixel convention; the authors use ``True``). For
+  fixed decoder widths 512 (stride 8) and 256 (stride 4); skip features come first in each concatenation. For
   ResNet-50 the widths are the same as ``light``'s; for ResNet-18/34 they are wider.
+
+Either decoder up-samples bilinearly with the ``align_corners`` of the pixel convention (``model.pixel_convention``,
+:mod:`capslight.geometry`): ``False`` keeps "a cell is a pixel area" across strides; the authors' ``True`` puts the
+first and last cells of both maps on each other, so the fine map's content moves by up to half a coarse cell.
 
 **Coarse stride** (``model.coarse_stride``): 16 (the paper: ``layer3``'s output) or 8, for small training images
 (a 240x320 image has a 15x20 coarse map at 16, 30x40 at 8): ``layer3`` then keeps ``layer2``'s resolution, its
@@ -48,7 +51,7 @@ import torchvision
 from torch import nn
 
 __all__ = ["ResUNet", "COARSE_STRIDE", "COARSE_STRIDES", "COARSE_SOURCES", "FINE_STRIDE", "DECODERS", "covered_hw",
-           "dilate_layer", "load_resnet_weights"]
+           "dilate_layer", "load_resnet_weights", "IMAGENET_WEIGHTS"]
 
 COARSE_STRIDE = 16  # the default (the paper's)
 COARSE_STRIDES = (16, 8)
@@ -95,8 +98,15 @@ class _ConvBNELU(nn.Sequential):
         super().__init__(nn.Conv2d(cin, cout, k, padding=k // 2, bias=True), nn.BatchNorm2d(cout), nn.ELU(True))
 
 
+# model.backbone.weights -> torchvision's weights enum member: "imagenet" is torchvision's DEFAULT (IMAGENET1K_V2 for
+# ResNet-50, V1 for ResNet-18/34, which have no V2); "imagenet_v1" is what torchvision <= 0.12's pretrained=True
+# gave, so what the authors trained from.
+IMAGENET_WEIGHTS = {"imagenet": "DEFAULT", "imagenet_v1": "IMAGENET1K_V1", "imagenet_v2": "IMAGENET1K_V2"}
+
+
 def load_resnet_weights(resnet: nn.Module, name: str, weights: str | None) -> None:
-    """Fill a torchvision ResNet from ``weights``: None (random init), "imagenet" or a state-dict file.
+    """Fill a torchvision ResNet from ``weights``: None (random init), one of :data:`IMAGENET_WEIGHTS` or a
+    state-dict file.
 
     Raises:
         RuntimeError: ImageNet weights cannot be obtained (offline and not cached); the message says how
@@ -105,8 +115,13 @@ def load_resnet_weights(resnet: nn.Module, name: str, weights: str | None) -> No
     """
     if weights is None:
         return
-    if weights.lower() == "imagenet":
-        enum = torchvision.models.get_model_weights(name).DEFAULT
+    if weights.lower() in IMAGENET_WEIGHTS:
+        members = torchvision.models.get_model_weights(name)
+        member = IMAGENET_WEIGHTS[weights.lower()]
+        if member != "DEFAULT" and member not in members.__members__:
+            raise ValueError(f"model.backbone.weights={weights!r}: torchvision has no {member} weights for {name} "
+                             f"(it has {', '.join(members.__members__)})")
+        enum = members[member] if member != "DEFAULT" else members.DEFAULT
         try:
             state = enum.get_state_dict(progress=False, check_hash=True)
         except Exception as exc:  # URLError, HTTPError, OSError, hash mismatch: all mean "no weights here"
@@ -154,11 +169,12 @@ class ResUNet(nn.Module):
         decoder: ``light`` | ``reference`` (see the module docstring).
         coarse_stride: 16 | 8 (``layer3`` dilated, see the module docstring).
         coarse_source: ``layer3`` | ``decoder`` (stride 8 only: the decoder's stride-8 map, ``layer3`` not dilated).
+        align_corners: of the decoder's up-sampling (the pixel convention, module docstring).
     """
 
     def __init__(self, name: str = "resnet18", weights: str | None = None, coarse_dim: int = 128,
                  fine_dim: int = 128, with_coarse: bool = True, channels_last: bool = False, decoder: str = "light",
-                 coarse_stride: int = COARSE_STRIDE, coarse_source: str = "layer3"):
+                 coarse_stride: int = COARSE_STRIDE, coarse_source: str = "layer3", align_corners: bool = False):
         super().__init__()
         if coarse_stride not in COARSE_STRIDES:
             raise ValueError(f"model.coarse_stride={coarse_stride} is not one of {COARSE_STRIDES}")
@@ -204,15 +220,14 @@ class ResUNet(nn.Module):
         self.coarse_dim = coarse_dim if with_coarse else 0
         self.fine_dim = fine_dim
         self.channels_last = channels_last
+        self.align_corners = bool(align_corners)
         if channels_last:
             self.to(memory_format=torch.channels_last)
 
-    @staticmethod
-    def _up(x: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
-        # align_corners=False keeps the "cell = pixel area" convention across strides.
+    def _up(self, x: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
         if x.shape[-2:] == like.shape[-2:]:  # layer3 at stride 8 (coarse_stride 8): nothing to up-sample
             return x
-        return F.interpolate(x, size=like.shape[-2:], mode="bilinear", align_corners=False)
+        return F.interpolate(x, size=like.shape[-2:], mode="bilinear", align_corners=self.align_corners)
 
     def forward(self, image: torch.Tensor) -> dict[str, torch.Tensor]:
         """``image (B, 3, H, W)`` -> ``{"coarse": (B, Cc, hc, wc), "fine": (B, Cf, h4, w4)}``.

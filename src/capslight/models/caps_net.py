@@ -42,9 +42,14 @@ from capslight.geometry import check_points_inside, sample_at_pixels
 from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE, ResUNet, covered_hw
 from capslight.models.matching import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResult
 
-__all__ = ["CAPSNet", "CYCLES", "INPUT_NORM", "PAIR_BATCHNORM", "TEST_FINE_SEARCH", "standardize_channels"]
+__all__ = ["CAPSNet", "CYCLES", "INPUT_NORM", "PAIR_BATCHNORM", "PIXEL_CONVENTIONS", "TEST_FINE_SEARCH",
+           "standardize_channels"]
 
 PAIR_BATCHNORM = ("joint", "separate")
+# capslight: align_corners=False, w/2 normalisation, border padding of the sampled descriptors | reference: the
+# authors' align_corners=True, (w-1)/2 normalisation, zero padding; both also set the decoder's up-sampling
+# (capslight.geometry states them).
+PIXEL_CONVENTIONS = ("capslight", "reference")
 TEST_FINE_SEARCH = ("window", "full")
 INPUT_NORM = ("imagenet", "instance")
 CYCLES = ("capslight", "reference")
@@ -95,6 +100,12 @@ class CAPSNet(nn.Module):
             test-time descriptor (:meth:`describe`); 1 is the paper's plain concatenation. Training does not use it.
         input_norm: ``imagenet`` (the paper: the backbone reads the ImageNet-normalised image as given) |
             ``instance`` (:func:`standardize_channels` first: invariant to a global gain and offset per channel).
+        pixel_convention: ``capslight`` | ``reference`` (:data:`PIXEL_CONVENTIONS`): how pixels map to cells of
+            every map, in sampling, matching, the reference std's units and the decoder's up-sampling.
+        variance: ``two_pass`` | ``one_pass`` (the authors' ``E[u^2] - E[u]^2``; with ``std_mode=reference``).
+
+    The network runs in the dtype of its parameters and input: float32 maps under bf16 autocast, float64 maps for a
+    float64 network (``.double()``), end to end.
     """
 
     def __init__(self, backbone: str = "resnet18", weights: str | None = None, coarse_dim: int = 128,
@@ -105,26 +116,32 @@ class CAPSNet(nn.Module):
                  std_mode: str = "total_px", cycle: str = "reference", window: str = "grid",
                  decoder: str = "light", pair_batchnorm: str = "separate", test_fine_search: str = "window",
                  coarse_stride: int = COARSE_STRIDE, coarse_source: str = "layer3",
-                 descriptor_coarse_weight: float = 1.0, input_norm: str = "imagenet"):
+                 descriptor_coarse_weight: float = 1.0, input_norm: str = "imagenet",
+                 pixel_convention: str = "capslight", variance: str = "two_pass"):
         super().__init__()
         # (the backbone checks its own arguments, coarse_stride included)
         for key, value, allowed in (("model.matching.window_center", window_center, ("argmax", "expectation")),
                                     ("model.matching.cycle", cycle, CYCLES),
                                     ("model.pair_batchnorm", pair_batchnorm, PAIR_BATCHNORM),
                                     ("model.test_fine_search", test_fine_search, TEST_FINE_SEARCH),
-                                    ("model.input_norm", input_norm, INPUT_NORM)):
+                                    ("model.input_norm", input_norm, INPUT_NORM),
+                                    ("model.pixel_convention", pixel_convention, PIXEL_CONVENTIONS)):
             if value not in allowed:
                 raise ValueError(f"{key}={value!r} is not one of {allowed}")
         if not 0 < window_frac <= 1:
             raise ValueError(f"model.matching.window_frac={window_frac} must be in (0, 1]")
         check_coarse_weight("model.descriptor_coarse_weight", descriptor_coarse_weight)
+        self.pixel_convention = pixel_convention
+        self.align_corners = pixel_convention == "reference"
+        self.padding_mode = "zeros" if self.align_corners else "border"
         self.net = ResUNet(backbone, weights, coarse_dim, fine_dim, with_coarse=coarse_to_fine,
                            channels_last=channels_last, decoder=decoder, coarse_stride=coarse_stride,
-                           coarse_source=coarse_source)
+                           coarse_source=coarse_source, align_corners=self.align_corners)
         self.coarse_stride = int(coarse_stride)
         self.strides = {"coarse": self.coarse_stride, "fine": FINE_STRIDE}  # pixels per cell of each level
         self.matcher = Matcher(similarity, temperature, window_impl, window_dense_max_elems, std_mode=std_mode,
-                               window=window, window_frac=window_frac)
+                               window=window, window_frac=window_frac, variance=variance,
+                               align_corners=self.align_corners)
         self.window_frac = float(window_frac)
         self.window_center = window_center
         self.coarse_to_fine = bool(coarse_to_fine)
@@ -156,7 +173,8 @@ class CAPSNet(nn.Module):
             test_fine_search=get(cfg, "test_fine_search"), coarse_stride=int(get(cfg, "coarse_stride")),
             coarse_source=get(cfg, "coarse_source"),
             descriptor_coarse_weight=float(get(cfg, "descriptor_coarse_weight")),
-            input_norm=get(cfg, "input_norm"),
+            input_norm=get(cfg, "input_norm"), pixel_convention=get(cfg, "pixel_convention"),
+            variance=get(m, "variance"),
         )
 
     @property
@@ -166,22 +184,24 @@ class CAPSNet(nn.Module):
 
     # ----------------------------------------------------------------------------------------------- features
     def features(self, image: torch.Tensor) -> dict[str, torch.Tensor]:
-        """``image (B, 3, H, W)`` -> float32 maps, unit-norm per location (raw with ``normalize=False``).
+        """``image (B, 3, H, W)`` -> float32 maps (float64 for a float64 network), unit-norm per location (raw with
+        ``normalize=False``).
 
         ``{"coarse": (B, Cc, H/s, W/s), "fine": (B, Cf, H/4, W/4)}`` (``s``: the coarse stride; sides rounded up
         when ``H, W`` are not multiples of 16, see :mod:`capslight.models.backbone`); no ``"coarse"`` without the
         coarse level.
         """
         maps = self.net(standardize_channels(image) if self.input_norm == "instance" else image)
+        # At least float32: under bf16 autocast the norm of 128 bf16 squares loses precision. float64 stays float64.
+        maps = {k: v if v.dtype == torch.float64 else v.float() for k, v in maps.items()}
         if not self.normalize:
-            return {k: v.float() for k, v in maps.items()}
-        # Normalise in float32: under bf16 autocast the norm of 128 bf16 squares loses precision.
-        return {k: F.normalize(v.float(), dim=1) for k, v in maps.items()}
+            return maps
+        return {k: F.normalize(v, dim=1) for k, v in maps.items()}
 
     def _sample(self, fmap: torch.Tensor, xy: torch.Tensor, level: str, unit: bool | None = None) -> torch.Tensor:
         """Descriptors ``(B, N, C)`` bilinearly sampled at pixel coords ``xy`` of the level's map, L2-normalised
         when ``unit`` (default: ``self.normalize``)."""
-        d = sample_at_pixels(fmap, xy, covered_hw(fmap, self.strides[level]))
+        d = sample_at_pixels(fmap, xy, covered_hw(fmap, self.strides[level]), self.align_corners, self.padding_mode)
         return F.normalize(d, dim=-1) if (self.normalize if unit is None else unit) else d
 
     def describe(self, feats: dict[str, torch.Tensor], xy: torch.Tensor, image_hw: tuple[int, int],

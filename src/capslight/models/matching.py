@@ -29,10 +29,17 @@ Two versions:
   samples spaced evenly over ``+-f`` normalised units around the centre (``f = window_frac``), not on the cell grid
   and free to leave the map, where zero padding gives them a zero descriptor (and so probability).
 
+Pixel convention (``align_corners``, :mod:`capslight.geometry`): capslight's cell centres ``s j + (s - 1) / 2``
+or the authors' ``j (W - 1) / (w - 1)``; it also sets the normalised units of ``std_mode="reference"`` (``2 / W``
+or ``2 / (W - 1)`` per pixel) and the reference window's extent and sampling.
+
 Numerics: the scores may come out of a bf16 matmul under autocast; the softmax, expectation and variance
 always run in (at least) float32 with autocast disabled, so that pixel coordinates up to thousands keep
-sub-pixel precision. The variance is computed on centred coordinates (whole map) or in two passes (window)
-to limit cancellation.
+sub-pixel precision; float64 inputs stay float64 throughout. The variance is computed on centred coordinates
+(whole map) or in two passes (window) to limit cancellation. ``variance="one_pass"`` (with ``std_mode="reference"``)
+is the authors' ``E[u^2] - E[u]^2`` per axis in normalised units instead: in float32 it cancels to rounding noise
+(about ``1e-7``, so a std of about ``3e-4``, or the ``1e-10`` clamp) for a sharply peaked match, and the ``1/sigma``
+weights of the loss follow that noise; the switch reproduces it (docs/reference-differences.md).
 """
 
 from __future__ import annotations
@@ -44,7 +51,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from capslight.geometry import ALIGN_CORNERS, feature_to_image, image_to_feature, pixel_to_normalized
+from capslight.geometry import (
+    ALIGN_CORNERS,
+    feature_to_image,
+    image_to_feature,
+    normalized_to_pixel,
+    pixel_to_normalized,
+)
 
 __all__ = [
     "SIMILARITIES",
@@ -53,9 +66,13 @@ __all__ = [
     "softmax_expectation",
     "cell_centers",
     "STD_MODES",
+    "VARIANCES",
     "WINDOW_MODES",
     "match_std",
+    "reference_std",
     "axis_variance",
+    "one_pass_axis_variance",
+    "reference_cell_grid",
     "window_size",
     "window_origin",
     "window_cells",
@@ -74,6 +91,7 @@ __all__ = [
 SIMILARITIES = ("correlation", "neg_distance")
 WINDOW_IMPLS = ("auto", "dense", "lowmem")
 STD_MODES = ("total_px", "reference")
+VARIANCES = ("two_pass", "one_pass")  # how std_mode=reference gets its per-axis variance (module docstring)
 WINDOW_MODES = ("grid", "reference")
 # ``auto``: dense window scores up to this many elements of the whole-map scores ``B * N * h * w``, the low-memory
 # path above. Measured (matching + loss forward + backward, ResNet-18 maps, bf16 autocast, 1 CPU thread, batch 2 at
@@ -177,11 +195,26 @@ def softmax_expectation(scores: torch.Tensor, coords: torch.Tensor, temperature:
     return prob, mean, var
 
 
-def cell_centers(h: int, w: int, stride: int, device=None, dtype=torch.float32) -> torch.Tensor:
-    """Pixel centres ``(h*w, 2)`` (x, y) of the cells of an ``h x w`` map of the given stride, row-major."""
+def cell_centers(h: int, w: int, stride: int, device=None, dtype=torch.float32,
+                 align_corners: bool = ALIGN_CORNERS) -> torch.Tensor:
+    """Pixel centres ``(h*w, 2)`` (x, y) of the cells of an ``h x w`` map of the given stride, row-major.
+
+    ``align_corners=True``: the authors' grid, ``linspace(-1, 1, w)`` normalised units taken to pixels of the
+    ``h*s x w*s`` extent (cell ``j`` at ``j (W - 1) / (w - 1)``).
+    """
+    if align_corners:
+        return normalized_to_pixel(reference_cell_grid(h, w, device, dtype), (h * stride, w * stride), True)
     ys, xs = torch.meshgrid(torch.arange(h, device=device, dtype=dtype),
                             torch.arange(w, device=device, dtype=dtype), indexing="ij")
     return feature_to_image(torch.stack([xs, ys], -1).reshape(-1, 2), stride)
+
+
+def reference_cell_grid(h: int, w: int, device=None, dtype=torch.float32) -> torch.Tensor:
+    """The authors' normalised cell centres ``(h*w, 2)`` (x, y; row-major): ``linspace(-1, 1, w) x linspace(-1, 1, h)``
+    (``align_corners=True``)."""
+    ys, xs = torch.meshgrid(torch.linspace(-1, 1, h, device=device, dtype=dtype),
+                            torch.linspace(-1, 1, w, device=device, dtype=dtype), indexing="ij")
+    return torch.stack([xs, ys], -1).reshape(-1, 2)
 
 
 def axis_variance(prob: torch.Tensor, coords: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
@@ -192,15 +225,33 @@ def axis_variance(prob: torch.Tensor, coords: torch.Tensor, mean: torch.Tensor) 
         return (prob[..., None] * d.pow(2)).sum(-2)
 
 
+def one_pass_axis_variance(prob: torch.Tensor, coords_norm: torch.Tensor) -> torch.Tensor:
+    """The authors' per-axis variance ``(B, N, 2)`` in normalised units: ``sum_k p_k u_k^2 - (sum_k p_k u_k)^2`` of
+    the candidates' normalised coordinates ``u = coords_norm`` (``(K, 2)`` or ``(B, N, K, 2)``), in their order of
+    operations. Unclamped: it can round below 0 (module docstring). In float32 the result of a sharp match depends
+    on the last bits of ``u``, so the callers pass the normalised grid itself, not one converted back from pixels."""
+    with torch.autocast(device_type=prob.device.type, enabled=False):
+        u = coords_norm.to(prob.dtype)
+        p = prob[..., None]
+        mean_u = (u * p).sum(-2)
+        return (u.pow(2) * p).sum(-2) - mean_u.pow(2)
+
+
+def reference_std(var_xy_norm: torch.Tensor) -> torch.Tensor:
+    """``sqrt(var_x) + sqrt(var_y)`` of per-axis variances ``(B, N, 2)`` in normalised units, each clamped at 1e-10."""
+    return torch.sqrt(var_xy_norm.clamp_min(1e-10)).sum(-1)
+
+
 def match_std(var: torch.Tensor, std_mode: str = "total_px", var_xy: torch.Tensor | None = None,
-              image_hw: tuple[int, int] | None = None) -> torch.Tensor:
+              image_hw: tuple[int, int] | None = None, align_corners: bool = ALIGN_CORNERS) -> torch.Tensor:
     """The uncertainty ``(B, N)`` of a match distribution.
 
     * ``total_px`` (capslight): ``sqrt(var)`` with ``var (B, N)`` the total variance in pixels^2 (clamped at
       1e-12 so that a one-hot distribution keeps a finite gradient);
     * ``reference`` (the authors' implementation): ``sqrt(var_x) + sqrt(var_y)`` of ``var_xy (B, N, 2)`` converted
       to normalised image units, in which the ``W x H`` image ``image_hw`` spans 2 (a pixel is ``2 / W`` in x and
-      ``2 / H`` in y, the :func:`~capslight.geometry.pixel_to_normalized` scale), each variance clamped at 1e-10.
+      ``2 / H`` in y, the :func:`~capslight.geometry.pixel_to_normalized` scale; ``2 / (W - 1)`` and ``2 / (H - 1)``
+      with ``align_corners``), each variance clamped at 1e-10 (:func:`reference_std`).
     """
     if std_mode == "total_px":
         return torch.sqrt(var.clamp_min(1e-12))
@@ -209,8 +260,9 @@ def match_std(var: torch.Tensor, std_mode: str = "total_px", var_xy: torch.Tenso
     if var_xy is None or image_hw is None:
         raise ValueError("std_mode='reference' needs the per-axis variance var_xy and image_hw")
     h, w = image_hw
-    scale = var_xy.new_tensor([(2.0 / w) ** 2, (2.0 / h) ** 2])
-    return torch.sqrt((var_xy * scale).clamp_min(1e-10)).sum(-1)
+    sw, sh = (w - 1, h - 1) if align_corners else (w, h)
+    scale = var_xy.new_tensor([(2.0 / sw) ** 2, (2.0 / sh) ** 2])
+    return reference_std(var_xy * scale)
 
 
 def window_size(fine_hw: tuple[int, int], window_frac: float) -> int:
@@ -228,7 +280,8 @@ def window_size(fine_hw: tuple[int, int], window_frac: float) -> int:
     return min(max(2, 2 * int(math.floor(x / 2 + 0.5))), min(fine_hw))
 
 
-def window_origin(center_xy: torch.Tensor, n: int, map_hw: tuple[int, int], stride: int) -> torch.Tensor:
+def window_origin(center_xy: torch.Tensor, n: int, map_hw: tuple[int, int], stride: int,
+                  align_corners: bool = ALIGN_CORNERS) -> torch.Tensor:
     """Integer ``(col, row)`` ``(B, N, 2)`` of the top-left cell of the ``n x n`` window around ``center_xy``.
 
     The window is the block of cells whose centre is nearest ``center_xy`` (pixels), shifted inside the map.
@@ -236,24 +289,30 @@ def window_origin(center_xy: torch.Tensor, n: int, map_hw: tuple[int, int], stri
     h, w = map_hw
     if n > min(h, w):
         raise ValueError(f"window of {n} cells does not fit a {h}x{w} map")
-    uv = image_to_feature(center_xy.detach().float(), stride) - (n - 1) / 2.0
+    c = center_xy.detach()
+    c = c if c.dtype == torch.float64 else c.float()
+    uv = image_to_feature(c, stride, align_corners, map_hw) - (n - 1) / 2.0
     o = torch.floor(uv + 0.5).long()
     lim = torch.tensor([w - n, h - n], device=o.device)
     return torch.minimum(o.clamp_min(0), lim)
 
 
-def window_cells(origin: torch.Tensor, n: int, map_w: int, stride: int):
-    """Flat cell indices ``(B, N, n*n)`` and pixel centres ``(B, N, n*n, 2)`` of the windows at ``origin``."""
+def window_cells(origin: torch.Tensor, n: int, map_w: int, stride: int, dtype=torch.float32,
+                 align_corners: bool = ALIGN_CORNERS, map_h: int | None = None):
+    """Flat cell indices ``(B, N, n*n)`` and pixel centres ``(B, N, n*n, 2)`` (``dtype``) of the windows at ``origin``
+    (``align_corners=True`` needs the map's height ``map_h`` too)."""
     r = torch.arange(n, device=origin.device)
     dy, dx = torch.meshgrid(r, r, indexing="ij")
     off = torch.stack([dx, dy], -1).reshape(-1, 2)  # (n*n, 2) as (col, row)
     cells = origin[..., None, :] + off  # (B, N, n*n, 2)
     idx = cells[..., 1] * map_w + cells[..., 0]
-    return idx, feature_to_image(cells.float(), stride)
+    map_hw = None if map_h is None else (map_h, map_w)
+    return idx, feature_to_image(cells.to(dtype), stride, align_corners, map_hw)
 
 
 def _result(prob: torch.Tensor, mean: torch.Tensor, var: torch.Tensor, coords: torch.Tensor,
-            std_mode: str = "total_px", image_hw: tuple[int, int] | None = None) -> MatchResult:
+            std_mode: str = "total_px", image_hw: tuple[int, int] | None = None, variance: str = "two_pass",
+            align_corners: bool = ALIGN_CORNERS, coords_norm: torch.Tensor | None = None) -> MatchResult:
     with torch.no_grad():
         pmax, imax = prob.max(-1)
         if coords.ndim == 2:
@@ -261,22 +320,34 @@ def _result(prob: torch.Tensor, mean: torch.Tensor, var: torch.Tensor, coords: t
         else:
             sel = imax[..., None, None].expand(*imax.shape, 1, 2)
             peak = coords.gather(-2, sel).squeeze(-2).to(mean.dtype)
-    var_xy = axis_variance(prob, coords, mean) if std_mode == "reference" else None
-    std = match_std(var, std_mode, var_xy, image_hw)
+    if variance == "one_pass":
+        if std_mode != "reference":
+            raise ValueError(f"variance='one_pass' is the authors' form of std_mode='reference' (got {std_mode!r})")
+        u = pixel_to_normalized(coords, image_hw, align_corners) if coords_norm is None else coords_norm
+        std = reference_std(one_pass_axis_variance(prob, u))
+    elif variance != "two_pass":
+        raise ValueError(f"variance={variance!r} is not one of {VARIANCES}")
+    else:
+        var_xy = axis_variance(prob, coords, mean) if std_mode == "reference" else None
+        std = match_std(var, std_mode, var_xy, image_hw, align_corners)
     return MatchResult(xy=mean, var=var, std=std, peak_xy=peak, peak_prob=pmax)
 
 
 def match_full(desc0: torch.Tensor, fmap1: torch.Tensor, stride: int, temperature: float = 1.0,
-               similarity: str = "correlation", std_mode: str = "total_px") -> MatchResult:
+               similarity: str = "correlation", std_mode: str = "total_px", variance: str = "two_pass",
+               align_corners: bool = ALIGN_CORNERS) -> MatchResult:
     """Match ``desc0 (B, N, C)`` against every cell of ``fmap1 (B, C, h, w)`` (a map of the given stride).
 
-    Memory ``O(B * N * h * w)``. ``std_mode``: see :func:`match_std` (the image is the map's extent ``h*s x w*s``).
+    Memory ``O(B * N * h * w)``. ``std_mode``, ``variance``: see :func:`match_std` and the module docstring (the
+    image is the map's extent ``h*s x w*s``); ``align_corners``: the pixel convention of the cell centres.
     """
     scores = similarity_scores(desc0, fmap1, similarity)
     h, w = fmap1.shape[-2:]
-    coords = cell_centers(h, w, stride, device=fmap1.device)
+    dt = torch.promote_types(scores.dtype, torch.float32)
+    coords = cell_centers(h, w, stride, device=fmap1.device, dtype=dt, align_corners=align_corners)
     prob, mean, var = softmax_expectation(scores, coords, temperature)
-    return _result(prob, mean, var, coords, std_mode, (h * stride, w * stride))
+    grid = reference_cell_grid(h, w, fmap1.device, dt) if align_corners and variance == "one_pass" else None
+    return _result(prob, mean, var, coords, std_mode, (h * stride, w * stride), variance, align_corners, grid)
 
 
 class WindowCorrelation(torch.autograd.Function):
@@ -372,35 +443,41 @@ def resolve_window_impl(impl: str, batch: int, num_queries: int, map_hw: tuple[i
 def match_window(desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: torch.Tensor, n: int, stride: int,
                  temperature: float = 1.0, similarity: str = "correlation", impl: str = "auto",
                  dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS, chunk_elems: int = 2**22,
-                 std_mode: str = "total_px") -> MatchResult:
+                 std_mode: str = "total_px", variance: str = "two_pass",
+                 align_corners: bool = ALIGN_CORNERS) -> MatchResult:
     """Match ``desc0 (B, N, C)`` in the ``n x n`` window of ``fmap1 (B, C, h, w)`` around ``center_xy``.
 
     ``center_xy`` (pixels) only places the window; no gradient flows through it. ``impl``: ``dense`` (whole-map
     scores, then gather; memory ``O(B N h w)``), ``lowmem`` (window scores only, :class:`WindowCorrelation`;
     memory ``O(B N n^2)`` plus ``chunk_elems`` of temporaries) or ``auto`` (``dense`` while ``B * N * h * w <=
     dense_max_elems``). Both give the same values and gradients (up to rounding; the dense matmul runs in bf16
-    under autocast, the low-memory correlation in float32). ``std_mode``: see :func:`match_std`.
+    under autocast, the low-memory correlation in float32). ``std_mode``, ``variance``, ``align_corners``: see
+    :func:`match_full`.
     """
     _check_window_args(desc0, fmap1, center_xy, similarity)
     h, w = fmap1.shape[-2:]
     path = resolve_window_impl(impl, desc0.shape[0], desc0.shape[1], (h, w), dense_max_elems)
-    origin = window_origin(center_xy, n, (h, w), stride)
-    idx, coords = window_cells(origin, n, w, stride)
+    origin = window_origin(center_xy, n, (h, w), stride, align_corners)
+    dt = torch.promote_types(torch.promote_types(desc0.dtype, fmap1.dtype), torch.float32)
+    idx, coords = window_cells(origin, n, w, stride, dt, align_corners, h)
     if path == "dense":
         scores = similarity_scores(desc0, fmap1, similarity).gather(-1, idx)  # (B, N, n*n)
     else:
         scores = _window_scores_lowmem(desc0, fmap1, idx, similarity, chunk_elems)
     prob, mean, var = softmax_expectation(scores, coords, temperature)
-    return _result(prob, mean, var, coords, std_mode, (h * stride, w * stride))
+    return _result(prob, mean, var, coords, std_mode, (h * stride, w * stride), variance, align_corners)
 
 
 def reference_window_offsets(map_hw: tuple[int, int], window_frac: float, stride: int,
-                             dtype=torch.float32, device=None) -> torch.Tensor:
+                             dtype=torch.float32, device=None, normalized: bool = False,
+                             align_corners: bool = ALIGN_CORNERS) -> torch.Tensor:
     """Pixel offsets ``(n_h * n_w, 2)`` (x, y; row-major, y outer) of the authors' fine window.
 
     ``n_h = int(f h)``, ``n_w = int(f w)`` (``f = window_frac``, ``h x w`` the map) samples spaced evenly from
     ``-f`` to ``+f`` normalised units, i.e. ``+-f W / 2`` pixels in x and ``+-f H / 2`` in y for the map's extent
-    ``H x W = h*s x w*s``; both ends included, so the window is symmetric about its centre.
+    ``H x W = h*s x w*s`` (``+-f (W - 1) / 2`` and ``+-f (H - 1) / 2`` with ``align_corners``); both ends included, so
+    the window is symmetric about its centre. ``normalized``: the offsets in normalised units instead (``+-f``, the
+    authors' ``gen_grid``).
     """
     h, w = map_hw
     if not 0 < window_frac <= 1:
@@ -409,33 +486,46 @@ def reference_window_offsets(map_hw: tuple[int, int], window_frac: float, stride
     if min(n_h, n_w) < 2:
         raise ValueError(f"window='reference' needs at least 2 samples per side; window_frac={window_frac} on a "
                          f"{h}x{w} map gives {n_h}x{n_w}")
-    ox = torch.linspace(-window_frac * w * stride / 2, window_frac * w * stride / 2, n_w, dtype=dtype, device=device)
-    oy = torch.linspace(-window_frac * h * stride / 2, window_frac * h * stride / 2, n_h, dtype=dtype, device=device)
+    if normalized:
+        ex = ey = window_frac
+    else:
+        sw, sh = (w * stride - 1, h * stride - 1) if align_corners else (w * stride, h * stride)
+        ex, ey = window_frac * sw / 2, window_frac * sh / 2
+    ox = torch.linspace(-ex, ex, n_w, dtype=dtype, device=device)
+    oy = torch.linspace(-ey, ey, n_h, dtype=dtype, device=device)
     gy, gx = torch.meshgrid(oy, ox, indexing="ij")
     return torch.stack([gx, gy], -1).reshape(-1, 2)
 
 
 def match_window_reference(desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: torch.Tensor, window_frac: float,
                            stride: int, temperature: float = 1.0, similarity: str = "correlation",
-                           std_mode: str = "total_px") -> MatchResult:
+                           std_mode: str = "total_px", variance: str = "two_pass",
+                           align_corners: bool = ALIGN_CORNERS) -> MatchResult:
     """Match ``desc0 (B, N, C)`` in the authors' window of ``fmap1 (B, C, h, w)`` around ``center_xy (B, N, 2)``.
 
     The candidates are the points ``center_xy + reference_window_offsets(...)`` (pixels, not cell centres, possibly
-    outside the image); ``fmap1`` is sampled there bilinearly (``align_corners=False``, zero padding: a point
-    outside the map gets a zero descriptor, score 0 for ``correlation``). The expectation and variance are over
-    those points. ``center_xy`` only places the window (detached). Memory ``O(B C N n_h n_w)`` (the sampled
+    outside the image); ``fmap1`` is sampled there bilinearly (zero padding: a point outside the map gets a zero
+    descriptor, score 0 for ``correlation``; ``align_corners`` the pixel convention). The expectation and variance
+    are over those points. ``center_xy`` only places the window (detached). Memory ``O(B C N n_h n_w)`` (the sampled
     descriptors). ``peak_xy`` is the most probable sample point.
     """
     _check_window_args(desc0, fmap1, center_xy, similarity)
     h, w = fmap1.shape[-2:]
+    hw_px = (h * stride, w * stride)
     dt = torch.promote_types(desc0.dtype, fmap1.dtype)
-    off = reference_window_offsets((h, w), window_frac, stride, dtype=torch.promote_types(dt, torch.float32),
-                                   device=fmap1.device)
-    coords = center_xy.detach().to(off.dtype)[..., None, :] + off  # (B, N, K, 2)
+    ct = torch.promote_types(dt, torch.float32)
+    if align_corners:
+        # the authors' order: the window in normalised units around the normalised centre, then to pixels
+        off_n = reference_window_offsets((h, w), window_frac, stride, dtype=ct, device=fmap1.device, normalized=True)
+        grid = pixel_to_normalized(center_xy.detach().to(ct), hw_px, True)[..., None, :] + off_n  # (B, N, K, 2)
+        coords = normalized_to_pixel(grid, hw_px, True)
+    else:
+        off = reference_window_offsets((h, w), window_frac, stride, dtype=ct, device=fmap1.device)
+        coords = center_xy.detach().to(ct)[..., None, :] + off  # (B, N, K, 2)
+        grid = pixel_to_normalized(coords, hw_px)
     with torch.autocast(device_type=desc0.device.type, enabled=False):
-        grid = pixel_to_normalized(coords, (h * stride, w * stride)).to(dt)
-        win = F.grid_sample(fmap1.to(dt), grid, mode="bilinear", padding_mode="zeros",
-                            align_corners=ALIGN_CORNERS)  # (B, C, N, K)
+        win = F.grid_sample(fmap1.to(dt), grid.to(dt), mode="bilinear", padding_mode="zeros",
+                            align_corners=align_corners)  # (B, C, N, K)
         d = desc0.to(dt)
         corr = torch.einsum("bnc,bcnk->bnk", d, win)
         if similarity == "correlation":
@@ -444,7 +534,7 @@ def match_window_reference(desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: 
             sq = d.pow(2).sum(-1, keepdim=True) + win.pow(2).sum(1)
             scores = -torch.sqrt((sq - 2 * corr).clamp_min(1e-12))
     prob, mean, var = softmax_expectation(scores, coords, temperature)
-    return _result(prob, mean, var, coords, std_mode, (h * stride, w * stride))
+    return _result(prob, mean, var, coords, std_mode, hw_px, variance, align_corners, grid if align_corners else None)
 
 
 class Matcher(nn.Module):
@@ -453,15 +543,22 @@ class Matcher(nn.Module):
     ``window_impl`` / ``window_dense_max_elems``: how :meth:`window` computes the grid window's scores (see
     :func:`match_window`). ``std_mode``: :func:`match_std`. ``window``: ``grid`` (:func:`match_window`, an ``n x n``
     block of cells, ``n`` from :func:`window_size`) | ``reference`` (:func:`match_window_reference`); both sized by
-    ``window_frac``.
+    ``window_frac``. ``variance``: ``two_pass`` | ``one_pass`` (the authors', needs ``std_mode=reference``).
+    ``align_corners``: the pixel convention (:mod:`capslight.geometry`).
     """
 
     def __init__(self, similarity: str = "correlation", temperature: float = 1.0, window_impl: str = "auto",
                  window_dense_max_elems: int = WINDOW_DENSE_MAX_ELEMS, std_mode: str = "total_px",
-                 window: str = "grid", window_frac: float = 0.125):
+                 window: str = "grid", window_frac: float = 0.125, variance: str = "two_pass",
+                 align_corners: bool = ALIGN_CORNERS):
         super().__init__()
         if std_mode not in STD_MODES:
             raise ValueError(f"model.matching.std_mode={std_mode!r} is not one of {STD_MODES}")
+        if variance not in VARIANCES:
+            raise ValueError(f"model.matching.variance={variance!r} is not one of {VARIANCES}")
+        if variance == "one_pass" and std_mode != "reference":
+            raise ValueError("model.matching.variance=one_pass is the authors' form of std_mode=reference; "
+                             f"std_mode={std_mode!r}")
         if window not in WINDOW_MODES:
             raise ValueError(f"model.matching.window={window!r} is not one of {WINDOW_MODES}")
         if not 0 < window_frac <= 1:
@@ -481,10 +578,13 @@ class Matcher(nn.Module):
         self.std_mode = std_mode
         self.window_mode = window
         self.window_frac = float(window_frac)
+        self.variance = variance
+        self.align_corners = bool(align_corners)
 
     def full(self, desc0: torch.Tensor, fmap1: torch.Tensor, stride: int) -> MatchResult:
         """:func:`match_full` with this matcher's settings."""
-        return match_full(desc0, fmap1, stride, self.temperature, self.similarity, self.std_mode)
+        return match_full(desc0, fmap1, stride, self.temperature, self.similarity, self.std_mode, self.variance,
+                          self.align_corners)
 
     def window(self, desc0: torch.Tensor, fmap1: torch.Tensor, center_xy: torch.Tensor, stride: int,
                n: int | None = None) -> MatchResult:
@@ -494,12 +594,14 @@ class Matcher(nn.Module):
             if n is not None:
                 raise ValueError("window='reference' is sized by window_frac, not by a cell count n")
             return match_window_reference(desc0, fmap1, center_xy, self.window_frac, stride, self.temperature,
-                                          self.similarity, self.std_mode)
+                                          self.similarity, self.std_mode, self.variance, self.align_corners)
         n = window_size(tuple(fmap1.shape[-2:]), self.window_frac) if n is None else n
         return match_window(desc0, fmap1, center_xy, n, stride, self.temperature, self.similarity,
-                            self.window_impl, self.window_dense_max_elems, std_mode=self.std_mode)
+                            self.window_impl, self.window_dense_max_elems, std_mode=self.std_mode,
+                            variance=self.variance, align_corners=self.align_corners)
 
     def extra_repr(self) -> str:
         return (f"similarity={self.similarity}, temperature={self.temperature}, window={self.window_mode}, "
-                f"window_frac={self.window_frac}, std_mode={self.std_mode}, window_impl={self.window_impl}, "
+                f"window_frac={self.window_frac}, std_mode={self.std_mode}, variance={self.variance}, "
+                f"align_corners={self.align_corners}, window_impl={self.window_impl}, "
                 f"window_dense_max_elems={self.window_dense_max_elems}")
