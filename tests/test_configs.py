@@ -124,7 +124,7 @@ def test_ablate_sweep_excludes_the_no_op_job():
 
 def test_paper_experiment():
     cfg = _compose(["experiment=caps_paper"])
-    assert cfg.model.backbone.name == "resnet50" and cfg.model.backbone.weights == "imagenet"
+    assert cfg.model.backbone.name == "resnet50" and cfg.model.backbone.weights == "imagenet_v1"  # the authors'
     assert cfg.data.batch_size == 6 and cfg.data.num_queries == 500 and cfg.optim.lr == pytest.approx(1e-4)
     assert cfg.trainer.accelerator == "gpu"
 

@@ -107,3 +107,21 @@ def test_the_plain_modules_default_to_the_schema_on_the_winners():
     assert set(built) == set(CAPSLIGHT_VALUES)
     for key, values in built.items():
         assert values == (schema[key], schema[key]) and schema[key] != CAPSLIGHT_VALUES[key], key
+
+
+def test_caps_paper_sets_the_later_differences_and_the_sweep_does_not():
+    """PAPER_SWITCHES (issue 36: the pixel convention, one-pass variance, V1 weights, NCHW, fp32, norm guards): set
+    by experiment=caps_paper, capslight's value by default, and left out of fidelity=all and the sweep's jobs, whose
+    measured table stays reproducible."""
+    from capslight.config import PAPER_SWITCHES
+
+    paper = flat_config(_compose(["experiment=caps_paper"]))
+    default = flat_config(_compose([]))
+    every = flat_config(_compose(["experiment=fidelity", "fidelity=all"]))
+    base = flat_config(_compose(["experiment=fidelity"]))
+    assert not set(PAPER_SWITCHES) & set(KEYS)
+    for key, ref in PAPER_SWITCHES.items():
+        assert paper[key] == ref, key
+        assert default[key] != ref and every[key] == base[key] != ref, key
+    doc = (REPO_ROOT / "docs" / "reference-differences.md").read_text()
+    assert not [k for k in PAPER_SWITCHES if f"`{k}`" not in doc]

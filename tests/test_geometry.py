@@ -258,3 +258,42 @@ def test_warp_depth_rejects_bad_arguments():
         warp_depth(np.zeros((2, 2)), d, K, K, np.eye(4), rel_tol=0.1, image1_hw=(4, 4), interpolation="cubic")
     with pytest.raises(ValueError, match="tol_relative_to"):
         warp_depth(np.zeros((2, 2)), d, K, K, np.eye(4), rel_tol=0.1, image1_hw=(4, 4), tol_relative_to="x")
+
+
+def test_reference_pixel_convention_by_hand():
+    """align_corners=True (the authors'): u = x / ((W - 1) / 2) - 1; cell j of w cells over W = w s pixels sits at
+    j (W - 1) / (w - 1); sampling puts the corner cells on the corner pixels, zero outside."""
+    from capslight.geometry import image_to_feature, normalized_to_pixel
+
+    xy = torch.tensor([[0.0, 0.0], [63.0, 47.0], [31.5, 23.5], [-0.5, 10.0]], dtype=torch.float64)
+    uv = pixel_to_normalized(xy, (48, 64), align_corners=True)
+    want = torch.tensor([[-1.0, -1.0], [1.0, 1.0], [0.0, 0.0], [-1 - 1 / 63, 20 / 47 - 1]], dtype=torch.float64)
+    torch.testing.assert_close(uv, want, rtol=0, atol=1e-15)
+    torch.testing.assert_close(normalized_to_pixel(uv, (48, 64), align_corners=True), xy, rtol=0, atol=1e-13)
+    # a 3x4 map of stride 16: cells at x = 0, 21, 42, 63 and y = 0, 23.5, 47
+    cells = torch.tensor([[0.0, 0.0], [3.0, 2.0], [1.0, 1.0]], dtype=torch.float64)
+    px = feature_to_image(cells, 16, align_corners=True, map_hw=(3, 4))
+    torch.testing.assert_close(px, torch.tensor([[0.0, 0.0], [63.0, 47.0], [21.0, 23.5]], dtype=torch.float64))
+    torch.testing.assert_close(image_to_feature(px, 16, align_corners=True, map_hw=(3, 4)), cells)
+    with pytest.raises(ValueError, match="map_hw"):
+        feature_to_image(cells, 16, align_corners=True)
+    fmap = torch.arange(12.0, dtype=torch.float64).view(1, 1, 3, 4)
+    got = sample_at_pixels(fmap, px[None], (48, 64), align_corners=True, padding_mode="zeros")[0, :, 0]
+    torch.testing.assert_close(got, torch.tensor([0.0, 11.0, 5.0], dtype=torch.float64))
+    # capslight's convention is unchanged: the default
+    torch.testing.assert_close(pixel_to_normalized(xy[:1], (48, 64)), torch.tensor([[1 / 64 - 1, 1 / 48 - 1]],
+                                                                                  dtype=torch.float64))
+
+
+def test_point_line_distance_reference_guard():
+    from capslight.geometry import point_line_distance
+
+    lines = torch.tensor([[[3.0, 4.0, -5.0], [0.0, 0.0, 2.0], [3e-9, 4e-9, 0.0]]], dtype=torch.float64)
+    x = torch.tensor([[[3.0, 4.0], [1.0, 1.0], [1.0, 1.0]]], dtype=torch.float64)
+    ref = point_line_distance(x, lines, guard="reference")[0]
+    # (3*3 + 4*4 - 5) / 5 = 4; a degenerate line: |c| / 1e-8; a tiny normal (norm 5e-9 < 1e-8): clamped too
+    torch.testing.assert_close(ref, torch.tensor([4.0, 2e8, 7e-9 / 1e-8], dtype=torch.float64), rtol=1e-15, atol=0)
+    smooth = point_line_distance(x, lines)[0]
+    assert smooth[0] == pytest.approx(20 / (25 + 1e-12) ** 0.5, rel=1e-15) and smooth[1] == pytest.approx(2e6)
+    with pytest.raises(ValueError, match="guard"):
+        point_line_distance(x, lines, guard="nope")

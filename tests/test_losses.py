@@ -528,3 +528,22 @@ def test_switches_come_from_the_config_and_bad_values_name_the_key():
                        (dict(cycle_max_px=-1.0), "cycle_max_px"), (dict(fine_mask_frac=2.0), "fine_mask_frac")):
         with pytest.raises(ValueError, match=needle):
             CAPSLoss(**kw)
+
+
+def test_norm_guard_reference_is_the_plain_norm_and_clamped_normal():
+    from capslight.losses.epipolar import cycle_distance
+
+    d = torch.tensor([[[3.0, 4.0], [0.0, 0.0]]], dtype=torch.float64, requires_grad=True)
+    ref = cycle_distance(d, torch.zeros_like(d), "reference")
+    torch.testing.assert_close(ref, torch.tensor([[5.0, 0.0]], dtype=torch.float64), rtol=0, atol=0)
+    ref.sum().backward()
+    torch.testing.assert_close(d.grad, torch.tensor([[[0.6, 0.8], [0.0, 0.0]]], dtype=torch.float64))
+    smooth = cycle_distance(d.detach(), torch.zeros_like(d), "smooth")
+    assert smooth[0, 1].item() == pytest.approx(1e-6) and smooth[0, 0].item() == pytest.approx(5.0, rel=1e-13)
+    fm = torch.tensor([[[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 1.0]]], dtype=torch.float64)
+    q = torch.tensor([[[5.0, 7.0]]], dtype=torch.float64)
+    xy1 = torch.tensor([[[9.0, 10.5]]], dtype=torch.float64)
+    assert epipolar_distance(xy1, fm, q, "reference").item() == 2.5  # line y = 8
+    with pytest.raises(ValueError, match="norm_guard"):
+        CAPSLoss(norm_guard="clamp")
+    assert CAPSLoss.from_config({"norm_guard": "reference"}).switches.norm_guard == "reference"

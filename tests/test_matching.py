@@ -479,3 +479,48 @@ def test_matcher_window_modes():
             Matcher(**kw)
     grid = Matcher(temperature=0.1, window_frac=0.25)  # n = window_size((16, 16), 0.25) = 4
     torch.testing.assert_close(grid.window(desc, fmap, c, 4).xy, match_window(desc, fmap, c, 4, 4, 0.1).xy)
+
+
+def test_one_pass_variance_by_hand_and_against_two_pass_in_float64():
+    """variance=one_pass: the authors' E[u^2] - E[u]^2 per axis in normalised units, then sqrt(clamp 1e-10) summed."""
+    prob = torch.tensor([[[0.25, 0.75]]], dtype=torch.float64)
+    u = torch.tensor([[-1.0, 0.5], [1.0, 0.5]], dtype=torch.float64)  # x: -1, 1; y: constant
+    var = matching_mod.one_pass_axis_variance(prob, u)
+    torch.testing.assert_close(var, torch.tensor([[[1 - 0.25, 0.0]]], dtype=torch.float64), rtol=0, atol=1e-15)
+    assert matching_mod.reference_std(var).item() == pytest.approx(math.sqrt(0.75) + 1e-5, rel=1e-15)
+    # in float64 the one-pass and two-pass stds agree (the maps of a 3x4 map of a 48x64 image, both conventions)
+    torch.manual_seed(0)
+    desc, fmap = torch.randn(2, 5, 8, dtype=torch.float64), torch.randn(2, 8, 3, 4, dtype=torch.float64)
+    for ac in (False, True):
+        one = matching_mod.match_full(desc, fmap, 16, std_mode="reference", variance="one_pass", align_corners=ac)
+        two = matching_mod.match_full(desc, fmap, 16, std_mode="reference", variance="two_pass", align_corners=ac)
+        torch.testing.assert_close(one.std, two.std, rtol=1e-10, atol=0)
+        torch.testing.assert_close(one.xy, two.xy, rtol=0, atol=0)
+    with pytest.raises(ValueError, match="one_pass"):
+        matching_mod.Matcher(std_mode="total_px", variance="one_pass")
+    with pytest.raises(ValueError, match="variance"):
+        matching_mod.Matcher(std_mode="reference", variance="three_pass")
+
+
+def test_reference_convention_cells_std_units_and_window_by_hand():
+    """align_corners=True: cell j at j (W - 1) / (w - 1); the reference std's pixel is 2 / (W - 1); the reference
+    window spans +-f (W - 1) / 2 pixels, sampled with align_corners=True."""
+    c = cell_centers(3, 4, 16, dtype=torch.float64, align_corners=True)
+    torch.testing.assert_close(c[[0, 5, 11]], torch.tensor([[0.0, 0.0], [21.0, 23.5], [63.0, 47.0]],
+                                                           dtype=torch.float64))
+    var_xy = torch.tensor([[[63.0 ** 2 / 4, 0.0]]], dtype=torch.float64)  # std of half the image width in x
+    std = matching_mod.match_std(None, "reference", var_xy, (48, 64), align_corners=True)
+    assert std.item() == pytest.approx(1.0 + 1e-5, rel=1e-14)
+    off = matching_mod.reference_window_offsets((16, 16), 0.125, 4, dtype=torch.float64, align_corners=True)
+    torch.testing.assert_close(off[[0, 3]], torch.tensor([[-63 / 16, -63 / 16], [63 / 16, 63 / 16]],
+                                                         dtype=torch.float64))
+    # a map linear in the column: the window's samples read exactly (x index) at (u + 1) (w - 1) / 2
+    fmap = torch.arange(16.0, dtype=torch.float64).expand(1, 1, 16, 16).contiguous()
+    desc = torch.ones(1, 1, 1, dtype=torch.float64)
+    m = matching_mod.match_window_reference(desc, fmap, torch.tensor([[[21.0, 42.0]]], dtype=torch.float64), 0.125,
+                                            4, std_mode="reference", variance="one_pass", align_corners=True)
+    xs = [5 - 0.9375, 5 + 0.9375]  # fine indices of u = -1/3 -+ 0.125
+    p = torch.softmax(torch.tensor(xs, dtype=torch.float64), 0)
+    want_x = (p * torch.tensor([x * 63 / 15 for x in xs], dtype=torch.float64)).sum()
+    torch.testing.assert_close(m.xy[0, 0], torch.stack([want_x, torch.tensor(42.0, dtype=torch.float64)]),
+                               rtol=0, atol=1e-12)

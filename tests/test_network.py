@@ -715,3 +715,154 @@ def test_input_norm_instance_makes_the_maps_exposure_invariant():
     assert CAPSNet.from_config({**cfg, "input_norm": "instance"}).input_norm == "instance"
     with pytest.raises(ValueError, match="model.input_norm"):
         _net(input_norm="layer")
+
+
+# --------------------------------------------------------------------------- the authors' pixel convention, float64
+def test_imagenet_v1_and_v2_pick_torchvision_s_members(monkeypatch):
+    """``imagenet_v1`` is the authors' (torchvision <= 0.12's pretrained=True), ``imagenet`` torchvision's DEFAULT
+    (V2 for ResNet-50); ResNet-18 has no V2 and says so."""
+    import torchvision.models._api as api
+
+    asked = []
+
+    def offline(url, *args, **kwargs):
+        asked.append(url.rsplit("/", 1)[-1])
+        raise urllib.error.URLError("no network")
+
+    monkeypatch.setattr(api, "load_state_dict_from_url", offline)
+    enum = torchvision.models.ResNet50_Weights
+    for weights, member in (("imagenet_v1", enum.IMAGENET1K_V1), ("imagenet_v2", enum.IMAGENET1K_V2),
+                            ("imagenet", enum.DEFAULT)):
+        with pytest.raises(RuntimeError, match="could not obtain"):
+            _net(backbone="resnet50", weights=weights)
+        assert asked[-1] == member.url.rsplit("/", 1)[-1], weights
+    assert asked[0] != asked[1] and asked[1] == asked[2]
+    with pytest.raises(ValueError, match="no IMAGENET1K_V2 weights for resnet18"):
+        _net(weights="imagenet_v2")
+
+
+@pytest.mark.parametrize("decoder", ["light", "reference"])
+def test_pixel_convention_reference_up_samples_with_align_corners(decoder):
+    """The decoder's bilinear up-sampling follows the convention: the same weights give different fine maps, and
+    the reference's is what align_corners=True interpolation gives (checked on the up-sampling itself)."""
+    torch.manual_seed(0)
+    a = _net(decoder=decoder).eval()
+    b = _net(decoder=decoder, pixel_convention="reference").eval()
+    b.load_state_dict(a.state_dict())
+    x = torch.randn(1, 3, 64, 96)
+    fa, fb = a.features(x), b.features(x)
+    assert torch.equal(fa["coarse"], fb["coarse"]) and not torch.allclose(fa["fine"], fb["fine"], atol=1e-4)
+    y, like = torch.randn(1, 2, 3, 4), torch.zeros(1, 1, 6, 8)
+    assert torch.equal(b.net._up(y, like), F.interpolate(y, size=(6, 8), mode="bilinear", align_corners=True))
+    assert torch.equal(a.net._up(y, like), F.interpolate(y, size=(6, 8), mode="bilinear", align_corners=False))
+    # the first and last up-sampled cells are the input's corner cells (the convention's defining property)
+    up = b.net._up(y, like)
+    assert torch.equal(up[..., 0, 0], y[..., 0, 0]) and torch.equal(up[..., -1, -1], y[..., -1, -1])
+
+
+def test_pixel_convention_reference_samples_query_descriptors_with_zero_padding():
+    net = _net(pixel_convention="reference", normalize=False)
+    fmap = torch.arange(1.0, 13.0, dtype=torch.float64).view(1, 1, 3, 4)  # a 3x4 coarse map of a 48x64 image
+    # cell (i, j) at pixel (63 j / 3, 47 i / 2): corners exact, (31.5, 23.5) between cells (1, 1) and (1, 2); half a
+    # cell beyond the last one: half the value (zero padding)
+    xy = torch.tensor([[[0.0, 0.0], [63.0, 47.0], [31.5, 23.5], [63.0 + 10.5, 0.0]]], dtype=torch.float64)
+    d = net._sample(fmap, xy, "coarse")[0, :, 0]
+    torch.testing.assert_close(d, torch.tensor([1.0, 12.0, 6.5, 4.0 / 2], dtype=torch.float64),
+                               rtol=0, atol=1e-12)
+    border = _net(normalize=False)._sample(fmap, xy[:, 3:], "coarse")[0, 0, 0]
+    assert border == 4.0  # capslight's border padding repeats the edge
+
+
+def test_a_float64_network_stays_float64_end_to_end():
+    torch.manual_seed(0)
+    for conv in ("capslight", "reference"):
+        net = _net(normalize=False, std_mode="reference", window="reference", pixel_convention=conv,
+                   variance="one_pass").double().train()
+        x0, x1 = torch.randn(1, 3, 64, 64, dtype=torch.float64), torch.randn(1, 3, 64, 64, dtype=torch.float64)
+        q = torch.tensor([[[10.0, 20.0], [40.5, 33.25]]], dtype=torch.float64)
+        out = net(x0, x1, q)
+        for k, v in out.items():
+            if torch.is_tensor(v):
+                assert v.dtype == torch.float64, (conv, k)
+        assert all(v.dtype == torch.float64 for f in (out["feats0"], out["feats1"]) for v in f.values())
+
+
+def _caps_paper_cfg(size):
+    from hydra import compose, initialize_config_dir
+
+    from capslight.config import register_configs
+    from tests.conftest import CONF_DIR
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="train", overrides=["experiment=caps_paper", "model.backbone.weights=null",
+                                                       f"data.image_size=[{size},{size}]",
+                                                       "paths.output_dir=/tmp/capslight-test"])
+
+
+def test_caps_paper_in_float64_matches_values_worked_out_by_hand():
+    """experiment=caps_paper (CAPSModule(cfg), double) on constructed 64x64 maps, against closed forms.
+
+    The authors' convention: a map of w cells puts cell j at pixel 63 j / (w - 1), normalised u = x / 31.5 - 1.
+    Image 0's maps are constant (c0, cf), image 1's coarse map is -(j - 1)^2 - (i - 2)^2 and its fine map 0.5 k
+    (column k), so every distribution is a product of two 1-D softmaxes. F maps x0 to the line y = y0 + 1. The
+    tolerance (1e-12) is far below float32's rounding: any float32 step on the way fails it.
+    """
+    from capslight.config import validate
+    from capslight.training.module import CAPSModule
+
+    cfg = _caps_paper_cfg(64)
+    validate(cfg)
+    assert cfg.trainer.precision == "32-true" and cfg.model.channels_last is False
+    mod = CAPSModule(cfg).double()
+    c0, cf, alpha = 2.0, 1.0, 0.5
+    i, j = torch.meshgrid(torch.arange(4.0), torch.arange(4.0), indexing="ij")
+    k = torch.arange(16.0).expand(16, 16)
+    dd = dict(dtype=torch.float64)
+    feats0 = {"coarse": torch.full((1, 1, 4, 4), c0, **dd), "fine": torch.full((1, 1, 16, 16), cf, **dd)}
+    feats1 = {"coarse": (-(j - 1) ** 2 - (i - 2) ** 2).to(**dd).view(1, 1, 4, 4),
+              "fine": (alpha * k).to(**dd).view(1, 1, 16, 16)}
+    q = torch.tensor([[[21.0, 42.0], [42.0, 21.0]]], **dd)  # coarse cells (i, j) = (2, 1) and (1, 2)
+    out = mod.net.forward_from_features(feats0, feats1, q)
+
+    def softmax(s):
+        e = [math.exp(v - max(s)) for v in s]
+        return [v / sum(e) for v in e]
+
+    def moments(p, u):  # the authors' one pass
+        m = sum(a * b for a, b in zip(p, u))
+        return m, sum(a * b * b for a, b in zip(p, u)) - m * m
+
+    px = lambda u: (u + 1) * 31.5  # noqa: E731
+    uc = [-1 + 2 * t / 3 for t in range(4)]
+    mx, vx = moments(softmax([-c0 * (t - 1) ** 2 for t in range(4)]), uc)
+    my, vy = moments(softmax([-c0 * (t - 2) ** 2 for t in range(4)]), uc)
+    xy1_c, std_c = (px(mx), px(my)), math.sqrt(vx) + math.sqrt(vy)
+    # backward coarse: image 1's descriptor at its peak (1, 2) is 0: uniform over image 0's 16 cells
+    std_lc = 2 * math.sqrt(sum(u * u for u in uc) / 4)
+    # fine window at the coarse peak (u = -1/3, 1/3) +- 0.125: fine index (u + 1) 15 / 2, value 0.5 * index
+    ux = [-1 / 3 - 0.125, -1 / 3 + 0.125]
+    fx, fvx = moments(softmax([cf * alpha * (u + 1) * 7.5 for u in ux]), ux)
+    xy1_f, std_f = (px(fx), px(1 / 3)), math.sqrt(fvx) + 0.125
+    want = {"xy1_c": [xy1_c, xy1_c], "std1_c": [std_c, std_c], "xy0_c_cycle": [(31.5, 31.5)] * 2,
+            "std0_c_cycle": [std_lc, std_lc], "center1_f": [(21.0, 42.0)] * 2, "xy1_f": [xy1_f, xy1_f],
+            "std1_f": [std_f, std_f], "xy0_f_cycle": [(21.0, 42.0), (42.0, 21.0)], "std0_f_cycle": [0.25, 0.25]}
+    for key, v in want.items():
+        assert out[key].dtype == torch.float64, key
+        torch.testing.assert_close(out[key][0], torch.tensor(v, **dd), rtol=0, atol=1e-12, msg=key)
+
+    fm = torch.tensor([[[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 1.0]]], **dd)  # l = (0, -1, y0 + 1)
+    batch = {"F": fm, "query0": q, "query_mask": torch.ones(1, 2, dtype=torch.bool),
+             "image0": torch.zeros(1, 3, 64, 64, **dd)}
+    res = mod.loss_fn(out, batch)
+    d_c = [abs(xy1_c[1] - 43.0), abs(xy1_c[1] - 22.0)]  # both < 0.5 * 64; only the first < 0.025 * 64 and < 8
+    assert d_c[0] < 1.6 < 8 < d_c[1] < 32
+    one = 1 / (1 + 1e-8)  # both queries weighted: mean(w) = 1, then w / (mean(w) + 1e-8)
+    half = 1 / (0.5 + 1e-8)  # one query of two: mean(w) = 1/2
+    hand = {"coarse/epipolar": one * (d_c[0] + d_c[1]) / 2 / 64,
+            "fine/epipolar": half * abs(xy1_f[1] - 43.0) / 2 / 64,
+            "coarse/cycle": half * math.hypot(31.5 - 21.0, 31.5 - 42.0) / 2 / 64, "fine/cycle": 0.0}
+    hand["total"] = hand["coarse/epipolar"] + hand["fine/epipolar"] + 0.1 * (hand["coarse/cycle"] + hand["fine/cycle"])
+    for key, v in hand.items():
+        assert res[key].dtype == torch.float64, key
+        assert abs(res[key].item() - v) < 1e-12, (key, res[key].item(), v)
