@@ -44,20 +44,20 @@ class MatchingConfig:
     window_center: str = "argmax"  # argmax (the paper) | expectation of the coarse distribution
     # Fine-window scores: dense (whole-map correlation, then gather: fastest, memory O(B N h w)) | lowmem (window
     # cells only: memory O(B N n^2), slower per query) | auto: dense while B * N * h * w <= window_dense_max_elems.
-    # 5M (measured, README "Performance"): dense for a 500-query batch of 2 at 320x240 (4.8M: 49 vs 40 MiB, a
+    # 5M (measured, docs/results/performance.md): dense for a 500-query batch of 2 at 320x240 (4.8M: 49 vs 40 MiB, a
     # little faster), lowmem beyond (2000 queries: 214 MiB dense vs 69 MiB lowmem, same time).
     window_impl: str = "auto"
     window_dense_max_elems: int = 5_000_000
     # Switches toward the authors' implementation (docs/reference-differences.md); the defaults are capslight's
-    # except where issue 9's sweep measured the authors' value better (DEFAULT_IS_REFERENCE).
+    # except where the fidelity sweep measured the authors' value better (DEFAULT_IS_REFERENCE).
     normalize: bool = True  # L2-normalise descriptors before matching (reference: false, with temperature 1)
     std_mode: str = "total_px"  # total_px: sqrt(var_x + var_y) px | reference: sqrt(var_x) + sqrt(var_y), normalised
-    # reference (the default since issue 9's sweep): the coarse cycle from the coarse peak, the fine cycle window
+    # reference (the default, DEFAULT_IS_REFERENCE): the coarse cycle from the coarse peak, the fine cycle window
     # on the query | capslight: from the coarse expectation, window at the coarse backward argmax
     cycle: str = "reference"
     window: str = "grid"  # grid: n x n cells (n even) | reference: int(f h) x int(f w) bilinear samples, zero padding
     # std_mode=reference's per-axis variance: two_pass (sum p (u - E u)^2) | one_pass (the authors' E[u^2] - E[u]^2,
-    # which rounds to noise or the 1e-10 clamp in float32 for a sharp match; issue 36)
+    # which rounds to noise or the 1e-10 clamp in float32 for a sharp match; docs/reference-differences.md)
     variance: str = "two_pass"
 
 
@@ -68,23 +68,24 @@ class ModelConfig:
     coarse_to_fine: bool = True  # false: single-scale (ablation no_c2f): the fine map searched over the whole image
     channels_last: bool = True  # memory format of the backbone (about 3x faster with bf16 on CPU)
     decoder: str = "light"  # light | reference (conv+bias+BN+ELU, up-sample then 3x3 conv, BN+ELU heads)
-    # separate (the authors', the default since issue 9's sweep): one backbone pass per image, so BatchNorm
+    # separate (the authors', the default, DEFAULT_IS_REFERENCE): one backbone pass per image, so BatchNorm
     # statistics are per image | joint: one pass over both images
     pair_batchnorm: str = "separate"
     test_fine_search: str = "window"  # test-time fine NN: window (around the coarse NN) | full (whole fine map)
     # 16 (the paper: layer3) | 8 (layer3 dilated instead of strided, same weights): a 30x40 instead of 15x20 coarse
-    # map at 240x320, for small training images (issue 10)
+    # map at 240x320, for small training images (a training lever: conf/lever/stride8.yaml)
     coarse_stride: int = 16
     # at stride 8, what the coarse head reads: layer3 (dilated) | decoder (the decoder's stride-8 map; layer3 keeps
     # stride 16, so a training step costs about what stride 16's does)
     coarse_source: str = "layer3"
     # The test-time descriptor [w coarse, fine] / sqrt(w^2 + 1) of the two unit levels: 1 is the paper's plain
-    # concatenation; below 1 leans on the fine level (README "The descriptor's coarse weight"). Travels with the
+    # concatenation; below 1 leans on the fine level (docs/results/coarse-weight.md). Travels with the
     # checkpoint; training does not read it; `capslight-eval method.coarse_weight=...` overrides it.
     descriptor_coarse_weight: float = 1.0
     # What the backbone sees: imagenet (the paper: the ImageNet-normalised image) | instance (each image's channels
     # standardised over its own pixels first: invariant to a global gain and offset per channel, e.g. exposure;
-    # issue 10 lever). In the network, so training and extraction agree; travels with the checkpoint.
+    # a training lever: conf/lever/input_instance.yaml). In the network, so training and extraction agree;
+    # travels with the checkpoint.
     input_norm: str = "imagenet"
     # capslight (pixel centres at integers, align_corners=False, w/2 normalisation, border padding of the sampled
     # descriptors) | reference (the authors': align_corners=True, (w-1)/2 normalisation, zero padding); both set
@@ -124,25 +125,25 @@ class SupervisionConfig:
     triplet_margin: float = 1.0
     triplet_neg_radius_px: float = 16.0  # negatives are mined outside this radius of the true match
     triplet_num_neg: int = 1
-    # Switches toward the authors' implementation (issue 9 items 6-11, docs/reference-differences.md,
+    # Switches toward the authors' implementation (items 6-11 of docs/reference-differences.md,
     # capslight.losses.terms); the defaults are capslight's except DEFAULT_IS_REFERENCE's. One cycle weight
     # (terms.cycle) serves both levels, as in the authors' code (its w_cycle_fine option is read nowhere).
     masks: str = "capslight"  # capslight (coarse_mask_px above) | reference (the authors' masks of every pose term)
     fine_mask_frac: float = 0.125  # masks=reference: fine loss needs the coarse expectation < this * shorter side
     cycle_max_px: float | None = None  # cycle distances >= this (pixels) count 0 (the authors: 40); null: no limit
     cycle_weights: str = "epipolar"  # epipolar: the epipolar term's 1/sigma | reference: 1/(sigma * sigma_cycle)
-    # batch (the authors', the default since issue 9's sweep): 1/sigma weights sum to 1 over the whole batch |
+    # batch (the authors', the default, DEFAULT_IS_REFERENCE): 1/sigma weights sum to 1 over the whole batch |
     # pair: per pair, then the pairs averaged
     weight_norm: str = "batch"
     std_floor: float = 1e-3  # sigma clamped at this before 1/sigma (the authors: 1e-10)
     scale_by_image_side: bool = False  # divide every pixel term by the longer image side (the authors)
     # smooth: sqrt(. + 1e-12) in the epipolar line's normal and the cycle distance | reference: the authors' line /
-    # max(|normal|, 1e-8) and plain cycle norm (issue 36: 2e-10 of the loss in float64)
+    # max(|normal|, 1e-8) and plain cycle norm (2e-10 of the loss in float64: docs/reference-differences.md)
     norm_guard: str = "smooth"
 
 
-# Every switch toward the authors' implementation (issue 9; the table of docs/reference-differences.md): the
-# issue's item -> {config key: the authors' value}. experiment=caps_paper sets all of them (conf/fidelity/all.yaml),
+# Every switch toward the authors' implementation (the table of docs/reference-differences.md): the table's
+# item -> {config key: the authors' value}. experiment=caps_paper sets all of them (conf/fidelity/all.yaml),
 # +fidelity=<item> one item (the sweep conf/experiment/fidelity.yaml); tests/test_fidelity.py checks all three and
 # the doc against this list. Item 2 (the pixel convention) is in PAPER_SWITCHES below; item 12 needs no switch.
 REFERENCE_SWITCHES: dict[str, dict[str, Any]] = {
@@ -162,7 +163,7 @@ REFERENCE_SWITCHES: dict[str, dict[str, Any]] = {
     "test_fine_search": {"model.test_fine_search": "full"},  # 16
 }
 
-# The items whose authors' value is the default: issue 9's sweep (README "Faithful to the authors' code") found each
+# The items whose authors' value is the default: the fidelity sweep (docs/results/fidelity.md) found each
 # of them no worse alone and the four together better than capslight's values, over three seeds each. The sweeps'
 # baseline (conf/sweep_baseline/a19512b.yaml, used by experiment=fidelity and experiment=levers) keeps their
 # capslight values, CAPSLIGHT_VALUES, so that the measured tables reproduce.
@@ -175,11 +176,12 @@ CAPSLIGHT_VALUES: dict[str, Any] = {
     "data.query_pruning": "exact",
 }
 
-# The differences found after issue 9's sweep (issue 36; docs/reference-differences.md): the key -> the authors' value.
+# The differences outside the fidelity sweep ("the later differences" of docs/reference-differences.md): the key
+# -> the authors' value.
 # experiment=caps_paper sets each of them itself; conf/fidelity/all.yaml and the sweep (experiment=fidelity) do not,
 # so that the sweep's measured table reproduces. The defaults stay capslight's.
 PAPER_SWITCHES: dict[str, Any] = {
-    "model.pixel_convention": "reference",  # issue 9's item 2
+    "model.pixel_convention": "reference",  # item 2 of docs/reference-differences.md
     "model.matching.variance": "one_pass",
     "model.backbone.weights": "imagenet_v1",
     "model.channels_last": False,  # the authors' NCHW: their convolutions' summation order, and faster in fp32 on a CPU
@@ -225,7 +227,7 @@ class DataConfig:
     max_val_pairs: int | None = None
     max_rotation_deg: float | None = None  # drop pairs with a larger relative rotation (MegaDepth: 80)
     depth_rel_tol: float = 0.05  # ground truth from depth: max relative depth disagreement in view 1 (occlusion)
-    # reference (the authors' loose corner/diagonal and depth-range test; the default since issue 9's sweep) |
+    # reference (the authors' loose corner/diagonal and depth-range test; the default, DEFAULT_IS_REFERENCE) |
     # exact (the epipolar line crosses image 1)
     query_pruning: str = "reference"
 
@@ -236,7 +238,7 @@ class OptimConfig:
     weight_decay: float = 0.0
     lr_step: int = 80_000  # StepLR step in optimizer steps (the reference halves every 80k iterations)
     lr_gamma: float = 0.5
-    # Training levers of issue 10, off by default (capslight.training.levers has the closed forms):
+    # Training levers, off by default (capslight.training.levers has the closed forms; conf/lever/):
     schedule: str = "step"  # step: x lr_gamma every lr_step steps | cosine: down to min_lr_frac * lr at max_steps
     warmup_steps: int = 0  # linear warm-up: step s < warmup_steps runs at lr * (s + 1) / warmup_steps
     min_lr_frac: float = 0.0  # schedule=cosine: the final lr as a fraction of lr
@@ -248,11 +250,11 @@ class OptimConfig:
 
 @dataclass
 class CurriculumConfig:
-    """A fine-window curriculum (issue 10): wide early, ``model.matching.window_frac`` (the paper's 1/8) later."""
+    """A fine-window curriculum (a lever): wide early, ``model.matching.window_frac`` (the paper's 1/8) later."""
 
     window_frac_start: float | None = None  # null: off | the window_frac of step 0, linearly to the model's ...
     steps: int = 0  # ... at this step (and after it); validation always uses the model's window_frac
-    # A switch of what the backbone reads (issue 10): null: off | imagenet | instance: model.input_norm for the
+    # A switch of what the backbone reads (a training lever): null: off | imagenet | instance: model.input_norm for the
     # steps before input_norm_switch_step, this one from that step on (with trainer.max_time, from the same fraction
     # of the time budget if that comes first: capslight.training.levers). The checkpoints saved after the switch
     # store it as their model.input_norm, so extraction, export and init_from read what the network was trained on.
@@ -536,7 +538,7 @@ def _nonfinite_errors(c: Any) -> list[tuple[str, str]]:
 
 
 def _lever_errors(c: Any) -> list[str]:
-    """The training levers of issue 10 (lr schedule, EMA, window curriculum) and the learning curve."""
+    """The training levers (lr schedule, EMA, window curriculum) and the learning curve."""
     errors = []
     o = c.optim
     if o.schedule not in ("step", "cosine"):

@@ -15,8 +15,8 @@ folder with ``.building`` while it runs (and holds a lock on ``.lock``: a second
 writes the manifest ``.complete`` (listing every shard with its fingerprint) last; readers refuse the shards of a
 folder without it, and a rebuild removes the synth shards it no longer produces.
 
-Generator levers (:class:`SynthOptions`, issue 10), each off by default so that the default dataset stays
-bit-identical: an extra camera roll about the optical axis per view (``max_inplane_deg``: in-plane rotation
+Generator levers (:class:`SynthOptions`, conf/lever/synth_*.yaml), each off by default so that the default dataset
+stays bit-identical: an extra camera roll about the optical axis per view (``max_inplane_deg``: in-plane rotation
 between the views of a pair), a per-view focal-length factor (``scale_range``: scale change; poses and intrinsics
 stay exact), a per-view exposure factor on the linear radiance before the photometric chain (``exposure_range``:
 the global brightness changes of a real exposure or light-level series), procedural textures beside or instead
@@ -94,7 +94,7 @@ _LEVER_TAG = 1  # the levers' random stream: SeedSequence([seed, split, shard, 1
 
 @dataclass(frozen=True)
 class SynthOptions:
-    """Generator levers of issue 10, each off by default (the default dataset does not change).
+    """Generator levers, each off by default (the default dataset does not change).
 
     Attributes:
         max_inplane_deg: per view an extra roll about the optical axis, uniform in ``[-v, v]`` degrees (0: none;

@@ -11,7 +11,7 @@ of image 0 against image 1 as it is, and the candidate with the most distinctive
 the two images as they are first): the mutual matches that also pass Lowe's ratio test at :data:`SELECT_RATIO`.
 A wrong frame still gives about as many mutual nearest neighbours as the
 right one on an upright pair, but few of them stand out from the second-nearest descriptor (the plain match
-count picked wrong frames on upright synth pairs and lost MMA there; README "Rotation and zoom at test time"). The
+count picks wrong frames on upright synth pairs and loses MMA there: docs/results/frame-search.md). The
 winner's matches are all its mutual matches (the protocols' mutual NN, not filtered by the ratio), indexing the
 unwarped keypoints, so every benchmark scores them as usual.
 

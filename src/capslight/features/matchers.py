@@ -74,7 +74,7 @@ class MNNMatcherConfig:
 class RatioMatcherConfig:
     name: str = "ratio"
     ratio: float = 0.8  # Lowe's ratio d1 / d2 < ratio
-    mutual: bool = True  # and mutual NN on top (what method.ratio did before the matcher group)
+    mutual: bool = True  # and mutual NN on top (as method.ratio under matcher=mnn)
     max_distance: float | None = None
 
 

@@ -95,7 +95,7 @@ VARIANCES = ("two_pass", "one_pass")  # how std_mode=reference gets its per-axis
 WINDOW_MODES = ("grid", "reference")
 # ``auto``: dense window scores up to this many elements of the whole-map scores ``B * N * h * w``, the low-memory
 # path above. Measured (matching + loss forward + backward, ResNet-18 maps, bf16 autocast, 1 CPU thread, batch 2 at
-# 320x240, a 60x80 fine map; README "Performance"): at 500 queries (4.8M) dense 49 MiB / 0.13-0.17 s, lowmem
+# 320x240, a 60x80 fine map; docs/results/performance.md): at 500 queries (4.8M) dense 49 MiB / 0.13-0.17 s, lowmem
 # 40 MiB / 0.17 s; at 1000 (9.6M) dense 104 MiB, lowmem 50 MiB; at 2000 (19.2M) dense 214 MiB / 0.59-0.64 s,
 # lowmem 69 MiB / 0.62-0.63 s. Dense only pays off on small steps, where its peak is within 10 MiB of lowmem's;
 # 5M keeps it for the bench's 500-query batch of 2 and switches for anything larger (data=synth is 9.6M).

@@ -195,9 +195,9 @@ def table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]],
 
 def compact_table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]],
                   baselines: tuple[str, ...] = BASELINE_VARIANTS) -> list[str]:
-    """The README's form of the sweep table: one row per variant and run length (``table`` has one per level),
-    MMA@1/3/5 and pose AUC@10 of the coarse ‖ fine descriptor, Δ MMA@3 against the baseline of the same run length,
-    each level's MMA@3 with its Δ, and s/step; SIFT last (its first value: every job scores the same pairs)."""
+    """The docs/results/ records' form of the sweep table: one row per variant and run length (``table`` has one per
+    level), MMA@1/3/5 and pose AUC@10 of the coarse ‖ fine descriptor, Δ MMA@3 against the baseline of the same run
+    length, each level's MMA@3 with its Δ, and s/step; SIFT last (its first value: every job scores the same pairs)."""
     base = _baselines_by_run(groups, baselines)
     several = len({(sup, abl) for sup, abl, _, _ in groups}) > 1  # name supervision/ablation only when they vary
     lines = ["| variant | steps | seeds | MMA@1 | MMA@3 | MMA@5 | pose AUC@10 | Δ MMA@3 | coarse MMA@3 (Δ) "

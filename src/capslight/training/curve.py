@@ -1,4 +1,4 @@
-"""The learning curve of a run (issue 10 item 3): every N steps, validation MMA at SIFT keypoints of the current
+"""The learning curve of a run: every N steps, validation MMA at SIFT keypoints of the current
 weights (the EMA with ``optim.ema_decay``) against SIFT's, on a small fixed set of val pairs with depth.
 
 Each point is the post-training evaluation's protocol (:func:`capslight.benchmarks.shards.evaluate_shards`: the

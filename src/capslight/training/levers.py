@@ -1,4 +1,4 @@
-"""Training levers of issue 10, each off by default: the lr schedule (warm-up, cosine decay), an exponential moving
+"""Training levers, each off by default: the lr schedule (warm-up, cosine decay), an exponential moving
 average (EMA) of the weights, a fine-window curriculum, a switch of the network's input normalisation part-way
 through a run; and the fine-window hit rate the run logs.
 

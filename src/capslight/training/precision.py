@@ -2,8 +2,8 @@
 
 bf16 autocast is not faster everywhere. On a CPU, PyTorch's bf16 convolutions go through oneDNN, whose fast bf16
 kernels need the CPU's own bf16 instructions (AVX512-BF16 or AMX); on an AVX2-only CPU they fall back to slow
-kernels, and a ResNet-18 forward + backward got several times slower instead of faster (README, "Precision by
-machine", has both measurements). So ``auto`` picks bf16-mixed where the hardware has native bf16 and full fp32
+kernels, and a ResNet-18 forward + backward is several times slower instead of faster (docs/results/precision.md
+has both measurements). So ``auto`` picks bf16-mixed where the hardware has native bf16 and full fp32
 otherwise (a plain AVX-512 CPU without BF16 was not measured: fp32, the safe side); an explicit value
 (``bf16-mixed``, ``32-true``, ``16-mixed``, ...) is passed to Lightning unchanged. The choice is a pure function
 of the hardware (no timing probe), so a run repeats itself on the same machine, and ``results.json`` records it

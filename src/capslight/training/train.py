@@ -195,7 +195,8 @@ def _say_where(run_dir: Path, results: dict[str, Any]) -> None:
         steps = results["config"]["trainer"]["max_steps"]
         lines.append(f"[capslight] TIME BUDGET:   trainer.max_time={results['max_time']} reached at step "
                      f"{results['global_step']} of {steps}, evaluated there (a CPU slower than the one a recipe "
-                     "was sized for: README \"What make train gives\"); trainer.max_time=null runs every step")
+                     "was sized for: docs/results/make-train.md, \"On a slower CPU: the time budget\"); "
+                     "trainer.max_time=null runs every step")
     if results.get("partial"):
         lines.append(f"[capslight] PARTIAL run:   stopped at step {results['global_step']}"
                      + (f" by {results['stopped_by']}" if results.get("stopped_by") else ""))
