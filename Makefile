@@ -29,7 +29,7 @@ $(DATA)/.complete: | $(STAMP)
 
 data: $(DATA)/.complete ## Build the embedded default dataset (synthetic pose pairs) if absent
 
-# The training sets of issue 10's synth_* levers (conf/lever/): the default build with one generator lever each.
+# The training sets of the synth_* training levers (conf/lever/): the default build with one generator lever each.
 $(DATA)_geometric/.complete: | $(STAMP)
 	$(VENV)/bin/capslight-data synth out=$(DATA)_geometric inplane_deg=30 scale_range=0.8,1.25
 
@@ -50,7 +50,7 @@ $(DATA)_rotzoom/.complete: | $(STAMP)
 $(DATA)_exposure/.complete: | $(STAMP)
 	$(VENV)/bin/capslight-data synth out=$(DATA)_exposure exposure_range=0.2,1 splits=train
 
-data-levers: data $(DATA)_geometric/.complete $(DATA)_textures/.complete $(DATA)_large/.complete $(DATA)_rotzoom/.complete $(DATA)_exposure/.complete ## Build the datasets of the synth_* training levers (issue 10)
+data-levers: data $(DATA)_geometric/.complete $(DATA)_textures/.complete $(DATA)_large/.complete $(DATA)_rotzoom/.complete $(DATA)_exposure/.complete ## Build the datasets of the synth_* training levers (conf/lever/)
 
 train: setup data ## Train the CPU recipe (experiment=cpu_default) on the embedded dataset, evaluate against SIFT, say where results are
 	$(VENV)/bin/capslight-train experiment=cpu_default data.root=$(DATA) $(ARGS)
@@ -73,20 +73,21 @@ train-real: setup data real-data ## Learn from real photos (experiment=real: the
 	$(VENV)/bin/capslight-train experiment=real data.root=$(REAL_DATA) hydra.run.dir=$(REAL_RUN) $(ARGS)
 	$(MAKE) --no-print-directory eval-real CKPT=$(REAL_RUN)/checkpoints/last.ckpt REAL=$(REAL)
 
-levers: setup data-levers ## Issue 10's lever sweep: one training lever at a time vs the CPU default, aggregated table
+levers: setup data-levers ## The lever sweep: one training lever at a time vs the CPU default, aggregated table
 	$(VENV)/bin/capslight-train -m experiment=levers data.root=$(DATA) $(ARGS)
 
-fidelity: setup data ## Issue 9's sweep: one switch toward the authors' implementation at a time, aggregated table
+fidelity: setup data ## The fidelity sweep: one switch toward the authors' implementation at a time, aggregated table
 	$(VENV)/bin/capslight-train -m experiment=fidelity data.root=$(DATA) $(ARGS)
 
 ablate: setup data ## Hydra multirun over ablation x supervision on the embedded dataset, aggregated table + plot
 	$(VENV)/bin/capslight-train -m experiment=ablate data.root=$(DATA) $(ARGS)
 
-# CAPS against SIFT on the real sets of ../shared/data, with the settings of the README's peers table (640 px, 1024
-# keypoints, mutual NN): HPatches-layout MMA (homography/), relative pose AUC (both Strecha scenes of pose/).
+# CAPS against SIFT on the real sets of ../shared/data, with the settings of the peers table (docs/results/peers.md:
+# 640 px, 1024 keypoints, mutual NN): HPatches-layout MMA (homography/), relative pose AUC (both Strecha scenes of
+# pose/).
 REAL   ?= ../shared/data
 CKPT   ?=
-# FRAMES=1: CAPS with the test-time frame search (not the paper's; README "Rotation and zoom at test time").
+# FRAMES=1: CAPS with the test-time frame search (not the paper's; docs/results/frame-search.md).
 FRAME_ARGS = 'method.frame_rotations_deg=[0,45,-45,90,-90]' 'method.frame_scales=[1,1.41,2,0.71,0.5]'
 EVAL_REAL_ARGS = benchmark.resize=640 benchmark.max_keypoints=1024 'methods=[caps,sift]' $(if $(CKPT),ckpt=$(CKPT)) \
   $(if $(FRAMES),$(FRAME_ARGS)) $(ARGS)

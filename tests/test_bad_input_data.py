@@ -1,4 +1,4 @@
-"""Hostile or careless data input (issue 11, data items): each case asserts the named error or the refused reuse.
+"""Hostile or careless data input: each case asserts the named error or the refused reuse.
 
 Real HDF5 files, real converters, a real (small) synth build; corruption is done the way it happens (bytes flipped
 in the file, arrays rewritten with h5py, a build killed half-way).

@@ -55,7 +55,7 @@ def test_config_values_reach_the_schema():
     assert list(cfg.ablation.drop_terms) == ["cycle"] and _terms(cfg) == {"epipolar": 1.0, "cycle": 0.1}
     cfg = _compose(["supervision=gt_l2", "ablation=no_reweight"])
     assert cfg.supervision.reweight is False and cfg.supervision.name == "gt_l2"
-    # adding a term to a supervision really adds it (it used to be a weight of a term the name did not compute)
+    # adding a term to a supervision really adds it (not merely a weight of a term the name does not compute)
     cfg = _compose(["supervision.terms.gt_l2=1.0"])
     assert _terms(cfg) == {"epipolar": 1.0, "cycle": 0.1, "gt_l2": 1.0}
 
@@ -186,7 +186,7 @@ def _make_job(target):
 
 def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     """`make train` runs experiment=cpu_default and `make train-long` experiment=train_long: the same model, data,
-    optimiser and supervision (the CPU default plus issue 10's winning levers, stride-8 coarse features and an
+    optimiser and supervision (the CPU default plus the winning training levers, stride-8 coarse features and an
     EMA of the weights), the long one with more steps and a longer time budget; the levers measured worse stay
     off. Two differences. The instance-normalised input wins at make train's length and not from step 0 at
     train-long's (docs/results/train-long.md), so train-long reads the paper's and switches to the

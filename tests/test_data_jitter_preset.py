@@ -1,5 +1,5 @@
-"""The mild photometric jitter preset (``+data/color_jitter=mild``, issue 10): composes into the typed schema, turns
-the jitter on, and changes images less than the paper's jitter (the schema default)."""
+"""The mild photometric jitter preset (``+data/color_jitter=mild``, lever jitter_mild): composes into the typed
+schema, turns the jitter on, and changes images less than the paper's jitter (the schema default)."""
 
 from __future__ import annotations
 

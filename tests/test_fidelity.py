@@ -1,4 +1,4 @@
-"""The switches toward the authors' implementation (issue 9) from one list, capslight.config.REFERENCE_SWITCHES:
+"""The switches toward the authors' implementation (fidelity sweep) from one list, capslight.config.REFERENCE_SWITCHES:
 experiment=caps_paper sets every one, +fidelity=<item> exactly one item, experiment=fidelity sweeps them all, and
 docs/reference-differences.md documents each key. A new switch added to the list and forgotten anywhere fails."""
 
@@ -110,9 +110,9 @@ def test_the_plain_modules_default_to_the_schema_on_the_winners():
 
 
 def test_caps_paper_sets_the_later_differences_and_the_sweep_does_not():
-    """PAPER_SWITCHES (issue 36: the pixel convention, one-pass variance, V1 weights, NCHW, fp32, norm guards): set
-    by experiment=caps_paper, capslight's value by default, and left out of fidelity=all and the sweep's jobs, whose
-    measured table stays reproducible."""
+    """PAPER_SWITCHES (the later differences: the pixel convention, one-pass variance, V1 weights, NCHW, fp32,
+    norm guards): set by experiment=caps_paper, capslight's value by default, and left out of fidelity=all and the
+    sweep's jobs, whose measured table stays reproducible."""
     from capslight.config import PAPER_SWITCHES
 
     paper = flat_config(_compose(["experiment=caps_paper"]))

@@ -1,4 +1,4 @@
-"""The training levers of issue 10 against hand-computed values: the lr schedule, the EMA of the weights, the
+"""The training levers against hand-computed values: the lr schedule, the EMA of the weights, the
 fine-window curriculum, the fine-window hit test (capslight.training.levers, CAPSModule)."""
 
 from __future__ import annotations

@@ -331,7 +331,7 @@ def test_loss_inside_bf16_autocast_is_computed_in_float32():
 
 
 # ------------------------------------------------------------------------------------------------------------------
-# Switches toward the authors' implementation (issue 9 items 6-11; docs/reference-differences.md). Hand-computed
+# Switches toward the authors' implementation (items 6-11 of docs/reference-differences.md). Hand-computed
 # values on a real two-view geometry: a prediction ``x1 + d * normal`` is exactly ``d`` pixels off the epipolar line.
 # The image is 320 x 240: shorter side S = 240, so the reference masks' thresholds are 0.5 S = 120 (epipolar),
 # 0.025 S = 6 (cycle) and fine_mask_frac S = 30 (fine level, on the coarse expectation).

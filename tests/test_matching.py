@@ -348,7 +348,7 @@ def test_window_side_is_even_so_a_coarse_peak_centres_it():
 
 @pytest.mark.parametrize("fine_hw", [(60, 80), (120, 160), (36, 52)])
 def test_uniform_window_at_a_coarse_peak_is_centred_on_it(fine_hw):
-    # The odd-n bug: at 640x480 (n = 15 before the fix) the window sat at the coarse cell centre + (2, 2) px.
+    # An odd n (15 at 640x480 unless window_size keeps it even) puts the window at the coarse cell centre + (2, 2) px.
     h, w = fine_hw
     fmap = torch.ones(1, 3, h, w)
     n = window_size(fine_hw, 0.125)

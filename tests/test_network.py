@@ -675,7 +675,7 @@ def test_stride8_describe_samples_the_right_cells():
     torch.testing.assert_close(both[0, 0], torch.cat([want[0], fine_want]) / 2 ** 0.5)
 
 
-# ------------------------------------------------------------------------------ input_norm (issue 10 lever)
+# ------------------------------------------------------------------------------ input_norm (a training lever)
 def test_standardize_channels_analytic_batch_and_gradcheck():
     from capslight.models.caps_net import standardize_channels
 

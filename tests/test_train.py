@@ -311,7 +311,7 @@ def test_levers_on_resume_bit_identically_and_the_checkpoint_holds_the_ema(tmp_p
 
 def test_the_input_norm_switch_inside_a_run_is_the_resume_that_changes_the_input(tmp_path, tiny_synth):
     """curriculum.input_norm_to: 6 steps switching to the instance input at step 3 equal 3 steps on the paper's
-    input + a resume of 3 with model.input_norm=instance (how issue 10 first measured it), bit for bit, EMA
+    input + a resume of 3 with model.input_norm=instance (the fine-tune form of the switch), bit for bit, EMA
     included; the checkpoints say which input their network reads; a resume continues on the second input; the
     post-training evaluation reads a checkpoint from before the switch with its own input."""
     from capslight import CAPS

@@ -1,40 +1,40 @@
 # @package _global_
 # What `make train` runs: the embedded dataset on a 2-core CPU, sized for at most 20 min in all on a fresh clone
-# (README "What make train gives"). The schema's defaults (which carry issue 9's four winning switches) plus the
-# training levers of issue 10 that won: coarse features at stride 8 (conf/lever/stride8.yaml), an EMA of the
-# weights (conf/lever/ema.yaml: it pays from ~1500 steps on) and an instance-normalised input, at batch 2 and
-# 192x256. `make train-long` (experiment=train_long) is this recipe, longer, on the paper's input.
+# (docs/results/make-train.md). The schema's defaults (which carry the fidelity sweep's four winning switches) plus
+# the training levers that won (docs/results/levers.md): coarse features at stride 8 (conf/lever/stride8.yaml), an
+# EMA of the weights (conf/lever/ema.yaml: it pays from ~1500 steps on) and an instance-normalised input, at batch 2
+# and 192x256. `make train-long` (experiment=train_long) is this recipe, longer, on the paper's input.
 experiment_name: cpu_default
 model:
   coarse_stride: 8
   # The test-time descriptor leans on the fine level: [0.75 coarse, fine] / 1.25 instead of the paper's equal
-  # halves (chosen on the val split over four checkpoints of this recipe; README "The descriptor's coarse weight").
+  # halves (chosen on the val split over four checkpoints of this recipe; docs/results/coarse-weight.md).
   # Training does not read it; the evaluation adds the paper's descriptor as the row caps[w=1].
   descriptor_coarse_weight: 0.75
   # Each image's channels standardised over its own pixels before the backbone (conf/lever/input_instance.yaml),
   # where the paper feeds the ImageNet-normalised image: invariant to a global exposure change, and it learnt
-  # faster from step 0 on the embedded data (README "make train's recipe, longer").
+  # faster from step 0 on the embedded data (docs/results/train-long.md).
   input_norm: instance
   matching:
     # The softmax temperature of both levels' matching distributions (the schema's 0.1): 0.05 learnt faster at
     # make train's length, two seeds at 1000 equal steps, mostly through the coarse level, and at train-long's
-    # 4400 against 0.1 on the same machine (README "The softmax temperature"); 0.2 was worse. Test-time matching
+    # 4400 against 0.1 on the same machine (docs/results/temperature.md); 0.2 was worse. Test-time matching
     # (mutual NN on unit descriptors) does not read it.
     temperature: 0.05
 optim:
   ema_decay: 0.99
 data:
   # 2 pairs a step, twice the steps: more updates for the same images, which won at equal wall-clock time on the
-  # AVX2 machine (README "Toward SIFT", "Per second of CPU")
+  # AVX2 machine (docs/results/per-second.md, docs/results/levers.md)
   batch_size: 2
   # Training (and validation) images at 192x256: a step costs 2/3 of a 240x320 one, and the extra steps won at equal
-  # wall-clock time (README "Per second of CPU"); the network is fully convolutional, and the test split and the
+  # wall-clock time (docs/results/per-second.md); the network is fully convolutional, and the test split and the
   # learning curve are scored at their stored 240x320
   image_size: [192, 256]
 trainer:
   max_steps: 2400
   val_check_interval: 400
   # The 20-minute bound of `make train` on any 2-core CPU, set-up, data and evaluation included (their measured
-  # share: README "What make train gives"). A CPU that cannot reach max_steps in it stops at the step it reaches,
+  # share: docs/results/make-train.md). A CPU that cannot reach max_steps in it stops at the step it reaches,
   # is evaluated, and says so. trainer.max_time=null runs every step.
   max_time: "00:00:14:00"

@@ -1,7 +1,8 @@
 # @package _global_
-# Issue 9's measured ablation: from today's CPU default (the embedded dataset, ResNet-18, 2-core CPU), one job per
-# switch toward the authors' implementation (conf/fidelity/<item>.yaml, capslight.config.REFERENCE_SWITCHES), plus
-# the baseline (none) and every switch at once (all): 16 jobs x 500 steps, each trained and evaluated on the synth
+# The fidelity sweep (docs/results/fidelity.md): from the sweeps' pinned CPU default (conf/sweep_baseline/: the
+# embedded dataset, ResNet-18, 2-core CPU), one job per switch toward the authors' implementation
+# (conf/fidelity/<item>.yaml, capslight.config.REFERENCE_SWITCHES), plus the baseline (none) and every switch at
+# once (all): 16 jobs x 500 steps, each trained and evaluated on the synth
 # test split (MMA@1/3/5 and pose AUC@10, with the caps[coarse] and caps[fine] rows). The summary table, CSV and
 # plot come from the sweep aggregation (capslight.training.aggregate, one row per variant) in
 # experiments/fidelity/<time>/.
@@ -12,7 +13,7 @@
 #   capslight-train -m experiment=fidelity hydra.sweeper.params.fidelity=<item> trainer.max_steps=1500 \
 #     ckpt_path=<sweep>/<item>_s0/checkpoints/last.ckpt hydra.sweep.dir=<sweep>_1500
 # and aggregate both: python -m capslight.training.aggregate <sweep> <sweep>_1500 --out <dir>.
-# Measured (commit a19512b): README "Faithful to the authors' code", experiments/fidelity/2026-12-15-a19512b-xeon/.
+# Measured (commit a19512b): docs/results/fidelity.md, experiments/fidelity/2026-12-15-a19512b-xeon/.
 defaults:
   - /sweep_baseline: a19512b  # the CPU default the sweep was measured from
   - /fidelity: none  # the group each job sets (one job: experiment=fidelity fidelity=<item>)

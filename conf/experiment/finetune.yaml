@@ -1,6 +1,6 @@
 # @package _global_
-# Fine-tune a trained checkpoint on the pose shards of your own photos (`capslight-data photos`, README "Train on
-# your own photos"):
+# Fine-tune a trained checkpoint on the pose shards of your own photos (`capslight-data photos`; README "Train on
+# your own photos", docs/reference.md "Train on your own photos"):
 #   capslight-train experiment=finetune init_from=outputs/.../checkpoints/last.ckpt data.root=PHOTOS_OUT
 # Weights only from init_from (a fresh Adam and schedule), camera-pose supervision only (the photos' shards have
 # poses and SfM points, no depth), a shorter schedule at a lower learning rate than training from scratch.

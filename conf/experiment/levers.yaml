@@ -1,6 +1,7 @@
 # @package _global_
-# Issue 10's lever table: from the CPU default, one training lever at a time (conf/lever/<name>.yaml), the same
-# run length, validation and evaluation as experiment=fidelity, so its `none` job is the fidelity sweep's baseline.
+# The lever sweep (docs/results/levers.md): from the CPU default, one training lever at a time
+# (conf/lever/<name>.yaml), the same run length, validation and evaluation as experiment=fidelity, so its `none`
+# job is the fidelity sweep's baseline.
 #   make data-levers                                           # the datasets the synth_* levers train on
 #   capslight-train -m experiment=levers data.root=data/synth  # 15 jobs x ~9 min at one thread each (the Xeon)
 # 1500-step rows: trainer.max_steps=1500 (or resume a 500-step job: ckpt_path=<job>/checkpoints/last.ckpt, which

@@ -1,7 +1,8 @@
 # @package _global_
-# Every switch of issue 9 toward the authors' implementation at once (capslight.config.REFERENCE_SWITCHES). The
-# pixel convention (item 2) and the later differences (capslight.config.PAPER_SWITCHES) stay capslight's here, so
-# that the sweep (experiment=fidelity) reproduces its table; experiment=caps_paper sets them on top.
+# Every switch of the fidelity sweep toward the authors' implementation at once
+# (capslight.config.REFERENCE_SWITCHES). The pixel convention (item 2) and the later differences
+# (capslight.config.PAPER_SWITCHES) stay capslight's here, so that the sweep (experiment=fidelity) reproduces its
+# table; experiment=caps_paper sets them on top.
 defaults:
   - matching
   - std_mode

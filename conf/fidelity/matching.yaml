@@ -1,5 +1,6 @@
 # @package _global_
-# Issue 9 item 1: raw (unnormalised) descriptors and a softmax without temperature, as the authors.
+# Item 1 of docs/reference-differences.md: raw (unnormalised) descriptors and a softmax without temperature, as
+# the authors.
 model:
   matching:
     normalize: false

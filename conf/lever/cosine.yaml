@@ -1,5 +1,5 @@
 # @package _global_
-# Issue 10 lever: linear warm-up over 10% of the run, then cosine decay to 0 at trainer.max_steps.
+# Training lever: linear warm-up over 10% of the run, then cosine decay to 0 at trainer.max_steps.
 optim:
   schedule: cosine
   warmup_steps: 50

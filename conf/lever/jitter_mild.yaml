@@ -1,5 +1,5 @@
 # @package _global_
-# Issue 10 lever: a milder colour jitter than the paper's (conf/data/color_jitter/mild.yaml's values).
+# Training lever: a milder colour jitter than the paper's (conf/data/color_jitter/mild.yaml's values).
 data:
   augment: true
   color_jitter:

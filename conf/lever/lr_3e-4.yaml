@@ -1,4 +1,4 @@
 # @package _global_
-# Issue 10 lever: 3x the paper's Adam learning rate (a short CPU run takes few steps).
+# Training lever: 3x the paper's Adam learning rate (a short CPU run takes few steps).
 optim:
   lr: 3.0e-4

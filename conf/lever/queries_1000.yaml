@@ -1,4 +1,4 @@
 # @package _global_
-# Issue 10 lever: 1000 queries per pair instead of the paper's 500 (still 90% at SIFT keypoints).
+# Training lever: 1000 queries per pair instead of the paper's 500 (still 90% at SIFT keypoints).
 data:
   num_queries: 1000

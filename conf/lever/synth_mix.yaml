@@ -1,5 +1,5 @@
 # @package _global_
-# Issue 10 lever: the default training pairs pooled with their rolled-and-zoomed renders (the same scenes and
+# Training lever: the default training pairs pooled with their rolled-and-zoomed renders (the same scenes and
 # cameras, each view rolled by up to +-45 deg about its optical axis and its focal length times 0.63-1.6; poses and
 # intrinsics exact): built by `make data-levers` (train split only), half the pairs of a step upright, half not.
 # Validation and the test split stay data.root's, so every lever is scored on the same pairs.

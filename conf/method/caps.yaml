@@ -6,7 +6,8 @@ superpoint_weights: null  # detector=superpoint ('SuperPoint + CAPS'): a local S
 levels: [coarse, fine]  # descriptor levels: the paper's coarse || fine; [coarse] or [fine] to see each alone
 coarse_weight: null  # the coarse level's weight in coarse || fine; null: the checkpoint's (1: the paper's)
 # test-time frame search (capslight.features.frames, not the paper's): each image also described at every
-# rotation x scale, a pair matched at the frames with the most distinctive matches (ratio < 0.8); the README's grid:
+# rotation x scale, a pair matched at the frames with the most distinctive matches (ratio < 0.8); the grid
+# measured in docs/results/frame-search.md:
 # frame_rotations_deg=[0,45,-45,90,-90] frame_scales=[1,1.41,2,0.71,0.5]
 frame_rotations_deg: null
 frame_scales: null

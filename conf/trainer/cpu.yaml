@@ -1,6 +1,6 @@
 # Sized for a 2-core CPU. precision=auto: bf16 autocast where the CPU has native bf16 (AVX512-BF16/AMX: with
 # channels_last about 2.4x faster on the backbone's forward + backward), fp32 elsewhere (on an AVX2-only CPU bf16 is
-# several times slower): capslight.training.precision, README "Precision by machine".
+# several times slower): capslight.training.precision, docs/results/precision.md.
 accelerator: auto
 devices: 1
 precision: auto
