@@ -11,6 +11,7 @@ import torch
 from capslight.features.caps import CAPS
 from capslight.models.caps_net import CAPSNet
 from capslight.pretrained import (
+    DEFAULT_WEIGHTS,
     PretrainedWeightsError,
     export_weights,
     load_pretrained,
@@ -106,3 +107,55 @@ def test_the_cli_writes_a_checked_file(trained_ckpt, tmp_path, capsys):
     assert main([f"ckpt={tmp_path / 'nope.ckpt'}", f"out={tmp_path / 'x.pt'}"]) == 1
     assert "nope.ckpt" in capsys.readouterr().err and not (tmp_path / "x.pt").exists()
     assert main(["chkpt=x"]) == 2
+
+
+# -- the shipped file ------------------------------------------------------------------------------------------------
+def test_the_shipped_file_is_there_and_says_how_it_was_trained():
+    doc = read_weights()  # PretrainedWeightsError if the package lacks it or it is corrupt
+    assert DEFAULT_WEIGHTS.stat().st_size < 20 * 2**20
+    prov = doc["provenance"]
+    for key in ("recipe", "commit", "steps", "cpu", "data"):
+        assert prov.get(key), key
+
+
+# The floor: the shipped weights' mutual-NN matches on HPatches i_leuven 1 -> 2 (illumination, identity geometry in
+# the stored images' frame up to the given homography), 640 px, 1024 SIFT keypoints; the share of matches within 3 px
+# of the ground truth. Measured with the shipped file: 604 matches, 88.7% (docs/results/train-long.md, "The shipped
+# weights"); the floor sits well below it.
+LEUVEN_MMA3_FLOOR = 0.7
+
+
+@pytest.mark.shared_data
+def test_the_shipped_weights_match_a_real_pair(shared_data):
+    from capslight.features.caps import match_pair
+    from capslight.image import read_image
+
+    seq = shared_data / "homography" / "i_leuven"
+    im0, im1 = read_image(seq / "1.ppm"), read_image(seq / "2.ppm")
+    H = np.loadtxt(seq / "H_1_2")
+    caps = CAPS(device="cpu", resize=640)
+    f0 = caps.extract(im0, keypoints="sift", max_keypoints=1024)
+    f1 = caps.extract(im1, keypoints="sift", max_keypoints=1024)
+    m = match_pair(f0, f1)
+    assert len(m["matches"]) >= 300
+    proj = cv2.perspectiveTransform(m["mkpts0"].reshape(-1, 1, 2).astype(np.float64), H).reshape(-1, 2)
+    mma3 = float(np.mean(np.linalg.norm(proj - m["mkpts1"], axis=1) <= 3))
+    assert mma3 >= LEUVEN_MMA3_FLOOR, mma3
+
+
+def test_extract_and_eval_use_the_shipped_weights_without_a_checkpoint(tmp_path):
+    """`capslight-extract --method caps` with no --ckpt describes with the shipped network."""
+    import h5py
+
+    from capslight.features.export import main
+
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    for k in range(2):
+        cv2.imwrite(str(folder / f"{k}.png"), _image(k, (120, 160)))
+    main(["--images", str(folder), "--output", str(tmp_path / "f.h5"), "--method", "caps", "--max-keypoints", "64"])
+    with h5py.File(tmp_path / "f.h5") as f:
+        kp, desc = f["0.png/keypoints"][()], f["0.png/descriptors"][()]
+    want = CAPS(device="cpu").extract(cv2.cvtColor(_image(0, (120, 160)), cv2.COLOR_BGR2RGB), keypoints=kp)
+    d = desc.T if desc.shape[0] != len(kp) else desc  # hloc stores (D, N)
+    np.testing.assert_allclose(d, want["descriptors"], atol=1e-3)
