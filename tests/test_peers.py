@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch
 
+from capslight.features.caps_method import CapsMethod
 from capslight.features.learned import LIGHTGLUE_WEIGHTS, AlikedMethod, DiskMethod, load_lightglue
 from capslight.features.matchers import (
     MATCHERS,
@@ -273,7 +274,8 @@ def test_matcher_group_composes_typed(name):
     with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
         cfg = compose(config_name=f"matcher/{name}").matcher
         assert cfg.name == name
-        m = build_matcher(cfg, AlikedMethod())
+        # caps_soft matches with the CAPS network itself (here the shipped weights); the others match descriptors
+        m = build_matcher(cfg, CapsMethod() if name == "caps_soft" else AlikedMethod())
         assert m.config()["name"] == name
         with pytest.raises(ConfigCompositionException):
             compose(config_name=f"matcher/{name}", overrides=["matcher.ratoi=0.7"])

@@ -56,6 +56,8 @@ def _paper_overrides(name):
     if name == "caps_paper":
         return ["model.backbone.weights=null", "trainer.accelerator=cpu", "trainer.precision=32-true",
                 "data.num_workers=0", "data.batch_size=2", "data.max_rotation_deg=null"]
+    if name == "real":  # the tiny split stands in for the corpus; the embedded data is not built here
+        return ["data.extra_train_shards=[]", "evaluation.curve_shards=null"]
     return []
 
 
