@@ -149,13 +149,20 @@ def test_megadepth_bad_img_cam_names_file_and_line(tmp_path):
         convert_megadepth(tmp_path / "md", tmp_path / "out", progress=False)
 
 
-def test_pairs_file_round_trip(tmp_path):
-    rng = np.random.default_rng(3)
+def _three_views(img_dir, rng):
+    """Three images in ``img_dir`` of three cameras (world-to-camera ``Ts``) with one K, and the pair records of all
+    three pairs."""
     Ts = _cameras(3, rng)
     names = ["x.png", "y.png", "z.png"]
-    _write_images(tmp_path / "img", names, rng)
+    _write_images(img_dir, names, rng)
     K = np.array([[70.0, 0, 39.5], [0, 70.0, 29.5], [0, 0, 1]])
     recs = [PairRecord(names[i], names[j], 0, 0, K, K, _rel(Ts[i], Ts[j])) for i, j in ((0, 1), (0, 2), (1, 2))]
+    return names, K, Ts, recs
+
+
+def test_pairs_file_round_trip(tmp_path):
+    rng = np.random.default_rng(3)
+    names, K, Ts, recs = _three_views(tmp_path / "img", rng)
     write_pairs_file(tmp_path / "pairs.txt", recs)
     stats = convert_pairs_file(tmp_path / "pairs.txt", tmp_path / "img", tmp_path / "out", scene="toy",
                                progress=False)
@@ -201,12 +208,7 @@ def test_strecha_pairs_and_colmap(shared_data, tmp_path, scene):
 
 
 def test_a_rerun_never_deletes_a_shard_of_another_source(tmp_path):
-    rng = np.random.default_rng(4)
-    Ts = _cameras(3, rng)
-    names = ["x.png", "y.png", "z.png"]
-    _write_images(tmp_path / "img", names, rng)
-    K = np.array([[70.0, 0, 39.5], [0, 70.0, 29.5], [0, 0, 1]])
-    recs = [PairRecord(names[i], names[j], 0, 0, K, K, _rel(Ts[i], Ts[j])) for i, j in ((0, 1), (0, 2), (1, 2))]
+    *_, recs = _three_views(tmp_path / "img", np.random.default_rng(4))
     write_pairs_file(tmp_path / "a.txt", recs)
     write_pairs_file(tmp_path / "b.txt", recs[:2])
     kw = dict(scene="toy", progress=False)
