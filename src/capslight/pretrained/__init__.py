@@ -25,7 +25,7 @@ from typing import Any
 import torch
 
 __all__ = ["DEFAULT_WEIGHTS", "FORMAT", "PretrainedWeightsError", "export_weights", "load_checkpoint_net",
-           "load_pretrained", "read_checkpoint", "read_weights", "state_digest"]
+           "load_pretrained", "read_checkpoint", "read_weights", "check_weights", "state_digest"]
 
 FORMAT = "capslight-weights"
 VERSION = 1
@@ -63,8 +63,6 @@ def load_checkpoint_net(path: str | Path, map_location: str | torch.device = "cp
 
     The layout (docs/contracts.md): ``state_dict`` keys ``net.*`` and ``hyper_parameters["cfg"]["model"]``.
     """
-    from capslight.models.caps_net import CAPSNet
-
     path = Path(path)
     ckpt = read_checkpoint(path, map_location)
     if isinstance(ckpt, dict) and ckpt.get("format") == FORMAT:  # a weights file, checked by its own reader
@@ -79,13 +77,9 @@ def load_checkpoint_net(path: str | Path, map_location: str | torch.device = "cp
     net_state = {k[len("net."):]: v for k, v in state.items() if k.startswith("net.")}
     if not net_state:
         raise ValueError(f"{path}: state_dict has no 'net.*' keys")
-    # the backbone's init weights are irrelevant here (the state dict overwrites them) and may not be on disk
-    model_cfg = {**model_cfg, "backbone": {**model_cfg.get("backbone", {}), "weights": None}}
     try:
-        net = CAPSNet.from_config(model_cfg)
-        net.load_state_dict(net_state)
-    except (RuntimeError, ValueError, KeyError, TypeError) as e:
-        # e.g. a state dict of another backbone or other feature dims than hyper_parameters.cfg.model says
+        net, model_cfg = _build_net(model_cfg, net_state)
+    except ValueError as e:  # e.g. a state dict of another backbone or other feature dims than the config says
         raise ValueError(f"{path}: its weights do not fit the network its model config describes "
                          f"(backbone {model_cfg.get('backbone', {}).get('name')!r}): {e}") from e
     return net, model_cfg
@@ -100,8 +94,8 @@ def export_weights(ckpt: str | Path, out: str | Path, provenance: dict[str, Any]
     net, model_cfg = load_checkpoint_net(ckpt)
     state = {k: (v.detach().to(torch.float16) if v.is_floating_point() else v.detach()).cpu().clone()
              for k, v in net.state_dict().items()}
-    doc = {"format": FORMAT, "version": VERSION, "model": _plain(model_cfg), "state_dict": state,
-           "sha256": state_digest(state), "provenance": _plain(provenance or {})}
+    doc = {"format": FORMAT, "version": VERSION, "model": model_cfg, "state_dict": state,
+           "sha256": state_digest(state), "provenance": dict(provenance or {})}
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
@@ -122,6 +116,12 @@ def read_weights(path: str | Path | None = None) -> dict[str, Any]:
         doc = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # truncated, not a torch file, or a pickle that needs arbitrary classes
         raise PretrainedWeightsError(f"cannot read pretrained weights {path}: {e}") from e
+    return check_weights(doc, path)
+
+
+def check_weights(doc: Any, path: str | Path) -> dict[str, Any]:
+    """``doc`` (a file's ``torch.load`` result) when it is a capslight weights file of this version whose digest
+    matches; :class:`PretrainedWeightsError` naming ``path`` otherwise."""
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
         raise PretrainedWeightsError(f"{path}: not a capslight weights file (format={got!r}; a training "
@@ -141,29 +141,29 @@ def read_weights(path: str | Path | None = None) -> dict[str, Any]:
 
 def load_pretrained(path: str | Path | None = None):
     """``(CAPSNet in float32, eval mode, its model config, provenance)`` from a weights file (default: shipped)."""
-    from capslight.models.caps_net import CAPSNet
-
     doc = read_weights(path)
-    model_cfg = {**doc["model"], "backbone": {**doc["model"].get("backbone", {}), "weights": None}}
     try:
-        net = CAPSNet.from_config(model_cfg)
-        net.load_state_dict(doc["state_dict"])  # copies (and so casts) into the float32 parameters
-    except (RuntimeError, ValueError, KeyError, TypeError) as e:
+        net, model_cfg = _build_net(doc["model"], doc["state_dict"])  # load_state_dict casts into float32
+    except ValueError as e:
         raise PretrainedWeightsError(f"{path or DEFAULT_WEIGHTS}: its weights do not fit the network its model "
                                      f"config describes: {e}") from e
     return net.eval(), model_cfg, dict(doc.get("provenance") or {})
 
 
-def _plain(x):
-    from omegaconf import DictConfig, ListConfig, OmegaConf
+def _build_net(model_cfg: dict[str, Any], state: dict[str, torch.Tensor]):
+    """``(CAPSNet holding state, model_cfg with backbone.weights=None)``; ``ValueError`` when the state does not fit.
 
-    if isinstance(x, DictConfig | ListConfig):
-        return OmegaConf.to_container(x, resolve=False)
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_plain(v) for v in x]
-    return x
+    The backbone's init weights are irrelevant (the state dict overwrites them) and may not be on disk, so the
+    network is built without them."""
+    from capslight.models.caps_net import CAPSNet
+
+    model_cfg = {**model_cfg, "backbone": {**model_cfg.get("backbone", {}), "weights": None}}
+    try:
+        net = CAPSNet.from_config(model_cfg)
+        net.load_state_dict(state)
+    except (RuntimeError, ValueError, KeyError, TypeError) as e:
+        raise ValueError(str(e)) from e
+    return net, model_cfg
 
 
 def main(argv: list[str] | None = None) -> int:

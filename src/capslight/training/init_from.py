@@ -70,7 +70,7 @@ def read_init_checkpoint(path: str | Path) -> Any:
     A capslight weights file (:mod:`capslight.pretrained`, ``init_from=pretrained`` for the shipped one) is checked
     by its own reader and returned in a Lightning checkpoint's layout (``net.*`` tensors, the stored model config).
     """
-    from capslight.pretrained import DEFAULT_WEIGHTS, FORMAT, PretrainedWeightsError, read_weights
+    from capslight.pretrained import DEFAULT_WEIGHTS, FORMAT, PretrainedWeightsError, check_weights
 
     p = DEFAULT_WEIGHTS if str(path) == PRETRAINED else Path(path)
     if not p.is_file():
@@ -82,7 +82,7 @@ def read_init_checkpoint(path: str | Path) -> Any:
                             f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
     if isinstance(ckpt, dict) and ckpt.get("format") == FORMAT:
         try:
-            doc = read_weights(p)
+            doc = check_weights(ckpt, p)
         except PretrainedWeightsError as e:
             raise InitFromError(f"init_from={path}: {e}") from None
         return {"state_dict": {f"net.{k}": v.float() if v.is_floating_point() else v
