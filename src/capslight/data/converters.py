@@ -1,11 +1,11 @@
 """Converters of posed image collections to shards: CAPS-preprocessed MegaDepth, COLMAP models, pairs files.
 
-All converters share one writer (:func:`write_pair_shards`): pairs are split into shards of ``pairs_per_shard``
-pairs, each shard holding only the images its pairs use, written atomically. Each shard carries a fingerprint of
-what went into it (the pairs, every image's bytes as stored, K, pose and depth, the converter's version and
-options): a rerun skips a shard whose fingerprint matches (so an interrupted conversion resumes), rebuilds one whose
-input changed, refuses to overwrite a shard made from another source (naming both), and removes the shards of an
-earlier run of the same source that the new run no longer produces.
+All converters write through :func:`capslight.data.shard_build.write_pair_shards`: pairs are split into shards of
+``pairs_per_shard`` pairs, each shard holding only the images its pairs use, written atomically. Each shard carries a
+fingerprint of what went into it (the pairs, every image's bytes as stored, K, pose and depth, the converter's
+version and options): a rerun skips a shard whose fingerprint matches (so an interrupted conversion resumes), rebuilds
+one whose input changed, refuses to overwrite a shard made from another source (naming both), and removes the shards
+of an earlier run of the same source that the new run no longer produces.
 
 Pixel conventions: capslight puts the origin at the centre of the top-left pixel. COLMAP (and so MegaDepth, which
 comes from COLMAP) measures the principal point from the top-left *corner*, so those converters subtract
@@ -14,40 +14,23 @@ comes from COLMAP) measures the principal point from the top-left *corner*, so t
 
 from __future__ import annotations
 
-import hashlib
-import json
 import logging
-import re
 from collections import deque
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from capslight.data.pairs_file import read_pairs_file
-from capslight.data.shards import (
-    FORMAT_VERSION,
-    ShardError,
-    ShardReader,
-    ShardWriter,
-    decode_image,
-    encode_image,
-    is_capslight_shard,
-    rotation_angle_deg,
-    validate_intrinsics,
-    validate_pair,
-)
+from capslight.data.shard_build import ImageRecord, write_pair_shards
+from capslight.data.shards import decode_image, encode_image, rotation_angle_deg, validate_intrinsics
 from capslight.data.transforms import scale_intrinsics
 from capslight.geometry import relative_pose
-from capslight.keypoints.sift import detect_sift
 
 __all__ = [
     "covisible_pairs",
-    "ImageRecord",
     "load_image_record",
-    "write_pair_shards",
     "read_megadepth_img_cam",
     "read_megadepth_pairs",
     "convert_megadepth",
@@ -56,20 +39,6 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-
-CONVERTER_VERSION = 2  # part of every converter shard's fingerprint: bump when a converter's output changes
-
-
-@dataclass
-class ImageRecord:
-    """What a shard stores of one image (before SIFT): bytes as stored, K of those bytes, pose, optional depth."""
-
-    name: str
-    scene: str
-    data: bytes
-    K: np.ndarray
-    T_w2c: np.ndarray
-    depth: np.ndarray | None = None
 
 
 def load_image_record(
@@ -118,154 +87,6 @@ def load_image_record(
     elif not is_std:
         data = encode_image(img, "png")  # e.g. PPM: stored losslessly in a format every decoder reads
     return ImageRecord(name=name, scene=scene, data=data, K=K, T_w2c=np.asarray(T_w2c, np.float64), depth=depth)
-
-
-def _record_digest(rec: ImageRecord) -> str:
-    """sha256 of everything a shard stores of an image before SIFT (bytes as stored, K, pose, depth)."""
-    h = hashlib.sha256()
-    h.update(json.dumps([rec.name, rec.scene]).encode())
-    h.update(rec.data)
-    h.update(np.ascontiguousarray(rec.K, np.float64).tobytes())
-    h.update(np.ascontiguousarray(rec.T_w2c, np.float64).tobytes())
-    if rec.depth is not None:
-        d = np.ascontiguousarray(rec.depth, np.float32)
-        h.update(repr(d.shape).encode())
-        h.update(d.tobytes())
-    return h.hexdigest()
-
-
-def _existing_shard(path: Path, fingerprint: str, source_id: str | None) -> bool:
-    """``True`` when ``path`` holds this very shard (skip it); ``False`` when it is to be (re)built.
-
-    Refuses (``ValueError``) a file that is not a capslight shard, or a shard made from another source.
-    """
-    if not path.exists():
-        return False
-    if not is_capslight_shard(path):
-        raise ValueError(f"{path} exists and is not a capslight shard: not overwriting it (choose another out=)")
-    try:
-        r = ShardReader(path, check_build=False)
-        a = r.attrs
-        r.close()
-    except ShardError as e:
-        log.warning("%s: unreadable earlier shard (%s): rebuilding it", path, e)
-        return False
-    if a.get("fingerprint") == fingerprint:
-        return True
-    other = a.get("source_id")
-    if source_id is not None and other is not None and str(other) != source_id:
-        raise ValueError(f"{path} was made from {other}, not from {source_id}: two inputs map to the same shard "
-                         "name; pass another out= or scene=")
-    log.info("%s: its input or settings changed since it was written: rebuilding it", path)
-    return False
-
-
-def write_pair_shards(
-    out: Path,
-    name: str,
-    pairs: Sequence[tuple[str, str, float]],
-    load: Callable[[str], ImageRecord],
-    pairs_per_shard: int = 1000,
-    num_keypoints: int = 1024,
-    attrs: dict | None = None,
-    progress: bool = True,
-    *,
-    source_id: str | None = None,
-    options: dict | None = None,
-    dropped: list[str] | None = None,
-) -> list[Path]:
-    """Write ``out/<name>_<k>.h5`` shards of ``pairs`` = ``(image key 0, image key 1, overlap)``.
-
-    ``load(key)`` returns the :class:`ImageRecord`. A pair that ``capslight-data check`` would refuse (an image with
-    itself, or two views without baseline, e.g. a photo and its byte-identical copy: :func:`validate_pair`) is
-    dropped with a warning naming its images, and listed in ``dropped`` when a list is given; the other pairs are
-    written. Each shard's ``attrs["fingerprint"]`` hashes its pairs, the
-    records of its images, ``num_keypoints``, ``attrs``, ``options`` (the converter's settings) and
-    :data:`CONVERTER_VERSION`; a shard already there with the same fingerprint is skipped (its images are read
-    to fingerprint them, SIFT is not rerun), one with another is rebuilt unless it came from another
-    ``source_id`` (refused with a message naming both). Shards ``<name>_<k>.h5`` of the same source beyond the
-    ones this run writes are removed. Returns the shard paths.
-    """
-    from tqdm.auto import tqdm
-
-    out = Path(out)
-    paths = []
-    settings = json.dumps({"converter_version": CONVERTER_VERSION, "format_version": FORMAT_VERSION,
-                           "num_keypoints": int(num_keypoints), "attrs": attrs or {}, "options": options or {}},
-                          sort_keys=True, default=str)
-    digests: dict[str, str] = {}
-    posed: dict[str, tuple[str, np.ndarray]] = {}  # key -> (image name, T_w2c): what the pair rules need
-    for a, b, _ in pairs:
-        for key in (a, b):
-            if key not in digests:
-                rec = load(key)
-                digests[key] = _record_digest(rec)
-                posed[key] = (rec.name, rec.T_w2c)
-    kept, bad = [], []
-    for a, b, overlap in pairs:
-        why = "a self pair (an image with itself)" if a == b else validate_pair(0, 1, 2, posed[a][1], posed[b][1])
-        if why:
-            bad.append(f"{posed[a][0]} - {posed[b][0]}: {why}")
-        else:
-            kept.append((a, b, overlap))
-    if bad:
-        log.warning("%s: dropped %d of %d pair(s) that check would refuse: %s", name, len(bad), len(pairs),
-                    "; ".join(bad))
-        if dropped is not None:
-            dropped.extend(bad)
-    pairs = kept
-    chunks = [pairs[i : i + pairs_per_shard] for i in range(0, len(pairs), pairs_per_shard)]
-    for k, chunk in enumerate(tqdm(chunks, desc=name, unit="shard", disable=not progress or len(chunks) < 2)):
-        path = out / f"{name}_{k:03d}.h5"
-        paths.append(path)
-        h = hashlib.sha256(settings.encode())
-        for a, b, overlap in chunk:
-            h.update(json.dumps([digests[a], digests[b], float(overlap)]).encode())
-        fingerprint = h.hexdigest()
-        if _existing_shard(path, fingerprint, source_id):
-            continue
-        shard_attrs = {**(attrs or {}), "fingerprint": fingerprint, "converter_version": CONVERTER_VERSION,
-                       "options": json.dumps(options or {}, sort_keys=True, default=str)}
-        if source_id is not None:
-            shard_attrs["source_id"] = source_id
-        with ShardWriter(path, attrs=shard_attrs) as w:
-            index: dict[str, int] = {}
-            for a, b, overlap in chunk:
-                for key in (a, b):
-                    if key not in index:
-                        rec = load(key)
-                        img = decode_image(rec.data)
-                        kp = detect_sift(img, num_keypoints) if num_keypoints > 0 else None
-                        index[key] = w.add_image(rec.data, rec.K, rec.T_w2c, name=rec.name, scene=rec.scene,
-                                                 depth=rec.depth, keypoints=kp)
-                w.add_pair(index[a], index[b], overlap=overlap)
-    _remove_stale(out, name, len(chunks), source_id)
-    return paths
-
-
-def _remove_stale(out: Path, name: str, n_written: int, source_id: str | None) -> None:
-    """Delete ``<name>_<k>.h5`` with ``k >= n_written`` left by an earlier run of the same source.
-
-    Only capslight shards (format attribute) with the same ``source_id`` (both none counts as the same) are removed;
-    one of another source raises ValueError naming it, deleting nothing.
-    """
-    pat = re.compile(re.escape(name) + r"_(\d{3,})\.h5")
-    for p in sorted(Path(out).glob(f"{name}_*.h5")):
-        m = pat.fullmatch(p.name)
-        if not m or int(m.group(1)) < n_written or not is_capslight_shard(p):
-            continue
-        try:
-            r = ShardReader(p, check_build=False)
-            other = r.attrs.get("source_id")
-            r.close()
-        except ShardError:
-            other = None
-        if (None if other is None else str(other)) == source_id:
-            log.info("%s: removing a shard of an earlier run of this source that this run does not produce", p)
-            p.unlink()
-        else:  # another source's shard: never deleted, and never silently trained on beside this run's
-            raise ValueError(f"{p}: a shard of another source ({other!r}, this run: {source_id!r}) sits where this "
-                             "run writes its shards; move it away or write to another folder")
 
 
 # -- MegaDepth (CAPS preprocessed layout) ----------------------------------------------------------------------------

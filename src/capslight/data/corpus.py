@@ -133,7 +133,7 @@ def scene_fingerprint(images: Path, names: list[str], options: dict[str, Any]) -
     """sha256 over the image names and bytes, the photos options and the converters' version: equal fingerprints
     build equal shards, so a rerun may keep the earlier build."""
     from capslight import __version__
-    from capslight.data.converters import CONVERTER_VERSION
+    from capslight.data.shard_build import CONVERTER_VERSION
 
     h = hashlib.sha256(json.dumps({"options": options, "converter_version": CONVERTER_VERSION,
                                    "capslight": __version__}, sort_keys=True, default=str).encode())

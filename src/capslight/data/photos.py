@@ -14,7 +14,7 @@ collection. The loop:
 3. **Pairs by covisibility** (:func:`select_pairs`): image pairs sharing at least ``min_shared`` 3D points with a
    relative rotation in ``[min_rotation_deg, max_rotation_deg]``, the ``pairs_per_image`` best partners of each
    image; a seeded ``val_fraction`` of them is held out as the validation split.
-4. **Shards** through the converters' shared writer (:func:`capslight.data.converters.write_pair_shards`):
+4. **Shards** through the pair-shard writer the converters use (:func:`capslight.data.shard_build.write_pair_shards`):
    ``out/train/<scene>_<k>.h5``, ``out/val/<scene>_<k>.h5``, so ``data.root=out`` trains on them.
 5. **Sparse points** (:func:`write_points`, :func:`sfm_matches`): the model's 2D observations of its 3D points, in
    the pixels of the stored (undistorted, resized) images, as ``out/sfm/points.h5``: depth-free ground-truth
@@ -36,7 +36,8 @@ import cv2
 import h5py
 import numpy as np
 
-from capslight.data.converters import ImageRecord, covisible_pairs, load_image_record, write_pair_shards
+from capslight.data.converters import covisible_pairs, load_image_record
+from capslight.data.shard_build import ImageRecord, write_pair_shards
 from capslight.data.shards import ShardReader, validate_pair
 
 __all__ = [
