@@ -14,13 +14,13 @@ import h5py
 import numpy as np
 import pytest
 
-from capslight.data import synth as synth_mod
 from capslight.data.check import check_shard
 from capslight.data.cli import main
 from capslight.data.converters import convert_pairs_file, load_image_record
 from capslight.data.dataset import BadDataError, PosePairDataset
 from capslight.data.pairs_file import PairRecord, write_pairs_file
 from capslight.data.shards import ShardError, ShardReader, ShardWriter, validate_intrinsics
+from capslight.data.synth import build as synth_mod
 from capslight.data.synth import build_synth_dataset
 
 K_GOOD = np.array([[40.0, 0, 31.5], [0, 40.0, 23.5], [0, 0, 1]])
@@ -342,7 +342,7 @@ def test_killed_synth_is_refused_by_check_and_loader(tmp_path, monkeypatch):
 _HOLD_BUILD = """
 import sys, time
 from pathlib import Path
-from capslight.data import synth
+from capslight.data.synth import build as synth
 out, ready, go = (Path(a) for a in sys.argv[1:4])
 real = synth.build_synth_shard
 

@@ -204,29 +204,9 @@ def _info(a: dict) -> int:
 
 def run(cmd: str, a: dict) -> int:
     if cmd == "synth":
-        from capslight.data.synth import SynthOptions, build_synth_dataset
+        from capslight.data.synth import synth_main
 
-        small = max(a["pairs"] // 10, 8)
-        counts = {"train": a["pairs"], "val": a["val_pairs"] or small, "test": a["test_pairs"] or small}
-        unknown = [n for n in a["splits"] if n not in counts]
-        if unknown:
-            raise ValueError(f"splits: unknown split(s) {unknown} (known: {', '.join(counts)})")
-        splits = {n: counts[n] for n in a["splits"]}
-        opts = SynthOptions(max_inplane_deg=a["inplane_deg"], scale_range=a["scale_range"],
-                            exposure_range=a["exposure_range"], textures=a["textures"],
-                            max_pairs_per_scene=a["pairs_per_scene"])  # ValueError (exit 1) names a bad one
-        s = build_synth_dataset(a["out"], seed=a["seed"], image_size=(a["height"], a["width"]), splits=splits,
-                                pairs_per_shard=a["pairs_per_shard"], num_keypoints=a["keypoints"],
-                                photometric=a["photometric"], workers=a["workers"], options=opts)
-        for split, v in s["splits"].items():
-            rd = v["rotation_deg"]
-            print(f"{split:5s}: {v['pairs']:5d} pairs, {v['images']:5d} images, {v['shards']} shard(s), rotation "
-                  f"{rd['min']:.1f}/{rd['median']:.1f}/{rd['max']:.1f} deg (min/median/max), photos "
-                  f"{', '.join(v['photos'])}")
-        if s.get("generator_options"):
-            print(f"generator options: {s['generator_options']}")
-        print(f"built in {s['seconds']} s ({s['shards_skipped']} shard(s) kept from an earlier run) -> {a['out']}")
-        return 0
+        return synth_main(a)
     if cmd == "megadepth":
         from capslight.data.converters import convert_megadepth
 
