@@ -170,7 +170,7 @@ def test_loader_refuses_what_check_refuses(tmp_path, case):
 
 @pytest.mark.parametrize("case", ["inf_depth", "negative_depth", "zero_depth"])
 def test_shards_benchmark_skips_pairs_whose_depth_has_no_valid_value(tmp_path, case):
-    from capslight.benchmarks.shards import evaluate_shards, format_markdown
+    from capslight.benchmarks.shard_pairs import evaluate_shards, format_markdown
     from capslight.features.classical import SiftMethod
 
     p = _shard(tmp_path / "s.h5", np.random.default_rng(7))  # pairs (0, 1), (1, 2)

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from capslight import perf
-from capslight.models.matching import match_window
+from capslight.models.matching_layer import match_window
 
 
 def _number(v) -> bool:

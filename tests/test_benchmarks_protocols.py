@@ -26,7 +26,7 @@ from capslight.benchmarks.metrics import (
 )
 from capslight.features.descriptors import orb_describe
 from capslight.features.export import names_to_pair, read_image_pairs, write_features, write_matches
-from capslight.features.matching import mutual_nn_match
+from capslight.features.nearest_neighbours import mutual_nn_match
 from capslight.image import read_image
 
 

@@ -261,7 +261,7 @@ def test_pck_dense(tiny_hpatches, tiny_net):
 
 
 def test_shards_eval_caps_vs_sift(tiny_synth, tiny_net):
-    from capslight.benchmarks.shards import evaluate_shards, format_markdown
+    from capslight.benchmarks.shard_pairs import evaluate_shards, format_markdown
 
     shards = sorted((tiny_synth / "test").glob("*.h5"))
     res = evaluate_shards(shards, {"caps": CapsMethod(caps=CAPS(tiny_net, device="cpu")), "sift": SiftMethod()},
@@ -283,7 +283,7 @@ def test_shards_eval_caps_vs_sift(tiny_synth, tiny_net):
 def test_shards_eval_level_rows_cost_no_forward_pass(tiny_synth, tiny_net, monkeypatch):
     """``make train``'s three CAPS rows (coarse || fine and each level) run the network once per image, and each
     level row equals extracting that level alone."""
-    from capslight.benchmarks.shards import evaluate_shards
+    from capslight.benchmarks.shard_pairs import evaluate_shards
 
     caps = CAPS(tiny_net, device="cpu")
     calls = []
@@ -305,7 +305,7 @@ def test_shards_eval_level_rows_cost_no_forward_pass(tiny_synth, tiny_net, monke
 def test_a_weighted_descriptor_adds_the_papers_row_at_no_forward_pass(tiny_synth, tiny_net, monkeypatch):
     """Under a coarse weight other than 1, the post-training evaluation adds ``caps[w=1]`` (the paper's
     concatenation): a view of the same descriptor that scores what a separate weight-1 method scores."""
-    from capslight.benchmarks.shards import evaluate_shards
+    from capslight.benchmarks.shard_pairs import evaluate_shards
     from capslight.training.evaluate import _caps_methods
 
     assert set(_caps_methods(CAPS(tiny_net, device="cpu"), per_level=True)) == {"caps", "caps[coarse]", "caps[fine]"}
@@ -661,7 +661,7 @@ def test_caps_resize_maps_keypoints_back_by_hand(tiny_net):
 
 def test_the_frame_search_matches_a_quarter_turned_image_at_its_frame(tiny_net):
     from capslight.features.frames import FRAME_DESCRIPTORS, match_best_frame
-    from capslight.features.matchers import NNMatcher, match_features
+    from capslight.features.matcher_registry import NNMatcher, match_features
 
     img = _texture(120, 160, seed=3)
     turned = np.ascontiguousarray(np.rot90(img))  # a quarter turn counter-clockwise on screen, 160 x 120
@@ -776,9 +776,9 @@ def test_the_shards_benchmark_searches_frames_and_pck_refuses_them(tiny_synth, t
                                                                      monkeypatch):
     from hydra import compose, initialize_config_dir
 
-    import capslight.benchmarks.shards as shards_mod
+    import capslight.benchmarks.shard_pairs as shards_mod
     from capslight.benchmarks.cli import CONF_DIR, run_eval
-    from capslight.benchmarks.shards import evaluate_shards
+    from capslight.benchmarks.shard_pairs import evaluate_shards
 
     shards = sorted((tiny_synth / "test").glob("*.h5"))
     plain = CapsMethod(caps=CAPS(tiny_net, device="cpu"))

@@ -14,7 +14,7 @@ from capslight.features.frames import (
     similarity_warp,
     warp_points,
 )
-from capslight.features.matching import mutual_nn_match
+from capslight.features.nearest_neighbours import mutual_nn_match
 
 
 def test_the_grid_puts_the_identity_first_and_drops_duplicates():

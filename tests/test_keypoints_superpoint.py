@@ -154,7 +154,7 @@ def test_eval_config_requires_weights_for_superpoint():
 
     from capslight.benchmarks.config import EvalConfig, validate
     from capslight.benchmarks.hpatches import HPatchesConfig
-    from capslight.features.matchers import MNNMatcherConfig
+    from capslight.features.matcher_registry import MNNMatcherConfig
 
     cfg = OmegaConf.structured(EvalConfig)
     cfg.benchmark = OmegaConf.structured(HPatchesConfig)

@@ -11,7 +11,7 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from capslight.config import register_configs, validate
-from capslight.models.matching import window_size
+from capslight.models.matching_layer import window_size
 from capslight.training.levers import (
     ema_decay_at,
     ema_update,

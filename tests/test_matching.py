@@ -9,8 +9,8 @@ import torch
 import torch.nn.functional as F
 
 from capslight.geometry import feature_to_image, sample_at_pixels
-from capslight.models import matching as matching_mod
-from capslight.models.matching import (
+from capslight.models import matching_layer as matching_mod
+from capslight.models.matching_layer import (
     WINDOW_DENSE_MAX_ELEMS,
     Matcher,
     WindowCorrelation,

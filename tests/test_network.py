@@ -436,7 +436,7 @@ def test_normalize_false_gives_raw_maps_and_unit_test_time_descriptors():
 
 
 def test_reference_window_is_used_by_forward_and_match():
-    from capslight.models.matching import match_window_reference
+    from capslight.models.matching_layer import match_window_reference
 
     torch.manual_seed(0)
     net = _net(window="reference", window_frac=0.25, temperature=0.5).eval()

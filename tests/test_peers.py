@@ -14,15 +14,15 @@ import torch
 
 from capslight.features.caps_method import CapsMethod
 from capslight.features.learned import LIGHTGLUE_WEIGHTS, AlikedMethod, DiskMethod, load_lightglue
-from capslight.features.matchers import (
+from capslight.features.matcher_registry import (
     MATCHERS,
     LightGlueMatcher,
     NNMatcher,
     ScoredMatches,
     build_matcher,
 )
-from capslight.features.matching import mutual_nn_match
 from capslight.features.methods import build_method, method_names
+from capslight.features.nearest_neighbours import mutual_nn_match
 from capslight.image import read_image, resize_longer_side, scale_points
 from capslight.keypoints import detect_keypoints, learned
 from capslight.keypoints.learned import PeersNotInstalledError
@@ -267,7 +267,7 @@ def test_matcher_group_composes_typed(name):
     from hydra import compose, initialize_config_dir
     from hydra.errors import ConfigCompositionException
 
-    from capslight.features.matchers import register_matcher_configs
+    from capslight.features.matcher_registry import register_matcher_configs
     from tests.conftest import CONF_DIR
 
     register_matcher_configs()
@@ -283,7 +283,7 @@ def test_matcher_group_composes_typed(name):
 
 def test_match_features_is_the_one_call(synth_pair):
     """What the benchmarks call: mutual-NN keywords as before, or a matcher config by name."""
-    from capslight.features.matchers import match_features
+    from capslight.features.matcher_registry import match_features
 
     a, b, *_ = synth_pair
     m = AlikedMethod(max_keypoints=128)

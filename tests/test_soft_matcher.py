@@ -10,8 +10,8 @@ from capslight import CAPS
 from capslight.benchmarks.sfm import merge_point_matches
 from capslight.features.caps import DenseMaps
 from capslight.features.caps_method import CapsMethod
-from capslight.features.matchers import match_features, match_points, pair_match_array
-from capslight.features.matching import PointMatches
+from capslight.features.matcher_registry import match_features, match_points, pair_match_array
+from capslight.features.nearest_neighbours import PointMatches
 from capslight.features.soft_matching import caps_soft_match, nearest_points, select_soft_matches
 from capslight.models.caps_net import CAPSNet
 from tests.test_features_caps import MODEL_CFG, _texture
@@ -329,7 +329,7 @@ def test_sigma_is_bounded_by_the_fine_window(tiny_net):
     assert all(torch.allclose(v.norm(dim=1), torch.ones(1)) for v in m.feats.values())
     kp = np.random.default_rng(1).random((30, 2)).astype(np.float32) * [127, 95]
     r = caps.soft_match(m, caps.dense_maps(_texture(96, 128, seed=4)), kp)
-    from capslight.models.matching import window_size
+    from capslight.models.matching_layer import window_size
 
     n = window_size(tuple(m.feats["fine"].shape[-2:]), tiny_net.window_frac)
     assert (r["sigma"] > 0).all() and (r["sigma"] <= np.sqrt(2) * 2 * (n - 1) + 1e-3).all()

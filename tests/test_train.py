@@ -149,7 +149,7 @@ def test_a_short_run_learns_and_saves_the_final_state(tmp_path, tiny_synth):
     val_hits = _csv_steps(tmp_path, "val/fine_window_hit")  # (Lightning logs the step-4 validation at step 3)
     assert len(val_hits) == 2 and all(0 <= h <= 1 for h in val_hits.values())
     # the curve's point is the evaluation protocol of the post-training evaluation on the val pairs
-    from capslight.benchmarks.shards import evaluate_shards
+    from capslight.benchmarks.shard_pairs import evaluate_shards
     from capslight.features.caps_method import CapsMethod
 
     direct = evaluate_shards(sorted((tiny_synth / "val").glob("*.h5")), {"caps": CapsMethod(caps=caps)},
@@ -161,7 +161,7 @@ def test_a_short_run_learns_and_saves_the_final_state(tmp_path, tiny_synth):
 def test_evaluation_of_the_last_checkpoint_scores_the_final_weights(tmp_path, tiny_synth, capsys):
     """evaluation.checkpoint=last: the post-training table is the final step's network, not the best validation's
     (equal to scoring last.ckpt directly), and results.json and the table say which was scored."""
-    from capslight.benchmarks.shards import evaluate_shards
+    from capslight.benchmarks.shard_pairs import evaluate_shards
     from capslight.features.caps import CAPS
     from capslight.features.caps_method import CapsMethod
 
@@ -212,7 +212,7 @@ def test_evaluation_has_coarse_and_fine_rows_by_default(tmp_path, tiny_synth):
     # the rows come from slicing one forward's descriptor: they equal extracting each level on its own; and the run
     # trained at TINY's 96x128 while the shards store 240x320, so equality with this direct evaluation of the stored
     # images is also what make train's 192x256 recipe relies on: the test split is scored at its stored size
-    from capslight.benchmarks.shards import evaluate_shards
+    from capslight.benchmarks.shard_pairs import evaluate_shards
     from capslight.features.caps import CAPS
     from capslight.features.caps_method import CapsMethod
 

@@ -2,7 +2,7 @@
 # coarse-to-fine soft matching (coarse expectation over the whole image, fine expectation in the window at the coarse
 # peak), with sigma = sqrt(total variance) of the fine distribution. Pixels of the given images; null: filter off.
 defaults:
-  - caps_soft_schema  # capslight.features.matchers.CapsSoftMatcherConfig
+  - caps_soft_schema  # capslight.features.matcher_registry.CapsSoftMatcherConfig
   - _self_
 
 sigma_max: null  # keep sigma <= sigma_max px

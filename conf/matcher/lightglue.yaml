@@ -1,6 +1,6 @@
 # LightGlue (kornia) with the weights of the peers extra, for method=disk or method=aliked (their own keypoints).
 defaults:
-  - lightglue_schema  # capslight.features.matchers.LightGlueMatcherConfig
+  - lightglue_schema  # capslight.features.matcher_registry.LightGlueMatcherConfig
   - _self_
 
 features: null  # disk | aliked; null: the method's own

@@ -14,7 +14,7 @@ __version__ = "0.1.0"
 _LAZY = {
     "CAPS": ("capslight.features.caps", "CAPS"),
     "match_pair": ("capslight.features.caps", "match_pair"),
-    "mutual_nn_match": ("capslight.features.matching", "mutual_nn_match"),
+    "mutual_nn_match": ("capslight.features.nearest_neighbours", "mutual_nn_match"),
 }
 
 

@@ -25,7 +25,7 @@ __all__ = ["Benchmark", "BenchmarkConfig", "RunContext", "register_benchmark", "
 
 # Modules whose import registers benchmarks (a new benchmark file adds its module here).
 BENCHMARK_MODULES = ["capslight.benchmarks.hpatches", "capslight.benchmarks.pck", "capslight.benchmarks.homography",
-                     "capslight.benchmarks.pose", "capslight.benchmarks.sfm", "capslight.benchmarks.shards"]
+                     "capslight.benchmarks.pose", "capslight.benchmarks.sfm", "capslight.benchmarks.shard_pairs"]
 BENCHMARKS = Registry("benchmark", BENCHMARK_MODULES)
 
 
@@ -78,11 +78,11 @@ class RunContext:
 
 def sequence_matches(seq, method: Method, cache, match_kwargs: dict) -> tuple[list[dict], dict[int, np.ndarray]]:
     """The features of the six images of an HPatches-layout ``seq`` and the matches of each pair (1, k), ``{k:
-    matches}`` for k = 2..6 (``match_kwargs``: :func:`~capslight.features.matchers.match_features`; the arrays of
-    :func:`~capslight.features.matchers.pair_match_array`, read with
-    :func:`~capslight.features.matchers.match_points`), through ``cache`` (entries keyed by the image files'
+    matches}`` for k = 2..6 (``match_kwargs``: :func:`~capslight.features.matcher_registry.match_features`; the
+    arrays of :func:`~capslight.features.matcher_registry.pair_match_array`, read with
+    :func:`~capslight.features.matcher_registry.match_points`), through ``cache`` (entries keyed by the image files'
     content)."""
-    from capslight.features.matchers import pair_match_array
+    from capslight.features.matcher_registry import pair_match_array
     from capslight.image import read_image
 
     paths = seq.image_paths
@@ -225,7 +225,7 @@ def match_figure(root: str, method: Method, match_kwargs: dict, out_dir: Path) -
 
     from capslight.benchmarks.datasets import list_sequences, load_sequence
     from capslight.benchmarks.metrics import warp_points
-    from capslight.features.matchers import match_points, pair_match_array
+    from capslight.features.matcher_registry import match_points, pair_match_array
     from capslight.image import read_image
 
     seq = load_sequence(list_sequences(root)[0])

@@ -66,7 +66,7 @@ def _jsonable(x):
 
 
 def _match_kwargs(cfg) -> dict:
-    """What the benchmarks match with (:func:`~capslight.features.matchers.match_features`): for ``matcher=mnn``
+    """What the benchmarks match with (:func:`~capslight.features.matcher_registry.match_features`): for ``matcher=mnn``
     mutual NN with ``method.ratio`` / ``method.max_distance`` (the keys the prediction caches have always had),
     otherwise the matcher's config by name."""
     if cfg.matcher.name == "mnn":

@@ -73,7 +73,7 @@ def register_configs() -> None:
 
     cs = ConfigStore.instance()
     cs.store(name="eval_schema", node=EvalConfig)
-    from capslight.features.matchers import register_matcher_configs
+    from capslight.features.matcher_registry import register_matcher_configs
 
     register_matcher_configs()
     for name in benchmark_names():

@@ -19,7 +19,7 @@ from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, split_of
 from capslight.benchmarks.estimators import estimate_homography
 from capslight.benchmarks.metrics import corner_error
-from capslight.features.matchers import match_points
+from capslight.features.matcher_registry import match_points
 
 __all__ = ["HomographyConfig", "Homography", "evaluate_homography", "summarize_homography"]
 

@@ -20,7 +20,7 @@ from capslight.benchmarks.base import CurvesConfig, MethodBenchmark, register_be
 from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, mean_by_split, split_of
 from capslight.benchmarks.metrics import match_accuracy
-from capslight.features.matchers import match_points
+from capslight.features.matcher_registry import match_points
 
 __all__ = ["HPatchesConfig", "HPatches", "evaluate_hpatches", "summarize_mma"]
 

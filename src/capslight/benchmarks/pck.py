@@ -17,7 +17,7 @@ from tqdm import tqdm
 from capslight.benchmarks.base import CurvesConfig, MethodBenchmark, register_benchmark
 from capslight.benchmarks.datasets import group_by_split, list_sequences, load_sequence, mean_by_split, split_of
 from capslight.benchmarks.metrics import pck_for_pair, warp_points
-from capslight.features.matching import mutual_nn_match
+from capslight.features.nearest_neighbours import mutual_nn_match
 from capslight.image import read_image
 from capslight.keypoints import grid_points
 

@@ -28,7 +28,7 @@ from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import PoseSample, pose_samples
 from capslight.benchmarks.estimators import estimate_relative_pose
 from capslight.benchmarks.metrics import difficulty_of, pose_auc, pose_errors, rotation_error_deg
-from capslight.features.matchers import match_points, pair_match_array
+from capslight.features.matcher_registry import match_points, pair_match_array
 
 __all__ = ["PoseConfig", "Pose", "evaluate_pose", "summarize_pose"]
 

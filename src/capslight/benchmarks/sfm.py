@@ -25,8 +25,8 @@ from tqdm import tqdm
 from capslight.benchmarks.base import BenchmarkConfig, MethodBenchmark, markdown_table, register_benchmark
 from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.metrics import rotation_error_deg
-from capslight.features.matchers import pair_match_array
-from capslight.features.matching import PointMatches
+from capslight.features.matcher_registry import pair_match_array
+from capslight.features.nearest_neighbours import PointMatches
 from capslight.features.soft_matching import best_per_target, nearest_points
 from capslight.image import list_images, read_image
 
@@ -97,7 +97,8 @@ def merge_point_matches(keypoints: dict[str, np.ndarray], point_matches: dict[tu
     """Keypoints and keypoint matches for COLMAP from point matches (``matcher=caps_soft``).
 
     ``keypoints``: ``{image: (N, 2)}`` the detected keypoints; ``point_matches``: ``{(a, b): (M, 4)}``
-    (:meth:`~capslight.features.matching.PointMatches.to_array`: keypoints of ``a`` to predicted points of ``b``).
+    (:meth:`~capslight.features.nearest_neighbours.PointMatches.to_array`: keypoints of ``a`` to predicted points
+    of ``b``).
     A predicted point of image ``b`` within ``merge_px`` of one of ``b``'s own keypoints becomes that keypoint (so
     tracks run on through the pairs where ``b``'s keypoints are the queries); the others, of all pairs into ``b``,
     are quantised to a grid of ``merge_px`` cells, one new keypoint per cell at the mean of its points (appended

@@ -18,7 +18,7 @@ import torch
 
 from capslight.descriptor_layout import check_coarse_weight, descriptor_levels
 from capslight.features.frames import FRAME_DESCRIPTORS, match_best_frame
-from capslight.features.matching import Matches, mutual_nn_match
+from capslight.features.nearest_neighbours import Matches, mutual_nn_match
 from capslight.image import normalize, resize_longer_side, scale_points, to_tensor
 from capslight.keypoints import DETECTORS, detect_keypoints, grid_points
 from capslight.pretrained import load_checkpoint_net, read_checkpoint  # re-exported: the API reads them here
@@ -259,7 +259,7 @@ def match_pair(feats0: dict, feats1: dict, **match_kwargs) -> dict[str, np.ndarr
     """Mutual-NN match two ``extract`` outputs (with ``frame_descriptors``, from a ``CapsMethod`` with the frame
     search on: at the frames with the most distinctive matches, :func:`~capslight.features.frames.match_best_frame`).
     Returns ``matches (M, 2)``, ``mkpts0``, ``mkpts1`` ``(M, 2)``, ``distances (M,)``; ``match_kwargs`` go to
-    :func:`~capslight.features.matching.mutual_nn_match`."""
+    :func:`~capslight.features.nearest_neighbours.mutual_nn_match`."""
     for name, f in (("feats0", feats0), ("feats1", feats1)):
         if not isinstance(f, dict) or "descriptors" not in f or "keypoints" not in f:
             raise ValueError(f"{name} must be a dict with 'keypoints' and 'descriptors' (CAPS.extract output)")

@@ -52,8 +52,8 @@ import h5py
 import numpy as np
 from tqdm import tqdm
 
-from capslight.features.matchers import match_features
-from capslight.features.matching import PointMatches
+from capslight.features.matcher_registry import match_features
+from capslight.features.nearest_neighbours import PointMatches
 from capslight.features.soft_matching import snap_to_keypoints
 from capslight.image import list_images, read_image, resize_longer_side
 

@@ -28,7 +28,7 @@ from collections.abc import Callable, Sequence
 import cv2
 import numpy as np
 
-from capslight.features.matching import Matches
+from capslight.features.nearest_neighbours import Matches
 
 __all__ = ["frame_grid", "similarity_matrix", "similarity_warp", "warp_points", "match_best_frame",
            "FRAME_DESCRIPTORS", "SELECT_RATIO"]

@@ -20,14 +20,14 @@ onto image 1's nearest keypoint instead, as the hloc export has to.
 A prediction outside image 1 (the backbone's padding extends the maps past the border) is dropped. All pixel
 quantities (``xy1``, ``sigma``, ``sigma_max``, ``cycle_px``) are in pixels of the *given* images, as keypoints are
 (with ``resize``, the network's pixels scaled back). Functional core: :func:`select_soft_matches` and
-:func:`caps_soft_match`; :class:`CapsSoftMatcher` (in :mod:`capslight.features.matchers`) is the thin matcher.
+:func:`caps_soft_match`; :class:`CapsSoftMatcher` (in :mod:`capslight.features.matcher_registry`) is the thin matcher.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from capslight.features.matching import PointMatches
+from capslight.features.nearest_neighbours import PointMatches
 
 __all__ = ["select_soft_matches", "caps_soft_match", "check_soft_options", "nearest_points", "best_per_target",
            "snap_to_keypoints"]

@@ -23,7 +23,7 @@ import torch.nn.functional as F
 from capslight.geometry import sample_at_pixels
 from capslight.losses.common import finite_rows, pair_mean, safe_norm, sanitize, uncertainty_weights
 from capslight.models.backbone import covered_hw
-from capslight.models.matching import cell_centers
+from capslight.models.matching_layer import cell_centers
 
 __all__ = ["triplet_level_term"]
 

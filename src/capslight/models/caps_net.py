@@ -41,7 +41,7 @@ from capslight.config import cfg_get
 from capslight.descriptor_layout import check_coarse_weight, descriptor_levels
 from capslight.geometry import check_points_inside, sample_at_pixels
 from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE, ResUNet, covered_hw
-from capslight.models.matching import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResult
+from capslight.models.matching_layer import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResult
 
 __all__ = ["CAPSNet", "CYCLES", "INPUT_NORM", "PAIR_BATCHNORM", "PIXEL_CONVENTIONS", "TEST_FINE_SEARCH",
            "standardize_channels"]
@@ -76,17 +76,17 @@ class CAPSNet(nn.Module):
         backbone: ``resnet18`` | ``resnet34`` | ``resnet50``.
         weights: None | ``"imagenet"`` | a torchvision ResNet state-dict file.
         coarse_dim, fine_dim: descriptor dimensions of the two levels.
-        similarity, temperature: of the matching layer (see :mod:`capslight.models.matching`).
+        similarity, temperature: of the matching layer (see :mod:`capslight.models.matching_layer`).
         window_frac: fine window side as a fraction of the fine map's shorter side.
         window_center: ``argmax`` (the paper) | ``expectation`` of the coarse distribution.
         window_impl, window_dense_max_elems: how the grid window's scores are computed (``auto`` | ``dense`` |
-            ``lowmem``, see :func:`~capslight.models.matching.match_window`).
+            ``lowmem``, see :func:`~capslight.models.matching_layer.match_window`).
         coarse_to_fine: False: single-scale ablation (only the fine map, searched over the whole image).
         channels_last: channels-last memory format for the backbone.
         normalize: L2-normalise the dense maps and the sampled query descriptors (False: the authors' raw maps).
-        std_mode: ``total_px`` | ``reference`` (:func:`~capslight.models.matching.match_std`).
+        std_mode: ``total_px`` | ``reference`` (:func:`~capslight.models.matching_layer.match_std`).
         cycle: ``capslight`` | ``reference``: where the backward (cycle) matches start (module docstring).
-        window: ``grid`` | ``reference``: the fine window (:class:`~capslight.models.matching.Matcher`).
+        window: ``grid`` | ``reference``: the fine window (:class:`~capslight.models.matching_layer.Matcher`).
         decoder: ``light`` | ``reference`` (:mod:`capslight.models.backbone`).
         pair_batchnorm: ``joint``: the two images of a pair go through the backbone as one batch (BatchNorm
             statistics over both) | ``separate``: two passes, statistics per image (the authors').
@@ -320,7 +320,7 @@ class CAPSNet(nn.Module):
         and so the window, does not depend on it). Returns ``xy1 (B, N, 2)``
         (pixels of the network's input, anywhere in the maps' extent, not at a keypoint), ``var1 (B, N)`` (the fine
         distribution's total variance, pixels^2) and ``std1 (B, N)`` (its
-        :func:`~capslight.models.matching.match_std`: ``sqrt(var1)`` for ``std_mode=total_px``); with the coarse
+        :func:`~capslight.models.matching_layer.match_std`: ``sqrt(var1)`` for ``std_mode=total_px``); with the coarse
         level also ``xy1_c``, ``std1_c`` (coarse) and ``center1_f`` (the fine window's centre).
         """
         f0, f1 = feats0["fine"], feats1["fine"]

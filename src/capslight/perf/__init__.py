@@ -11,7 +11,7 @@ the machine it ran on. Sections (``sections=[train,precision,queries,extract,mnn
   forward alone);
 * ``queries`` - matching + loss at several query counts, for the real fine-window matcher with its default
   ``window_impl`` (``capslight``: ``auto``), forced onto each of its two paths (``dense_window``,
-  ``lowmem_window``, see :func:`capslight.models.matching.match_window`) and for a straightforward reference that
+  ``lowmem_window``, see :func:`capslight.models.matching_layer.match_window`) and for a straightforward reference that
   samples every window cell's descriptor (``(B, N, n*n, C)``, see :func:`naive_match_window`); shows how memory
   scales with the number of queries;
 * ``extract`` - one image at ``extract_size`` with ``num_keypoints`` SIFT keypoints: SIFT detection, the dense
@@ -40,7 +40,7 @@ iters=3``; ``--quick`` / ``--full`` are shorthands.
 Layout (one module per job): :mod:`~capslight.perf.config` (options, presets), :mod:`~capslight.perf.measure`
 (timing, peak memory, machine), :mod:`~capslight.perf.worker` (one measurement per subprocess),
 :mod:`~capslight.perf.steps` (the measured training-step parts), :mod:`~capslight.perf.baselines` (baseline
-window matchers), the sections :mod:`~capslight.perf.train`, :mod:`~capslight.perf.precision`,
+window matchers), the sections :mod:`~capslight.perf.train_step`, :mod:`~capslight.perf.precision`,
 :mod:`~capslight.perf.queries`, :mod:`~capslight.perf.extract`, :mod:`~capslight.perf.mnn`,
 :mod:`~capslight.perf.loader`, then :mod:`~capslight.perf.report` (targets, markdown) and :mod:`~capslight.perf.cli`.
 """

@@ -4,7 +4,7 @@ a network) and the real one forced onto its low-memory path (:func:`lowmem_match
 
 from __future__ import annotations
 
-from capslight.models.matching import Matcher, match_window, window_size
+from capslight.models.matching_layer import Matcher, match_window, window_size
 
 __all__ = ["naive_match_window", "NaiveWindowMatcher", "lowmem_match_window"]
 
@@ -15,7 +15,7 @@ def naive_match_window(desc0, fmap1, center_xy, n: int, stride: int, temperature
 
     Samples the descriptor of every cell of every query's ``n x n`` window with ``grid_sample``, materialising a
     ``(B, C, N, n*n)`` tensor (and its gradient), then correlates. Same window placement and same outputs as
-    :func:`capslight.models.matching.match_window` (correlation only).
+    :func:`capslight.models.matching_layer.match_window` (correlation only).
 
     Args:
         desc0: ``(B, N, C)``; fmap1: ``(B, C, h, w)``; center_xy: ``(B, N, 2)`` pixels.
@@ -24,7 +24,7 @@ def naive_match_window(desc0, fmap1, center_xy, n: int, stride: int, temperature
     import torch.nn.functional as F
 
     from capslight.geometry import ALIGN_CORNERS, pixel_to_normalized
-    from capslight.models.matching import MatchResult, softmax_expectation, window_cells, window_origin
+    from capslight.models.matching_layer import MatchResult, softmax_expectation, window_cells, window_origin
 
     if similarity != "correlation":
         raise ValueError(f"naive_match_window supports similarity='correlation' only; got {similarity!r}")
@@ -43,7 +43,7 @@ def naive_match_window(desc0, fmap1, center_xy, n: int, stride: int, temperature
 
 
 class NaiveWindowMatcher(Matcher):
-    """A :class:`~capslight.models.matching.Matcher` whose grid window is :func:`naive_match_window`."""
+    """A :class:`~capslight.models.matching_layer.Matcher` whose grid window is :func:`naive_match_window`."""
 
     @classmethod
     def like(cls, m: Matcher) -> NaiveWindowMatcher:
@@ -59,6 +59,6 @@ class NaiveWindowMatcher(Matcher):
 
 def lowmem_match_window(desc0, fmap1, center_xy, n: int, stride: int, temperature: float = 1.0,
                         similarity: str = "correlation", chunk_elems: int = 2**22):
-    """:func:`capslight.models.matching.match_window` forced onto its low-memory path (``impl="lowmem"``)."""
+    """:func:`capslight.models.matching_layer.match_window` forced onto its low-memory path (``impl="lowmem"``)."""
     return match_window(desc0, fmap1, center_xy, n, stride, temperature, similarity, impl="lowmem",
                         chunk_elems=chunk_elems)

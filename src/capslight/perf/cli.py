@@ -20,7 +20,7 @@ from capslight.perf.precision import section_precision
 from capslight.perf.queries import section_queries
 from capslight.perf.report import evaluate_targets, to_markdown
 from capslight.perf.steps import run_worker
-from capslight.perf.train import section_train
+from capslight.perf.train_step import section_train
 from capslight.perf.worker import RESULT_TAG
 
 __all__ = ["run_bench", "main"]

@@ -15,7 +15,7 @@ def section_mnn(cfg: BenchConfig, log: Callable[[str], None]) -> list[dict[str, 
     import torch
     import torch.nn.functional as F
 
-    from capslight.features.matching import mutual_nn_match
+    from capslight.features.nearest_neighbours import mutual_nn_match
 
     g = torch.Generator().manual_seed(cfg.seed)
     n, dim = cfg.mnn_size, 256  # the hierarchical descriptor: 128 coarse + 128 fine

@@ -1,6 +1,6 @@
 """The ``queries`` rows: matching + loss at several query counts, for the real fine-window matcher with its default
 ``window_impl`` (``capslight``: ``auto``), forced onto each of its two paths (``dense_window``, ``lowmem_window``,
-see :func:`capslight.models.matching.match_window`) and for the straightforward baseline
+see :func:`capslight.models.matching_layer.match_window`) and for the straightforward baseline
 (:func:`capslight.perf.baselines.naive_match_window`, ``(B, N, n*n, C)``): how memory scales with the queries.
 """
 

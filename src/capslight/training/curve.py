@@ -1,7 +1,7 @@
 """The learning curve of a run: every N steps, validation MMA at SIFT keypoints of the current
 weights (the EMA with ``optim.ema_decay``) against SIFT's, on a small fixed set of val pairs with depth.
 
-Each point is the post-training evaluation's protocol (:func:`capslight.benchmarks.shards.evaluate_shards`: the
+Each point is the post-training evaluation's protocol (:func:`capslight.benchmarks.shard_pairs.evaluate_shards`: the
 first ``evaluation.curve_pairs`` val pairs, ``evaluation.curve_num_keypoints`` SIFT keypoints per image, mutual NN,
 MMA from depth and pose), called on the CAPS descriptor alone; SIFT's value is computed once on the same pairs and
 drawn as a horizontal line. Logged as ``curve/caps_mma@{1,3,5}``, ``curve/caps_auc@10`` and ``curve/sift_*`` to
@@ -127,7 +127,7 @@ class LearningCurve(L.Callback):
 
     # ----------------------------------------------------------------------------------------------- points
     def _evaluate(self, methods: dict) -> dict:
-        from capslight.benchmarks.shards import evaluate_shards
+        from capslight.benchmarks.shard_pairs import evaluate_shards
 
         return evaluate_shards(self.val_shards, methods, max_pairs=self.num_pairs, num_keypoints=self.num_keypoints,
                                thresholds=THRESHOLDS, progress=False)

@@ -12,7 +12,7 @@ from typing import Any
 import torch
 from omegaconf import DictConfig
 
-from capslight.benchmarks.shards import evaluate_shards, format_markdown
+from capslight.benchmarks.shard_pairs import evaluate_shards, format_markdown
 from capslight.features.caps import CAPS, read_checkpoint
 from capslight.features.caps_method import CapsMethod
 from capslight.features.classical import SiftMethod

@@ -29,7 +29,7 @@ import torch
 
 from capslight.geometry import image_to_feature
 from capslight.models.backbone import FINE_STRIDE
-from capslight.models.matching import window_origin, window_size
+from capslight.models.matching_layer import window_origin, window_size
 
 __all__ = ["lr_factor", "ema_decay_at", "ema_update", "window_frac_at", "set_window_frac", "input_norm_switch_due",
            "INPUT_NORM_SWITCH_KEY", "fine_window_hits"]
@@ -103,9 +103,9 @@ def fine_window_hits(out: dict[str, Any], gt1: torch.Tensor, mask: torch.Tensor,
     """Whether the true match ``gt1 (B, N, 2)`` of each query lies inside the fine window the network searched
     (centred at ``out["center1_f"]``): ``(M,)`` bools for the ``mask (B, N)`` queries; None without a coarse level.
 
-    ``grid`` windows: the ``n x n`` cells from :func:`~capslight.models.matching.window_origin` (each cell covering
-    ``stride`` pixels around its centre); ``reference`` windows: ``+-window_frac * side * stride / 2`` around the
-    centre on each axis (the span of the authors' bilinear samples).
+    ``grid`` windows: the ``n x n`` cells from :func:`~capslight.models.matching_layer.window_origin` (each cell
+    covering ``stride`` pixels around its centre); ``reference`` windows: ``+-window_frac * side * stride / 2``
+    around the centre on each axis (the span of the authors' bilinear samples).
     """
     center = out.get("center1_f")
     if center is None:

@@ -21,7 +21,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from capslight.features.frames import FRAME_DESCRIPTORS, match_best_frame
-from capslight.features.matching import Matches, PointMatches, mutual_nn_match
+from capslight.features.nearest_neighbours import Matches, PointMatches, mutual_nn_match
 
 __all__ = [
     "Matcher",

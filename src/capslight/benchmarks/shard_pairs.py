@@ -27,8 +27,8 @@ from capslight.benchmarks.estimators import estimate_relative_pose
 from capslight.benchmarks.metrics import pose_auc, pose_errors, warp_with_depth
 from capslight.data.shards import ShardReader, validate_depth
 from capslight.features.frames import match_best_frame
-from capslight.features.matching import mutual_nn_match
 from capslight.features.methods import Method
+from capslight.features.nearest_neighbours import mutual_nn_match
 from capslight.geometry import relative_pose
 from capslight.keypoints import SiftDetector
 
