@@ -17,10 +17,38 @@ def test_unknown_and_missing_keys_fail_naming_the_key(capsys, tmp_path):
     assert main(["synth", f"out={tmp_path}", "pairz=3"]) == 2
     assert "unknown key 'pairz'" in capsys.readouterr().err
     assert main(["synth"]) == 2
-    assert "missing required key out" in capsys.readouterr().err
+    assert "missing required key(s): out=" in capsys.readouterr().err
     assert main(["synth", f"out={tmp_path}", "pairs=many"]) == 2
     assert "bad value for pairs" in capsys.readouterr().err
     assert main(["nosuch"]) == 2
+    assert main(["synth", f"out={tmp_path}", "--pairs", "3"]) == 2  # one command style: no flags
+    assert "write pairs=..." in capsys.readouterr().err
+
+
+def test_list_keys_take_hydra_lists_and_the_comma_form(tmp_path):
+    from capslight.data.cli import parse
+
+    _, a = parse(["synth", f"out={tmp_path}", "scale_range=[0.8,1.25]", "splits=train"])
+    assert a["scale_range"] == (0.8, 1.25) and a["splits"] == ("train",)
+    _, b = parse(["synth", f"out={tmp_path}", "scale_range=0.8,1.25", "splits=train,val", "val_pairs=null"])
+    assert b["scale_range"] == (0.8, 1.25) and b["splits"] == ("train", "val") and b["val_pairs"] is None
+    _, c = parse(["megadepth", f"root={tmp_path}", f"out={tmp_path}", "scenes=[0015,0022]", "max_size=640"])
+    assert c["scenes"] == ("0015", "0022") and c["max_size"] == 640 and c["max_rotation_deg"] == 80.0
+
+
+def test_help_lists_the_subcommands_and_each_ones_keys(capsys):
+    import dataclasses
+
+    from capslight.data.cli import SUBCOMMANDS
+
+    assert main(["--help"]) == 0
+    text = capsys.readouterr().out
+    assert all(f"  {name} " in text for name in SUBCOMMANDS)
+    for name, schema in SUBCOMMANDS.items():
+        assert main([name, "--help"]) == 0
+        text = capsys.readouterr().out
+        for f in dataclasses.fields(schema):
+            assert f"  {f.name} " in text and f.metadata["help"] in text, (name, f.name)
 
 
 def test_synth_info_check_via_cli(tmp_path, capsys):

@@ -1,142 +1,208 @@
 """``capslight-data SUBCOMMAND key=value ...``: build, convert, check and summarise shards.
 
-Subcommands and their keys (defaults in brackets):
+Subcommands (``capslight-data SUBCOMMAND --help`` lists each one's keys, types, defaults and meaning):
 
-* ``synth out=DIR [pairs=1000 seed=0 height=240 width=320 pairs_per_shard=250 keypoints=1024 workers=2
-  photometric=true val_pairs=pairs/10 test_pairs=pairs/10 inplane_deg=0 scale_range=1,1 exposure_range=1,1
-  textures=photos pairs_per_scene=None splits=train,val,test]`` (inplane_deg to pairs_per_scene: the generator
-  levers of ``capslight.data.synth.SynthOptions``, off by default: in-plane roll up to +-inplane_deg per view,
-  focal-length factor in scale_range=lo,hi per view, exposure factor in exposure_range=lo,hi per view,
-  textures=photos|procedural|mixed, at most pairs_per_scene pairs per rendered scene; splits: which splits to
-  build, e.g. ``splits=train`` for a training set whose runs validate and test on another build)
-* ``megadepth root=DIR out=DIR [max_size=None max_rotation_deg=80 keypoints=1024 pairs_per_shard=1000
-  scenes=None pixel_offset=0.5]`` (``scenes`` comma-separated)
-* ``colmap model=DIR images=DIR out=DIR [scene=None min_shared=50 max_pairs=None max_size=None keypoints=1024
-  pixel_offset=0.5]``
-* ``pairs pairs=FILE images=DIR out=DIR [scene=None max_size=None keypoints=1024]``
-* ``photos images=DIR out=DIR [scene=None max_size=640 min_shared=30 pairs_per_image=20 min_rotation_deg=0
-  max_rotation_deg=80 val_fraction=0.1 seed=0 exhaustive_max=50 sequential_overlap=10 camera_model=SIMPLE_RADIAL
-  single_camera=true keypoints=1024 overwrite=false verbose=false]`` — your own photos -> SfM -> shards
-  (``out`` outside ``images``; ``overwrite=true`` replaces only an earlier photos output)
-  (``capslight.data.photos``); prints a summary and writes ``out/summary.json``
-* ``corpus root=DIR out=DIR [val_scenes=a,b | val_fraction=0.2] [split_seed=0 strict=false verbose=false]
-  [photos keys: max_size=640 min_shared=30 pairs_per_image=20 min_rotation_deg=0 max_rotation_deg=80 seed=0
-  exhaustive_max=50 sequential_overlap=10 camera_model=SIMPLE_RADIAL single_camera=true keypoints=1024]`` — every
-  scene folder ``root/<scene>/images/`` through ``photos``, split by scene into ``out/train`` and ``out/val``; a
-  failing scene is named and the rest go on; a rerun keeps the scenes already built with the same images and
-  options; prints the table and writes ``out/summary.json`` and ``out/summary.md`` (``capslight.data.corpus``)
-* ``corpus-root manifest=FILE root=DIR [sources=DIR verify_only=false]`` — rebuild a corpus root from a manifest
-  (``conf/corpus/real_v1.yaml``) and checkouts ``sources/<owner>/<name>`` of its repositories, naming every sha256
-  mismatch; ``verify_only=true`` checks a root against the manifest
-* ``check path=GLOB [decode=true]`` — exits 1 naming every bad shard and key (an SfM points file
-  ``sfm/points.h5`` of ``photos`` is validated as one; a folder without any ``.h5`` file exits 2)
-* ``info path=GLOB``
+* ``synth out=DIR`` - the embedded synthetic dataset (``capslight.data.synth``), with its generator levers;
+* ``megadepth root=DIR out=DIR``, ``colmap model=DIR images=DIR out=DIR``, ``pairs pairs=FILE images=DIR
+  out=DIR`` - converters (``capslight.data.converters``);
+* ``photos images=DIR out=DIR`` - your own photos -> SfM -> shards (``capslight.data.photos``);
+* ``corpus root=DIR out=DIR`` - every scene folder ``root/<scene>/images/`` through ``photos``, split by scene
+  (``capslight.data.corpus``); ``corpus-root manifest=FILE root=DIR`` rebuilds or verifies a corpus root;
+* ``check path=GLOB`` - exits 1 naming every bad shard and key; ``info path=GLOB`` - a table of the shards.
 
-An unknown key, a missing required key or a malformed value exits with status 2 and a message naming the key.
+Arguments follow Hydra's override grammar, as ``capslight-train`` (:mod:`capslight.cli_args`): lists as
+``splits=[train,val]`` (or ``splits=train,val``), ``null`` for None. An unknown key, a missing required key or a
+malformed value exits with status 2 and a message naming the key.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import glob
 import sys
-from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["main", "SPECS"]
+from capslight.cli_args import REQUIRED, UsageError, option, parse_args, render_help, wants_help
 
-_REQ = object()  # marks a required key
+__all__ = ["main", "SUBCOMMANDS"]
 
-
-def _bool(v: str) -> bool:
-    if v.lower() in ("1", "true", "yes", "on"):
-        return True
-    if v.lower() in ("0", "false", "no", "off"):
-        return False
-    raise ValueError(f"not a boolean: {v!r}")
+PROG = "capslight-data"
 
 
-def _opt(t: Callable[[str], Any]) -> Callable[[str], Any]:
-    return lambda v: None if v.lower() in ("none", "null", "") else t(v)
+@dataclass
+class SynthArgs:
+    """Render the embedded synthetic dataset (pose pairs with depth) into out/{train,val,test}; a rerun keeps the
+    shards already built with the same options. inplane_deg to pairs_per_scene are the generator levers of
+    capslight.data.synth.SynthOptions, off by default."""
+
+    out: str = option(REQUIRED, help="dataset folder to write")
+    pairs: int = option(1000, help="training pairs")
+    seed: int = option(0, help="random seed of the scenes, cameras and photometric changes")
+    height: int = option(240, help="image height (px)")
+    width: int = option(320, help="image width (px)")
+    pairs_per_shard: int = option(250, help="pairs per HDF5 shard")
+    keypoints: int = option(1024, help="SIFT keypoints stored per image")
+    workers: int = option(2, help="render processes")
+    photometric: bool = option(True, help="photometric changes between the two views")
+    val_pairs: int | None = option(None, help="validation pairs (null: pairs/10, at least 8)")
+    test_pairs: int | None = option(None, help="test pairs (null: pairs/10, at least 8)")
+    inplane_deg: float = option(0.0, help="in-plane roll up to +-inplane_deg per view")
+    scale_range: tuple[float, float] = option((1.0, 1.0), help="focal-length factor [lo,hi] per view")
+    exposure_range: tuple[float, float] = option((1.0, 1.0), help="exposure factor [lo,hi] per view")
+    textures: str = option("photos", help="photos | procedural | mixed")
+    pairs_per_scene: int | None = option(None, help="at most this many pairs per rendered scene (null: no limit)")
+    splits: tuple[str, ...] = option(("train", "val", "test"),
+                                     help="splits to build, e.g. [train] for a training set tested on another build")
 
 
-def _names(v: str) -> tuple[str, ...]:
-    names = tuple(n.strip() for n in v.split(",") if n.strip())
-    if not names:
-        raise ValueError(f"not a comma-separated list of names: {v!r}")
-    return names
+@dataclass
+class MegadepthArgs:
+    """Convert a MegaDepth-layout root (per-scene undistorted images, depth and poses) into shards."""
+
+    root: str = option(REQUIRED, help="MegaDepth root folder")
+    out: str = option(REQUIRED, help="folder to write the shards to")
+    max_size: int | None = option(None, help="longer image side after resizing (null: as stored)")
+    max_rotation_deg: float | None = option(80.0, help="drop pairs rotated by more than this (null: keep all)")
+    keypoints: int = option(1024, help="SIFT keypoints stored per image")
+    pairs_per_shard: int = option(1000, help="pairs per HDF5 shard")
+    scenes: tuple[str, ...] | None = option(None, help="scenes to convert, e.g. [0015,0022] (null: all)")
+    pixel_offset: float = option(0.5, help="added to the source's pixel coordinates (0.5: integers at centres)")
 
 
-def _range(v: str) -> tuple[float, float]:
-    parts = v.split(",")
-    if len(parts) != 2:
-        raise ValueError(f"not lo,hi: {v!r}")
-    return float(parts[0]), float(parts[1])
+@dataclass
+class ColmapArgs:
+    """Convert a COLMAP model (cameras, images, points3D) and its images into shards of co-visible pairs."""
+
+    model: str = option(REQUIRED, help="COLMAP sparse model folder")
+    images: str = option(REQUIRED, help="image folder of the model")
+    out: str = option(REQUIRED, help="folder to write the shards to")
+    scene: str | None = option(None, help="scene name stored in the shards (null: the model's parent folder name)")
+    min_shared: int = option(50, help="a pair needs this many shared 3D points")
+    max_pairs: int | None = option(None, help="at most this many pairs (null: all)")
+    max_size: int | None = option(None, help="longer image side after resizing (null: as stored)")
+    max_rotation_deg: float | None = option(None, help="drop pairs rotated by more than this (null: keep all)")
+    keypoints: int = option(1024, help="SIFT keypoints stored per image")
+    pixel_offset: float = option(0.5, help="added to COLMAP's pixel coordinates (0.5: integers at centres)")
 
 
-SPECS: dict[str, dict[str, tuple[Callable[[str], Any], Any]]] = {
-    "synth": {"out": (str, _REQ), "pairs": (int, 1000), "seed": (int, 0), "height": (int, 240),
-              "width": (int, 320), "pairs_per_shard": (int, 250), "keypoints": (int, 1024), "workers": (int, 2),
-              "photometric": (_bool, True), "val_pairs": (_opt(int), None), "test_pairs": (_opt(int), None),
-              "inplane_deg": (float, 0.0), "scale_range": (_range, (1.0, 1.0)),
-              "exposure_range": (_range, (1.0, 1.0)), "textures": (str, "photos"),
-              "pairs_per_scene": (_opt(int), None), "splits": (_names, ("train", "val", "test"))},
-    "megadepth": {"root": (str, _REQ), "out": (str, _REQ), "max_size": (_opt(int), None),
-                  "max_rotation_deg": (_opt(float), 80.0), "keypoints": (int, 1024),
-                  "pairs_per_shard": (int, 1000), "scenes": (_opt(str), None), "pixel_offset": (float, 0.5)},
-    "colmap": {"model": (str, _REQ), "images": (str, _REQ), "out": (str, _REQ), "scene": (_opt(str), None),
-               "min_shared": (int, 50), "max_pairs": (_opt(int), None), "max_size": (_opt(int), None),
-               "max_rotation_deg": (_opt(float), None), "keypoints": (int, 1024), "pixel_offset": (float, 0.5)},
-    "pairs": {"pairs": (str, _REQ), "images": (str, _REQ), "out": (str, _REQ), "scene": (_opt(str), None),
-              "max_size": (_opt(int), None), "keypoints": (int, 1024)},
-    "photos": {"images": (str, _REQ), "out": (str, _REQ), "scene": (_opt(str), None), "max_size": (_opt(int), 640),
-               "min_shared": (int, 30), "pairs_per_image": (_opt(int), 20), "min_rotation_deg": (float, 0.0),
-               "max_rotation_deg": (_opt(float), 80.0), "val_fraction": (float, 0.1), "seed": (int, 0),
-               "exhaustive_max": (int, 50), "sequential_overlap": (int, 10), "camera_model": (str, "SIMPLE_RADIAL"),
-               "single_camera": (_bool, True), "keypoints": (int, 1024), "overwrite": (_bool, False),
-               "verbose": (_bool, False)},
-    "corpus": {"root": (str, _REQ), "out": (str, _REQ), "val_scenes": (_opt(_names), None),
-               "val_fraction": (_opt(float), None), "split_seed": (int, 0), "strict": (_bool, False),
-               "max_size": (_opt(int), 640), "min_shared": (int, 30), "pairs_per_image": (_opt(int), 20),
-               "min_rotation_deg": (float, 0.0), "max_rotation_deg": (_opt(float), 80.0), "seed": (int, 0),
-               "exhaustive_max": (int, 50), "sequential_overlap": (int, 10), "camera_model": (str, "SIMPLE_RADIAL"),
-               "single_camera": (_bool, True), "keypoints": (int, 1024), "verbose": (_bool, False)},
-    "corpus-root": {"manifest": (str, _REQ), "root": (str, _REQ), "sources": (_opt(str), None),
-                    "verify_only": (_bool, False)},
-    "check": {"path": (str, _REQ), "decode": (_bool, True)},
-    "info": {"path": (str, _REQ)},
-}
+@dataclass
+class PairsArgs:
+    """Convert a SuperGlue pairs file (two images per line with intrinsics and relative pose) into shards."""
+
+    pairs: str = option(REQUIRED, help="pairs file")
+    images: str = option(REQUIRED, help="image folder the pairs file names images in")
+    out: str = option(REQUIRED, help="folder to write the shards to")
+    scene: str | None = option(None, help="scene name stored in the shards (null: the pairs file's folder name)")
+    max_size: int | None = option(None, help="longer image side after resizing (null: as stored)")
+    keypoints: int = option(1024, help="SIFT keypoints stored per image")
 
 
-class UsageError(ValueError):
-    pass
+@dataclass
+class PhotosArgs:
+    """Your own photos -> SfM (pycolmap) -> shards in out/train and out/val; prints a summary and writes
+    out/summary.json. out lies outside images; overwrite=true replaces only an earlier photos output."""
+
+    images: str = option(REQUIRED, help="folder of the photos")
+    out: str = option(REQUIRED, help="folder to write (outside images)")
+    scene: str | None = option(None, help="scene name stored in the shards (null: the photos' folder name)")
+    max_size: int | None = option(640, help="longer image side of the undistorted images (null: as is)")
+    min_shared: int = option(30, help="a pair needs this many shared 3D points")
+    pairs_per_image: int | None = option(20, help="at most this many pairs per image (null: all)")
+    min_rotation_deg: float = option(0.0, help="drop pairs rotated by less than this")
+    max_rotation_deg: float | None = option(80.0, help="drop pairs rotated by more than this (null: keep all)")
+    val_fraction: float = option(0.1, help="fraction of the pairs held out as out/val")
+    seed: int = option(0, help="random seed of the pair choice and split")
+    exhaustive_max: int = option(50, help="exhaustive matching up to this many images, sequential above")
+    sequential_overlap: int = option(10, help="neighbours of sequential matching")
+    camera_model: str = option("SIMPLE_RADIAL", help="COLMAP camera model")
+    single_camera: bool = option(True, help="one camera for all the images")
+    keypoints: int = option(1024, help="SIFT keypoints stored per image")
+    overwrite: bool = option(False, help="replace an earlier photos output in out")
+    verbose: bool = option(False, help="print COLMAP's log")
 
 
-def parse_args(argv: list[str]) -> tuple[str, dict[str, Any]]:
+@dataclass
+class CorpusArgs:
+    """Every scene folder root/<scene>/images/ through photos, split by scene into out/train and out/val; a failing
+    scene is named and the rest go on; a rerun keeps the scenes already built with the same images and options;
+    prints the table and writes out/summary.json and out/summary.md."""
+
+    root: str = option(REQUIRED, help="folder of scene folders <scene>/images/")
+    out: str = option(REQUIRED, help="folder to write out/train and out/val to")
+    val_scenes: tuple[str, ...] | None = option(None, help="scenes held out as out/val, e.g. [a,b]")
+    val_fraction: float | None = option(None, help="or: this fraction of the scenes held out (null: the default)")
+    split_seed: int = option(0, help="random seed of the scene split (with val_fraction)")
+    strict: bool = option(False, help="exit 1 when any scene failed")
+    max_size: int | None = option(640, help="photos: longer image side of the undistorted images (null: as is)")
+    min_shared: int = option(30, help="photos: a pair needs this many shared 3D points")
+    pairs_per_image: int | None = option(20, help="photos: at most this many pairs per image (null: all)")
+    min_rotation_deg: float = option(0.0, help="photos: drop pairs rotated by less than this")
+    max_rotation_deg: float | None = option(80.0, help="photos: drop pairs rotated by more than this (null: keep)")
+    seed: int = option(0, help="photos: random seed of the pair choice")
+    exhaustive_max: int = option(50, help="photos: exhaustive matching up to this many images, sequential above")
+    sequential_overlap: int = option(10, help="photos: neighbours of sequential matching")
+    camera_model: str = option("SIMPLE_RADIAL", help="photos: COLMAP camera model")
+    single_camera: bool = option(True, help="photos: one camera per scene")
+    keypoints: int = option(1024, help="photos: SIFT keypoints stored per image")
+    verbose: bool = option(False, help="print COLMAP's log")
+
+
+@dataclass
+class CorpusRootArgs:
+    """Rebuild a corpus root from a manifest (conf/corpus/real_v1.yaml) and checkouts sources/<owner>/<name> of its
+    repositories, naming every sha256 mismatch; verify_only=true checks a root against the manifest."""
+
+    manifest: str = option(REQUIRED, help="corpus manifest (YAML)")
+    root: str = option(REQUIRED, help="corpus root to build or verify")
+    sources: str | None = option(None, help="folder of the repositories' checkouts (needed unless verify_only)")
+    verify_only: bool = option(False, help="only check root against the manifest")
+
+
+@dataclass
+class CheckArgs:
+    """Exit 1 naming every bad shard and key (an SfM points file sfm/points.h5 of photos is validated as one); a
+    folder without any .h5 file exits 2."""
+
+    path: str = option(REQUIRED, help="a shard, a folder (every .h5 below it) or a glob")
+    decode: bool = option(True, help="decode every stored image too")
+
+
+@dataclass
+class InfoArgs:
+    """A table of the shards: pairs, images, scenes, rotation, overlap, source, size."""
+
+    path: str = option(REQUIRED, help="a shard, a folder (every .h5 below it) or a glob")
+
+
+SUBCOMMANDS: dict[str, type] = {"synth": SynthArgs, "megadepth": MegadepthArgs, "colmap": ColmapArgs,
+                                "pairs": PairsArgs, "photos": PhotosArgs, "corpus": CorpusArgs,
+                                "corpus-root": CorpusRootArgs, "check": CheckArgs, "info": InfoArgs}
+
+
+def _usage() -> str:
+    lines = [f"usage: {PROG} SUBCOMMAND key=value ...  ({PROG} SUBCOMMAND --help lists its keys)", "",
+             "subcommands:"]
+    w = max(map(len, SUBCOMMANDS))
+    for name, schema in SUBCOMMANDS.items():
+        first = " ".join((schema.__doc__ or "").split()).split(". ")[0].split("; ")[0].rstrip(".")
+        lines.append(f"  {name:<{w}}  {first}")
+    return "\n".join(lines)
+
+
+def parse(argv: list[str]) -> tuple[str, dict[str, Any]]:
     """``["synth", "out=d", "pairs=8"]`` -> ``("synth", {...all keys with defaults...})``."""
     if not argv or argv[0] in ("-h", "--help", "help"):
-        raise UsageError(__doc__ or "")
+        raise UsageError(_usage())
     cmd, rest = argv[0], argv[1:]
-    if cmd not in SPECS:
-        raise UsageError(f"unknown subcommand {cmd!r}; one of {', '.join(SPECS)}")
-    spec = SPECS[cmd]
-    vals: dict[str, Any] = {}
-    for a in rest:
-        if "=" not in a:
-            raise UsageError(f"{cmd}: argument {a!r} is not key=value")
-        k, v = a.split("=", 1)
-        if k not in spec:
-            raise UsageError(f"{cmd}: unknown key {k!r} (known: {', '.join(spec)})")
-        try:
-            vals[k] = spec[k][0](v)
-        except ValueError as e:
-            raise UsageError(f"{cmd}: bad value for {k}: {e}") from None
-    for k, (_, default) in spec.items():
-        if k not in vals:
-            if default is _REQ:
-                raise UsageError(f"{cmd}: missing required key {k}=...")
-            vals[k] = default
-    return cmd, vals
+    if cmd not in SUBCOMMANDS:
+        raise UsageError(f"unknown subcommand {cmd!r}; one of {', '.join(SUBCOMMANDS)}")
+    try:
+        args = parse_args(SUBCOMMANDS[cmd], rest)
+    except UsageError as e:
+        raise UsageError(f"{cmd}: {e}") from None
+    return cmd, {f.name: getattr(args, f.name) for f in dataclasses.fields(args)}
 
 
 def _paths(pattern: str) -> list[Path]:
@@ -209,6 +275,8 @@ def run(cmd: str, a: dict) -> int:
         small = max(a["pairs"] // 10, 8)
         counts = {"train": a["pairs"], "val": a["val_pairs"] or small, "test": a["test_pairs"] or small}
         unknown = [n for n in a["splits"] if n not in counts]
+        if not a["splits"]:
+            raise UsageError("splits=[]: no split to build (known: train, val, test)")
         if unknown:
             raise ValueError(f"splits: unknown split(s) {unknown} (known: {', '.join(counts)})")
         splits = {n: counts[n] for n in a["splits"]}
@@ -232,7 +300,7 @@ def run(cmd: str, a: dict) -> int:
 
         s = convert_megadepth(a["root"], a["out"], max_size=a["max_size"], max_rotation_deg=a["max_rotation_deg"],
                               num_keypoints=a["keypoints"], pairs_per_shard=a["pairs_per_shard"],
-                              scenes=a["scenes"].split(",") if a["scenes"] else None, pixel_offset=a["pixel_offset"])
+                              scenes=list(a["scenes"]) if a["scenes"] else None, pixel_offset=a["pixel_offset"])
         print(f"{s['scenes']} scene(s), {s['pairs']} pairs in {len(s['shards'])} shard(s); dropped "
               f"{s['dropped_rotation']} (rotation) and {s['dropped_missing']} (unknown image)")
         return 0
@@ -273,10 +341,16 @@ def run(cmd: str, a: dict) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    if len(argv) > 1 and argv[0] in SUBCOMMANDS and wants_help(argv[1:]):
+        print(render_help(SUBCOMMANDS[argv[0]], f"{PROG} {argv[0]}"))
+        return 0
+    if argv[:1] in (["-h"], ["--help"], ["help"]):
+        print(_usage())
+        return 0
     try:
-        cmd, a = parse_args(argv)
+        cmd, a = parse(argv)
     except UsageError as e:
-        print(f"capslight-data: {e}", file=sys.stderr)
+        print(f"{PROG}: {e}", file=sys.stderr)
         return 2
     try:
         return run(cmd, a)
