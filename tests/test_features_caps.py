@@ -331,8 +331,8 @@ def test_export_cli_writes_hloc_files(tiny_hpatches, tmp_path):
 
     seq = tiny_hpatches / "v_tex"
     (tmp_path / "pairs.txt").write_text("1.ppm 2.ppm\n1.ppm 3.ppm\n")
-    main(["--images", str(seq), "--output", str(tmp_path / "f.h5"), "--method", "sift", "--pairs",
-          str(tmp_path / "pairs.txt"), "--matches", str(tmp_path / "m.h5"), "--max-keypoints", "100"])
+    main([f"images={seq}", f"output={tmp_path / 'f.h5'}", "method=sift", f"pairs={tmp_path / 'pairs.txt'}",
+          f"matches={tmp_path / 'm.h5'}", "max_keypoints=100"])
     with h5py.File(tmp_path / "f.h5") as f, h5py.File(tmp_path / "m.h5") as m:
         assert set(f) == {"1.ppm", "2.ppm", "3.ppm"}
         n0 = f["1.ppm/keypoints"].shape[0]
@@ -356,13 +356,13 @@ def test_export_of_one_image_works_and_an_empty_folder_is_named(tiny_hpatches, t
     one = tmp_path / "one"
     one.mkdir()
     shutil.copy(tiny_hpatches / "v_tex" / "1.ppm", one / "1.ppm")
-    main(["--images", str(one), "--output", str(tmp_path / "f.h5"), "--method", "sift", "--max-keypoints", "50"])
+    main([f"images={one}", f"output={tmp_path / 'f.h5'}", "method=sift", "max_keypoints=50"])
     with h5py.File(tmp_path / "f.h5") as f:
         assert set(f) == {"1.ppm"} and 0 < f["1.ppm/keypoints"].shape[0] <= 50
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(ValueError, match=f"at least 1 image.*{empty}; found 0"):
-        main(["--images", str(empty), "--output", str(tmp_path / "g.h5"), "--method", "sift"])
+        main([f"images={empty}", f"output={tmp_path / 'g.h5'}", "method=sift"])
     assert not (tmp_path / "g.h5").exists()
 
 
@@ -370,9 +370,9 @@ def test_export_refuses_caps_options_for_another_method(tiny_hpatches, tmp_path,
     from capslight.features.export import main
 
     with pytest.raises(SystemExit):
-        main(["--images", str(tiny_hpatches / "v_tex"), "--output", str(tmp_path / "f.h5"), "--method", "sift",
-              "--coarse-weight", "0.5"])
-    assert "--coarse-weight applies to --method caps, not sift" in capsys.readouterr().err
+        main([f"images={tiny_hpatches / 'v_tex'}", f"output={tmp_path / 'f.h5'}", "method=sift",
+              "coarse_weight=0.5"])
+    assert "coarse_weight applies to method=caps, not sift" in capsys.readouterr().err
     assert not (tmp_path / "f.h5").exists()
 
 
@@ -434,11 +434,11 @@ def test_export_into_existing_files_keeps_equal_features_and_refuses_other_ones(
     f, m = tmp_path / "features.h5", tmp_path / "matches.h5"
     (tmp_path / "pairs.txt").write_text("1.ppm 2.ppm\n")
     (tmp_path / "more.txt").write_text("1.ppm 2.ppm\n1.ppm 3.ppm\n")
-    sift = ["--images", str(images), "--output", str(f), "--matches", str(m), "--method", "sift",
-            "--max-keypoints", "60"]
-    main(sift + ["--pairs", str(tmp_path / "pairs.txt")])
+    sift = [f"images={images}", f"output={f}", f"matches={m}", "method=sift",
+            "max_keypoints=60"]
+    main(sift + [f"pairs={tmp_path / 'pairs.txt'}"])
     before = _h5_tree(f)
-    main(sift + ["--pairs", str(tmp_path / "more.txt")])  # the same features again, plus one image and pair
+    main(sift + [f"pairs={tmp_path / 'more.txt'}"])  # the same features again, plus one image and pair
     after = _h5_tree(f)
     assert {k: v for k, v in after.items() if not k.startswith("3.ppm")} == before
     with h5py.File(m) as mf:
@@ -446,14 +446,14 @@ def test_export_into_existing_files_keeps_equal_features_and_refuses_other_ones(
     before, before_m = _h5_tree(f), _h5_tree(m)
     torch.save({"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
                 "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}, tmp_path / "m.ckpt")
-    caps = ["--images", str(images), "--output", str(f), "--matches", str(m), "--method", "caps", "--ckpt",
-            str(tmp_path / "m.ckpt"), "--max-keypoints", "60", "--pairs", str(tmp_path / "more.txt")]
+    caps = [f"images={images}", f"output={f}", f"matches={m}", "method=caps", f"ckpt={tmp_path / 'm.ckpt'}",
+            "max_keypoints=60", f"pairs={tmp_path / 'more.txt'}"]
     with pytest.raises(ValueError, match=rf"{f} already holds '1.ppm' with other features.*\(128-d descriptors "
                                          r"in the file, 64-d now\).*2 other image\(s\).*2.ppm, 3.ppm"):
         main(caps)
     cv2.imwrite(str(images / "2.ppm"), _texture(120, 160, seed=7))  # another photo under the same name
     with pytest.raises(ValueError, match=r"holds '2.ppm' with other features.*keypoints"):
-        main(sift + ["--pairs", str(tmp_path / "more.txt")])
+        main(sift + [f"pairs={tmp_path / 'more.txt'}"])
     assert _h5_tree(f) == before and _h5_tree(m) == before_m
     assert sorted(p.name for p in tmp_path.iterdir()) == ["features.h5", "images", "m.ckpt", "matches.h5",
                                                           "more.txt", "pairs.txt"]
@@ -534,9 +534,9 @@ def test_export_writes_an_image_too_small_for_caps_without_keypoints_and_names_i
     torch.save({"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
                 "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}, tmp_path / "m.ckpt")
     (tmp_path / "pairs.txt").write_text("1.ppm 2.ppm\n1.ppm dot.png\n")
-    main(["--images", str(images), "--output", str(tmp_path / "f.h5"), "--method", "caps", "--ckpt",
-          str(tmp_path / "m.ckpt"), "--max-keypoints", "60", "--pairs", str(tmp_path / "pairs.txt"),
-          "--matches", str(tmp_path / "m.h5")])
+    main([f"images={images}", f"output={tmp_path / 'f.h5'}", "method=caps", f"ckpt={tmp_path / 'm.ckpt'}",
+          "max_keypoints=60", f"pairs={tmp_path / 'pairs.txt'}",
+          f"matches={tmp_path / 'm.h5'}"])
     out, err = capsys.readouterr()
     assert f"{images / 'dot.png'} (1x1 px: shorter than the 16 px that caps needs): written with no keypoints" in err
     summary = json.loads(out.strip().replace("'", '"'))
@@ -562,15 +562,15 @@ def test_export_refuses_unusable_outputs_before_reading_an_image(tiny_hpatches, 
     (tmp_path / "pairs.txt").write_text("1.ppm 2.ppm\n")
     (tmp_path / "folder").mkdir()
     (tmp_path / "notes.txt").write_text("mine")
-    run = ["--images", str(seq), "--method", "sift", "--pairs", str(tmp_path / "pairs.txt")]
+    run = [f"images={seq}", "method=sift", f"pairs={tmp_path / 'pairs.txt'}"]
     for output, matches, msg in (
-            ("folder", "m.h5", r"--output .*folder is a directory; give the file to write \(e.g. .*features.h5\)"),
-            ("f.h5", "folder", r"--matches .*folder is a directory"),
-            ("notes.txt", "m.h5", r"--output .*notes.txt exists and is not an HDF5 file"),
-            ("notes.txt/f.h5", "m.h5", r"--output .*notes.txt/f.h5: .*notes.txt is not a directory"),
-            ("f.h5", "f.h5", r"--output and --matches are the same file")):
+            ("folder", "m.h5", r"output=.*folder is a directory; give the file to write \(e.g. .*features.h5\)"),
+            ("f.h5", "folder", r"matches=.*folder is a directory"),
+            ("notes.txt", "m.h5", r"output=.*notes.txt exists and is not an HDF5 file"),
+            ("notes.txt/f.h5", "m.h5", r"output=.*notes.txt/f.h5: .*notes.txt is not a directory"),
+            ("f.h5", "f.h5", r"output= and matches= are the same file")):
         with pytest.raises(ValueError, match=msg):
-            ex.main(run + ["--output", str(tmp_path / output), "--matches", str(tmp_path / matches)])
+            ex.main(run + [f"output={tmp_path / output}", f"matches={tmp_path / matches}"])
     assert (tmp_path / "notes.txt").read_text() == "mine" and not any((tmp_path / "folder").iterdir())
     assert sorted(p.name for p in tmp_path.iterdir()) == ["folder", "notes.txt", "pairs.txt"]
 
@@ -599,7 +599,7 @@ def test_exif_rotated_jpeg_keypoints_land_where_pycolmap_reads_the_pixels(tmp_pa
     Image.fromarray(raw).save(images / "turned.jpg", exif=exif.tobytes(), quality=100)
     assert cv2.imread(str(images / "turned.jpg")).shape[:2] == (w, h)  # OpenCV by default turns it upright
 
-    main(["--images", str(images), "--output", str(tmp_path / "f.h5"), "--method", "sift"])
+    main([f"images={images}", f"output={tmp_path / 'f.h5'}", "method=sift"])
     pixels = pycolmap.Bitmap.read(str(images / "turned.jpg"), True).to_array()
     db = tmp_path / "database.db"
     pycolmap.Database.open(db).close()
@@ -712,11 +712,11 @@ def test_export_with_the_frame_search_matches_a_quarter_turned_photo(tiny_net, t
     (tmp_path / "pairs.txt").write_text("a.png turned.png\n")
     torch.save({"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
                 "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}, tmp_path / "m.ckpt")
-    base = ["--images", str(images), "--method", "caps", "--ckpt", str(tmp_path / "m.ckpt"), "--max-keypoints",
-            "200", "--pairs", str(tmp_path / "pairs.txt")]
+    base = [f"images={images}", "method=caps", f"ckpt={tmp_path / 'm.ckpt'}", "max_keypoints=200",
+            f"pairs={tmp_path / 'pairs.txt'}"]
     exact = {}
-    for name, extra in (("plain", []), ("frames", ["--frame-rotations", "0,90,-90", "--frame-scales", "1"])):
-        main(base + ["--output", str(tmp_path / f"{name}_f.h5"), "--matches", str(tmp_path / f"{name}_m.h5")] + extra)
+    for name, extra in (("plain", []), ("frames", ["frame_rotations=0,90,-90", "frame_scales=1"])):
+        main(base + [f"output={tmp_path}/{name}_f.h5", f"matches={tmp_path}/{name}_m.h5"] + extra)
         with h5py.File(tmp_path / f"{name}_f.h5") as f, h5py.File(tmp_path / f"{name}_m.h5") as m:
             assert set(f["a.png"]) == {"keypoints", "descriptors", "scores", "image_size"}  # no frame arrays
             k0, k1, m0 = f["a.png/keypoints"][()], f["turned.png/keypoints"][()], m["a.png/turned.png/matches0"][()]
@@ -730,12 +730,12 @@ def test_export_with_the_frame_search_matches_a_quarter_turned_photo(tiny_net, t
         if name == "frames":
             assert (err <= 1.0).mean() > 0.8
     assert exact["frames"] > 2 * exact["plain"], exact
-    for extra, msg in ((["--method", "sift"], "apply to --method caps, not sift"),
-                       (["--pairs", "", "--matches", ""], "need --pairs and --matches"),
-                       (["--frame-scales", "1,x"], "--frame-scales: expected comma-separated numbers, got '1,x'")):
+    for extra, msg in ((["method=sift"], "apply to method=caps, not sift"),
+                       (["pairs=", "matches="], "need pairs and matches"),
+                       (["frame_scales=1,x"], "bad value for frame_scales (list[float] | None)")):
         with pytest.raises(SystemExit):
-            main(base + ["--output", str(tmp_path / "bad.h5"), "--matches", str(tmp_path / "bad_m.h5"),
-                         "--frame-rotations", "0,90"] + extra)
+            main(base + [f"output={tmp_path / 'bad.h5'}", f"matches={tmp_path / 'bad_m.h5'}",
+                         "frame_rotations=0,90"] + extra)
         assert msg in capsys.readouterr().err
     assert not (tmp_path / "bad.h5").exists()
 

@@ -443,7 +443,7 @@ def test_sift_scales_oris_are_pycolmaps(synth_view):
 
 
 def test_export_default_rootsift_writes_scales_oris(synth_view, tmp_path):
-    """capslight-extract without --method writes RootSIFT, with hloc's scales (times the resize factor) and
+    """capslight-extract without method= writes RootSIFT, with hloc's scales (times the resize factor) and
     oris datasets, one per keypoint."""
     import h5py
 
@@ -453,7 +453,7 @@ def test_export_default_rootsift_writes_scales_oris(synth_view, tmp_path):
     images.mkdir()
     cv2.imwrite(str(images / "a.png"), synth_view[..., ::-1])
     cv2.imwrite(str(images / "b.png"), synth_view[::-1, :, ::-1])  # (the image folder needs two)
-    main(["--images", str(images), "--output", str(tmp_path / "f.h5"), "--max-keypoints", "300", "--resize", "160"])
+    main([f"images={images}", f"output={tmp_path / 'f.h5'}", "max_keypoints=300", "resize=160"])
     ref = build_method("rootsift", max_keypoints=300, resize=160).extract(read_image(images / "a.png"))
     with h5py.File(tmp_path / "f.h5") as f:
         g = f["a.png"]

@@ -144,7 +144,7 @@ def test_the_shipped_weights_match_a_real_pair(shared_data):
 
 
 def test_extract_and_eval_use_the_shipped_weights_without_a_checkpoint(tmp_path):
-    """`capslight-extract --method caps` with no --ckpt describes with the shipped network."""
+    """`capslight-extract method=caps` with no ckpt= describes with the shipped network."""
     import h5py
 
     from capslight.features.export import main
@@ -153,7 +153,7 @@ def test_extract_and_eval_use_the_shipped_weights_without_a_checkpoint(tmp_path)
     folder.mkdir()
     for k in range(2):
         cv2.imwrite(str(folder / f"{k}.png"), _image(k, (120, 160)))
-    main(["--images", str(folder), "--output", str(tmp_path / "f.h5"), "--method", "caps", "--max-keypoints", "64"])
+    main([f"images={folder}", f"output={tmp_path / 'f.h5'}", "method=caps", "max_keypoints=64"])
     with h5py.File(tmp_path / "f.h5") as f:
         kp, desc = f["0.png/keypoints"][()], f["0.png/descriptors"][()]
     want = CAPS(device="cpu").extract(cv2.cvtColor(_image(0, (120, 160)), cv2.COLOR_BGR2RGB), keypoints=kp)

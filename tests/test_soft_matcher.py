@@ -379,6 +379,6 @@ def test_export_cli_refuses_caps_soft_without_method_caps(tmp_path, capsys):
     from capslight.features.export import main
 
     with pytest.raises(SystemExit):
-        main(["--images", str(tmp_path), "--output", str(tmp_path / "f.h5"), "--method", "sift", "--matcher",
-              "caps_soft", "--pairs", str(tmp_path / "p.txt"), "--matches", str(tmp_path / "m.h5")])
-    assert "--matcher caps_soft needs --method caps" in capsys.readouterr().err
+        main([f"images={tmp_path}", f"output={tmp_path / 'f.h5'}", "method=sift", "matcher=caps_soft",
+              f"pairs={tmp_path / 'p.txt'}", f"matches={tmp_path / 'm.h5'}"])
+    assert "matcher=caps_soft needs method=caps" in capsys.readouterr().err

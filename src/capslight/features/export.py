@@ -8,7 +8,7 @@ noise, 1 px, times the mean factor from the extracted image to the stored one), 
 carry them (SIFT, RootSIFT and ORB at their own keypoints; hloc's AdaLAM matcher reads them): as hloc writes
 them, the scale is OpenCV's ``size / 2`` in the stored image's pixels (times the resize factor, as hloc scales
 it) and the orientation is in degrees, COLMAP's convention (``atan2(dy, dx)`` in image axes).
-The default method is RootSIFT (``--method``).
+The default method is RootSIFT (``method=``); ``capslight-extract --help`` lists the keys.
 
 Rows that repeat a location with the same descriptor are written once (:func:`unique_rows`): OpenCV's SIFT
 reports a location once per dominant orientation, so an orientation-free descriptor (CAPS, DISK, ALIKED, ...) at
@@ -17,19 +17,19 @@ orientation, so SIFT keeps all its keypoints, as hloc's and COLMAP's SIFT do.
 
 matches.h5: one group per pair named by hloc's ``names_to_pair``: each name with ``/`` replaced by ``-``,
 joined by the separator. Current hloc writes ``/`` (nested groups) and its ``find_pair`` also accepts the older
-``_`` (``names_to_pair_old``) and either order; ``--pair-separator`` picks one. Each group holds ``matches0 (N0,)``
+``_`` (``names_to_pair_old``) and either order; ``pair_separator=`` picks one. Each group holds ``matches0 (N0,)``
 int32 (index into image 1's keypoints, -1 when unmatched) and ``matching_scores0 (N0,)`` float32.
-``--matcher caps_soft`` (method caps): CAPS's soft matches with their sigma (:mod:`capslight.features.soft_matching`);
-features.h5 is unchanged, so each predicted point is snapped to image 1's nearest keypoint within ``--snap-px``
+``matcher=caps_soft`` (method caps): CAPS's soft matches with their sigma (:mod:`capslight.features.soft_matching`);
+features.h5 is unchanged, so each predicted point is snapped to image 1's nearest keypoint within ``snap_px``
 (others dropped, each keypoint matched once, by the lowest sigma), ``matching_scores0`` is ``1 / (1 + sigma)`` and
 the group also holds ``sigma0 (N0,)`` float32 (pixels of image 1; NaN when unmatched).
 
-``--frame-rotations`` / ``--frame-scales`` (method caps, with ``--pairs``) match each pair with the test-time frame
+``frame_rotations=`` / ``frame_scales=`` (method caps, with ``pairs=``) match each pair with the test-time frame
 search (:mod:`capslight.features.frames`; not the paper's): for photos that roll or zoom between views. The
 search's per-frame descriptors are not written (hloc does not read them), so only matches.h5 has its result.
 
-Into existing files: the outputs are checked before any image is read (a folder, a non-HDF5 file, ``--output``
-equal to ``--matches`` are refused). An image ``features.h5`` holds already is kept when this export's features of
+Into existing files: the outputs are checked before any image is read (a folder, a non-HDF5 file, ``output``
+equal to ``matches`` are refused). An image ``features.h5`` holds already is kept when this export's features of
 it are the same, and the export is refused, naming the image and what differs, when they are not (the file's
 matches index its keypoints). Exports into one file take turns (a lock file ``<name>.lock`` beside it while one
 writes), so each adds its images to the other's. An image too small for the method's network (CAPS: shorter than
@@ -40,18 +40,20 @@ and hloc read them (:func:`capslight.image.read_image`).
 
 from __future__ import annotations
 
-import argparse
 import fcntl
 import os
 import shutil
 import sys
 from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
 from pathlib import Path
+from typing import NoReturn
 
 import h5py
 import numpy as np
 from tqdm import tqdm
 
+from capslight.cli_args import REQUIRED, UsageError, option, parse_args, render_help, wants_help
 from capslight.features.matcher_registry import match_features
 from capslight.features.nearest_neighbours import PointMatches
 from capslight.features.soft_matching import snap_to_keypoints
@@ -178,16 +180,16 @@ def _check_output(path: Path, flag: str) -> None:
     """Refuse, before any image is read, an output path that cannot take an hloc file (a folder, a file of another
     kind, a path under a file)."""
     if path.is_dir():
-        raise ValueError(f"{flag} {path} is a directory; give the file to write (e.g. {path / 'features.h5'})")
+        raise ValueError(f"{flag}{path} is a directory; give the file to write (e.g. {path / 'features.h5'})")
     if path.exists() and not path.is_file():
-        raise ValueError(f"{flag} {path} exists and is not a regular file")
+        raise ValueError(f"{flag}{path} exists and is not a regular file")
     if path.is_file() and not h5py.is_hdf5(path):
         # an existing hloc file is added to; any other file is someone else's, not ours to replace
-        raise ValueError(f"{flag} {path} exists and is not an HDF5 file; give a new path or an hloc file to add to")
+        raise ValueError(f"{flag}{path} exists and is not an HDF5 file; give a new path or an hloc file to add to")
     for parent in path.parents:
         if parent.exists():
             if not parent.is_dir():
-                raise ValueError(f"{flag} {path}: {parent} is not a directory")
+                raise ValueError(f"{flag}{path}: {parent} is not a directory")
             break
 
 
@@ -293,12 +295,12 @@ def export(image_dir: str | Path, features_path: str | Path, method, *, names: l
         if not (image_dir / n).is_file():
             raise ValueError(f"image {n!r} not found in {image_dir}")
     if pairs and matches_path is None:
-        raise ValueError("a pairs list needs matches_path (--matches)")
-    outputs = [(features_path, "--output")] + ([(Path(matches_path), "--matches")] if pairs else [])
+        raise ValueError("a pairs list needs matches_path (matches=)")
+    outputs = [(features_path, "output=")] + ([(Path(matches_path), "matches=")] if pairs else [])
     for path, flag in outputs:
         _check_output(path, flag)
     if pairs and features_path.resolve() == Path(matches_path).resolve():
-        raise ValueError(f"--output and --matches are the same file ({features_path}); give two files")
+        raise ValueError(f"output= and matches= are the same file ({features_path}); give two files")
     feats, no_features, kept = {}, {}, []
     with ExitStack() as stack:
         for path in sorted({p.resolve() for p, _ in outputs}):  # one order: two exports never wait on each other
@@ -325,7 +327,7 @@ def export(image_dir: str | Path, features_path: str | Path, method, *, names: l
                         raise ValueError(
                             f"{features_path} already holds {n!r} with other features than this export's ({diff})"
                             f"{also}. Replacing them would leave the matches computed from the stored keypoints "
-                            f"pointing at other ones: write to a new --output (and --matches), or remove "
+                            f"pointing at other ones: write to a new output= (and matches=), or remove "
                             f"{features_path} and the matches made from it first. Nothing was written")
                     kept.append(n)  # the same features: the stored group stays as it is
                     continue
@@ -369,67 +371,82 @@ def _uncertainty(method, image: np.ndarray) -> float:
     return float((1.0 / sx + 1.0 / sy) / 2.0)
 
 
-def _floats(text: str) -> list[float]:
-    """``"0,45,-45"`` -> ``[0.0, 45.0, -45.0]`` (argparse names the flag and the text when this raises)."""
-    try:
-        return [float(v) for v in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+@dataclass
+class ExtractArgs:
+    """hloc-compatible features.h5 (and, with pairs=, matches.h5) of an image folder: see capslight.features.export.
+
+    method=caps takes the shipped weights, or ckpt=PATH; the frame search and caps_soft are CAPS's alone."""
+
+    images: str = option(REQUIRED, help="image folder (group names are paths relative to it)")
+    output: str = option(REQUIRED, help="features.h5 to write (or add to)")
+    # RootSIFT by default: in hloc's reconstruction of the 10 sfm/sacre_coeur photos it registered all 10 more
+    # often than SIFT; CAPS is method=caps (the shipped weights, or ckpt=PATH)
+    method: str = option("rootsift", help="feature method (capslight.features.methods.method_names())")
+    ckpt: str | None = option(None, help="method caps: a capslight checkpoint or weights file (null: shipped)")
+    detector: str | None = option(None, help="keypoint detector (sift, orb, harris, ...; null: the method's own)")
+    max_keypoints: int = option(2048, help="keypoints per image")
+    superpoint_weights: str | None = option(None, help="local SuperPoint weights file (detector=superpoint)")
+    device: str = option("cpu", help="method caps: torch device")
+    coarse_weight: float | None = option(None, help="method caps: the coarse level's weight in coarse || fine "
+                                                    "(null: the checkpoint's)")
+    frame_rotations: list[float] | None = option(None, help="method caps, with pairs: the test-time frame search's "
+                                                            "rotations (deg), e.g. [0,45,-45,90,-90]; not the paper's")
+    frame_scales: list[float] | None = option(None, help="method caps, with pairs: the frame search's scales, e.g. "
+                                                         "[1,1.41,2,0.71,0.5]")
+    resize: int | None = option(None, help="longer image side before extraction (null: native)")
+    pairs: str | None = option(None, help="hloc pairs list (name0 name1 per line): match these pairs")
+    matches: str | None = option(None, help="matches.h5 to write (needs pairs)")
+    ratio: float | None = option(None, help="matcher mnn: ratio test (null: mutual NN only)")
+    matcher: str = option("mnn", help="mnn (mutual NN, with ratio) | lightglue (method disk|aliked) | caps_soft "
+                                      "(method caps: soft matches, sigma0 in matches.h5)")
+    sigma_max: float | None = option(None, help="caps_soft: keep sigma <= this (px)")
+    top_k: int | None = option(None, help="caps_soft: then the k lowest sigmas")
+    cycle_px: float = option(4.0, help="caps_soft: forward-backward check (px; 0: off)")
+    temperature_factor: float = option(0.1, help="caps_soft: test-time softmax temperature, times the network's")
+    snap_px: float = option(2.0, help="caps_soft: a prediction is written as image 1's nearest keypoint within this")
+    pair_separator: str = option("/", help="hloc pair naming: / (current hloc) or _ (names_to_pair_old)")
 
 
-def main(argv: list[str] | None = None) -> None:
+def _usage_error(msg: str) -> NoReturn:
+    print(f"capslight-extract: error: {msg} (capslight-extract --help lists the keys)", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``capslight-extract images=DIR output=FILE [key=value ...]``; ``--help`` lists the keys. Exits 2 (SystemExit)
+    on a bad command line; a failing export raises its ``ValueError``."""
     from capslight.features.methods import build_method, method_names
 
-    ap = argparse.ArgumentParser(prog="capslight-extract", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--images", required=True, help="image folder (group names are paths relative to it)")
-    ap.add_argument("--output", required=True, help="features.h5 to write")
-    # RootSIFT by default: in hloc's reconstruction of the 10 sfm/sacre_coeur photos it registered all 10 more
-    # often than SIFT; CAPS is --method caps (the shipped weights, or --ckpt PATH)
-    ap.add_argument("--method", default="rootsift", choices=method_names(),
-                    help="feature method (default: rootsift)")
-    ap.add_argument("--ckpt", default=None,
-                    help="method caps: a capslight checkpoint or weights file (default: the shipped weights)")
-    ap.add_argument("--detector", default=None,
-                    help="keypoint detector (sift, orb, harris, ...; default: the method's own, sift for caps)")
-    ap.add_argument("--max-keypoints", type=int, default=2048)
-    ap.add_argument("--superpoint-weights", default=None, help="local SuperPoint weights file (--detector superpoint)")
-    ap.add_argument("--device", default="cpu")
-    ap.add_argument("--coarse-weight", type=float, default=None,
-                    help="method caps: the coarse level's weight in coarse || fine (default: the checkpoint's)")
-    ap.add_argument("--frame-rotations", type=_floats, default=None, metavar="DEG[,DEG...]",
-                    help="method caps, with --pairs: the test-time frame search's rotations (e.g. 0,45,-45,90,-90; "
-                         "not the paper's): each pair is matched at the frames that match best. features.h5 keeps "
-                         "the descriptors of the images as they are, so only these --matches come from the search")
-    ap.add_argument("--frame-scales", type=_floats, default=None, metavar="S[,S...]",
-                    help="method caps, with --pairs: the frame search's scales (e.g. 1,1.41,2,0.71,0.5)")
-    ap.add_argument("--resize", type=int, default=None, help="longer image side before extraction (default: native)")
-    ap.add_argument("--pairs", default=None, help="hloc pairs list (name0 name1 per line)")
-    ap.add_argument("--matches", default=None, help="matches.h5 to write (with --pairs)")
-    ap.add_argument("--ratio", type=float, default=None, help="ratio test (default: none, mutual NN only)")
-    ap.add_argument("--matcher", default="mnn", choices=["mnn", "lightglue", "caps_soft"],
-                    help="mutual NN (with --ratio), LightGlue (--method disk|aliked; scores are its confidences) or "
-                         "caps_soft (--method caps: the network's soft matches, with sigma0 in matches.h5)")
-    ap.add_argument("--sigma-max", type=float, default=None, help="caps_soft: keep sigma <= this (px)")
-    ap.add_argument("--top-k", type=int, default=None, help="caps_soft: then the k lowest sigmas")
-    ap.add_argument("--cycle-px", type=float, default=4.0,
-                    help="caps_soft: forward-backward check (px; 0: off)")
-    ap.add_argument("--temperature-factor", type=float, default=0.1,
-                    help="caps_soft: test-time softmax temperature as a factor of the network's")
-    ap.add_argument("--snap-px", type=float, default=2.0,
-                    help="caps_soft: a prediction is written as image 1's nearest keypoint within this (px)")
-    ap.add_argument("--pair-separator", default="/", choices=["/", "_"],
-                    help="hloc pair naming: '/' (current hloc) or '_' (names_to_pair_old)")
-    a = ap.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    if wants_help(argv):
+        print(render_help(ExtractArgs, "capslight-extract", usage="capslight-extract images=DIR output=FILE "
+                                                                  "[key=value ...]"))
+        return 0
+    try:
+        a = parse_args(ExtractArgs, argv)
+    except UsageError as e:
+        _usage_error(str(e))
+    if a.method not in method_names():
+        _usage_error(f"method={a.method!r} is not one of {', '.join(method_names())}")
+    if a.matcher not in ("mnn", "lightglue", "caps_soft"):
+        _usage_error(f"matcher={a.matcher!r} is not one of mnn, lightglue, caps_soft")
+    if a.pair_separator not in ("/", "_"):
+        _usage_error(f"pair_separator={a.pair_separator!r} is not / or _")
+    if a.pairs and not a.matches:
+        _usage_error(f"pairs={a.pairs} needs matches=FILE: the matches.h5 to write")
+    if a.matches and not a.pairs:
+        _usage_error(f"matches={a.matches} needs pairs=FILE: the pairs list says which pairs to match (without it "
+                     "only features.h5 is written)")
     if a.coarse_weight is not None and a.method != "caps":
-        ap.error(f"--coarse-weight applies to --method caps, not {a.method}")
+        _usage_error(f"coarse_weight applies to method=caps, not {a.method}")
     frames = a.frame_rotations is not None or a.frame_scales is not None
     if frames and a.method != "caps":
-        ap.error(f"--frame-rotations / --frame-scales apply to --method caps, not {a.method}")
+        _usage_error(f"frame_rotations / frame_scales apply to method=caps, not {a.method}")
     if frames and not a.pairs:
-        ap.error("--frame-rotations / --frame-scales need --pairs and --matches: the frame search happens when a "
-                 "pair is matched (features.h5 keeps the descriptors of the images as they are)")
+        _usage_error("frame_rotations / frame_scales need pairs and matches: the frame search happens when a "
+                     "pair is matched (features.h5 keeps the descriptors of the images as they are)")
     if frames and a.matcher != "mnn":
-        ap.error(f"--frame-rotations / --frame-scales need --matcher mnn, not {a.matcher}")
+        _usage_error(f"frame_rotations / frame_scales need matcher=mnn, not {a.matcher}")
     opts = {"max_keypoints": a.max_keypoints, "detector": a.detector, "ckpt": a.ckpt, "device": a.device,
             "superpoint_weights": a.superpoint_weights, "resize": a.resize, "coarse_weight": a.coarse_weight,
             "frame_rotations_deg": a.frame_rotations, "frame_scales": a.frame_scales}
@@ -439,15 +456,16 @@ def main(argv: list[str] | None = None) -> None:
     opts = {k: v for k, v in opts.items() if v is not None or k == "resize"}
     method = build_method(a.method, **opts)
     if a.matcher == "caps_soft" and a.method != "caps":
-        ap.error(f"--matcher caps_soft needs --method caps, not {a.method}")
+        _usage_error(f"matcher=caps_soft needs method=caps, not {a.method}")
     match_kwargs = {"ratio": a.ratio} if a.matcher == "mnn" else {"name": a.matcher}
     if a.matcher == "caps_soft":
         match_kwargs.update(sigma_max=a.sigma_max, top_k=a.top_k, cycle_px=a.cycle_px or None,
                             temperature_factor=a.temperature_factor)
-    out = export(a.images, a.output, method, pairs_path=a.pairs, matches_path=a.matches, match_kwargs=match_kwargs,
-                 separator=a.pair_separator, snap_px=a.snap_px)
+    out = export(a.images, a.output, method, pairs_path=a.pairs or None, matches_path=a.matches,
+                 match_kwargs=match_kwargs, separator=a.pair_separator, snap_px=a.snap_px)
     print(out)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
