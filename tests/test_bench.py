@@ -155,7 +155,7 @@ def test_synthetic_batch_follows_the_contract():
 
 
 def test_options():
-    c = perf.resolve_config(["--quick", "device=cpu"])
+    c = perf.resolve_config(["preset=quick", "device=cpu"])
     assert c.preset == "quick" and c.backbones == ["resnet18"] and c.sizes == [[240, 320]] and c.batches == [2]
     from capslight.training.precision import cpu_has_fast_bf16
 
@@ -164,6 +164,10 @@ def test_options():
     assert f.backbones == ["resnet50"] and f.batches == [2, 6] and [480, 640] in f.sizes
     with pytest.raises(ValueError, match="no_such_key"):
         perf.resolve_config(["no_such_key=1"])
+    with pytest.raises(ValueError, match="not flags"):  # one command style: preset=quick, not --quick
+        perf.resolve_config(["--quick"])
+    with pytest.raises(ValueError, match="bad value for iters"):
+        perf.resolve_config(["iters=many", "device=cpu"])
     with pytest.raises(ValueError, match="sections"):
         perf.resolve_config(["sections=[train,bogus]", "device=cpu"])
     with pytest.raises(ValueError, match="preset"):

@@ -35,7 +35,7 @@ of the baseline, so the delta can only be under-estimated; the row says which me
 Presets: ``quick`` (ResNet-18, 320x240, batch 2, few iterations; the default on a CPU), ``full`` (ResNet-18 and
 ResNet-50, 320x240 and 640x480, batch 2 and 6; the default on CUDA), ``minimal`` (tiny sizes, one iteration: the
 smoke test). Any preset value can be overridden, e.g. ``python -m capslight.perf preset=full backbones=[resnet18]
-iters=3``; ``--quick`` / ``--full`` are shorthands.
+iters=3`` (``--help`` lists the keys).
 
 Layout (one module per job): :mod:`~capslight.perf.config` (options, presets), :mod:`~capslight.perf.measure`
 (timing, peak memory, machine), :mod:`~capslight.perf.worker` (one measurement per subprocess),

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import capslight.perf as _perf
+from capslight.cli_args import render_help, wants_help
 from capslight.perf.config import SECTIONS, BenchConfig, resolve_config
 from capslight.perf.extract import section_extract
 from capslight.perf.loader import section_loader
@@ -87,8 +87,11 @@ def main(argv: list[str] | None = None) -> int:
         res = [run_worker(spec) for spec in json.loads(argv[1])]
         print(RESULT_TAG + json.dumps(res), flush=True)
         return 0
-    if argv[:1] in (["-h"], ["--help"]):
-        print(_perf.__doc__)
+    if wants_help(argv):
+        print(render_help(BenchConfig, "python -m capslight.perf",
+                          usage='python -m capslight.perf [key=value ...]  (make bench ARGS="key=value ...")'))
+        print("\nThe sections, the timing and the memory measurement: the docstring of capslight.perf, "
+              "python -c 'import capslight.perf; help(capslight.perf)'")
         return 0
     try:
         cfg = resolve_config(argv)

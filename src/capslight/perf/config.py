@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
+
+from capslight.cli_args import option, parse_args
 
 __all__ = ["BenchConfig", "PRESETS", "SECTIONS", "auto_precision", "resolve_config"]
 
@@ -12,37 +14,40 @@ SECTIONS = ("train", "precision", "queries", "extract", "mnn", "loader")
 
 @dataclass
 class BenchConfig:
-    """Options of ``python -m capslight.perf``; ``None`` fields take the preset's value."""
+    """Speed and memory benchmarks of capslight (make bench): writes <out>/<device>-<preset>.json and .md.
+    A null key takes the preset's value (quick on a CPU, full on CUDA; minimal is the smoke test)."""
 
-    preset: str = "auto"  # auto (quick on CPU, full on CUDA) | quick | full | minimal
-    device: str = "auto"  # auto | cpu | cuda
-    precision: str = "auto"  # auto (bf16 where native: capslight.training.precision) | bf16 | fp32: train/extract rows
-    channels_last: bool = True  # memory format of the backbone in the train/extract rows
-    # the coarse map's stride in every network row: 8 is `make train`'s recipe (experiment=cpu_default), 16 the
-    # paper's and the schema default's
-    coarse_stride: int = 8
-    compile: bool = False  # torch.compile the backbone (CUDA; very slow to compile on a CPU)
-    backbones: list[str] | None = None
-    sizes: list[list[int]] | None = None  # [[H, W], ...]
-    batches: list[int] | None = None
-    num_queries: int | None = None
-    query_scaling: list[int] | None = None  # query counts of the `queries` section
-    iters: int | None = None
-    warmup: int | None = None
-    extract_size: list[int] | None = None  # [H, W]
-    num_keypoints: int | None = None
-    mnn_size: int | None = None
-    loader_pairs: int | None = None  # pairs read per loader measurement
-    loader_workers: list[int] | None = None
-    loader_batch: int | None = None
-    data_root: str | None = None  # shards for the loader; default data/synth, or a tiny one rendered to a temp dir
-    sections: list[str] = field(default_factory=lambda: list(SECTIONS))
-    out: str = "experiments/bench"
-    isolate: bool = True  # CPU: one fresh subprocess per memory row (False: in-process, memory not measured)
-    # torch intra-op threads (None: torch's default, one per core). On a machine whose cores are busy with other
-    # processes, OpenMP barriers wait for descheduled threads and 2 threads can be ~10x slower than 1.
-    threads: int | None = None
-    seed: int = 0
+    preset: str = option("auto", help="auto (quick on CPU, full on CUDA) | quick | full | minimal")
+    device: str = option("auto", help="auto | cpu | cuda")
+    precision: str = option("auto", help="train/extract rows: auto (bf16 where native: "
+                                         "capslight.training.precision) | bf16 | fp32")
+    channels_last: bool = option(True, help="memory format of the backbone in the train/extract rows")
+    # 8 is `make train`'s recipe (experiment=cpu_default), 16 the paper's and the schema default's
+    coarse_stride: int = option(8, help="the coarse map's stride in every network row (8: make train's recipe)")
+    compile: bool = option(False, help="torch.compile the backbone (CUDA; very slow to compile on a CPU)")
+    backbones: list[str] | None = option(None, help="backbones, e.g. [resnet18,resnet50]")
+    sizes: list[list[int]] | None = option(None, help="image sizes [[H,W],...]")
+    batches: list[int] | None = option(None, help="batch sizes")
+    num_queries: int | None = option(None, help="queries per image pair")
+    query_scaling: list[int] | None = option(None, help="query counts of the queries section")
+    iters: int | None = option(None, help="timed iterations (the median is reported)")
+    warmup: int | None = option(None, help="untimed iterations first")
+    extract_size: list[int] | None = option(None, help="image size [H,W] of the extract section")
+    num_keypoints: int | None = option(None, help="SIFT keypoints of the extract section")
+    mnn_size: int | None = option(None, help="descriptors per side of the mnn section")
+    loader_pairs: int | None = option(None, help="pairs read per loader measurement")
+    loader_workers: list[int] | None = option(None, help="loader worker counts")
+    loader_batch: int | None = option(None, help="loader batch size")
+    data_root: str | None = option(None, help="shards for the loader (null: data/synth, or a tiny one rendered to "
+                                              "a temp dir)")
+    sections: list[str] = option(help=f"sections to run, of [{','.join(SECTIONS)}]", factory=lambda: list(SECTIONS))
+    out: str = option("experiments/bench", help="folder of the JSON and markdown")
+    isolate: bool = option(True, help="CPU: one fresh subprocess per memory row (false: in-process, memory not "
+                                      "measured)")
+    # On a machine whose cores are busy with other processes, OpenMP barriers wait for descheduled threads and 2
+    # threads can be ~10x slower than 1.
+    threads: int | None = option(None, help="torch intra-op threads (null: torch's default, one per core)")
+    seed: int = option(0, help="random seed")
 
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -67,27 +72,13 @@ def auto_precision(device: str) -> str:
 
 
 def resolve_config(argv: list[str]) -> BenchConfig:
-    """Parse ``key=value`` overrides (and ``--quick`` / ``--full``) into a :class:`BenchConfig` with presets filled.
+    """Parse ``key=value`` overrides (:mod:`capslight.cli_args`) into a :class:`BenchConfig` with presets filled.
 
     Raises:
-        ValueError: an unknown key, a value of the wrong type, an unknown preset/section/precision.
+        ValueError: an unknown key, a value of the wrong type (:class:`capslight.cli_args.UsageError`), an unknown
+            preset/section/precision.
     """
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
-
-    dotlist = []
-    for a in argv:
-        if a in ("--quick", "--full", "--minimal"):
-            dotlist.append(f"preset={a[2:]}")
-        elif "=" in a:
-            dotlist.append(a.lstrip("-"))
-        else:
-            raise ValueError(f"argument {a!r}: expected key=value (keys: {list(BenchConfig.__dataclass_fields__)})")
-    try:
-        cfg = OmegaConf.merge(OmegaConf.structured(BenchConfig), OmegaConf.from_dotlist(dotlist))
-        c: BenchConfig = OmegaConf.to_object(cfg)  # type: ignore[assignment]
-    except OmegaConfBaseException as exc:
-        raise ValueError(f"bad benchmark option: {exc}") from exc
+    c = parse_args(BenchConfig, argv)
     if c.device == "auto":
         import torch
 

@@ -19,10 +19,13 @@ from __future__ import annotations
 import hashlib
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
+
+from capslight.cli_args import REQUIRED, UsageError, option, parse_args, render_help, wants_help
 
 __all__ = ["DEFAULT_WEIGHTS", "FORMAT", "PretrainedWeightsError", "export_weights", "load_checkpoint_net",
            "load_pretrained", "read_checkpoint", "read_weights", "state_digest"]
@@ -166,23 +169,30 @@ def _plain(x):
     return x
 
 
+@dataclass
+class WeightsArgs:
+    """The shipped weights file from a capslight training checkpoint (make weights): float16 weights, the model
+    config, a digest and the provenance."""
+
+    ckpt: str = option(REQUIRED, help="a capslight training checkpoint")
+    out: str = option(str(DEFAULT_WEIGHTS), help="weights file to write")
+    provenance: str | None = option(None, help="a JSON file of how it was trained (recipe, data, steps, ...)")
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m capslight.pretrained ckpt=PATH out=PATH [provenance=JSON-FILE]`` (``make weights``)."""
+    """``python -m capslight.pretrained ckpt=PATH [out=PATH] [provenance=JSON-FILE]`` (``make weights``)."""
     argv = sys.argv[1:] if argv is None else argv
-    keys = {"ckpt": None, "out": str(DEFAULT_WEIGHTS), "provenance": None}
-    for a in argv:
-        k, sep, v = a.partition("=")
-        if not sep or k not in keys:
-            print(f"capslight.pretrained: {a!r} is not one of {', '.join(f'{k}=...' for k in keys)}",
-                  file=sys.stderr)
-            return 2
-        keys[k] = v
-    if not keys["ckpt"]:
-        print("capslight.pretrained: ckpt=PATH (a capslight training checkpoint) is required", file=sys.stderr)
+    if wants_help(argv):
+        print(render_help(WeightsArgs, "python -m capslight.pretrained"))
+        return 0
+    try:
+        args = parse_args(WeightsArgs, argv)
+    except UsageError as e:
+        print(f"capslight.pretrained: {e}", file=sys.stderr)
         return 2
     try:
-        prov = json.loads(Path(keys["provenance"]).read_text()) if keys["provenance"] else {}
-        out = export_weights(keys["ckpt"], keys["out"], prov)
+        prov = json.loads(Path(args.provenance).read_text()) if args.provenance else {}
+        out = export_weights(args.ckpt, args.out, prov)
         read_weights(out)
     except (ValueError, OSError) as e:
         print(f"capslight.pretrained: error: {e}", file=sys.stderr)
