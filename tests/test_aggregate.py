@@ -58,7 +58,7 @@ def test_two_sweeps_into_one_table_and_a_bad_folder_is_named(tmp_path):
     _job(tmp_path / "s500", "ema_s0", ["lever=ema"], 0.17, 0.05)
     _job(tmp_path / "s500", "none_s1", ["lever=none", "seed=1"], 0.13, 0.05)  # a second seed of the baseline
     _job(tmp_path / "s1500", "ema_s0", ["lever=ema", "ckpt_path=/a/last.ckpt"], 0.25, 0.1, steps=1500)
-    main([str(tmp_path / "s500"), str(tmp_path / "s1500"), "--out", str(tmp_path / "out")])
+    main([f"sweeps=[{tmp_path / 's500'},{tmp_path / 's1500'}]", f"out={tmp_path / 'out'}"])
     rows = [line for line in (tmp_path / "out" / "summary.md").read_text().splitlines() if "| caps |" in line]
     assert [r.split("|")[3].strip() + "@" + r.split("|")[4].strip() for r in rows] == \
         ["lever=none@500", "lever=ema@500", "lever=ema@1500"]
@@ -66,7 +66,11 @@ def test_two_sweeps_into_one_table_and_a_bad_folder_is_named(tmp_path):
     assert "| +3.0 |" in rows[1]  # against the seeds' mean
     assert not list((tmp_path / "s500").glob("summary.*"))  # the sources are left as they were
     with pytest.raises(SystemExit, match="nope: not a folder"):
-        main([str(tmp_path / "s500"), str(tmp_path / "nope")])
+        main([f"sweeps=[{tmp_path / 's500'},{tmp_path / 'nope'}]"])
+    with pytest.raises(SystemExit, match="unknown key 'sweep' \\(did you mean sweeps\\?\\)"):
+        main([f"sweep={tmp_path / 's500'}"])
+    with pytest.raises(SystemExit, match="write out=..."):  # one command style: no flags
+        main([f"sweeps={tmp_path / 's500'}", "--out", str(tmp_path / "o")])
 
 
 def test_the_compact_table_has_one_row_per_variant_and_length(tmp_path):
@@ -88,7 +92,7 @@ def test_the_compact_table_has_one_row_per_variant_and_length(tmp_path):
 
 
 def test_deltas_against_a_named_baseline_from_another_sweep(tmp_path):
-    """The lever table takes its baseline from the fidelity sweep's `none` jobs (the same config): --baseline names
+    """The lever table takes its baseline from the fidelity sweep's `none` jobs (the same config): baseline= names
     that variant; a name that is no variant is refused, listing the variants."""
     import pytest
 
@@ -96,10 +100,10 @@ def test_deltas_against_a_named_baseline_from_another_sweep(tmp_path):
 
     _job(tmp_path / "fid", "none_s0", ["fidelity=none", "experiment=fidelity"], 0.18, 0.05)
     _job(tmp_path / "lev", "ema_s0", ["lever=ema", "experiment=levers"], 0.20, 0.05)
-    main([str(tmp_path / "fid"), str(tmp_path / "lev"), "--out", str(tmp_path / "out"),
-          "--baseline", "fidelity=none experiment=fidelity"])
+    main([f"sweeps=[{tmp_path / 'fid'},{tmp_path / 'lev'}]", f"out={tmp_path / 'out'}",
+          "baseline='fidelity=none experiment=fidelity'"])
     rows = (tmp_path / "out" / "summary_compact.md").read_text().splitlines()
     assert rows[2].startswith("| fidelity=none experiment=fidelity | 500 | 1 |")  # the baseline first
     assert rows[3].startswith("| lever=ema experiment=levers | 500 | 1 |") and "| +2.0 |" in rows[3]
     with pytest.raises(SystemExit, match="is none of the variants"):
-        main([str(tmp_path / "lev"), "--out", str(tmp_path / "out2"), "--baseline", "lever=none"])
+        main([f"sweeps={tmp_path / 'lev'}", f"out={tmp_path / 'out2'}", "baseline='lever=none'"])

@@ -1,6 +1,6 @@
 """capslight.cli_args: ``key=value`` in Hydra's override grammar against a typed dataclass, and ``--help`` from it;
 every capslight command line that is not Hydra's own (capslight-data, capslight-extract, the perf bench, the weights
-export) parses with it."""
+export, the sweep aggregation) parses with it."""
 
 from __future__ import annotations
 
@@ -94,8 +94,9 @@ def _schemas():
     from capslight.features.export import ExtractArgs
     from capslight.perf.config import BenchConfig
     from capslight.pretrained import WeightsArgs
+    from capslight.training.aggregate import AggregateArgs
 
-    return {"extract": ExtractArgs, "perf": BenchConfig, "pretrained": WeightsArgs,
+    return {"extract": ExtractArgs, "perf": BenchConfig, "pretrained": WeightsArgs, "aggregate": AggregateArgs,
             **{f"data {k}": v for k, v in SUBCOMMANDS.items()}}
 
 
@@ -108,13 +109,14 @@ def test_every_cli_schema_documents_every_key():
 
 
 @pytest.mark.parametrize("module, extra", [("capslight.features.export", []), ("capslight.perf", []),
-                                           ("capslight.pretrained", []), ("capslight.data.cli", ["synth"])])
+                                           ("capslight.pretrained", []), ("capslight.data.cli", ["synth"]),
+                                           ("capslight.training.aggregate", [])])
 def test_each_cli_help_lists_its_keys(module, extra):
     out = subprocess.run([sys.executable, "-m", module, *extra, "--help"], capture_output=True, text=True,
                          timeout=300)
     assert out.returncode == 0, out.stderr
     schema = {"capslight.features.export": "extract", "capslight.perf": "perf", "capslight.pretrained": "pretrained",
-              "capslight.data.cli": "data synth"}[module]
+              "capslight.data.cli": "data synth", "capslight.training.aggregate": "aggregate"}[module]
     for f in dataclasses.fields(_schemas()[schema]):
         assert f"  {f.name} " in out.stdout, (module, f.name)
 

@@ -12,7 +12,7 @@
 # the same run), e.g.
 #   capslight-train -m experiment=fidelity hydra.sweeper.params.fidelity=<item> trainer.max_steps=1500 \
 #     ckpt_path=<sweep>/<item>_s0/checkpoints/last.ckpt hydra.sweep.dir=<sweep>_1500
-# and aggregate both: python -m capslight.training.aggregate <sweep> <sweep>_1500 --out <dir>.
+# and aggregate both: python -m capslight.training.aggregate 'sweeps=[<sweep>,<sweep>_1500]' out=<dir>.
 # Measured (commit a19512b): docs/results/fidelity.md, experiments/fidelity/2026-12-15-a19512b-xeon/.
 defaults:
   - /sweep_baseline: a19512b  # the CPU default the sweep was measured from

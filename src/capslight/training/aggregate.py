@@ -2,7 +2,7 @@
 and an MMA-vs-threshold plot.
 
 Registered as a Hydra callback in ``conf/hydra/default.yaml``; also usable by hand:
-``python -m capslight.training.aggregate experiments/ablate/<time>``.
+``python -m capslight.training.aggregate sweeps=experiments/ablate/<time>`` (``--help`` lists the keys).
 """
 
 from __future__ import annotations
@@ -11,11 +11,14 @@ import csv
 import json
 import statistics
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
 from omegaconf import OmegaConf
+
+from capslight.cli_args import REQUIRED, UsageError, option, parse_args, render_help, wants_help
 
 # Overrides that do not make a variant: their own columns (seeds are averaged, run lengths kept apart), or where a
 # job starts (a 1500-step job resumed from a 500-step one is the same variant).
@@ -101,7 +104,7 @@ def aggregate(sweep_dir: str | Path, more: tuple[str | Path, ...] = (), out: str
         groups.setdefault((r["supervision"], r["ablation"], r["variant"], str(r["steps"])), []).append(r)
     baselines = (baseline,) if baseline else BASELINE_VARIANTS
     if baseline and not any(var == baseline for _, _, var, _ in groups):
-        raise SystemExit(f"--baseline {baseline!r} is none of the variants: {sorted({v for _, _, v, _ in groups})}")
+        raise SystemExit(f"baseline={baseline!r} is none of the variants: {sorted({v for _, _, v, _ in groups})}")
     lines = table(groups, baselines)
     md = sweep_dir / "summary.md"
     md.write_text("\n".join(lines) + "\n")
@@ -301,23 +304,34 @@ class AggregateResults(Callback):
         aggregate(Path(config.hydra.sweep.dir))
 
 
-def main(argv: list[str]) -> None:
-    """``python -m capslight.training.aggregate SWEEP_DIR [MORE_SWEEP_DIRS ...] [--out DIR] [--baseline VARIANT]``"""
-    opts = {}
-    for flag, what in (("--out", "a folder"), ("--baseline", "a variant, as the table names it")):
-        if flag in argv:
-            i = argv.index(flag)
-            if i + 1 >= len(argv):
-                raise SystemExit(f"{flag} needs {what}")
-            opts[flag], argv = argv[i + 1], argv[:i] + argv[i + 2:]
-    out = opts.get("--out")
-    if not argv:
-        raise SystemExit(main.__doc__)
-    for d in argv:
+@dataclass
+class AggregateArgs:
+    """One table (summary.md, summary_compact.md, summary.csv) and the MMA plots of one or more Hydra sweeps, e.g.
+    a 500-step sweep and its 1500-step reruns."""
+
+    sweeps: list[str] = option(REQUIRED, help="sweep folders, each with <job>/results.json (one, or [a,b])")
+    out: str | None = option(None, help="folder of the tables and plots (null: the first sweep's)")
+    baseline: str | None = option(None, help="the variant every delta is taken against, as the table names it "
+                                             "(quoted: 'baseline=\"lever=none\"')")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m capslight.training.aggregate sweeps=SWEEP_DIR|[DIR,...] [out=DIR] [baseline=VARIANT]``"""
+    argv = sys.argv[1:] if argv is None else argv
+    if wants_help(argv):
+        print(render_help(AggregateArgs, "python -m capslight.training.aggregate"))
+        return
+    try:
+        a = parse_args(AggregateArgs, argv)
+    except UsageError as e:
+        raise SystemExit(f"capslight.training.aggregate: {e}") from None
+    if not a.sweeps:
+        raise SystemExit("capslight.training.aggregate: sweeps=[] names no sweep folder")
+    for d in a.sweeps:
         if not Path(d).is_dir():
             raise SystemExit(f"{d}: not a folder (a sweep folder with <job>/results.json)")
-    aggregate(argv[0], tuple(argv[1:]), out, opts.get("--baseline"))
+    aggregate(a.sweeps[0], tuple(a.sweeps[1:]), a.out, a.baseline)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main()
