@@ -40,6 +40,8 @@ def test_defaults_and_hydra_values():
     assert c.span == (0.8, 1.25) and c.names == ("c",) and c.count == 6
     assert parse_args(Args, ["out=0001", "scene=1e3"]).scene == "1e3"  # a text key keeps what was typed
     assert parse_args(Args, ["out=0001"]).out == "0001"
+    d = parse_args(Args, ["out=Fotos/Köln,2024#1", "scene=a,b"])  # outside the grammar: a text key as typed
+    assert d.out == "Fotos/Köln,2024#1" and d.scene == "a,b"
 
 
 def test_a_misspelt_key_is_named_with_the_valid_keys():
@@ -72,7 +74,7 @@ def test_required_keys_flags_and_other_words_fail_naming_them():
     with pytest.raises(UsageError, match=r"only key=value"):
         parse_args(Args, ["out=x", "+count=2"])
     with pytest.raises(UsageError, match=r"not key=value in Hydra's override grammar"):
-        parse_args(Args, ["out=a)b"])
+        parse_args(Args, ["out=x", "count=a)b"])
 
 
 def test_help_lists_every_key_with_type_default_and_doc():

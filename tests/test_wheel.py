@@ -60,3 +60,12 @@ def test_wheel_install_has_the_sweeper_plugin(installed_wheel):
     target, work, env = installed_wheel
     out = _run([str(target / "bin" / "capslight-train"), "--cfg", "hydra", "experiment=ablate"], cwd=work, env=env)
     assert "FilteredSweeper" in out and "gt_l2" in out
+
+
+@pytest.mark.parametrize("tool, args, needle", [("capslight-extract", ["--help"], "max_keypoints"),
+                                                ("capslight-data", ["synth", "--help"], "pairs_per_shard")])
+def test_wheel_install_key_value_clis_list_their_keys(installed_wheel, tool, args, needle):
+    """The console scripts that are not Hydra apps take key=value too; their --help lists the keys."""
+    target, work, env = installed_wheel
+    out = _run([str(target / "bin" / tool), *args], cwd=work, env=env)
+    assert needle in out and "key=value" in out, (tool, out[-2000:])

@@ -3,8 +3,10 @@
 Every command line takes Hydra's override grammar, as ``capslight-train`` and ``capslight-eval`` do: ``key=value``
 with ``null``, ``true``/``false``, numbers, quoted strings (``'name=my photos'``) and lists (``key=[a,b]``). A
 dataclass is the schema: one field per key, its type checked and converted by OmegaConf's structured merge, its
-``--help`` line from the field's ``metadata["help"]`` (:func:`option`). Two conveniences of a single run, which
-has no sweeps: a list key also takes ``a,b`` (Hydra's sweep form) and a lone value as a one-element list. A
+``--help`` line from the field's ``metadata["help"]`` (:func:`option`). Conveniences of a single run, which has
+no sweeps: a list key also takes ``a,b`` (Hydra's sweep form) and a lone value as a one-element list; a text key
+takes what was typed when the grammar would read it otherwise (``scene=0015``, ``scene=1e3``, a path with commas
+or letters outside the grammar's ASCII: ``images=Fotos/Köln``). A
 misspelt key fails naming it and listing the valid keys, a value of the wrong type names its key, a required key
 (:data:`REQUIRED`) that is not given is named.
 
@@ -146,9 +148,13 @@ def _parse_one(arg: str, keys: list[str], hints: dict[str, Any], parser: Any) ->
         raise UsageError(f"{arg!r}: this command takes key=value arguments, not flags{hint}")
     if "=" not in arg:
         raise UsageError(f"argument {arg!r} is not key=value; valid keys: {', '.join(keys)}")
+    name, _, raw = arg.partition("=")
+    text_key = name in keys and _strip_optional(hints[name])[0] is str
     try:
         ov = parser.parse_override(arg)
     except Exception as e:  # hydra's grammar error: its message shows where the text fails
+        if text_key:  # a path with letters, commas or signs outside the grammar: as typed
+            return name, raw
         raise UsageError(f"argument {arg!r} is not key=value in Hydra's override grammar ({e}); quote a value "
                          "with spaces or brackets: key='a value'") from None
     key = ov.key_or_group
@@ -158,6 +164,8 @@ def _parse_one(arg: str, keys: list[str], hints: dict[str, Any], parser: Any) ->
         raise _unknown(key, keys)
     tp = hints[key]
     value = ov.value()
+    if ov.is_sweep_override() and text_key:
+        return key, raw  # a text with commas (a file name): as typed
     if ov.is_sweep_override():
         sweep = value
         if not _is_sequence(tp) or type(sweep).__name__ != "ChoiceSweep" or not sweep.simple_form:
@@ -167,7 +175,7 @@ def _parse_one(arg: str, keys: list[str], hints: dict[str, Any], parser: Any) ->
     elif _is_sequence(tp) and value is not None and not isinstance(value, list):
         value = [value]  # a lone value of a list key: a list of one
     elif _strip_optional(tp)[0] is str and isinstance(value, int | float | bool):
-        value = arg.split("=", 1)[1]  # a text key keeps what was typed: scene=1e3 is "1e3", not "1000.0"
+        value = raw  # a text key keeps what was typed: scene=1e3 is "1e3", not "1000.0"
     return key, value
 
 
