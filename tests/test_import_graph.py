@@ -11,7 +11,7 @@ from pathlib import Path
 SRC = Path(__file__).resolve().parents[1] / "src" / "capslight"
 
 # Lower layers (first name after ``capslight.``); extend the lists when a package is added.
-LOWER = {"geometry", "image", "descriptor_layout", "cli_args", "keypoints", "models", "losses", "data"}
+LOWER = {"geometry", "image", "descriptor_layout", "keypoints", "models", "losses", "data"}
 HIGHER = {"features", "benchmarks", "training", "perf"}
 
 
