@@ -14,15 +14,15 @@ import torch
 
 from capslight.features.caps_method import CapsMethod
 from capslight.features.learned import LIGHTGLUE_WEIGHTS, AlikedMethod, DiskMethod, load_lightglue
-from capslight.features.matchers import (
+from capslight.features.matcher_registry import (
     MATCHERS,
     LightGlueMatcher,
     NNMatcher,
     ScoredMatches,
     build_matcher,
 )
-from capslight.features.matching import mutual_nn_match
 from capslight.features.methods import build_method, method_names
+from capslight.features.nearest_neighbours import mutual_nn_match
 from capslight.image import read_image, resize_longer_side, scale_points
 from capslight.keypoints import detect_keypoints, learned
 from capslight.keypoints.learned import PeersNotInstalledError
@@ -267,7 +267,7 @@ def test_matcher_group_composes_typed(name):
     from hydra import compose, initialize_config_dir
     from hydra.errors import ConfigCompositionException
 
-    from capslight.features.matchers import register_matcher_configs
+    from capslight.features.matcher_registry import register_matcher_configs
     from tests.conftest import CONF_DIR
 
     register_matcher_configs()
@@ -283,7 +283,7 @@ def test_matcher_group_composes_typed(name):
 
 def test_match_features_is_the_one_call(synth_pair):
     """What the benchmarks call: mutual-NN keywords as before, or a matcher config by name."""
-    from capslight.features.matchers import match_features
+    from capslight.features.matcher_registry import match_features
 
     a, b, *_ = synth_pair
     m = AlikedMethod(max_keypoints=128)
@@ -443,7 +443,7 @@ def test_sift_scales_oris_are_pycolmaps(synth_view):
 
 
 def test_export_default_rootsift_writes_scales_oris(synth_view, tmp_path):
-    """capslight-extract without --method writes RootSIFT, with hloc's scales (times the resize factor) and
+    """capslight-extract without method= writes RootSIFT, with hloc's scales (times the resize factor) and
     oris datasets, one per keypoint."""
     import h5py
 
@@ -453,7 +453,7 @@ def test_export_default_rootsift_writes_scales_oris(synth_view, tmp_path):
     images.mkdir()
     cv2.imwrite(str(images / "a.png"), synth_view[..., ::-1])
     cv2.imwrite(str(images / "b.png"), synth_view[::-1, :, ::-1])  # (the image folder needs two)
-    main(["--images", str(images), "--output", str(tmp_path / "f.h5"), "--max-keypoints", "300", "--resize", "160"])
+    main([f"images={images}", f"output={tmp_path / 'f.h5'}", "max_keypoints=300", "resize=160"])
     ref = build_method("rootsift", max_keypoints=300, resize=160).extract(read_image(images / "a.png"))
     with h5py.File(tmp_path / "f.h5") as f:
         g = f["a.png"]
