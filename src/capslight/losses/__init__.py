@@ -21,6 +21,6 @@ __all__ = ["build_loss", "CAPSLoss", "TERMS", "DEFAULT_TERMS", "LossTerm", "Loss
 
 
 def build_loss(cfg: Any, drop_terms: Iterable[str] = ()) -> CAPSLoss:
-    """The loss of a :class:`capslight.config.SupervisionConfig` (or a DictConfig / dict with its keys), without
-    the terms an ablation drops."""
+    """The loss of a :class:`capslight.config.schema.SupervisionConfig` (or a mapping with its keys), without the
+    terms an ablation drops."""
     return CAPSLoss.from_config(cfg, drop_terms=drop_terms)

@@ -29,10 +29,9 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 import torch
-from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
-from capslight.config import cfg_get
+from capslight.config.schema import cfg_get
 from capslight.geometry import check_points_inside
 from capslight.losses.common import STD_FLOOR, finite_rows, masked_mean, sanitize
 from capslight.losses.epipolar import epipolar_distance
@@ -44,13 +43,11 @@ DEFAULT_TERMS = {"epipolar": 1.0, "cycle": 0.1}  # the paper's pose supervision 
 
 
 def term_weights(terms: Any, drop_terms: Iterable[str] = ()) -> dict[str, float]:
-    """``{term: weight}`` of ``supervision.terms`` (a TermsConfig, DictConfig or dict; None = absent), in registry
-    order, without ``drop_terms`` (an ablation's). Raises ``ValueError`` naming the key for an unknown term, a
-    negative or non-finite weight, or nothing left to train."""
+    """``{term: weight}`` of ``supervision.terms`` (a TermsConfig or a mapping; None = absent), in registry order,
+    without ``drop_terms`` (an ablation's). Raises ``ValueError`` naming the key for an unknown term, a negative or
+    non-finite weight, or nothing left to train."""
     if dataclasses.is_dataclass(terms):
         terms = dataclasses.asdict(terms)
-    elif isinstance(terms, DictConfig):
-        terms = OmegaConf.to_container(terms, resolve=True)
     if not isinstance(terms, Mapping):
         raise ValueError(f"supervision.terms must be a mapping term -> weight; got {terms!r}")
     unknown = [k for k in terms if k not in TERMS]
@@ -80,8 +77,8 @@ class CAPSLoss(nn.Module):
         terms: ``{term: weight}`` (None = absent), the keys registered in :mod:`capslight.losses.terms`.
         name: a label (logs, repr); it selects nothing.
         drop_terms: terms removed by an ablation (each must be one of ``terms``; checked by
-            :func:`capslight.config.validate`).
-        The rest: the fields of :class:`capslight.config.SupervisionConfig`.
+            :func:`capslight.config.validation.validate`).
+        The rest: the fields of :class:`capslight.config.schema.SupervisionConfig`.
     """
 
     def __init__(self, terms: Any = None, name: str = "pose", reweight: bool = True, coarse_weight: float = 1.0,
@@ -112,7 +109,8 @@ class CAPSLoss(nn.Module):
 
     @classmethod
     def from_config(cls, cfg: Any, drop_terms: Iterable[str] = ()) -> CAPSLoss:
-        """From ``cfg.supervision`` (dataclass, DictConfig or dict) and an ablation's ``drop_terms``."""
+        """From ``cfg.supervision`` (a :class:`~capslight.config.schema.SupervisionConfig` or a mapping with its keys)
+        and an ablation's ``drop_terms``."""
         params = inspect.signature(cls.__init__).parameters
         kw = {k: cfg_get(cfg, k, p.default) for k, p in params.items() if k not in ("self", "drop_terms")}
         return cls(**kw, drop_terms=drop_terms)

@@ -37,7 +37,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from capslight.config import cfg_get
+from capslight.config.schema import cfg_get
 from capslight.descriptor_layout import check_coarse_weight, descriptor_levels
 from capslight.geometry import check_points_inside, sample_at_pixels
 from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE, ResUNet, covered_hw
@@ -155,7 +155,7 @@ class CAPSNet(nn.Module):
 
     @classmethod
     def from_config(cls, cfg: Any) -> CAPSNet:
-        """Build from ``cfg.model`` (a :class:`~capslight.config.ModelConfig`, a DictConfig or a dict)."""
+        """Build from ``cfg.model`` (a :class:`~capslight.config.schema.ModelConfig` or a mapping with its keys)."""
         bb, m = cfg_get(cfg, "backbone", {}), cfg_get(cfg, "matching", {})
         params = inspect.signature(cls.__init__).parameters
 

@@ -1,4 +1,5 @@
-"""The loggers and callbacks of a run, each built from its config in one place (two small registries)."""
+"""The loggers and callbacks of a run, each built from its config in one place (two small registries), and the
+schema dataclass of a config section (:func:`schema_section`: what the models and losses are built from)."""
 
 from __future__ import annotations
 
@@ -9,11 +10,20 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from capslight.config import LOGGER_SETS  # `logger.name` -> the loggers it makes (one list, validate() checks it)
+# LOGGER_SETS: `logger.name` -> the loggers it makes (one list, validate() checks it)
+from capslight.config import LOGGER_SETS, TrainConfig
 
-__all__ = ["LOGGERS", "LOGGER_SETS", "CALLBACKS", "build_loggers", "build_callbacks"]
+__all__ = ["LOGGERS", "LOGGER_SETS", "CALLBACKS", "build_loggers", "build_callbacks", "schema_section"]
 
 log = logging.getLogger(__name__)
+
+
+def schema_section(key: str, node: Any) -> Any:
+    """``cfg.<key>`` (a DictConfig or a mapping) as the schema's dataclass of that section (``model``:
+    :class:`~capslight.config.schema.ModelConfig`, ``supervision``: ``SupervisionConfig``, ...): the boundary where
+    a composed config becomes what the models and losses take, so that they never see OmegaConf. Types are checked
+    as at compose time; a key the node lacks takes :class:`~capslight.config.schema.TrainConfig`'s default."""
+    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(TrainConfig)[key], node))
 
 
 def _run_name(cfg: DictConfig) -> str:

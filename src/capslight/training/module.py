@@ -50,13 +50,16 @@ class CAPSModule(L.LightningModule):
         super().__init__()
         from capslight.losses import build_loss
         from capslight.models.caps_net import CAPSNet
+        from capslight.training.builders import schema_section
 
         cfg = _as_container(cfg)
         self.save_hyperparameters({"cfg": cfg})
         c = OmegaConf.create(cfg)
         self.c = c
-        self.net = CAPSNet.from_config(c.model)
-        self.loss_fn = build_loss(c.supervision, drop_terms=c.get("ablation", {}).get("drop_terms") or ())
+        # the network and the loss take the schema's dataclasses (they never see OmegaConf)
+        self.net = CAPSNet.from_config(schema_section("model", c.model))
+        self.loss_fn = build_loss(schema_section("supervision", c.supervision),
+                                  drop_terms=list(c.get("ablation", {}).get("drop_terms") or ()))
         self._loss_keys = self.loss_fn.output_keys(coarse=bool(c.model.coarse_to_fine))
         self.nonfinite_total = 0
         self._nonfinite_run: list[str] = []
