@@ -29,7 +29,8 @@ $(DATA)/.complete: | $(STAMP)
 
 data: $(DATA)/.complete ## Build the embedded default dataset (synthetic pose pairs) if absent
 
-# The training sets of the synth_* training levers (conf/lever/): the default build with one generator lever each.
+# The training sets of the synth_* training levers (conf/research/lever/): the default build with one generator lever
+# each.
 $(DATA)_geometric/.complete: | $(STAMP)
 	$(VENV)/bin/capslight-data synth out=$(DATA)_geometric inplane_deg=30 scale_range=0.8,1.25
 
@@ -50,7 +51,7 @@ $(DATA)_rotzoom/.complete: | $(STAMP)
 $(DATA)_exposure/.complete: | $(STAMP)
 	$(VENV)/bin/capslight-data synth out=$(DATA)_exposure exposure_range=0.2,1 splits=train
 
-data-levers: data $(DATA)_geometric/.complete $(DATA)_textures/.complete $(DATA)_large/.complete $(DATA)_rotzoom/.complete $(DATA)_exposure/.complete ## Build the datasets of the synth_* training levers (conf/lever/)
+data-levers: data $(DATA)_geometric/.complete $(DATA)_textures/.complete $(DATA)_large/.complete $(DATA)_rotzoom/.complete $(DATA)_exposure/.complete ## Build the datasets of the synth_* training levers (conf/research/lever/)
 
 train: setup data ## Train the CPU recipe (experiment=cpu_default) on the embedded dataset, evaluate against SIFT, say where results are
 	$(VENV)/bin/capslight-train experiment=cpu_default data.root=$(DATA) $(ARGS)
@@ -74,10 +75,10 @@ train-real: setup data real-data ## Learn from real photos (experiment=real: the
 	$(MAKE) --no-print-directory eval-real CKPT=$(REAL_RUN)/checkpoints/last.ckpt REAL=$(REAL)
 
 levers: setup data-levers ## The lever sweep: one training lever at a time vs the CPU default, aggregated table
-	$(VENV)/bin/capslight-train -m experiment=levers data.root=$(DATA) $(ARGS)
+	$(VENV)/bin/capslight-train -m research=levers data.root=$(DATA) $(ARGS)
 
 fidelity: setup data ## The fidelity sweep: one switch toward the authors' implementation at a time, aggregated table
-	$(VENV)/bin/capslight-train -m experiment=fidelity data.root=$(DATA) $(ARGS)
+	$(VENV)/bin/capslight-train -m research=fidelity data.root=$(DATA) $(ARGS)
 
 ablate: setup data ## Hydra multirun over ablation x supervision on the embedded dataset, aggregated table + plot
 	$(VENV)/bin/capslight-train -m experiment=ablate data.root=$(DATA) $(ARGS)

@@ -12,6 +12,7 @@ defaults:
   - paths: default
   - hydra: default
   - experiment: null
+  - research: null  # the research sweeps (conf/research/: research=levers, research=fidelity)
   - debug: null
   - _self_
 

@@ -103,3 +103,16 @@ def test_deltas_against_a_named_baseline_from_another_sweep(tmp_path):
     assert rows[3].startswith("| lever=ema experiment=levers | 500 | 1 |") and "| +2.0 |" in rows[3]
     with pytest.raises(SystemExit, match="is none of the variants"):
         main([str(tmp_path / "lev"), "--out", str(tmp_path / "out2"), "--baseline", "lever=none"])
+
+
+def test_a_research_sweeps_none_job_is_the_baseline(tmp_path):
+    """A sweep run as research=levers (jobs research/lever=<name>) takes its deltas against research/lever=none, as
+    the recorded sweeps (jobs lever=<name>, above) take theirs against lever=none."""
+    sweep = tmp_path / "sweep"
+    _job(sweep, "0_none_s0", ["research=levers", "research/lever=none"], 0.15, 0.05)
+    _job(sweep, "1_ema_s0", ["research=levers", "research/lever=ema"], 0.17, 0.05)
+    aggregate(sweep)
+    rows = [[c.strip() for c in line.strip("|").split("|")]
+            for line in (sweep / "summary_compact.md").read_text().splitlines()[2:]]
+    assert [r[:3] for r in rows[:2]] == [["research/lever=none", "500", "1"], ["research/lever=ema", "500", "1"]]
+    assert rows[0][7] == "-" and rows[1][7] == "+2.0"

@@ -23,13 +23,26 @@ def _group_values(group: str) -> list[str]:
 
 
 GROUPS = ["model", "model/backbone", "supervision", "ablation", "data", "trainer", "logger", "callbacks", "paths",
-          "experiment", "debug"]
+          "experiment", "research", "debug"]
+# experiment/ holds the product's recipes; the research sweeps, their one-change groups and their baseline are
+# under research/ (research=levers, research=fidelity, +research/lever=<name>, +research/fidelity=<item>).
+PRODUCT_EXPERIMENTS = ["ablate", "caps_paper", "cpu_default", "finetune", "real", "train_long"]
+RESEARCH = {"research": ["fidelity", "levers"], "research/baseline": ["capslight_values"]}
 
 
 def test_every_group_exists():
     for g in GROUPS + ["hydra"]:
         assert (CONF_DIR / g).is_dir(), g
         assert _group_values(g), f"group {g} has no values"
+
+
+def test_experiment_holds_the_product_recipes_and_research_the_sweeps():
+    assert _group_values("experiment") == PRODUCT_EXPERIMENTS
+    for group, values in RESEARCH.items():
+        assert _group_values(group) == values, group
+    assert _group_values("research/lever") and _group_values("research/fidelity")
+    assert sorted(p.name for p in CONF_DIR.iterdir() if p.is_dir() and p.name in ("lever", "fidelity",
+                                                                                   "sweep_baseline")) == []
 
 
 @pytest.mark.parametrize("group", GROUPS)

@@ -1,6 +1,6 @@
 """The switches toward the authors' implementation (fidelity sweep) from one list, capslight.config.REFERENCE_SWITCHES:
-experiment=caps_paper sets every one, +fidelity=<item> exactly one item, experiment=fidelity sweeps them all, and
-docs/reference-differences.md documents each key. A new switch added to the list and forgotten anywhere fails."""
+experiment=caps_paper sets every one, +research/fidelity=<item> exactly one item, research=fidelity sweeps them all,
+and docs/reference-differences.md documents each key. A new switch added to the list and forgotten anywhere fails."""
 
 from __future__ import annotations
 
@@ -41,8 +41,8 @@ def test_caps_paper_sets_every_switch_to_the_reference():
 @pytest.mark.parametrize("item", sorted(REFERENCE_SWITCHES))
 def test_each_fidelity_item_flips_exactly_its_switches(item):
     # from the sweep's baseline (the CPU default it was measured from), each item is a real change
-    base = flat_config(_compose(["experiment=fidelity"]))
-    got = flat_config(_compose(["experiment=fidelity", f"fidelity={item}"]))
+    base = flat_config(_compose(["research=fidelity"]))
+    got = flat_config(_compose(["research=fidelity", f"research/fidelity={item}"]))
     changed = {k for k in got if got[k] != base.get(k)}
     # loss_masks also ties supervision.fine_mask_frac to the window fraction (0.125 either way by default)
     assert changed - {"supervision.fine_mask_frac"} == set(REFERENCE_SWITCHES[item]), item
@@ -51,17 +51,17 @@ def test_each_fidelity_item_flips_exactly_its_switches(item):
 
 
 def test_fidelity_all_is_every_item_and_the_sweep_lists_each_once():
-    base = flat_config(_compose(["experiment=fidelity"]))
-    every = flat_config(_compose(["experiment=fidelity", "fidelity=all"]))
+    base = flat_config(_compose(["research=fidelity"]))
+    every = flat_config(_compose(["research=fidelity", "research/fidelity=all"]))
     assert {k for k in every if every[k] != base.get(k)} == set(KEYS)
-    assert sorted(p.stem for p in (CONF_DIR / "fidelity").glob("*.yaml")) == sorted([*REFERENCE_SWITCHES, "all",
-                                                                                     "none"])
-    cfg = _compose(["experiment=fidelity"], with_hydra=True)
-    jobs = cfg.hydra.sweeper.params["fidelity"].split(",")
+    files = sorted(p.stem for p in (CONF_DIR / "research" / "fidelity").glob("*.yaml"))
+    assert files == sorted([*REFERENCE_SWITCHES, "all", "none"])
+    cfg = _compose(["research=fidelity"], with_hydra=True)
+    jobs = cfg.hydra.sweeper.params["research/fidelity"].split(",")
     assert sorted(jobs) == sorted([*REFERENCE_SWITCHES, "all", "none"]) and len(set(jobs)) == len(jobs)
     assert cfg.trainer.max_steps == 500
     for job in jobs:  # every job of the sweep composes and validates
-        got = _compose(["experiment=fidelity", f"fidelity={job}"])
+        got = _compose(["research=fidelity", f"research/fidelity={job}"])
         validate(got)
         for k, v in (REFERENCE_SWITCHES.get(job, {}) if job != "all" else KEYS).items():
             assert OmegaConf.select(got, k) == v, (job, k)
@@ -74,12 +74,13 @@ def test_the_doc_names_every_switch():
 
 
 def test_the_sweep_baseline_is_the_default_with_capslight_values_on_the_winners():
-    """experiment=fidelity's and experiment=levers' baseline differ from today's default exactly on the switches that
-    the sweep made the default (and on the run length), so their committed tables stay reproducible."""
+    """research=fidelity's and research=levers' baseline (conf/research/baseline/capslight_values.yaml) differs from
+    the default exactly on the switches that the sweep made the default (and on the run length), so their committed
+    tables stay reproducible."""
     assert set(CAPSLIGHT_VALUES) == NOW_DEFAULT
     default = flat_config(_compose([]))
     for exp in ("fidelity", "levers"):
-        base = flat_config(_compose([f"experiment={exp}"]))
+        base = flat_config(_compose([f"research={exp}"]))
         changed = {k for k in base if base[k] != default.get(k)}
         assert changed - {"experiment_name", "trainer.max_steps", "trainer.val_check_interval"} == NOW_DEFAULT, exp
         for k, v in CAPSLIGHT_VALUES.items():
@@ -111,14 +112,14 @@ def test_the_plain_modules_default_to_the_schema_on_the_winners():
 
 def test_caps_paper_sets_the_later_differences_and_the_sweep_does_not():
     """PAPER_SWITCHES (the later differences: the pixel convention, one-pass variance, V1 weights, NCHW, fp32,
-    norm guards): set by experiment=caps_paper, capslight's value by default, and left out of fidelity=all and the
-    sweep's jobs, whose measured table stays reproducible."""
+    norm guards): set by experiment=caps_paper, capslight's value by default, and left out of research/fidelity=all and
+    the sweep's jobs, whose measured table stays reproducible."""
     from capslight.config import PAPER_SWITCHES
 
     paper = flat_config(_compose(["experiment=caps_paper"]))
     default = flat_config(_compose([]))
-    every = flat_config(_compose(["experiment=fidelity", "fidelity=all"]))
-    base = flat_config(_compose(["experiment=fidelity"]))
+    every = flat_config(_compose(["research=fidelity", "research/fidelity=all"]))
+    base = flat_config(_compose(["research=fidelity"]))
     assert not set(PAPER_SWITCHES) & set(KEYS)
     for key, ref in PAPER_SWITCHES.items():
         assert paper[key] == ref, key

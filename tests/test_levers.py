@@ -209,7 +209,7 @@ def test_fine_window_hits_by_hand():
     assert fine_window_hits({"feats1": {"fine": fine}}, gt, mask, grid) is None  # no coarse level
 
 
-# The lever group (conf/lever/) behind experiment=levers: each file changes exactly the keys its name says, and
+# The lever group (conf/research/lever/) behind research=levers: each file changes exactly the keys its name says, and
 # the sweep lists every file once, so the lever table's rows are what they claim to be.
 LEVER_KEYS = {
     "none": {},
@@ -240,7 +240,7 @@ def _plain(overrides):
 @pytest.mark.parametrize("lever", sorted(LEVER_KEYS))
 def test_each_lever_changes_exactly_its_keys(lever):
     base = flat_config(_plain(["data.root=data/synth"]))
-    cfg = _plain(["data.root=data/synth", f"+lever={lever}"])
+    cfg = _plain(["data.root=data/synth", f"+research/lever={lever}"])
     validate(cfg)
     got = flat_config(cfg)
     changed = {k: got[k] for k in got if got[k] != base.get(k)}
@@ -253,11 +253,12 @@ def test_each_lever_changes_exactly_its_keys(lever):
 
 def test_the_lever_sweep_lists_each_lever_once_and_its_baseline_is_the_fidelity_baseline():
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        sweep = compose(config_name="train", overrides=["experiment=levers"], return_hydra_config=True)
-    jobs = sweep.hydra.sweeper.params["lever"].split(",")
-    assert sorted(jobs) == sorted(p.stem for p in (CONF_DIR / "lever").glob("*.yaml")) == sorted(LEVER_KEYS)
+        sweep = compose(config_name="train", overrides=["research=levers"], return_hydra_config=True)
+    jobs = sweep.hydra.sweeper.params["research/lever"].split(",")
+    files = sorted(p.stem for p in (CONF_DIR / "research" / "lever").glob("*.yaml"))
+    assert sorted(jobs) == files == sorted(LEVER_KEYS)
     assert len(set(jobs)) == len(jobs)
-    levers, fidelity = (flat_config(_plain([f"experiment={e}"])) for e in ("levers", "fidelity"))
+    levers, fidelity = (flat_config(_plain([f"research={e}"])) for e in ("levers", "fidelity"))
     assert {k for k in levers if levers[k] != fidelity.get(k)} == {"experiment_name"}
 
 

@@ -1,12 +1,12 @@
 # @package _global_
 # The paper's settings, run the authors' way: ResNet-50 with their ImageNet weights (V1), 500 queries, batch 6,
 # MegaDepth shards, GPU in fp32, and every switch toward the authors' implementation at its reference value: the
-# fidelity sweep's (conf/fidelity/all.yaml, capslight.config.REFERENCE_SWITCHES) and the later differences
+# fidelity sweep's (conf/research/fidelity/all.yaml, capslight.config.REFERENCE_SWITCHES) and the later differences
 # (capslight.config.PAPER_SWITCHES: their pixel convention, one-pass variance, V1 weights, fp32, NCHW, the loss's
 # norm guards). docs/reference-differences.md has each one, the side-by-side check and what stays different (the
 # data pipeline: query sampling, colour-jitter implementation; convert with pixel_offset=0 for their intrinsics).
 defaults:
-  - /fidelity: all  # before the overrides (Hydra wants those last)
+  - /research/fidelity: all  # before the overrides (Hydra wants those last)
   - override /model/backbone: resnet50
   - override /data: megadepth
   - override /trainer: gpu

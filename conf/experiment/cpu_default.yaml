@@ -1,9 +1,10 @@
 # @package _global_
 # What `make train` runs: the embedded dataset on a 2-core CPU, sized for at most 20 min in all on a fresh clone
 # (docs/results/make-train.md). The schema's defaults (which carry the fidelity sweep's four winning switches) plus
-# the training levers that won (docs/results/levers.md): coarse features at stride 8 (conf/lever/stride8.yaml), an
-# EMA of the weights (conf/lever/ema.yaml: it pays from ~1500 steps on) and an instance-normalised input, at batch 2
-# and 192x256. `make train-long` (experiment=train_long) is this recipe, longer, on the paper's input.
+# the training levers that won (docs/results/levers.md): coarse features at stride 8
+# (conf/research/lever/stride8.yaml), an EMA of the weights (conf/research/lever/ema.yaml: it pays from ~1500 steps
+# on) and an instance-normalised input, at batch 2 and 192x256. `make train-long` (experiment=train_long) is this
+# recipe, longer, on the paper's input.
 experiment_name: cpu_default
 model:
   coarse_stride: 8
@@ -11,9 +12,9 @@ model:
   # halves (chosen on the val split over four checkpoints of this recipe; docs/results/coarse-weight.md).
   # Training does not read it; the evaluation adds the paper's descriptor as the row caps[w=1].
   descriptor_coarse_weight: 0.75
-  # Each image's channels standardised over its own pixels before the backbone (conf/lever/input_instance.yaml),
-  # where the paper feeds the ImageNet-normalised image: invariant to a global exposure change, and it learnt
-  # faster from step 0 on the embedded data (docs/results/train-long.md).
+  # Each image's channels standardised over its own pixels before the backbone
+  # (conf/research/lever/input_instance.yaml), where the paper feeds the ImageNet-normalised image: invariant to a
+  # global exposure change, and it learnt faster from step 0 on the embedded data (docs/results/train-long.md).
   input_norm: instance
   matching:
     # The softmax temperature of both levels' matching distributions (the schema's 0.1): 0.05 learnt faster at

@@ -44,7 +44,8 @@ class MatchingConfig:
     window_impl: str = "auto"
     window_dense_max_elems: int = 5_000_000
     # Switches toward the authors' implementation (docs/reference-differences.md); the defaults are capslight's
-    # except where the fidelity sweep measured the authors' value better (DEFAULT_IS_REFERENCE).
+    # except where the fidelity sweep measured the authors' value better (DEFAULT_IS_REFERENCE of
+    # capslight.config.reference).
     normalize: bool = True  # L2-normalise descriptors before matching (reference: false, with temperature 1)
     std_mode: str = "total_px"  # total_px: sqrt(var_x + var_y) px | reference: sqrt(var_x) + sqrt(var_y), normalised
     # reference (the default, DEFAULT_IS_REFERENCE): the coarse cycle from the coarse peak, the fine cycle window
@@ -68,7 +69,7 @@ class ModelConfig:
     pair_batchnorm: str = "separate"
     test_fine_search: str = "window"  # test-time fine NN: window (around the coarse NN) | full (whole fine map)
     # 16 (the paper: layer3) | 8 (layer3 dilated instead of strided, same weights): a 30x40 instead of 15x20 coarse
-    # map at 240x320, for small training images (a training lever: conf/lever/stride8.yaml)
+    # map at 240x320, for small training images (a training lever: conf/research/lever/stride8.yaml)
     coarse_stride: int = 16
     # at stride 8, what the coarse head reads: layer3 (dilated) | decoder (the decoder's stride-8 map; layer3 keeps
     # stride 16, so a training step costs about what stride 16's does)
@@ -79,7 +80,7 @@ class ModelConfig:
     descriptor_coarse_weight: float = 1.0
     # What the backbone sees: imagenet (the paper: the ImageNet-normalised image) | instance (each image's channels
     # standardised over its own pixels first: invariant to a global gain and offset per channel, e.g. exposure;
-    # a training lever: conf/lever/input_instance.yaml). In the network, so training and extraction agree;
+    # a training lever: conf/research/lever/input_instance.yaml). In the network, so training and extraction agree;
     # travels with the checkpoint.
     input_norm: str = "imagenet"
     # capslight (pixel centres at integers, align_corners=False, w/2 normalisation, border padding of the sampled
@@ -185,7 +186,7 @@ class OptimConfig:
     weight_decay: float = 0.0
     lr_step: int = 80_000  # StepLR step in optimizer steps (the reference halves every 80k iterations)
     lr_gamma: float = 0.5
-    # Training levers, off by default (capslight.training.levers has the closed forms; conf/lever/):
+    # Training levers, off by default (capslight.training.levers has the closed forms; conf/research/lever/):
     schedule: str = "step"  # step: x lr_gamma every lr_step steps | cosine: down to min_lr_frac * lr at max_steps
     warmup_steps: int = 0  # linear warm-up: step s < warmup_steps runs at lr * (s + 1) / warmup_steps
     min_lr_frac: float = 0.0  # schedule=cosine: the final lr as a fraction of lr

@@ -59,9 +59,9 @@ def _steps_run(r: dict[str, Any]) -> int | None:
 
 
 def name_variants(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """variant: the job's overrides that the jobs do not all share (besides NOT_VARIANT), e.g. fidelity=window in
-    experiment=fidelity; "-" when the sweep is only supervision x ablation. Over every row at once, so that jobs
-    from several sweep folders (a 500-step sweep and its 1500-step reruns) are named alike."""
+    """variant: the job's overrides that the jobs do not all share (besides NOT_VARIANT), e.g.
+    research/fidelity=window in research=fidelity; "-" when the sweep is only supervision x ablation. Over every row
+    at once, so that jobs from several sweep folders (a 500-step sweep and its 1500-step reruns) are named alike."""
     common = set.intersection(*[set(r["overrides"]) for r in rows]) if rows else set()
     for r in rows:
         r["variant"] = " ".join(o.lstrip("+") for o in r.pop("overrides") if o not in common
@@ -115,7 +115,9 @@ def aggregate(sweep_dir: str | Path, more: tuple[str | Path, ...] = (), out: str
 
 
 SHOWN = ("mma@1", "mma@3", "mma@5", "auc@10")
-BASELINE_VARIANTS = ("-", "fidelity=none", "lever=none")  # the row every delta is taken against
+# the row every delta is taken against: a research sweep's `none` job (research/<group>=none; <group>=none in the
+# recorded sweeps of experiments/, whose stored overrides name the groups without research/)
+BASELINE_VARIANTS = ("-", "research/fidelity=none", "research/lever=none", "fidelity=none", "lever=none")
 
 
 def _cell(rs: list[dict[str, Any]], key: str) -> tuple[str, float | None]:
@@ -156,8 +158,8 @@ def table(groups: dict[tuple[str, str, str, str], list[dict[str, Any]]],
     """The sweep's markdown table, long form: one row per variant and descriptor (``caps``, and ``caps[coarse]`` /
     ``caps[fine]`` when the jobs evaluated each level), then SIFT once (every job scores it on the same pairs and
     keypoints; one row per distinct value otherwise). Means over seeds (± the std with several); "Δ MMA@3" is
-    against the baseline variant of the same supervision/ablation/steps (``none`` of experiment=fidelity or
-    experiment=levers) when the sweep has one; "s/step" is the fit's wall time per step (validation and learning
+    against the baseline variant of the same supervision/ablation/steps (``none`` of research=fidelity or
+    research=levers) when the sweep has one; "s/step" is the fit's wall time per step (validation and learning
     curve included)."""
     prefixes = sorted({k.split("/", 1)[0] for rs in groups.values() for r in rs for k in r
                        if "/" in k and not k.startswith("sift/")}, key=lambda p: (p != "caps", p))

@@ -1,7 +1,7 @@
 # @package _global_
 # Every switch of the fidelity sweep toward the authors' implementation at once
 # (capslight.config.REFERENCE_SWITCHES). The pixel convention (item 2) and the later differences
-# (capslight.config.PAPER_SWITCHES) stay capslight's here, so that the sweep (experiment=fidelity) reproduces its
+# (capslight.config.PAPER_SWITCHES) stay capslight's here, so that the sweep (research=fidelity) reproduces its
 # table; experiment=caps_paper sets them on top.
 defaults:
   - matching
