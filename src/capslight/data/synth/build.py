@@ -14,7 +14,7 @@ with its fingerprint) last, readers refuse the shards of a folder without it, an
 it no longer produces (never another file). A build holds a lock on ``out/.lock``: a second build into the folder
 refuses, naming the holder. :func:`synth_main` is ``capslight-data synth``.
 
-Generator levers (:class:`SynthOptions`, conf/lever/synth_*.yaml), each off by default so that the default dataset
+Generator levers (:class:`SynthOptions`, conf/research/lever/synth_*.yaml), each off by default so that the default dataset
 stays bit-identical: an extra camera roll about the optical axis per view (``max_inplane_deg``: in-plane rotation
 between the views of a pair), a per-view focal-length factor (``scale_range``: scale change; poses and intrinsics
 stay exact), a per-view exposure factor on the linear radiance before the photometric chain (``exposure_range``:
