@@ -2,7 +2,7 @@
 
 Each item of the table in docs/reference-differences.md that a switch controls maps to its keys' reference values.
 ``experiment=caps_paper`` sets them all, ``conf/research/fidelity/<item>.yaml`` one item (the fidelity sweep,
-``research=fidelity``: docs/results/fidelity.md), and tests/test_fidelity.py checks the three and the doc against
+``research=fidelity``: docs/results/fidelity.md), and tests/config/test_fidelity.py checks the three and the doc against
 these lists. Plain data: no Hydra, no OmegaConf.
 """
 

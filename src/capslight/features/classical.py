@@ -26,7 +26,7 @@ def _own_keypoints(image: np.ndarray, detector: str, max_keypoints: int | None, 
     ``scales`` is OpenCV's ``size / 2`` (for SIFT the blob's sigma, COLMAP's scale; hloc's ORB extractor does
     the same); ``oris`` is OpenCV's ``angle`` in degrees wrapped to [-180, 180): the convention of the
     orientation hloc's SIFT writes (pycolmap's, in degrees), which OpenCV's SIFT and ORB angles already follow
-    (checked against ``pycolmap.Sift`` in tests/test_peers.py)."""
+    (checked against ``pycolmap.Sift`` in tests/features/test_peers.py)."""
     kps = detect_cv(image, detector, max_keypoints)
     desc = None
     if kps:

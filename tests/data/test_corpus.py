@@ -271,7 +271,7 @@ def test_the_shipped_manifest_is_well_formed():
 
     from capslight.data.corpus import load_manifest
 
-    doc = load_manifest(Path(__file__).parent.parent / "conf" / "corpus" / "real_v1.yaml")
+    doc = load_manifest(Path(__file__).parents[2] / "conf" / "corpus" / "real_v1.yaml")
     files = [(s, i["file"]) for s, sc in doc["scenes"].items() for i in sc["images"]]
     assert len(files) == len(set(files)) >= 96
     assert set(doc["val_scenes"]) <= set(doc["scenes"])

@@ -114,7 +114,7 @@ def test_precision_is_auto_and_channels_last_on_by_default():
 
     from capslight.config import ModelConfig, TrainerConfig
 
-    conf = Path(__file__).resolve().parents[1] / "conf"
+    conf = Path(__file__).resolve().parents[2] / "conf"
 
     assert ModelConfig().channels_last is True
     assert TrainerConfig().precision == "auto"

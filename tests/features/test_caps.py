@@ -408,7 +408,7 @@ def test_failing_or_killed_export_leaves_no_partial_file(tiny_hpatches, tmp_path
         f"ex.export({str(images)!r}, {str(tmp_path / 'new.h5')!r}, SiftMethod(max_keypoints=50), "
         "names=['1.ppm', '2.ppm'], progress=False)\n")
     r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120,
-                       cwd=Path(__file__).resolve().parents[1])
+                       cwd=Path(__file__).resolve().parents[2])
     assert r.returncode == -9, r.stderr
     assert not (tmp_path / "new.h5").exists()
     assert [p.name.split("-")[0] for p in tmp_path.glob("new.h5.partial-*")] == ["new.h5.partial"]
@@ -487,7 +487,7 @@ def test_two_concurrent_exports_into_one_file_both_land(tiny_hpatches, tmp_path)
         "from capslight.features.classical import SiftMethod\n"
         f"ex.export({str(images)!r}, {str(out)!r}, SiftMethod(max_keypoints=50), names=['3.ppm', '4.ppm'], "
         "progress=False)\n")
-    repo = Path(__file__).resolve().parents[1]
+    repo = Path(__file__).resolve().parents[2]
     a = subprocess.Popen([sys.executable, "-c", first], cwd=repo, stderr=subprocess.PIPE, text=True)
     b = None
     try:

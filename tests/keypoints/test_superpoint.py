@@ -18,7 +18,7 @@ from capslight.keypoints.superpoint import (
     superpoint_keypoints,
 )
 from capslight.models.caps_net import CAPSNet
-from tests.test_features_caps import MODEL_CFG, _texture
+from tests.features.test_caps import MODEL_CFG, _texture
 
 
 @pytest.fixture(scope="module")

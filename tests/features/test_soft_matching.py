@@ -14,7 +14,7 @@ from capslight.features.matcher_registry import match_features, match_points, pa
 from capslight.features.nearest_neighbours import PointMatches
 from capslight.features.soft_matching import caps_soft_match, nearest_points, select_soft_matches
 from capslight.models.caps_net import CAPSNet
-from tests.test_features_caps import MODEL_CFG, _texture
+from tests.features.test_caps import MODEL_CFG, _texture
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ from hydra import compose, initialize_config_dir
 from capslight.config import register_configs, validate
 from capslight.data.transforms import color_jitter
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
+CONF = Path(__file__).resolve().parents[2] / "conf"
 
 
 def _compose(overrides):

@@ -19,7 +19,7 @@ from capslight.benchmarks.cache import CacheError, PredictionCache, code_identit
 from capslight.benchmarks.hpatches import evaluate_hpatches
 from capslight.features.classical import SiftMethod
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _texture(h, w, seed):

@@ -329,8 +329,8 @@ def test_from_config_reads_model_config():
 
 def test_bf16_autocast_forward_agrees_with_fp32():
     """Float32 outputs under bf16 autocast, close to the fp32 NCHW forward of the same weights (tolerances as in
-    tests/test_precision.py: the coarse expectation within 2 px, the fine one within 0.5 px where the window did not
-    move, the stds within 2%)."""
+    tests/training/test_precision.py: the coarse expectation within 2 px, the fine one within 0.5 px where the
+    window did not move, the stds within 2%)."""
     torch.manual_seed(0)
     ref = _net(channels_last=False).eval()
     low = _net(channels_last=True).eval()

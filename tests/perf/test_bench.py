@@ -186,7 +186,7 @@ def test_networks_are_make_trains_unless_told():
     from capslight.perf.steps import build_net
     from capslight.perf.worker import make_spec
 
-    recipe = OmegaConf.load(Path(__file__).parents[1] / "conf/experiment/cpu_default.yaml")
+    recipe = OmegaConf.load(Path(__file__).parents[2] / "conf/experiment/cpu_default.yaml")
     for argv, stride in (([], recipe.model.coarse_stride), (["coarse_stride=16"], 16)):
         c = perf.resolve_config(["preset=minimal", "device=cpu", *argv])
         assert c.coarse_stride == stride

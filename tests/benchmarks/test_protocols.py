@@ -492,9 +492,9 @@ def test_shared_data_tests_skip_naming_the_path(tmp_path):
     import sys
     from pathlib import Path
 
-    repo = Path(__file__).resolve().parents[1]
+    repo = Path(__file__).resolve().parents[2]
     missing = tmp_path / "no_shared_data_here"
-    r = subprocess.run([sys.executable, "-m", "pytest", "tests/test_benchmarks_shared.py", "-q", "-rs", "-p",
+    r = subprocess.run([sys.executable, "-m", "pytest", "tests/benchmarks/test_shared.py", "-q", "-rs", "-p",
                         "no:cacheprovider", "-m", "not slow"], cwd=repo, capture_output=True, text=True, timeout=300,
                        env={**os.environ, "CAPSLIGHT_SHARED_DATA": str(missing)})
     assert r.returncode == 0, r.stdout[-2000:]
