@@ -137,6 +137,16 @@ def test_check_validates_the_photos_output_and_its_sfm_points(photos_out, tmp_pa
     assert f"BAD {bad} [obs/point3d] shape (3,)" in err
 
 
+def test_info_lists_the_photos_shards_and_names_the_sfm_points(photos_out, capsys):
+    assert main(["info", f"path={photos_out}"]) == 0
+    out = capsys.readouterr().out
+    points = photos_out / "sfm" / "points.h5"
+    assert f"{points}: SfM points of capslight-data photos, not a shard" in out
+    assert "TOTAL" in out and "capslight shards" in out
+    assert main(["info", f"path={points}"]) == 2  # nothing but points: no shard to list
+    assert "no shard found (only SfM points files" in capsys.readouterr().err
+
+
 def test_a_duplicate_photo_gives_no_degenerate_pair(scene_photos, tmp_path, capsys):
     from capslight.data.dataset import PosePairDataset
 

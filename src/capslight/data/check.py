@@ -18,7 +18,7 @@ from capslight.data.shards import (
     validate_pose,
 )
 
-__all__ = ["SFM_POINTS_FORMAT", "check_path", "check_shard", "check_points", "shard_info"]
+__all__ = ["SFM_POINTS_FORMAT", "check_path", "check_shard", "check_points", "is_sfm_points", "shard_info"]
 
 SFM_POINTS_FORMAT = "capslight-sfm-points"  # capslight.data.photos.write_points (out/sfm/points.h5)
 
@@ -168,16 +168,21 @@ def check_points(path: str | Path) -> list[tuple[str, str]]:
 def check_path(path: str | Path, decode: bool = True) -> tuple[str, list[tuple[str, str]]]:
     """``(kind, problems)`` of one ``.h5`` file: an SfM points file (``kind = "sfm-points"``, :func:`check_points`)
     or else a shard (``kind = "shard"``, :func:`check_shard`)."""
+    if is_sfm_points(path):
+        return "sfm-points", check_points(path)
+    return "shard", check_shard(path, decode=decode)
+
+
+def is_sfm_points(path: str | Path) -> bool:
+    """True when ``path`` is an SfM points file of ``capslight-data photos`` (its ``format`` attribute); False for
+    anything else, an unreadable file included (the shard readers name it)."""
     import h5py
 
     try:
         with h5py.File(path, "r") as f:
-            is_points = f.attrs.get("format") == SFM_POINTS_FORMAT
+            return f.attrs.get("format") == SFM_POINTS_FORMAT
     except OSError:
-        is_points = False  # check_shard names the unreadable file
-    if is_points:
-        return "sfm-points", check_points(path)
-    return "shard", check_shard(path, decode=decode)
+        return False
 
 
 def _reads(f, key: str, problems: list[tuple[str, str]]) -> np.ndarray | None:

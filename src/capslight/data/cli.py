@@ -252,9 +252,15 @@ def _info(a: dict) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from capslight.data.check import shard_info
+    from capslight.data.check import is_sfm_points, shard_info
 
-    rows = [shard_info(p) for p in _paths(a["path"])]
+    paths = _paths(a["path"])
+    # a photos output holds its SfM points beside the shards (out/sfm/points.h5): named, not read as a shard
+    points = [p for p in paths if is_sfm_points(p)]
+    shards = [p for p in paths if p not in points]
+    if not shards:
+        raise UsageError(f"path={a['path']}: no shard found (only SfM points files: {', '.join(map(str, points))})")
+    rows = [shard_info(p) for p in shards]
     table = Table(title="capslight shards")
     cols = ["shard", "pairs", "images", "scenes", "rotation_deg_median", "rotation_deg_max", "overlap_median",
             "source", "megabytes"]
@@ -265,6 +271,8 @@ def _info(a: dict) -> int:
     table.add_row("TOTAL", str(sum(r["pairs"] for r in rows)), str(sum(r["images"] for r in rows)),
                   str(sum(r["scenes"] for r in rows)), "", "", "", "", f"{sum(r['megabytes'] for r in rows):.1f}")
     Console().print(table)
+    for p in points:
+        print(f"{p}: SfM points of capslight-data photos, not a shard (capslight-data check validates it)")
     return 0
 
 
