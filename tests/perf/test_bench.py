@@ -41,8 +41,12 @@ def test_minimal_bench_has_every_row(minimal_result):
         return [r for r in rows if r["section"] == name]
 
     train = section("train")
-    grid = {(r["backbone"], r["H"], r["W"], r["batch"]) for r in train}
-    assert grid == {(b, hw[0], hw[1], n) for b in cfg["backbones"] for hw in cfg["sizes"] for n in cfg["batches"]}
+    grid = {(r["backbone"], r["H"], r["W"], r["batch"], r["precision"]) for r in train}
+    assert grid == {(b, hw[0], hw[1], n, p) for b in cfg["backbones"] for hw in cfg["sizes"] for n in cfg["batches"]
+                    for p in ("fp32", "bf16")}  # both precisions side by side, on any machine
+    assert sum(r["auto"] for r in train) == len(train) // 2  # one of each pair is what precision=auto trains in
+    side = [t for t in result["targets"] if "fp32 and bf16 side by side" in t["target"]]
+    assert len(side) == len(train) // 2 and all("fp32" in t["value"] and "bf16" in t["value"] for t in side)
     for r in train:
         for part in ("step", "backbone", "matching"):
             assert _number(r[f"{part}_s"]) and _number(r[f"{part}_cpu_s"]) and _number(r[f"{part}_mem_mb"]), part
@@ -172,6 +176,10 @@ def test_options():
         perf.resolve_config(["sections=[train,bogus]", "device=cpu"])
     with pytest.raises(ValueError, match="preset"):
         perf.resolve_config(["preset=huge", "device=cpu"])
+    assert c.train_precisions == ["fp32", "bf16"]
+    assert perf.resolve_config(["train_precisions=[fp32]", "device=cpu"]).train_precisions == ["fp32"]
+    with pytest.raises(ValueError, match="train_precisions"):
+        perf.resolve_config(["train_precisions=[fp16]", "device=cpu"])
     with pytest.raises(ValueError, match="multiples of 16"):
         perf.resolve_config(["sizes=[[100,100]]", "device=cpu"])
 

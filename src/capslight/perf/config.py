@@ -21,6 +21,8 @@ class BenchConfig:
     device: str = option("auto", help="auto | cpu | cuda")
     precision: str = option("auto", help="train/extract rows: auto (bf16 where native: "
                                          "capslight.training.precision) | bf16 | fp32")
+    train_precisions: list[str] | None = option(None, help="precisions of the train rows, measured side by side "
+                                                           "(null: [fp32,bf16]); the extract rows use precision")
     channels_last: bool = option(True, help="memory format of the backbone in the train/extract rows")
     # 8 is `make train`'s recipe (experiment=cpu_default), 16 the paper's and the schema default's
     coarse_stride: int = option(8, help="the coarse map's stride in every network row (8: make train's recipe)")
@@ -101,6 +103,11 @@ def resolve_config(argv: list[str]) -> BenchConfig:
         c.precision = auto_precision(c.device)
     if c.precision not in ("bf16", "fp32"):
         raise ValueError(f"precision={c.precision!r} is not auto|bf16|fp32")
+    if c.train_precisions is None:
+        c.train_precisions = ["fp32", "bf16"]  # both, so that a regression in either shows on any machine
+    bad = [p for p in c.train_precisions if p not in ("bf16", "fp32")]
+    if bad or not c.train_precisions:
+        raise ValueError(f"train_precisions={c.train_precisions} must be a non-empty list of fp32|bf16")
     from capslight.models.backbone import COARSE_STRIDES  # the network's own list (imported here: it loads torch)
 
     if c.coarse_stride not in COARSE_STRIDES:

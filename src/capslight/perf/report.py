@@ -31,6 +31,18 @@ def evaluate_targets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         n_small, m_small = naive[0]
         out.append({"target": f"{n_big}-query step fits where a {n_small}-query straightforward step did",
                     "value": f"{m_big:.1f} MiB vs {m_small:.1f} MiB", "met": bool(m_big <= m_small)})
+    steps: dict[tuple, dict[str, Any]] = {}
+    for r in rows:
+        if r["section"] == "train":
+            steps.setdefault((r["backbone"], r["H"], r["W"], r["batch"]), {})[r["precision"]] = r
+    for (bb, h, w, bs), by in steps.items():
+        if {"fp32", "bf16"} <= by.keys():
+            f, b = by["fp32"]["step_s"], by["bf16"]["step_s"]
+            picked = "bf16" if by["bf16"].get("auto") else "fp32"
+            out.append({"target": f"training step {bb} {w}x{h} b{bs}: fp32 and bf16 side by side, precision=auto "
+                                  "trains in the faster",
+                        "value": f"fp32 {f:.3f} s, bf16 {b:.3f} s (bf16 x{f / b:.2f}); auto: {picked}",
+                        "met": bool((picked == "bf16") == (b < f))})
     prec = {(r["precision"], r["channels_last"]): r for r in rows if r["section"] == "precision"}
     if ("bf16", True) in prec and ("fp32", True) in prec:
         r, f = prec[("bf16", True)], prec[("fp32", True)]
@@ -59,7 +71,7 @@ def _fmt(v: Any) -> str:
 
 
 _COLUMNS = {
-    "train": ["backbone", "W", "H", "batch", "queries", "precision", "step_s", "backbone_s", "matching_s",
+    "train": ["backbone", "W", "H", "batch", "queries", "precision", "auto", "step_s", "backbone_s", "matching_s",
               "matching_frac", "matching_frac_cpu", "step_mem_mb", "backbone_mem_mb", "matching_mem_mb"],
     "precision": ["backbone", "W", "H", "images", "precision", "channels_last", "backbone_fwd_bwd_s", "dense_fwd_s",
                   "backbone_fwd_bwd_cpu_s", "dense_fwd_cpu_s", "speedup_fwd_bwd", "speedup_fwd"],
