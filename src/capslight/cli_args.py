@@ -19,15 +19,9 @@ Usage::
         seed: int = option(0, help="random seed")
 
     def main(argv=None) -> int:
-        argv = sys.argv[1:] if argv is None else argv
-        if wants_help(argv):
-            print(render_help(Args, "capslight-x"))
-            return 0
-        try:
-            args = parse_args(Args, argv)
-        except UsageError as e:
-            print(f"capslight-x: {e}", file=sys.stderr)
-            return 2
+        args, code = parse_command(Args, sys.argv[1:] if argv is None else argv, "capslight-x")
+        if args is None:
+            return code  # 0 after --help, 2 after a usage error (printed to stderr)
 """
 
 from __future__ import annotations
@@ -40,7 +34,8 @@ import typing
 from collections.abc import Sequence
 from typing import Any, TypeVar
 
-__all__ = ["REQUIRED", "UsageError", "option", "parse_args", "render_help", "schema_keys", "wants_help"]
+__all__ = ["REQUIRED", "UsageError", "option", "parse_args", "parse_command", "render_help", "schema_keys",
+           "wants_help"]
 
 REQUIRED: Any = "???"  # omegaconf.MISSING: a key without a default, that the command line must give
 T = TypeVar("T")
@@ -119,8 +114,8 @@ def _default_text(f: dataclasses.Field) -> str:
 # ------------------------------------------------------------------------------------------------------ help
 def render_help(schema: type, prog: str, description: str | None = None, usage: str | None = None) -> str:
     """``usage``, the description (default: the schema's docstring) and one line per key: name, type, default,
-    help."""
-    fields = dataclasses.fields(schema)
+    help; the required keys first."""
+    fields = sorted(dataclasses.fields(schema), key=lambda f: f.default != REQUIRED)  # stable: else field order
     hints = _hints(schema)
     doc = description if description is not None else inspect.cleandoc(schema.__doc__ or "")
     rows = [(f.name, _type_name(hints[f.name]), _default_text(f), f.metadata.get("help", "")) for f in fields]
@@ -220,3 +215,18 @@ def parse_args(schema: type[T], argv: Sequence[str]) -> T:
                                  f"{len(args)} values expected, {len(value)} given")
             setattr(out, key, tuple(value))
     return out  # type: ignore[return-value]
+
+
+def parse_command(schema: type[T], argv: Sequence[str], prog: str, usage: str | None = None) -> tuple[T | None, int]:
+    """A command's ``argv``: ``(args, 0)``; or ``(None, 0)`` after printing ``--help``, ``(None, 2)`` after printing
+    the usage error (``prog: message``) to stderr."""
+    import sys
+
+    if wants_help(argv):
+        print(render_help(schema, prog, usage=usage))
+        return None, 0
+    try:
+        return parse_args(schema, argv), 0
+    except UsageError as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        return None, 2

@@ -100,34 +100,40 @@ class PairsArgs:
 
 
 @dataclass
-class PhotosArgs:
+class SfmOptions:
+    """The settings of ``capslight-data photos`` that ``corpus`` passes to it for every scene."""
+
+    max_size: int | None = option(640, help="longer image side of the undistorted images (null: as is)")
+    min_shared: int = option(30, help="a pair needs this many shared 3D points")
+    pairs_per_image: int | None = option(20, help="at most this many pairs per image (null: all)")
+    min_rotation_deg: float = option(0.0, help="drop pairs rotated by less than this")
+    max_rotation_deg: float | None = option(80.0, help="drop pairs rotated by more than this (null: keep all)")
+    seed: int = option(0, help="random seed of the pair choice")
+    exhaustive_max: int = option(50, help="exhaustive matching up to this many images, sequential above")
+    sequential_overlap: int = option(10, help="neighbours of sequential matching")
+    camera_model: str = option("SIMPLE_RADIAL", help="COLMAP camera model")
+    single_camera: bool = option(True, help="one camera for all the images of a scene")
+    keypoints: int = option(1024, help="SIFT keypoints stored per image")
+    verbose: bool = option(False, help="print COLMAP's log")
+
+
+@dataclass
+class PhotosArgs(SfmOptions):
     """Your own photos -> SfM (pycolmap) -> shards in out/train and out/val; prints a summary and writes
     out/summary.json. out lies outside images; overwrite=true replaces only an earlier photos output."""
 
     images: str = option(REQUIRED, help="folder of the photos")
     out: str = option(REQUIRED, help="folder to write (outside images)")
     scene: str | None = option(None, help="scene name stored in the shards (null: the photos' folder name)")
-    max_size: int | None = option(640, help="longer image side of the undistorted images (null: as is)")
-    min_shared: int = option(30, help="a pair needs this many shared 3D points")
-    pairs_per_image: int | None = option(20, help="at most this many pairs per image (null: all)")
-    min_rotation_deg: float = option(0.0, help="drop pairs rotated by less than this")
-    max_rotation_deg: float | None = option(80.0, help="drop pairs rotated by more than this (null: keep all)")
-    val_fraction: float = option(0.1, help="fraction of the pairs held out as out/val")
-    seed: int = option(0, help="random seed of the pair choice and split")
-    exhaustive_max: int = option(50, help="exhaustive matching up to this many images, sequential above")
-    sequential_overlap: int = option(10, help="neighbours of sequential matching")
-    camera_model: str = option("SIMPLE_RADIAL", help="COLMAP camera model")
-    single_camera: bool = option(True, help="one camera for all the images")
-    keypoints: int = option(1024, help="SIFT keypoints stored per image")
+    val_fraction: float = option(0.1, help="fraction of the pairs held out as out/val (seed: and of the split)")
     overwrite: bool = option(False, help="replace an earlier photos output in out")
-    verbose: bool = option(False, help="print COLMAP's log")
 
 
 @dataclass
-class CorpusArgs:
+class CorpusArgs(SfmOptions):
     """Every scene folder root/<scene>/images/ through photos, split by scene into out/train and out/val; a failing
     scene is named and the rest go on; a rerun keeps the scenes already built with the same images and options;
-    prints the table and writes out/summary.json and out/summary.md."""
+    prints the table and writes out/summary.json and out/summary.md. The SfM keys are photos' for every scene."""
 
     root: str = option(REQUIRED, help="folder of scene folders <scene>/images/")
     out: str = option(REQUIRED, help="folder to write out/train and out/val to")
@@ -135,18 +141,6 @@ class CorpusArgs:
     val_fraction: float | None = option(None, help="or: this fraction of the scenes held out (null: the default)")
     split_seed: int = option(0, help="random seed of the scene split (with val_fraction)")
     strict: bool = option(False, help="exit 1 when any scene failed")
-    max_size: int | None = option(640, help="photos: longer image side of the undistorted images (null: as is)")
-    min_shared: int = option(30, help="photos: a pair needs this many shared 3D points")
-    pairs_per_image: int | None = option(20, help="photos: at most this many pairs per image (null: all)")
-    min_rotation_deg: float = option(0.0, help="photos: drop pairs rotated by less than this")
-    max_rotation_deg: float | None = option(80.0, help="photos: drop pairs rotated by more than this (null: keep)")
-    seed: int = option(0, help="photos: random seed of the pair choice")
-    exhaustive_max: int = option(50, help="photos: exhaustive matching up to this many images, sequential above")
-    sequential_overlap: int = option(10, help="photos: neighbours of sequential matching")
-    camera_model: str = option("SIMPLE_RADIAL", help="photos: COLMAP camera model")
-    single_camera: bool = option(True, help="photos: one camera per scene")
-    keypoints: int = option(1024, help="photos: SIFT keypoints stored per image")
-    verbose: bool = option(False, help="print COLMAP's log")
 
 
 @dataclass

@@ -25,7 +25,7 @@ from typing import Any
 
 import torch
 
-from capslight.cli_args import REQUIRED, UsageError, option, parse_args, render_help, wants_help
+from capslight.cli_args import REQUIRED, option, parse_command
 
 __all__ = ["DEFAULT_WEIGHTS", "FORMAT", "PretrainedWeightsError", "export_weights", "load_checkpoint_net",
            "load_pretrained", "read_checkpoint", "read_weights", "check_weights", "state_digest"]
@@ -181,15 +181,10 @@ class WeightsArgs:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m capslight.pretrained ckpt=PATH [out=PATH] [provenance=JSON-FILE]`` (``make weights``)."""
-    argv = sys.argv[1:] if argv is None else argv
-    if wants_help(argv):
-        print(render_help(WeightsArgs, "python -m capslight.pretrained"))
-        return 0
-    try:
-        args = parse_args(WeightsArgs, argv)
-    except UsageError as e:
-        print(f"capslight.pretrained: {e}", file=sys.stderr)
-        return 2
+    args, code = parse_command(WeightsArgs, sys.argv[1:] if argv is None else argv, "capslight.pretrained",
+                               usage="python -m capslight.pretrained ckpt=PATH [out=PATH] [provenance=JSON-FILE]")
+    if args is None:
+        return code
     try:
         prov = json.loads(Path(args.provenance).read_text()) if args.provenance else {}
         out = export_weights(args.ckpt, args.out, prov)
