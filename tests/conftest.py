@@ -75,3 +75,23 @@ def break_shard(path: Path, image: int, garbage: bytes, nan_pose_at: tuple[int, 
         T = f["images/T_w2c"][()]
         T[nan_pose_at] = np.nan
         f["images/T_w2c"][...] = T
+
+
+# The suite writes checkpoints and shards under pytest's temp folder (a few hundred MB at a time, with passed tests'
+# folders removed as they end). A full disk would otherwise surface minutes in as an OSError in whichever test was
+# writing; check it once, up front, and name the folder.
+MIN_FREE_TEMP_BYTES = 2 * 1024**3
+
+
+def pytest_sessionstart(session):
+    import shutil
+    import tempfile
+
+    root = Path(os.environ.get("PYTEST_DEBUG_TEMPROOT") or tempfile.gettempdir())
+    free = shutil.disk_usage(root).free
+    if free < MIN_FREE_TEMP_BYTES:
+        pytest.exit(
+            f"only {free / 1024**3:.1f} GiB free under {root} (pytest's temp folder); the suite needs about "
+            f"{MIN_FREE_TEMP_BYTES / 1024**3:.0f} GiB. Free some space or point TMPDIR elsewhere.",
+            returncode=3,
+        )
