@@ -275,3 +275,13 @@ def test_the_learning_curve_marks_the_input_switch(tmp_path):
     draw_learning_curve(tmp_path / "marked.png", pts, sift, marks=[(800, "input: imagenet -> instance")])
     plain, marked = (cv2.imread(str(tmp_path / n)) for n in ("plain.png", "marked.png"))
     assert plain.shape == marked.shape and (plain != marked).any()
+
+
+def test_cooldown_is_constant_then_linear_to_the_floor():
+    lrs, sched = _lrs(["optim.lr=1e-3", "optim.schedule=cooldown", "optim.cooldown_frac=0.25", "trainer.max_steps=8"],
+                      9)
+    assert type(sched).__name__ == "LambdaLR"
+    # 1 up to p = s / 8 = 0.75 (step 6), then (1 - p) / 0.25: step 7 at 0.5, step 8 at 0; past max_steps it stays 0
+    hand = {0: 1e-3, 5: 1e-3, 6: 1e-3, 7: 5e-4, 8: 0.0, 9: 0.0}
+    for s, v in hand.items():
+        assert lrs[s] == pytest.approx(v, rel=1e-9, abs=1e-15), s

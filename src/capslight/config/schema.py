@@ -187,9 +187,13 @@ class OptimConfig:
     lr_step: int = 80_000  # StepLR step in optimizer steps (the reference halves every 80k iterations)
     lr_gamma: float = 0.5
     # Training levers, off by default (capslight.training.levers has the closed forms; conf/research/lever/):
-    schedule: str = "step"  # step: x lr_gamma every lr_step steps | cosine: down to min_lr_frac * lr at max_steps
+    # step: x lr_gamma every lr_step steps | cosine: down to min_lr_frac * lr at max_steps | cooldown: constant, then
+    # linearly down to min_lr_frac * lr over the last cooldown_frac of the run, by steps or, with trainer.max_time,
+    # by the time budget if that is further along (warm-up, stable, decay)
+    schedule: str = "step"
     warmup_steps: int = 0  # linear warm-up: step s < warmup_steps runs at lr * (s + 1) / warmup_steps
-    min_lr_frac: float = 0.0  # schedule=cosine: the final lr as a fraction of lr
+    min_lr_frac: float = 0.0  # schedule=cosine|cooldown: the final lr as a fraction of lr
+    cooldown_frac: float = 0.2  # schedule=cooldown: the share of the run (steps or time budget) the decay takes
     # null: off | d in (0, 1): an exponential moving average of the weights (decay min(d, (1 + k) / (10 + k)) at
     # the k-th update), used for validation, the learning curve, the post-training evaluation and as the
     # checkpoint's `net.*` weights (CAPS.from_checkpoint); the trained weights travel beside them for a resume.

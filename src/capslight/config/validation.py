@@ -150,10 +150,13 @@ def _lever_errors(c: Any) -> list[str]:
     """The training levers (lr schedule, EMA, window curriculum) and the learning curve."""
     errors = []
     o = c.optim
-    if o.schedule not in ("step", "cosine"):
-        errors.append(f"optim.schedule={o.schedule!r} is not step|cosine")
-    elif o.schedule == "cosine" and c.trainer.max_steps < 1:
-        errors.append(f"optim.schedule=cosine decays to trainer.max_steps, which is {c.trainer.max_steps}: set it")
+    if o.schedule not in ("step", "cosine", "cooldown"):
+        errors.append(f"optim.schedule={o.schedule!r} is not step|cosine|cooldown")
+    elif o.schedule in ("cosine", "cooldown") and c.trainer.max_steps < 1:
+        errors.append(f"optim.schedule={o.schedule} decays to trainer.max_steps, which is {c.trainer.max_steps}: "
+                      "set it")
+    if not 0 < o.cooldown_frac <= 1:
+        errors.append(f"optim.cooldown_frac={o.cooldown_frac} must be in (0, 1]")
     if o.warmup_steps < 0:
         errors.append(f"optim.warmup_steps={o.warmup_steps} must be >= 0")
     if not 0 <= o.min_lr_frac <= 1:

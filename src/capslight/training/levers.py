@@ -7,7 +7,10 @@ The closed forms (``s`` the optimizer step, from 0; ``W = optim.warmup_steps``, 
 * lr at step ``s`` = ``optim.lr * warmup(s) * decay(s)`` with ``warmup(s) = min(1, (s + 1) / W)`` (1 when
   ``W = 0``) and ``decay(s) = lr_gamma ** (s // lr_step)`` (``schedule = step``) or, for ``schedule = cosine``,
   ``m + (1 - m) (1 + cos(pi min(1, (s - W) / (T - W)))) / 2`` after the warm-up (1 during it; ``m =
-  optim.min_lr_frac``).
+  optim.min_lr_frac``), or, for ``schedule = cooldown`` (warm-up, stable, decay), 1 until the run's progress ``p``
+  reaches ``1 - c`` and then ``m + (1 - m) (1 - p) / c`` (``c = optim.cooldown_frac``), with ``p = max(s / T, t)``
+  and ``t`` the spent share of the time budget (``trainer.max_time``; 0 without one), so that a run the budget stops
+  before ``T`` still ends its budget at ``m``.
 * EMA after the k-th optimizer step (k = 1, 2, ...): ``e_k = d_k e_{k-1} + (1 - d_k) w_k``, ``e_0 = w_0`` (the
   initial weights), ``d_k = min(optim.ema_decay, (1 + k) / (10 + k))`` (the usual warm-up of the decay, so that a
   short run's average is not dominated by its random initial weights). Floating-point buffers (BatchNorm's running
@@ -39,16 +42,21 @@ __all__ = ["lr_factor", "ema_decay_at", "ema_update", "window_frac_at", "set_win
 INPUT_NORM_SWITCH_KEY = "capslight_input_norm_switch"
 
 
-def lr_factor(step: int, o: Any, max_steps: int) -> float:
-    """The lr multiplier at optimizer step ``step`` (module docstring) for an ``optim`` config ``o``."""
+def lr_factor(step: int, o: Any, max_steps: int, time_progress: float = 0.0) -> float:
+    """The lr multiplier at optimizer step ``step`` (module docstring) for an ``optim`` config ``o``;
+    ``time_progress``: the spent share of the time budget (``schedule = cooldown`` only)."""
     w = int(o.warmup_steps)
     warm = min(1.0, (step + 1) / w) if w > 0 else 1.0
     if o.schedule == "step":
         return warm * o.lr_gamma ** (step // o.lr_step)
     if step < w:
         return warm
-    t = min(1.0, (step - w) / max(1, max_steps - w))
     m = float(o.min_lr_frac)
+    if o.schedule == "cooldown":
+        c = float(o.cooldown_frac)
+        p = min(1.0, max(step / max(1, max_steps), float(time_progress)))
+        return 1.0 if p <= 1.0 - c else m + (1.0 - m) * (1.0 - p) / c
+    t = min(1.0, (step - w) / max(1, max_steps - w))
     return m + (1.0 - m) * 0.5 * (1.0 + math.cos(math.pi * t))
 
 

@@ -70,6 +70,7 @@ class CAPSModule(L.LightningModule):
             import copy
 
             self.ema_net = copy.deepcopy(self.net).requires_grad_(False)
+        self._time_progress = 0.0  # the spent share of the time budget (optim.schedule=cooldown; _update_time_progress)
         self.ema_updates = 0  # the k of the EMA's decay warm-up (in the checkpoint: a resume continues it)
         self._ema_restored = False
         self._ema_seen_step = 0
@@ -85,6 +86,17 @@ class CAPSModule(L.LightningModule):
                 net.input_norm = norm
         self.hparams["cfg"]["model"]["input_norm"] = norm
         self.c.model.input_norm = norm
+
+    def _update_time_progress(self) -> None:
+        """The spent share of ``trainer.max_time`` that ``optim.schedule=cooldown`` reads (0 without a budget)."""
+        if self.c.optim.get("schedule") != "cooldown":
+            return
+        tr = self.trainer
+        clock = time_budget(tr)
+        progress = 0.0 if clock is None else clock[0] / max(clock[1], 1e-9)
+        if clock is not None and tr.world_size > 1:  # a clock differs per rank: every rank takes rank 0's lr
+            progress = float(tr.strategy.broadcast(progress, src=0))
+        self._time_progress = progress
 
     def _maybe_switch_input_norm(self) -> None:
         if self._norm_to is None or self.input_norm_switch is not None:
@@ -145,6 +157,7 @@ class CAPSModule(L.LightningModule):
         if epoch_loop._batches_that_stepped != self.trainer.global_step:
             epoch_loop._batches_that_stepped = self.trainer.global_step
         self._maybe_switch_input_norm()
+        self._update_time_progress()
         cur = self.c.get("curriculum")
         if cur is not None and cur.window_frac_start is not None:
             from capslight.training.levers import set_window_frac, window_frac_at
@@ -338,5 +351,6 @@ class CAPSModule(L.LightningModule):
             from capslight.training.levers import lr_factor
 
             max_steps = int(self.c.trainer.max_steps)
-            sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, o, max_steps))
+            sched = torch.optim.lr_scheduler.LambdaLR(
+                opt, lambda s: lr_factor(s, o, max_steps, self._time_progress))
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step", "frequency": 1}}
