@@ -173,8 +173,33 @@ def test_the_module_switches_its_input_once_and_records_where():
         1, 4, 2)
 
 
+def test_cooldown_follows_the_time_budget_when_it_binds_first():
+    """With trainer.max_time (Lightning's Timer) the cooldown starts at 1 - cooldown_frac of the budget even if
+    the steps are far behind: the module reads the Timer at each batch start and the scheduler's next lr uses it."""
+    from lightning.pytorch.callbacks import Timer
+
+    from capslight.training.module import CAPSModule
+
+    cfg = _cfg(["optim.lr=1e-3", "optim.schedule=cooldown", "optim.cooldown_frac=0.2", "trainer.max_steps=1000"])
+    validate(cfg)
+    m = CAPSModule(cfg)
+    conf = m.configure_optimizers()
+    opt, sched = conf["optimizer"], conf["lr_scheduler"]["scheduler"]
+    timer = Timer(duration={"seconds": 100})
+    for elapsed, want in [(50.0, 1e-3), (80.0, 1e-3), (90.0, 5e-4), (95.0, 2.5e-4), (100.0, 0.0)]:
+        timer.load_state_dict({"time_elapsed": {"train": elapsed}})
+        _at_step(m, 10, [timer])  # step 10 of 1000: by steps alone the lr would stay 1e-3
+        opt.step()
+        sched.step()
+        assert opt.param_groups[0]["lr"] == pytest.approx(want, rel=1e-9, abs=1e-15), elapsed
+    # by hand: progress 0.9 of the budget at step 10 of 1000 -> (1 - 0.9) / 0.2
+    assert lr_factor(10, cfg.optim, 1000, time_progress=0.9) == pytest.approx(0.5)
+    assert lr_factor(900, cfg.optim, 1000, time_progress=0.0) == pytest.approx(0.5)  # the steps came first
+
+
 @pytest.mark.parametrize("override, needle", [
     ("optim.schedule=linear", "optim.schedule='linear'"),
+    ("optim.cooldown_frac=0.0", "optim.cooldown_frac=0.0 must be in (0, 1]"),
     ("optim.ema_decay=1.0", "optim.ema_decay=1.0"),
     ("curriculum.window_frac_start=0.5", "curriculum.steps=0"),
     ("curriculum.input_norm_to=instance", "curriculum.input_norm_switch_step=0 must be in (0, trainer.max_steps"),
@@ -215,6 +240,7 @@ LEVER_KEYS = {
     "none": {},
     "lr_3e-4": {"optim.lr": 3e-4},
     "cosine": {"optim.schedule": "cosine", "optim.warmup_steps": 50},
+    "cooldown": {"optim.schedule": "cooldown"},  # its cooldown_frac 0.2 is the schema's
     "ema": {"optim.ema_decay": 0.99},
     "curriculum": {"curriculum.window_frac_start": 0.5, "curriculum.steps": 250},
     "stride8": {"model.coarse_stride": 8},
