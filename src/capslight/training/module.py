@@ -87,26 +87,28 @@ class CAPSModule(L.LightningModule):
         self.hparams["cfg"]["model"]["input_norm"] = norm
         self.c.model.input_norm = norm
 
+    def _rank0_clock(self) -> tuple[float, float] | None:
+        """``(elapsed, budget)`` seconds of ``trainer.max_time`` as rank 0 measures them (None without a budget):
+        a clock differs per rank, and what the levers decide from it (the lr, the input switch) must not."""
+        tr = self.trainer
+        clock = time_budget(tr)
+        if clock is not None and tr.world_size > 1:
+            clock = tuple(tr.strategy.broadcast(clock, src=0))
+        return clock
+
     def _update_time_progress(self) -> None:
         """The spent share of ``trainer.max_time`` that ``optim.schedule=cooldown`` reads (0 without a budget)."""
         if self.c.optim.get("schedule") != "cooldown":
             return
-        tr = self.trainer
-        clock = time_budget(tr)
-        progress = 0.0 if clock is None else clock[0] / max(clock[1], 1e-9)
-        if clock is not None and tr.world_size > 1:  # a clock differs per rank: every rank takes rank 0's lr
-            progress = float(tr.strategy.broadcast(progress, src=0))
-        self._time_progress = progress
+        clock = self._rank0_clock()
+        self._time_progress = 0.0 if clock is None else clock[0] / max(clock[1], 1e-9)
 
     def _maybe_switch_input_norm(self) -> None:
         if self._norm_to is None or self.input_norm_switch is not None:
             return
-        step, tr = int(self.trainer.global_step), self.trainer
-        clock = time_budget(tr)
+        step = int(self.trainer.global_step)
         due = input_norm_switch_due(step, int(self.c.curriculum.input_norm_switch_step),
-                                    int(self.c.trainer.max_steps), *(clock or (None, None)))
-        if clock is not None and tr.world_size > 1:  # a clock differs per rank: rank 0 decides for all
-            due = bool(tr.strategy.broadcast(due, src=0))
+                                    int(self.c.trainer.max_steps), *(self._rank0_clock() or (None, None)))
         if not due:
             return
         self.input_norm_switch = {"step": step, "from": str(self.net.input_norm), "to": str(self._norm_to)}
