@@ -5,6 +5,7 @@ max_keypoints: 2048
 superpoint_weights: null  # detector=superpoint ('SuperPoint + CAPS'): a local SuperPoint state-dict file
 levels: [coarse, fine]  # descriptor levels: the paper's coarse || fine; [coarse] or [fine] to see each alone
 coarse_weight: null  # the coarse level's weight in coarse || fine; null: the checkpoint's (1: the paper's)
+scales: null  # the descriptor pyramid's input scales, e.g. [1,1.5,2]; null: the checkpoint's (1: the paper's one pass)
 # test-time frame search (capslight.features.frames, not the paper's): each image also described at every
 # rotation x scale, a pair matched at the frames with the most distinctive matches (ratio < 0.8); the grid
 # measured in docs/results/frame-search.md:

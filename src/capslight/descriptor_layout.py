@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import numbers
 
-__all__ = ["DESCRIPTOR_LEVELS", "descriptor_levels", "check_coarse_weight", "level_scales"]
+__all__ = ["DESCRIPTOR_LEVELS", "descriptor_levels", "check_coarse_weight", "check_descriptor_scales", "level_scales"]
 
 DESCRIPTOR_LEVELS = ("coarse", "fine")  # the order of the concatenated test-time descriptor
 
@@ -31,6 +31,21 @@ def check_coarse_weight(key: str, weight: float) -> None:
     descriptor with dead dimensions: ``levels=[fine]`` is that descriptor)."""
     if isinstance(weight, bool) or not isinstance(weight, numbers.Real) or not (math.isfinite(weight) and weight > 0):
         raise ValueError(f"{key}={weight!r} must be a finite number > 0 (levels=[fine] for the fine level alone)")
+
+
+def check_descriptor_scales(key: str, scales) -> tuple[float, ...]:
+    """The input scales of the test-time descriptor pyramid, checked and as a tuple; ``ValueError`` naming ``key``
+    unless ``scales`` is a non-empty sequence of distinct finite numbers > 0 (``[1.0]``: the paper's one pass)."""
+    try:
+        values = list(scales)
+    except TypeError:
+        values = None
+    ok = bool(values) and all(not isinstance(v, bool) and isinstance(v, numbers.Real) and math.isfinite(v) and v > 0
+                              for v in values)
+    if not ok or len(set(float(v) for v in values)) != len(values):
+        raise ValueError(f"{key}={scales!r} must be a non-empty list of distinct finite numbers > 0 "
+                         "(the input scales of the test-time descriptor; [1.0]: one pass at the given size)")
+    return tuple(float(v) for v in values)
 
 
 def level_scales(coarse_weight: float) -> dict[str, float]:

@@ -264,6 +264,8 @@ def test_misspelt_override_fails_naming_it(override, needle):
         ("optim.lr=-1e-4", "optim.lr"),
         ("model.matching.window_frac=1.5", "window_frac"),
         ("model.descriptor_coarse_weight=0", r"descriptor_coarse_weight=0.0 must be a finite number > 0 \(levels="),
+        ("model.descriptor_scales=[1,1]", "model.descriptor_scales=[1.0, 1.0] must be a non-empty list of distinct"),
+        ("model.descriptor_scales=[]", "model.descriptor_scales=[] must be a non-empty list"),
         ("model.coarse_stride=4", r"model.coarse_stride=4 is not one of 16\|8"),  # the backbone's COARSE_STRIDES
         ("data.image_size=[250,320]", "data.image_size"),
         ("data.image_size=[64]", r"data.image_size=[64] must be [H, W]"),

@@ -801,3 +801,105 @@ def test_the_shards_benchmark_searches_frames_and_pck_refuses_them(tiny_synth, t
                                          f"ckpt={tmp_path / 'x.ckpt'}", "method.frame_rotations_deg=[0,90]"])
     with pytest.raises(ValueError, match="benchmark=pck"):
         run_eval(bad)
+
+
+def test_resizing_keeps_the_pixel_centre_convention():
+    """The pyramid's image resize (bilinear, ``align_corners=False``) puts pixel ``x`` at ``(x + 0.5) s - 0.5``,
+    which is what :func:`capslight.image.scale_points` does to the keypoints: a horizontal ramp whose value is the
+    x coordinate reads, at each output pixel, that pixel's position mapped back to the input."""
+    from capslight.image import scale_points
+
+    ramp = torch.arange(40, dtype=torch.float64).expand(1, 1, 8, 40)
+    for s in (1.5, 2.0):
+        up = torch.nn.functional.interpolate(ramp, scale_factor=s, mode="bilinear", align_corners=False)
+        xs = np.arange(2, up.shape[-1] - 3, dtype=np.float32)  # inside: no border clamping
+        back = scale_points(np.stack([xs, np.zeros_like(xs)], 1), (1 / s, 1 / s))[:, 0]
+        np.testing.assert_allclose(up[0, 0, 4, 2:-3].numpy(), back, atol=1e-5)
+
+
+def test_descriptor_pyramid_describes_each_scale_and_fuses(tmp_path, tiny_net):
+    """``scales``: a scale is the network on the bilinearly resized image at the mapped keypoints (computed by hand
+    here), several are fused by ``CAPSNet.fuse_scales``, [1] is the one pass to the bit, keypoints are detected once
+    at scale 1; the checkpoint's ``model.descriptor_scales`` is the default of CAPS and of the eval method, a
+    method's ``scales`` overrides it without touching a shared CAPS and enters the cache key; bad scales are named."""
+    from capslight.image import normalize, scale_points, to_tensor
+
+    im = _texture(64, 96, 4)
+    kp = np.array([[0, 0], [50.5, 30.25], [95, 63], [10, 40]], np.float32)
+    base = CAPS(tiny_net, device="cpu")
+    one = base.extract(im, keypoints=kp)["descriptors"]
+    assert base.descriptor_scales == (1.0,)
+    np.testing.assert_array_equal(base.with_scales([1.0]).extract(im, keypoints=kp)["descriptors"], one)
+    x = normalize(to_tensor(im))[None]
+    with torch.no_grad():
+        by_hand = {}
+        for s in (1.5, 2.0):
+            size = (round(64 * s), round(96 * s))
+            maps = tiny_net.features(torch.nn.functional.interpolate(x, size=size, mode="bilinear",
+                                                                     align_corners=False))
+            pts = torch.from_numpy(scale_points(kp, (size[1] / 96, size[0] / 64)))[None]
+            by_hand[s] = tiny_net.describe(maps, pts, size)[0]
+        np.testing.assert_allclose(base.with_scales([2.0]).extract(im, keypoints=kp)["descriptors"],
+                                   by_hand[2.0].numpy(), atol=1e-6)
+        want = tiny_net.fuse_scales([torch.from_numpy(one), by_hand[1.5], by_hand[2.0]]).numpy()
+    pyramid = base.with_scales([1, 1.5, 2])
+    got = pyramid.extract(im, keypoints=kp)
+    np.testing.assert_allclose(got["descriptors"], want, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(got["descriptors"], axis=1), 1.0, atol=1e-5)
+    np.testing.assert_array_equal(got["keypoints"], kp)
+    detected = pyramid.extract(im, keypoints="sift", max_keypoints=30)
+    once = base.extract(im, keypoints="sift", max_keypoints=30)["keypoints"]
+    np.testing.assert_array_equal(detected["keypoints"], once)
+    # the checkpoint's pyramid is the default; a method's overrides it and enters the cache key
+    sd = {f"net.{k}": v for k, v in tiny_net.state_dict().items()}
+    model = {**MODEL_CFG, "descriptor_scales": [1, 1.5, 2]}
+    torch.save({"state_dict": sd, "hyper_parameters": {"cfg": {"model": model}}}, tmp_path / "p.ckpt")
+    from_ckpt = CAPS.from_checkpoint(tmp_path / "p.ckpt", device="cpu")
+    assert from_ckpt.descriptor_scales == (1.0, 1.5, 2.0)
+    np.testing.assert_allclose(from_ckpt.extract(im, keypoints=kp)["descriptors"], want, atol=1e-6)
+    method = CapsMethod(caps=base, scales=[1, 1.5, 2])
+    assert base.scales is None and base.descriptor_scales == (1.0,)  # the shared CAPS is left alone
+    np.testing.assert_allclose(method.describe(im, kp), want, atol=1e-6)
+    assert method._config()["scales"] == [1.0, 1.5, 2.0] and "scales" not in CapsMethod(caps=base)._config()
+    for bad in ([], [0], [1, 1], [1, float("nan")], [-2]):
+        with pytest.raises(ValueError, match="method.scales"):
+            CapsMethod(caps=base, scales=bad)
+        with pytest.raises(ValueError, match="scales"):
+            CAPS(tiny_net, device="cpu", scales=bad)
+
+
+def test_a_pyramid_adds_the_one_pass_row(tiny_synth, tiny_net):
+    """With a descriptor pyramid, the post-training evaluation adds ``caps[1x]``, which scores what a separate
+    one-pass method scores."""
+    from capslight.benchmarks.shard_pairs import evaluate_shards
+    from capslight.training.evaluate import _caps_methods
+
+    rows = _caps_methods(CAPS(tiny_net, device="cpu", scales=[1, 2]), per_level=True)
+    assert set(rows) == {"caps", "caps[coarse]", "caps[fine]", "caps[1x]"}
+    assert set(_caps_methods(CAPS(tiny_net, device="cpu", scales=[1, 2]), per_level=False)) == {"caps", "caps[1x]"}
+    shards = sorted((tiny_synth / "test").glob("*.h5"))
+    res = evaluate_shards(shards, rows, max_pairs=3, num_keypoints=128, progress=False)["methods"]
+    alone = evaluate_shards(shards, {"caps": CapsMethod(caps=CAPS(tiny_net, device="cpu"))}, max_pairs=3,
+                            num_keypoints=128, progress=False)["methods"]["caps"]
+    assert res["caps[1x]"]["mma"] == pytest.approx(alone["mma"])
+    assert res["caps[1x]"]["num_matches"] == alone["num_matches"]
+    assert res["caps"]["mma"] != alone["mma"]
+
+
+def test_eval_and_export_name_bad_scales(tiny_hpatches, tmp_path, tiny_net, capsys):
+    from hydra import compose, initialize_config_dir
+
+    from capslight.benchmarks.cli import CONF_DIR, run_eval
+    from capslight.features.export import main
+
+    torch.save({"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
+                "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}, tmp_path / "m.ckpt")
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        bad = compose("eval", overrides=[f"benchmark.root={tiny_hpatches}", "method=caps", "method.scales=[1,0]",
+                                         f"ckpt={tmp_path / 'm.ckpt'}"])
+    with pytest.raises(ValueError, match=r"method.scales=\[1.0, 0.0\]"):
+        run_eval(bad)
+    with pytest.raises(SystemExit):
+        main([f"images={tiny_hpatches / 'v_tex'}", f"output={tmp_path / 'f.h5'}", "method=sift", "scales=[1,2]"])
+    assert "scales applies to method=caps, not sift" in capsys.readouterr().err
+    assert not (tmp_path / "f.h5").exists()

@@ -866,3 +866,44 @@ def test_caps_paper_in_float64_matches_values_worked_out_by_hand():
     for key, v in hand.items():
         assert res[key].dtype == torch.float64, key
         assert abs(res[key].item() - v) < 1e-12, (key, res[key].item(), v)
+
+
+def test_fuse_scales_fuses_each_level_and_keeps_the_layout():
+    """``fuse_scales``: one scale passes through, identical descriptors fuse to themselves, each level is the
+    re-normalised sum of its unit slices at its layout factor (analytic), one level alone is the normalised sum,
+    rows fuse as they would one by one, float64 gradcheck, and mismatched shapes are named."""
+    net = _net(descriptor_coarse_weight=0.5).eval()
+    f = net.features(torch.randn(2, 3, 64, 96))
+    g = net.features(torch.randn(2, 3, 64, 96))
+    xy = torch.tensor([[[3.0, 7.5], [40.25, 20.0], [90.0, 60.0]]]).expand(2, 3, 2)
+    a, b = net.describe(f, xy, (64, 96)), net.describe(g, xy, (64, 96))
+    assert net.fuse_scales([a]) is a
+    torch.testing.assert_close(net.fuse_scales([a, a, a]), a)
+    fused = net.fuse_scales([a, b])
+    s = level_scales(0.5)
+    ca, cb = a[..., :16] / s["coarse"], b[..., :16] / s["coarse"]  # the unit coarse slices
+    fa, fb = a[..., 16:] / s["fine"], b[..., 16:] / s["fine"]
+    want = torch.cat([(ca + cb) / (ca + cb).norm(dim=-1, keepdim=True) * s["coarse"],
+                      (fa + fb) / (fa + fb).norm(dim=-1, keepdim=True) * s["fine"]], -1)
+    torch.testing.assert_close(fused, want)
+    torch.testing.assert_close(fused.norm(dim=-1), torch.ones(2, 3))
+    torch.testing.assert_close(fused[..., :16].norm(dim=-1), torch.full((2, 3), s["coarse"]))
+    # another weight given to the call: that weight's factors
+    torch.testing.assert_close(net.fuse_scales([a, b], coarse_weight=1.0)[..., :16].norm(dim=-1),
+                               torch.full((2, 3), 1 / math.sqrt(2)))
+    fine_a = net.describe(f, xy, (64, 96), levels=("fine",))
+    fine_b = net.describe(g, xy, (64, 96), levels=("fine",))
+    torch.testing.assert_close(net.fuse_scales([fine_a, fine_b], levels=("fine",)),
+                               torch.nn.functional.normalize(fine_a + fine_b, dim=-1))
+    # batch against loop
+    rows = torch.stack([net.fuse_scales([a[i], b[i]]) for i in range(2)])
+    torch.testing.assert_close(rows, fused)
+    da, db = a[:1].double().requires_grad_(), b[:1].double().requires_grad_()
+    torch.autograd.gradcheck(lambda x, y: net.fuse_scales([x, y]), (da, db))
+    with pytest.raises(ValueError, match="shapes differ"):
+        net.fuse_scales([a, b[:, :2]])
+    with pytest.raises(ValueError, match="at least one"):
+        net.fuse_scales([])
+    with pytest.raises(ValueError, match="model.descriptor_scales"):
+        _net(descriptor_scales=[1.0, 1.0])
+    assert _net().descriptor_scales == (1.0,) and _net(descriptor_scales=[1, 2]).descriptor_scales == (1.0, 2.0)

@@ -14,7 +14,7 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
-from capslight.descriptor_layout import check_coarse_weight, descriptor_levels
+from capslight.descriptor_layout import check_coarse_weight, check_descriptor_scales, descriptor_levels
 
 __all__ = ["MethodConfig", "CacheConfig", "WandbConfig", "EvalConfig", "register_configs", "validate"]
 
@@ -29,6 +29,9 @@ class MethodConfig:
     # caps: the coarse level's weight in the coarse || fine descriptor (null: the checkpoint's
     # model.descriptor_coarse_weight; 1 is the paper's concatenation)
     coarse_weight: float | None = None
+    # caps: the input scales of the descriptor pyramid, e.g. [1, 1.5, 2] (null: the checkpoint's
+    # model.descriptor_scales; [1] is the paper's one pass)
+    scales: list[float] | None = None
     # caps: the test-time frame search (capslight.features.frames, not the paper's): each image is also described
     # rotated by each angle and scaled by each factor, and a pair is matched at the frames with the most
     # distinctive matches; null / null: off
@@ -103,6 +106,11 @@ def validate(cfg) -> None:
         try:
             check_coarse_weight("method.coarse_weight", m.coarse_weight)
         except ValueError as e:
+            errors.append(str(e))
+    if m.get("scales") is not None:
+        try:
+            check_descriptor_scales("method.scales", list(m.scales))
+        except (TypeError, ValueError) as e:
             errors.append(str(e))
     if m.get("frame_rotations_deg") is not None or m.get("frame_scales") is not None:
         from capslight.features.frames import frame_grid

@@ -78,6 +78,10 @@ class ModelConfig:
     # concatenation; below 1 leans on the fine level (docs/results/coarse-weight.md). Travels with the
     # checkpoint; training does not read it; `capslight-eval method.coarse_weight=...` overrides it.
     descriptor_coarse_weight: float = 1.0
+    # The test-time descriptor pyramid: each image described at these input scales (relative to the size it is given
+    # at) and the descriptors fused level by level (CAPSNet.fuse_scales); [1.0] is the paper's one pass. Travels
+    # with the checkpoint; training does not read it; `capslight-eval method.scales=[...]` overrides it.
+    descriptor_scales: list[float] = field(default_factory=lambda: [1.0])
     # What the backbone sees: imagenet (the paper: the ImageNet-normalised image) | instance (each image's channels
     # standardised over its own pixels first: invariant to a global gain and offset per channel, e.g. exposure;
     # a training lever: conf/research/lever/input_instance.yaml). In the network, so training and extraction agree;

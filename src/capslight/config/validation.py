@@ -12,7 +12,7 @@ from dataclasses import fields, is_dataclass
 from typing import Any
 
 from capslight.config.schema import BACKBONES, LOGGER_SETS, TERM_NAMES, cfg_get
-from capslight.descriptor_layout import check_coarse_weight
+from capslight.descriptor_layout import check_coarse_weight, check_descriptor_scales
 
 __all__ = ["validate", "max_time_seconds"]
 
@@ -61,6 +61,10 @@ def validate(cfg: Any) -> None:
         errors.append(f"model.coarse_source=decoder needs model.coarse_stride=8 (got {c.model.coarse_stride})")
     try:
         check_coarse_weight("model.descriptor_coarse_weight", c.model.descriptor_coarse_weight)
+    except ValueError as e:
+        errors.append(str(e))
+    try:
+        check_descriptor_scales("model.descriptor_scales", c.model.descriptor_scales)
     except ValueError as e:
         errors.append(str(e))
     errors += _supervision_errors(c.supervision, c.ablation)

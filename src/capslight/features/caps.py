@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from capslight.descriptor_layout import check_coarse_weight, descriptor_levels
+from capslight.descriptor_layout import check_coarse_weight, check_descriptor_scales, descriptor_levels
 from capslight.features.frames import FRAME_DESCRIPTORS, match_best_frame
 from capslight.features.nearest_neighbours import Matches, mutual_nn_match
 from capslight.image import normalize, resize_longer_side, scale_points, to_tensor
@@ -79,12 +79,17 @@ class CAPS:
             coordinates of the given image. ``None`` (default): the native size.
         coarse_weight: the coarse level's weight in the coarse || fine descriptor (``CAPSNet.describe``); ``None``
             (default): the network's own ``descriptor_coarse_weight`` (from its checkpoint's model config).
+        scales: the descriptor pyramid: each image (after ``resize``) goes through the network at each of these
+            scales (bilinear, ``align_corners=False``: pixel ``x`` maps to ``(x + 0.5) s - 0.5``), and each
+            keypoint's descriptors are fused level by level (``CAPSNet.fuse_scales``); keypoints are detected once,
+            at scale 1. ``None`` (default): the network's own ``descriptor_scales`` (``(1.0,)``, the paper's one
+            pass, unless its checkpoint's model config says otherwise).
     """
 
     def __init__(self, net: torch.nn.Module | None = None, device: str | torch.device | None = None,
                  max_keypoints: int = 2048, superpoint_weights: str | None = None,
                  levels: tuple[str, ...] | list[str] | None = None, resize: int | None = None,
-                 coarse_weight: float | None = None):
+                 coarse_weight: float | None = None, scales: tuple[float, ...] | list[float] | None = None):
         self.model_cfg: dict[str, Any] | None = None
         if net is None:
             from capslight.pretrained import load_pretrained
@@ -100,6 +105,7 @@ class CAPS:
         if coarse_weight is not None:
             check_coarse_weight("coarse_weight", coarse_weight)
         self.coarse_weight = None if coarse_weight is None else float(coarse_weight)
+        self.scales = None if scales is None else check_descriptor_scales("scales", scales)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str | torch.device | None = None, **kwargs) -> CAPS:
@@ -170,16 +176,33 @@ class CAPS:
         for i, (t, _) in enumerate(inputs):
             by_size.setdefault(tuple(t.shape[-2:]), []).append(i)
         outs: dict[int, dict] = {}
+        pyramid = self.descriptor_scales
         for hw, idx in by_size.items():
             batch = torch.stack([inputs[i][0] for i in idx]).to(self.device)
             feats = self.net.features(batch)
+            # the other scales of the pyramid: (the input's (sx, sy), its maps), scale 1 being `feats`
+            others = []
+            for f in pyramid:
+                if f == 1.0:
+                    continue
+                size = (max(1, round(hw[0] * f)), max(1, round(hw[1] * f)))
+                scaled = torch.nn.functional.interpolate(batch, size=size, mode="bilinear", align_corners=False,
+                                                         antialias=f < 1)
+                others.append(((size[1] / hw[1], size[0] / hw[0]), size, self.net.features(scaled)))
             for b, i in enumerate(idx):
                 xy, scores = self._keypoints(inputs[i][1], hw, kp_list[i], max_kp, superpoint_weights)
                 fb = {k: v[b : b + 1] for k, v in feats.items()}
                 desc = []
                 for s in range(0, len(xy), chunk):
-                    pts = torch.from_numpy(np.ascontiguousarray(xy[s : s + chunk])).to(self.device)[None]
-                    desc.append(self.net.describe(fb, pts, hw, levels, self.coarse_weight)[0].float().cpu())
+                    part = np.ascontiguousarray(xy[s : s + chunk])
+                    pts = torch.from_numpy(part).to(self.device)[None]
+                    per_scale = ([self.net.describe(fb, pts, hw, levels, self.coarse_weight)[0]]
+                                 if 1.0 in pyramid else [])
+                    for sc, size, maps in others:
+                        at = torch.from_numpy(scale_points(part, sc)).to(self.device)[None]
+                        per_scale.append(self.net.describe({k: v[b : b + 1] for k, v in maps.items()}, at, size,
+                                                           levels, self.coarse_weight)[0])
+                    desc.append(self.net.fuse_scales(per_scale, levels, self.coarse_weight).float().cpu())
                 d = torch.cat(desc).numpy() if desc else np.zeros((0, self._dim(fb, levels)), np.float32)
                 inv = (1.0 / scales[i][0], 1.0 / scales[i][1])
                 out = {"keypoints": scale_points(xy, inv), "descriptors": d.astype(np.float32),
@@ -238,12 +261,24 @@ class CAPS:
         inside = (xy1[:, 0] >= -0.5) & (xy1[:, 0] <= w - 0.5) & (xy1[:, 1] >= -0.5) & (xy1[:, 1] <= h - 0.5)
         return {"xy1": xy1, "sigma": sigma, "inside": inside}
 
+    @property
+    def descriptor_scales(self) -> tuple[float, ...]:
+        """The input scales this extractor describes at: its ``scales``, else the network's ``descriptor_scales``."""
+        return self.scales if self.scales is not None else tuple(getattr(self.net, "descriptor_scales", (1.0,)))
+
     def with_coarse_weight(self, coarse_weight: float, key: str = "coarse_weight") -> CAPS:
         """This extractor (the same network, not a copy of it) with another coarse weight; ``self`` is unchanged.
         ``ValueError`` naming ``key`` for a weight that is not a finite number > 0."""
         check_coarse_weight(key, coarse_weight)
         other = copy.copy(self)
         other.coarse_weight = float(coarse_weight)
+        return other
+
+    def with_scales(self, scales: tuple[float, ...] | list[float], key: str = "scales") -> CAPS:
+        """This extractor (the same network, not a copy of it) with another descriptor pyramid; ``self`` is
+        unchanged. ``ValueError`` naming ``key`` for scales that are not distinct finite numbers > 0."""
+        other = copy.copy(self)
+        other.scales = check_descriptor_scales(key, scales)
         return other
 
     @property

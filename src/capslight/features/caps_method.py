@@ -36,6 +36,8 @@ class CapsConfig(MethodConfig):
     levels: list[str] | None = None
     # the coarse level's weight in the coarse || fine descriptor; None: the checkpoint's model.descriptor_coarse_weight
     coarse_weight: float | None = None
+    # the input scales of the descriptor pyramid (CAPS's `scales`); None: the checkpoint's model.descriptor_scales
+    scales: list[float] | None = None
     # test-time frame search (capslight.features.frames; not the paper's): each image is also described rotated by
     # each angle (degrees) and scaled by each factor, and a pair is matched at the frames that match best.
     # None / None: off (one description per image, the paper's protocol)
@@ -66,6 +68,8 @@ class CapsMethod(FeatureMethod):
             self.weights_file = cfg.ckpt or _shipped_weights()
         if cfg.coarse_weight is not None:  # this method's choice, without changing a CAPS shared with others
             caps = caps.with_coarse_weight(cfg.coarse_weight, key="method.coarse_weight")
+        if cfg.scales is not None:
+            caps = caps.with_scales(cfg.scales, key="method.scales")
         self.caps = caps
         # (F, 2) frames of the search (identity first), None when off
         self.frames = None
@@ -159,6 +163,8 @@ class CapsMethod(FeatureMethod):
                 **({"levels": list(self.levels)} if self.levels != DESCRIPTOR_LEVELS else {}),
                 # the checkpoint's own weight is in its fingerprint; an override enters the key
                 **({"coarse_weight": self.cfg.coarse_weight} if self.cfg.coarse_weight is not None else {}),
+                # likewise the pyramid: an override enters the key (the checkpoint's own is in its fingerprint)
+                **({"scales": list(self.caps.descriptor_scales)} if self.cfg.scales is not None else {}),
                 # the selection rule's constant too, so that a changed rule does not reuse cached matches
                 **({"frames": self.frames.tolist(), "frame_select_ratio": SELECT_RATIO}
                    if self.frames is not None else {}),

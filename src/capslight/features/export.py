@@ -389,6 +389,8 @@ class ExtractArgs:
     device: str = option("cpu", help="method caps: torch device")
     coarse_weight: float | None = option(None, help="method caps: the coarse level's weight in coarse || fine "
                                                     "(null: the checkpoint's)")
+    scales: list[float] | None = option(None, help="method caps: the descriptor pyramid's input scales, e.g. "
+                                                   "[1,1.5,2] (null: the checkpoint's)")
     frame_rotations: list[float] | None = option(None, help="method caps, with pairs: the test-time frame search's "
                                                             "rotations (deg), e.g. [0,45,-45,90,-90]; not the paper's")
     frame_scales: list[float] | None = option(None, help="method caps, with pairs: the frame search's scales, e.g. "
@@ -439,6 +441,8 @@ def main(argv: list[str] | None = None) -> int:
                      "only features.h5 is written)")
     if a.coarse_weight is not None and a.method != "caps":
         _usage_error(f"coarse_weight applies to method=caps, not {a.method}")
+    if a.scales is not None and a.method != "caps":
+        _usage_error(f"scales applies to method=caps, not {a.method}")
     frames = a.frame_rotations is not None or a.frame_scales is not None
     if frames and a.method != "caps":
         _usage_error(f"frame_rotations / frame_scales apply to method=caps, not {a.method}")
@@ -449,10 +453,10 @@ def main(argv: list[str] | None = None) -> int:
         _usage_error(f"frame_rotations / frame_scales need matcher=mnn, not {a.matcher}")
     opts = {"max_keypoints": a.max_keypoints, "detector": a.detector, "ckpt": a.ckpt, "device": a.device,
             "superpoint_weights": a.superpoint_weights, "resize": a.resize, "coarse_weight": a.coarse_weight,
-            "frame_rotations_deg": a.frame_rotations, "frame_scales": a.frame_scales}
-    if a.method != "caps":  # only CAPS has a checkpoint, a device, level weights and the frame search
+            "frame_rotations_deg": a.frame_rotations, "frame_scales": a.frame_scales, "scales": a.scales}
+    if a.method != "caps":  # only CAPS has a checkpoint, a device, level weights, a pyramid and the frame search
         opts = {k: v for k, v in opts.items()
-                if k not in ("ckpt", "device", "coarse_weight", "frame_rotations_deg", "frame_scales")}
+                if k not in ("ckpt", "device", "coarse_weight", "frame_rotations_deg", "frame_scales", "scales")}
     opts = {k: v for k, v in opts.items() if v is not None or k == "resize"}
     method = build_method(a.method, **opts)
     if a.matcher == "caps_soft" and a.method != "caps":

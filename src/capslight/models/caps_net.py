@@ -38,7 +38,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from capslight.config.schema import cfg_get
-from capslight.descriptor_layout import check_coarse_weight, descriptor_levels
+from capslight.descriptor_layout import check_coarse_weight, check_descriptor_scales, descriptor_levels, level_scales
 from capslight.geometry import check_points_inside, sample_at_pixels
 from capslight.models.backbone import COARSE_STRIDE, FINE_STRIDE, ResUNet, covered_hw
 from capslight.models.matching_layer import WINDOW_DENSE_MAX_ELEMS, Matcher, MatchResult
@@ -99,6 +99,9 @@ class CAPSNet(nn.Module):
             the decoder's stride-8 map with ``layer3`` strided; :mod:`capslight.models.backbone`).
         descriptor_coarse_weight: the weight of the unit coarse descriptor against the unit fine one in the
             test-time descriptor (:meth:`describe`); 1 is the paper's plain concatenation. Training does not use it.
+        descriptor_scales: the input scales of the test-time descriptor (:class:`capslight.features.caps.CAPS`
+            describes each image at every scale and fuses the descriptors by :meth:`fuse_scales`); ``(1.0,)`` is the
+            paper's one pass. Training does not use it; it travels with the checkpoint.
         input_norm: ``imagenet`` (the paper: the backbone reads the ImageNet-normalised image as given) |
             ``instance`` (:func:`standardize_channels` first: invariant to a global gain and offset per channel).
         pixel_convention: ``capslight`` | ``reference`` (:data:`PIXEL_CONVENTIONS`): how pixels map to cells of
@@ -118,7 +121,8 @@ class CAPSNet(nn.Module):
                  decoder: str = "light", pair_batchnorm: str = "separate", test_fine_search: str = "window",
                  coarse_stride: int = COARSE_STRIDE, coarse_source: str = "layer3",
                  descriptor_coarse_weight: float = 1.0, input_norm: str = "imagenet",
-                 pixel_convention: str = "capslight", variance: str = "two_pass"):
+                 pixel_convention: str = "capslight", variance: str = "two_pass",
+                 descriptor_scales: tuple[float, ...] | list[float] = (1.0,)):
         super().__init__()
         # (the backbone checks its own arguments, coarse_stride included)
         for key, value, allowed in (("model.matching.window_center", window_center, ("argmax", "expectation")),
@@ -132,6 +136,7 @@ class CAPSNet(nn.Module):
         if not 0 < window_frac <= 1:
             raise ValueError(f"model.matching.window_frac={window_frac} must be in (0, 1]")
         check_coarse_weight("model.descriptor_coarse_weight", descriptor_coarse_weight)
+        self.descriptor_scales = check_descriptor_scales("model.descriptor_scales", descriptor_scales)
         self.pixel_convention = pixel_convention
         self.align_corners = pixel_convention == "reference"
         self.padding_mode = "zeros" if self.align_corners else "border"
@@ -176,6 +181,7 @@ class CAPSNet(nn.Module):
             descriptor_coarse_weight=float(get(cfg, "descriptor_coarse_weight")),
             input_norm=get(cfg, "input_norm"), pixel_convention=get(cfg, "pixel_convention"),
             variance=get(m, "variance"),
+            descriptor_scales=tuple(float(v) for v in get(cfg, "descriptor_scales")),
         )
 
     @property
@@ -234,6 +240,37 @@ class CAPSNet(nn.Module):
             w = coarse_weight
         # w = 1 multiplies by exactly 1: the paper's descriptor to the bit
         return torch.cat([parts["coarse"] * w, parts["fine"]], -1) / math.sqrt(w * w + 1.0)
+
+    def fuse_scales(self, descriptors: list[torch.Tensor] | tuple[torch.Tensor, ...],
+                    levels: tuple[str, ...] | list[str] | None = None,
+                    coarse_weight: float | None = None) -> torch.Tensor:
+        """One descriptor ``(..., D)`` from :meth:`describe`'s descriptors of the same points at several input scales
+        (a list of ``(..., D)``, all with the same ``levels`` and ``coarse_weight``).
+
+        Each level is fused on its own: the level's unit descriptors summed over the scales, re-normalised, and put
+        back at its factor of the layout (:func:`~capslight.descriptor_layout.level_scales`), so the result has
+        :meth:`describe`'s layout and unit norm, and a view of one level (``caps[coarse]``) stays a unit descriptor.
+        One scale is returned as it is.
+        """
+        if not descriptors:
+            raise ValueError("fuse_scales needs at least one descriptor array")
+        if len(descriptors) == 1:
+            return descriptors[0]
+        shapes = {tuple(d.shape) for d in descriptors}
+        if len(shapes) != 1:
+            raise ValueError(f"fuse_scales: the descriptors' shapes differ: {sorted(shapes)}")
+        total = torch.stack(list(descriptors)).sum(0)
+        split = self.net.coarse_dim  # 0 without the coarse level
+        both = split > 0 and descriptor_levels(levels) == ("coarse", "fine")
+        if not both:
+            return F.normalize(total, dim=-1)  # one level: one unit descriptor
+        if total.shape[-1] != self.descriptor_dim:
+            raise ValueError(f"fuse_scales: coarse || fine descriptors have {self.descriptor_dim} dimensions; "
+                             f"got {total.shape[-1]}")
+        w = self.descriptor_coarse_weight if coarse_weight is None else coarse_weight
+        f = level_scales(w)
+        return torch.cat([F.normalize(total[..., :split], dim=-1) * f["coarse"],
+                          F.normalize(total[..., split:], dim=-1) * f["fine"]], -1)
 
     # ------------------------------------------------------------------------------------------------ helpers
     def _check_inputs(self, image0: torch.Tensor, image1: torch.Tensor, query0: torch.Tensor) -> None:

@@ -3,11 +3,12 @@ weights (the EMA with ``optim.ema_decay``) against SIFT's, on a small fixed set 
 
 Each point is the post-training evaluation's protocol (:func:`capslight.benchmarks.shard_pairs.evaluate_shards`: the
 first ``evaluation.curve_pairs`` val pairs, ``evaluation.curve_num_keypoints`` SIFT keypoints per image, mutual NN,
-MMA from depth and pose), called on the CAPS descriptor alone; SIFT's value is computed once on the same pairs and
-drawn as a horizontal line. Logged as ``curve/caps_mma@{1,3,5}``, ``curve/caps_auc@10`` and ``curve/sift_*`` to
-every logger (CSV, W&B), with ``curve/fine_window_hit`` (the fraction of training queries whose true match lay in
-the fine window since the previous point), and drawn in ``learning_curve.png`` of the run folder, redrawn at each
-point. The points travel in the checkpoint (a resumed run's curve continues the old one).
+MMA from depth and pose), called on the CAPS descriptor alone (from one pass at the given size, also where
+``model.descriptor_scales`` makes the final evaluation's descriptor a pyramid); SIFT's value is computed once on the
+same pairs and drawn as a horizontal line. Logged as ``curve/caps_mma@{1,3,5}``, ``curve/caps_auc@10`` and
+``curve/sift_*`` to every logger (CSV, W&B), with ``curve/fine_window_hit`` (the fraction of training queries whose
+true match lay in the fine window since the previous point), and drawn in ``learning_curve.png`` of the run folder,
+redrawn at each point. The points travel in the checkpoint (a resumed run's curve continues the old one).
 """
 
 from __future__ import annotations
@@ -153,7 +154,10 @@ class LearningCurve(L.Callback):
         was_training = net.training
         try:
             with torch.no_grad():
-                caps = CAPS(net, device=pl_module.device)  # CAPS puts the net in eval mode: restored below
+                # the one-pass descriptor even when model.descriptor_scales is a pyramid: a curve point keeps its cost
+                # inside the time budget, and its points compare with those of runs without one
+                # (CAPS puts the net in eval mode: restored below)
+                caps = CAPS(net, device=pl_module.device, scales=[1.0])
                 point = {"step": int(trainer.global_step),
                          "caps": _summary(self._evaluate({"caps": CapsMethod(caps=caps)}), "caps"),
                          "fine_window_hit": pl_module.take_window_hit_rate()}

@@ -35,17 +35,19 @@ def _load_best_into(module, ckpt_path: str | None) -> int | None:
 
 
 def _caps_methods(caps, per_level: bool) -> dict[str, Any]:
-    """``caps`` (coarse ‖ fine under the net's ``descriptor_coarse_weight``) and, with ``per_level``,
-    ``caps[coarse]`` and ``caps[fine]``, and ``caps[w=1]`` (the paper's concatenation) when the weight is not 1:
-    views of the one method (its descriptor's slices, rescaled), so each image goes through the network once for
-    all rows."""
+    """``caps`` (coarse ‖ fine under the net's ``descriptor_coarse_weight``, at its ``descriptor_scales``) and, with
+    ``per_level``, ``caps[coarse]`` and ``caps[fine]``, and ``caps[w=1]`` (the paper's concatenation) when the weight
+    is not 1: views of the one method (its descriptor's slices, rescaled), so each image goes through the network
+    once for all rows. With a pyramid, ``caps[1x]``: the same descriptor from the one pass at the given size."""
     method = CapsMethod(caps=caps)
+    # with a descriptor pyramid, also the one pass at the given size (the paper's), as the row caps[1x]
+    one_pass = {"caps[1x]": CapsMethod(caps=caps.with_scales([1.0]))} if caps.descriptor_scales != (1.0,) else {}
     if not per_level:  # also single-level nets (no_c2f): only the fine descriptor exists
-        return {"caps": method}
+        return {"caps": method, **one_pass}
     rows = {"caps": method, "caps[coarse]": method.level("coarse"), "caps[fine]": method.level("fine")}
     if caps.descriptor_coarse_weight != 1.0:
         rows["caps[w=1]"] = method.reweighted(1.0)
-    return rows
+    return {**rows, **one_pass}
 
 
 def evaluate_after_training(cfg: DictConfig, module, ckpt_path: str | None, run_dir: Path) -> dict[str, Any]:
