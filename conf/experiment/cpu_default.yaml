@@ -12,12 +12,12 @@ model:
   # halves (chosen on the val split over four checkpoints of this recipe; docs/results/coarse-weight.md).
   # Training does not read it; the evaluation adds the paper's descriptor as the row caps[w=1].
   descriptor_coarse_weight: 0.75
-  # The test-time descriptor pyramid (CAPSNet.fuse_scales): each test image described at 1, 1.5 and 2 times the
-  # size it is given at, each level's descriptors summed and re-normalised; chosen by MMA@3 on the val split over
-  # seven sets of the scales 1, 1.25, 1.5 and 2 and three checkpoints of this recipe's length
+  # The test-time descriptor pyramid (CAPSNet.fuse_scales): each test image described at 1, 1.25, 1.5 and 2 times
+  # the size it is given at, each level's descriptors summed and re-normalised; chosen on the val split (MMA@3 +
+  # pose AUC@10) over seven sets of these scales and three checkpoints of this recipe's length
   # (docs/results/fp32.md). Training and the learning curve do not read it; the evaluation adds the one pass as
   # the row caps[1x].
-  descriptor_scales: [1.0, 1.5, 2.0]
+  descriptor_scales: [1.0, 1.25, 1.5, 2.0]
   # Each image's channels standardised over its own pixels before the backbone
   # (conf/research/lever/input_instance.yaml), where the paper feeds the ImageNet-normalised image: invariant to a
   # global exposure change, and it learnt faster from step 0 on the embedded data (docs/results/train-long.md).
