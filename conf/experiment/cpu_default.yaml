@@ -12,12 +12,13 @@ model:
   # halves (chosen on the val split over four checkpoints of this recipe; docs/results/coarse-weight.md).
   # Training does not read it; the evaluation adds the paper's descriptor as the row caps[w=1].
   descriptor_coarse_weight: 0.75
-  # The test-time descriptor pyramid (CAPSNet.fuse_scales): each test image described at 1, 1.25, 1.5 and 2 times
-  # the size it is given at, each level's descriptors summed and re-normalised; chosen on the val split (MMA@3 +
-  # pose AUC@10) over seven sets of these scales and three checkpoints of this recipe's length
+  # The test-time descriptor pyramid (CAPSNet.fuse_scales): each test image described at 1 and 2 times the size it
+  # is given at, each level's descriptors summed and re-normalised. On the val split (MMA@3 + pose AUC@10, three
+  # checkpoints of this recipe's length, seven sets of the scales 1, 1.25, 1.5 and 2) it ties with [1, 1.25, 1.5,
+  # 2] at 5 instead of 8.8 one-pass costs, which keeps the evaluation inside make train's 20 minutes
   # (docs/results/fp32.md). Training and the learning curve do not read it; the evaluation adds the one pass as
-  # the row caps[1x].
-  descriptor_scales: [1.0, 1.25, 1.5, 2.0]
+  # the row caps[1x] (a view of scale 1, no extra pass).
+  descriptor_scales: [1.0, 2.0]
   # Each image's channels standardised over its own pixels before the backbone
   # (conf/research/lever/input_instance.yaml), where the paper feeds the ImageNet-normalised image: invariant to a
   # global exposure change, and it learnt faster from step 0 on the embedded data (docs/results/train-long.md).
@@ -44,4 +45,4 @@ trainer:
   # The 20-minute bound of `make train` on any 2-core CPU, set-up, data and evaluation included (their measured
   # share: docs/results/make-train.md). A CPU that cannot reach max_steps in it stops at the step it reaches,
   # is evaluated, and says so. trainer.max_time=null runs every step.
-  max_time: "00:00:14:00"
+  max_time: "00:00:13:30"

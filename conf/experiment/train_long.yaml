@@ -18,6 +18,9 @@ model:
   # MMA@3; its last 800 steps on top of the paper's 3600 won on every set but the SfM smoke test
   # (docs/results/train-long.md). A CPU the 75 min budget stops early switches at the same share of the budget.
   input_norm: imagenet
+  # The one-pass descriptor, not make train's pyramid: this recipe's checkpoint is what ships for real photos, where
+  # the pyramid has not been measured (it was chosen on the synth val split; docs/results/fp32.md).
+  descriptor_scales: [1.0]
 curriculum:
   input_norm_to: instance
   input_norm_switch_step: 3600

@@ -204,7 +204,8 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     off. Two differences. The instance-normalised input wins at make train's length and not from step 0 at
     train-long's (docs/results/train-long.md), so train-long reads the paper's and switches to the
     instance input for its last 800 steps. Both train at the softmax temperature 0.05, which won at both lengths
-    against the schema's 0.1 (docs/results/temperature.md)."""
+    against the schema's 0.1 (docs/results/temperature.md). And make train describes with the test-time pyramid
+    [1, 2], train-long (whose checkpoint ships for real photos) with the one pass (docs/results/fp32.md)."""
     args, short = _make_job("train")
     assert "experiment=cpu_default" in args
     args, long = _make_job("train-long")
@@ -217,7 +218,9 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     # and the softmax temperature: 0.05 for both, against the schema's 0.1 (the paper's recipe keeps the schema's)
     assert short.model.matching.temperature == long.model.matching.temperature == 0.05
     assert _compose([]).model.matching.temperature == 0.1
+    assert (list(short.model.descriptor_scales), list(long.model.descriptor_scales)) == ([1.0, 2.0], [1.0])
     long.model.input_norm = short.model.input_norm
+    long.model.descriptor_scales = short.model.descriptor_scales
     long.curriculum.input_norm_to, long.curriculum.input_norm_switch_step = None, 0
     for key in ("model", "optim", "curriculum", "supervision", "ablation"):
         assert long[key] == short[key], key
@@ -228,7 +231,7 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     assert long.trainer.max_steps > short.trainer.max_steps and long.evaluation.curve_every_n_steps > 0
     assert short.model.coarse_stride == 8
     # time budgets (trainer.max_time): make train's 20 min in all, train-long's 75 min of training
-    assert max_time_seconds(short.trainer.max_time) == 840 and max_time_seconds(long.trainer.max_time) == 4500
+    assert max_time_seconds(short.trainer.max_time) == 810 and max_time_seconds(long.trainer.max_time) == 4500
     default = _compose([])  # the schema's defaults: stride 16 (the paper's), so every other experiment keeps it
     assert default.model.coarse_stride == 16 and default.optim.ema_decay is None  # the EMA is off by default
     assert list(default.data.image_size) == [240, 320]

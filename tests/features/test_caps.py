@@ -861,6 +861,14 @@ def test_descriptor_pyramid_describes_each_scale_and_fuses(tmp_path, tiny_net):
     assert base.scales is None and base.descriptor_scales == (1.0,)  # the shared CAPS is left alone
     np.testing.assert_allclose(method.describe(im, kp), want, atol=1e-6)
     assert method._config()["scales"] == [1.0, 1.5, 2.0] and "scales" not in CapsMethod(caps=base)._config()
+    by_scale = method.describe_scales(im, kp)
+    assert sorted(by_scale) == [1.0, 1.5, 2.0]
+    np.testing.assert_allclose(by_scale[1.0], one, atol=1e-6)
+    np.testing.assert_allclose(by_scale[2.0], by_hand[2.0].numpy(), atol=1e-6)
+    np.testing.assert_allclose(method.one_pass().describe(im, kp), one, atol=1e-6)
+    resized = CapsMethod(caps=base, scales=[1, 2], resize=48)  # the view follows the method's resize
+    np.testing.assert_allclose(resized.one_pass().describe(im, kp), CapsMethod(caps=base, resize=48).describe(im, kp),
+                               atol=1e-6)
     for bad in ([], [0], [1, 1], [1, float("nan")], [-2]):
         with pytest.raises(ValueError, match="method.scales"):
             CapsMethod(caps=base, scales=bad)
@@ -868,17 +876,27 @@ def test_descriptor_pyramid_describes_each_scale_and_fuses(tmp_path, tiny_net):
             CAPS(tiny_net, device="cpu", scales=bad)
 
 
-def test_a_pyramid_adds_the_one_pass_row(tiny_synth, tiny_net):
-    """With a descriptor pyramid, the post-training evaluation adds ``caps[1x]``, which scores what a separate
-    one-pass method scores."""
+def test_a_pyramid_adds_the_one_pass_row(tiny_synth, tiny_net, monkeypatch):
+    """With a descriptor pyramid, the post-training evaluation adds ``caps[1x]``: a view of the pyramid's scale 1
+    that costs no forward pass and scores what a separate one-pass method scores (its own method when the pyramid
+    lacks scale 1)."""
     from capslight.benchmarks.shard_pairs import evaluate_shards
     from capslight.training.evaluate import _caps_methods
 
     rows = _caps_methods(CAPS(tiny_net, device="cpu", scales=[1, 2]), per_level=True)
     assert set(rows) == {"caps", "caps[coarse]", "caps[fine]", "caps[1x]"}
     assert set(_caps_methods(CAPS(tiny_net, device="cpu", scales=[1, 2]), per_level=False)) == {"caps", "caps[1x]"}
+    no_one = _caps_methods(CAPS(tiny_net, device="cpu", scales=[1.5, 2]), per_level=False)["caps[1x]"]
+    assert no_one.caps.descriptor_scales == (1.0,)
+    with pytest.raises(ValueError, match="needs scale 1"):
+        CapsMethod(caps=CAPS(tiny_net, device="cpu", scales=[1.5, 2])).one_pass()
+    calls = []
+    features = tiny_net.features
+    monkeypatch.setattr(tiny_net, "features", lambda x: calls.append(x.shape) or features(x))
     shards = sorted((tiny_synth / "test").glob("*.h5"))
     res = evaluate_shards(shards, rows, max_pairs=3, num_keypoints=128, progress=False)["methods"]
+    assert len(calls) == 2 * 2 * 3  # two scales, two images, three pairs: every row a view of one extraction
+    monkeypatch.undo()
     alone = evaluate_shards(shards, {"caps": CapsMethod(caps=CAPS(tiny_net, device="cpu"))}, max_pairs=3,
                             num_keypoints=128, progress=False)["methods"]["caps"]
     assert res["caps[1x]"]["mma"] == pytest.approx(alone["mma"])

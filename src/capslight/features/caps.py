@@ -136,7 +136,7 @@ class CAPS:
     @torch.no_grad()
     def extract(self, image, keypoints=None, *, max_keypoints: int | None = None, return_dense: bool = False,
                 chunk: int = 8192, superpoint_weights: str | None = None,
-                levels: tuple[str, ...] | list[str] | None = None):
+                levels: tuple[str, ...] | list[str] | None = None, return_scales: bool = False):
         """Descriptors of one image or a list of images.
 
         Args:
@@ -146,8 +146,10 @@ class CAPS:
                 ``(N, 2)`` array of pixel coordinates; for a list of images, one entry per image.
             superpoint_weights: SuperPoint weights file for ``keypoints="superpoint"`` (default: the one given at
                 construction).
-            return_dense: also return the dense maps ``{"coarse": (Cc, h, w), "fine": (Cf, h', w')}``.
+            return_dense: also return the dense maps ``{"coarse": (Cc, h, w), "fine": (Cf, h', w')}`` (of scale 1).
             levels: overrides the constructor's ``levels`` for this call.
+            return_scales: also return ``descriptors_by_scale``: ``{scale: (N, D)}``, each scale's own descriptors
+                before the fusion (at no extra cost: the one pass of a pyramid that contains 1, for instance).
 
         Returns:
             A dict (or a list of dicts): ``keypoints (N, 2)`` f32 pixels of the input image, ``descriptors
@@ -181,29 +183,31 @@ class CAPS:
             batch = torch.stack([inputs[i][0] for i in idx]).to(self.device)
             feats = self.net.features(batch)
             # the other scales of the pyramid: (the input's (sx, sy), its maps), scale 1 being `feats`
-            others = []
+            # each scale of the pyramid: (scale, the input's (sx, sy), its size, its maps); scale 1 is `feats`
+            levels_of = []
             for f in pyramid:
                 if f == 1.0:
+                    levels_of.append((f, (1.0, 1.0), hw, feats))
                     continue
                 size = (max(1, round(hw[0] * f)), max(1, round(hw[1] * f)))
                 scaled = torch.nn.functional.interpolate(batch, size=size, mode="bilinear", align_corners=False,
                                                          antialias=f < 1)
-                others.append(((size[1] / hw[1], size[0] / hw[0]), size, self.net.features(scaled)))
+                levels_of.append((f, (size[1] / hw[1], size[0] / hw[0]), size, self.net.features(scaled)))
             for b, i in enumerate(idx):
                 xy, scores = self._keypoints(inputs[i][1], hw, kp_list[i], max_kp, superpoint_weights)
                 fb = {k: v[b : b + 1] for k, v in feats.items()}
-                desc = []
+                desc, by_scale = [], {f: [] for f in pyramid}
                 for s in range(0, len(xy), chunk):
                     part = np.ascontiguousarray(xy[s : s + chunk])
-                    pts = torch.from_numpy(part).to(self.device)[None]
-                    per_scale = ([self.net.describe(fb, pts, hw, levels, self.coarse_weight)[0]]
-                                 if 1.0 in pyramid else [])
-                    for sc, size, maps in others:
+                    per_scale = []
+                    for f, sc, size, maps in levels_of:
                         at = torch.from_numpy(scale_points(part, sc)).to(self.device)[None]
                         per_scale.append(self.net.describe({k: v[b : b + 1] for k, v in maps.items()}, at, size,
                                                            levels, self.coarse_weight)[0])
+                        by_scale[f].append(per_scale[-1].float().cpu())
                     desc.append(self.net.fuse_scales(per_scale, levels, self.coarse_weight).float().cpu())
-                d = torch.cat(desc).numpy() if desc else np.zeros((0, self._dim(fb, levels)), np.float32)
+                empty = np.zeros((0, self._dim(fb, levels)), np.float32)
+                d = torch.cat(desc).numpy() if desc else empty
                 inv = (1.0 / scales[i][0], 1.0 / scales[i][1])
                 out = {"keypoints": scale_points(xy, inv), "descriptors": d.astype(np.float32),
                        "scores": (np.ones(len(xy), np.float32) if scores is None else scores.astype(np.float32)),
@@ -211,6 +215,8 @@ class CAPS:
                                             else images[i].shape[-2:], np.int64)}
                 if return_dense:
                     out["dense"] = {k: v[0].float().cpu() for k, v in fb.items()}
+                if return_scales:
+                    out["descriptors_by_scale"] = {f: torch.cat(v).numpy() if v else empty for f, v in by_scale.items()}
                 outs[i] = out
         results = [outs[i] for i in range(len(images))]
         return results if batched else results[0]

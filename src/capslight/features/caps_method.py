@@ -109,12 +109,26 @@ class CapsMethod(FeatureMethod):
         return int(self.caps.net.coarse_stride)
 
     def _describe(self, image, xy):
-        for im, pts, desc in self._recent:
+        return self._describe_scales(image, xy)[0]
+
+    def _describe_scales(self, image, xy) -> tuple[np.ndarray, dict[float, np.ndarray]]:
+        """The descriptor and each pyramid scale's own (``CAPS.extract(return_scales=True)``), remembered for the
+        last two calls (the level, weight and one-pass views read them at no forward pass)."""
+        for im, pts, desc, by_scale in self._recent:
             if im is image and pts is xy:
-                return desc
-        desc = self._net_describe(image, xy)
-        self._recent.append((image, xy, desc))
-        return desc
+                return desc, by_scale
+        levels = None if self.levels == DESCRIPTOR_LEVELS else self.levels
+        out = self.caps.extract(image, keypoints=np.asarray(xy, np.float32), levels=levels, return_scales=True)
+        desc, by_scale = out["descriptors"], out["descriptors_by_scale"]
+        self._recent.append((image, xy, desc, by_scale))
+        return desc, by_scale
+
+    def describe_scales(self, image, keypoints) -> dict[float, np.ndarray]:
+        """``{scale: (N, D)}``: each scale's descriptors of ``keypoints`` before the pyramid's fusion."""
+        if self.cfg.resize is None:
+            return self._describe_scales(image, keypoints)[1]
+        im, s = resize_longer_side(image, self.cfg.resize)
+        return self._describe_scales(im, scale_points(np.asarray(keypoints, np.float32), s))[1]
 
     def _net_describe(self, image, xy):
         # the default passes levels=None: both levels, or the fine one alone for a net without the coarse level
@@ -148,6 +162,11 @@ class CapsMethod(FeatureMethod):
         if self.cfg.resize is None:  # keep the caller's arrays (the identities the memo keys on)
             return self._describe(image, keypoints)
         return super().describe(image, keypoints)
+
+    def one_pass(self) -> _CapsOnePass:
+        """The descriptor from the one pass at the given size (row ``caps[1x]``: the paper's), a view of this
+        method's pyramid that costs no forward pass when the pyramid contains scale 1."""
+        return _CapsOnePass(self)
 
     def level(self, level: str) -> _CapsView:
         """One level of the coarse || fine descriptor, unit-norm (row ``caps[coarse]`` / ``caps[fine]``)."""
@@ -217,3 +236,30 @@ class _CapsView(FeatureMethod):
 
     def _config(self) -> dict[str, Any]:
         return {**self.parent._config(), **self._key}
+
+
+class _CapsOnePass(FeatureMethod):
+    """A view of a :class:`CapsMethod` with a descriptor pyramid: scale 1's own descriptor (the paper's one pass),
+    read from the parent's extraction (:meth:`CapsMethod.describe_scales`)."""
+
+    Config = CapsConfig
+
+    def __init__(self, parent: CapsMethod):
+        scales = parent.caps.descriptor_scales
+        if 1.0 not in scales:
+            raise ValueError(f"the one-pass view needs scale 1 in the pyramid; the method has scales {list(scales)}")
+        if parent.frames is not None:
+            raise ValueError("the one-pass view of method caps does not support the frame search "
+                             "(frame_rotations_deg / frame_scales); evaluate the method itself")
+        super().__init__(parent.cfg)
+        self.parent = parent
+        self.name = f"{parent.name}[1x]"
+
+    def describe(self, image, keypoints):
+        return self.parent.describe_scales(image, keypoints)[1.0]
+
+    def _describe(self, image, xy):
+        return self.parent._describe_scales(image, xy)[1][1.0]
+
+    def _config(self) -> dict[str, Any]:
+        return {**self.parent._config(), "scales": [1.0]}

@@ -40,8 +40,11 @@ def _caps_methods(caps, per_level: bool) -> dict[str, Any]:
     is not 1: views of the one method (its descriptor's slices, rescaled), so each image goes through the network
     once for all rows. With a pyramid, ``caps[1x]``: the same descriptor from the one pass at the given size."""
     method = CapsMethod(caps=caps)
-    # with a descriptor pyramid, also the one pass at the given size (the paper's), as the row caps[1x]
-    one_pass = {"caps[1x]": CapsMethod(caps=caps.with_scales([1.0]))} if caps.descriptor_scales != (1.0,) else {}
+    # with a descriptor pyramid, also the one pass at the given size (the paper's), as the row caps[1x]: a view of
+    # the pyramid's own scale 1 (no forward pass), or its own method when the pyramid lacks scale 1
+    scales = caps.descriptor_scales
+    one_pass = ({} if scales == (1.0,) else
+                {"caps[1x]": method.one_pass() if 1.0 in scales else CapsMethod(caps=caps.with_scales([1.0]))})
     if not per_level:  # also single-level nets (no_c2f): only the fine descriptor exists
         return {"caps": method, **one_pass}
     rows = {"caps": method, "caps[coarse]": method.level("coarse"), "caps[fine]": method.level("fine")}
