@@ -182,7 +182,6 @@ class CAPS:
         for hw, idx in by_size.items():
             batch = torch.stack([inputs[i][0] for i in idx]).to(self.device)
             feats = self.net.features(batch)
-            # the other scales of the pyramid: (the input's (sx, sy), its maps), scale 1 being `feats`
             # each scale of the pyramid: (scale, the input's (sx, sy), its size, its maps); scale 1 is `feats`
             levels_of = []
             for f in pyramid:
