@@ -3,7 +3,8 @@
 # (docs/results/make-train.md). The schema's defaults (which carry the fidelity sweep's four winning switches) plus
 # the training levers that won (docs/results/levers.md): coarse features at stride 8
 # (conf/research/lever/stride8.yaml), an EMA of the weights (conf/research/lever/ema.yaml: it pays from ~1500 steps
-# on) and an instance-normalised input, at batch 2 and 192x256. `make train-long` (experiment=train_long) is this
+# on) and an instance-normalised input, at batch 2 and 192x256; a one-block layer3 and progressive resizing, the
+# levers that buy steps in fp32 (docs/results/fp32.md). `make train-long` (experiment=train_long) is this
 # recipe, longer, on the paper's input.
 experiment_name: cpu_default
 model:
@@ -23,6 +24,11 @@ model:
   # (conf/research/lever/input_instance.yaml), where the paper feeds the ImageNet-normalised image: invariant to a
   # global exposure change, and it learnt faster from step 0 on the embedded data (docs/results/train-long.md).
   input_norm: instance
+  backbone:
+    # layer3 cut to its first block (conf/research/lever/layer3_one.yaml): at stride 8 the dilated layer3 is the
+    # costliest stage, and one block buys more steps in make train's budget. With progressive resizing (below) and
+    # the descriptor pyramid it put both seeds above SIFT on both criteria at equal time (docs/results/fp32.md).
+    layer3_blocks: 1
   matching:
     # The softmax temperature of both levels' matching distributions (the schema's 0.1): 0.05 learnt faster at
     # make train's length, two seeds at 1000 equal steps, mostly through the coarse level, and at train-long's
@@ -39,6 +45,11 @@ data:
   # wall-clock time (docs/results/per-second.md); the network is fully convolutional, and the test split and the
   # learning curve are scored at their stored 240x320
   image_size: [192, 256]
+curriculum:
+  # Progressive resizing (conf/research/lever/progressive.yaml): the first 63% of the steps, or of the time budget
+  # when it binds first, on 144x192 images (cheaper steps), data.image_size from then on (docs/results/fp32.md)
+  image_size_start: [144, 192]
+  image_size_switch_step: 1512
 trainer:
   max_steps: 2400
   val_check_interval: 400

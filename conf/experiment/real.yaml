@@ -20,6 +20,8 @@ data:
   test_shards: data/synth/test/*.h5
 optim:
   lr: 1.0e-4
+curriculum:
+  image_size_start: null  # make train's progressive resizing is not this recipe's: it fine-tunes at 192x256 throughout
 trainer:
   max_steps: 4000
   val_check_interval: 400

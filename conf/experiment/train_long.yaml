@@ -21,9 +21,14 @@ model:
   # The one-pass descriptor, not make train's pyramid: this recipe's checkpoint is what ships for real photos, where
   # the pyramid has not been measured (it was chosen on the synth val split; docs/results/fp32.md).
   descriptor_scales: [1.0]
+  # make train's speed levers are not this recipe's: its checkpoint (the whole layer3, at 192x256 throughout) is the
+  # one that ships
+  backbone:
+    layer3_blocks: null
 curriculum:
   input_norm_to: instance
   input_norm_switch_step: 3600
+  image_size_start: null
 trainer:
   max_steps: 4400
   val_check_interval: 400

@@ -205,7 +205,9 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     train-long's (docs/results/train-long.md), so train-long reads the paper's and switches to the
     instance input for its last 800 steps. Both train at the softmax temperature 0.05, which won at both lengths
     against the schema's 0.1 (docs/results/temperature.md). And make train describes with the test-time pyramid
-    [1, 2], train-long (whose checkpoint ships for real photos) with the one pass (docs/results/fp32.md)."""
+    [1, 2], train-long (whose checkpoint ships for real photos) with the one pass (docs/results/fp32.md). And make
+    train buys steps in fp32 with a one-block layer3 and progressive resizing from 144x192, which train-long (whose
+    checkpoint ships) does not use."""
     args, short = _make_job("train")
     assert "experiment=cpu_default" in args
     args, long = _make_job("train-long")
@@ -214,6 +216,9 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     assert (short.model.input_norm, long.model.input_norm) == ("instance", "imagenet")
     assert (long.curriculum.input_norm_to, long.curriculum.input_norm_switch_step) == ("instance", 3600)
     assert short.curriculum.input_norm_to is None
+    assert (short.model.backbone.layer3_blocks, long.model.backbone.layer3_blocks) == (1, None)
+    assert list(short.curriculum.image_size_start) == [144, 192] and long.curriculum.image_size_start is None
+    assert short.curriculum.image_size_switch_step / short.trainer.max_steps == pytest.approx(0.63)
     assert (short.evaluation.checkpoint, long.evaluation.checkpoint) == ("best", "last")
     # and the softmax temperature: 0.05 for both, against the schema's 0.1 (the paper's recipe keeps the schema's)
     assert short.model.matching.temperature == long.model.matching.temperature == 0.05
@@ -222,6 +227,9 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     long.model.input_norm = short.model.input_norm
     long.model.descriptor_scales = short.model.descriptor_scales
     long.curriculum.input_norm_to, long.curriculum.input_norm_switch_step = None, 0
+    long.model.backbone.layer3_blocks = short.model.backbone.layer3_blocks
+    long.curriculum.image_size_start = short.curriculum.image_size_start
+    long.curriculum.image_size_switch_step = short.curriculum.image_size_switch_step
     for key in ("model", "optim", "curriculum", "supervision", "ablation"):
         assert long[key] == short[key], key
     # make train's batch of 2 at 192x256 (it won per second of CPU on short runs, and in the long runs against the
@@ -240,7 +248,9 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     assert short.optim.ema_decay == 0.99
     assert {k: v for k, v in short.optim.items() if k != "ema_decay"} == {
         k: v for k, v in default.optim.items() if k != "ema_decay"}
-    assert short.curriculum == default.curriculum
+    assert {k: v for k, v in short.curriculum.items() if not k.startswith("image_size")} == {
+        k: v for k, v in default.curriculum.items() if not k.startswith("image_size")}
+    assert default.curriculum.image_size_start is None and default.model.backbone.layer3_blocks is None
     validate(_compose(["experiment=train_long"]))
     validate(_compose(["experiment=cpu_default"]))
 

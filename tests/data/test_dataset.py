@@ -304,3 +304,25 @@ def test_config_rejects_unknown_query_pruning():
 
     assert "query_pruning" not in errors("reference")
     assert "data.query_pruning='loose' must be exact|reference" in errors("loose")
+
+
+def test_a_key_with_a_size_loads_the_pair_at_that_size(tiny_synth):
+    """(epoch, i, H, W) keys (progressive resizing): the same pair and the same per-sample randomness, with the
+    camera, the queries and their ground truth in the pixels of the smaller image."""
+    ds = PosePairDataset(tiny_synth / "train", image_size=(96, 128), num_queries=32, augment=False, seed=1)
+    n = len(ds)
+    big, same, small = ds[n + 3], ds[(1, 3)], ds[(1, 3, 48, 64)]
+    for k in ("image0", "query0", "K0", "F"):
+        torch.testing.assert_close(big[k], same[k])
+    assert big["image0"].shape == (3, 96, 128) and small["image0"].shape == (3, 48, 64)
+    assert big["pair_id"] == small["pair_id"]
+    # the intrinsics of a half-size resize of the same view: focal lengths and the principal point halve
+    # (about the pixel centres: c' = (c + 0.5) / 2 - 0.5)
+    K, Ks = big["K0"], small["K0"]
+    torch.testing.assert_close(Ks[:2, :2], K[:2, :2] / 2)
+    torch.testing.assert_close(Ks[:2, 2], (K[:2, 2] + 0.5) / 2 - 0.5)
+    q = small["query0"][small["query_mask"]]
+    assert len(q) and bool((q >= 0).all()) and bool((q[:, 0] <= 63).all()) and bool((q[:, 1] <= 47).all())
+    for bad, err in (((1, 3, 0, 64), ValueError), ((1,), TypeError), ((1, 3, 48), TypeError)):
+        with pytest.raises(err, match="key"):
+            ds[bad]

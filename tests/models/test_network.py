@@ -907,3 +907,39 @@ def test_fuse_scales_fuses_each_level_and_keeps_the_layout():
     with pytest.raises(ValueError, match="model.descriptor_scales"):
         _net(descriptor_scales=[1.0, 1.0])
     assert _net().descriptor_scales == (1.0,) and _net(descriptor_scales=[1, 2]).descriptor_scales == (1.0, 2.0)
+
+
+def test_layer3_blocks_keeps_the_first_blocks_and_their_weights(tmp_path):
+    torch.manual_seed(2)
+    ref = torchvision.models.resnet18()
+    path = tmp_path / "resnet18.pth"
+    torch.save(ref.state_dict(), path)
+    full = _net(weights=str(path), coarse_stride=8).eval()
+    one = _net(weights=str(path), coarse_stride=8, layer3_blocks=1).eval()
+    assert len(full.net.layer3) == 2 and len(one.net.layer3) == 1
+    # the kept block is layer3's first, with its weights, dilated like the whole layer at stride 8
+    torch.testing.assert_close(one.net.layer3[0].conv1.weight, ref.layer3[0].conv1.weight)
+    assert one.net.layer3[0].conv2.dilation == full.net.layer3[0].conv2.dilation
+    dropped = {k for k in full.state_dict() if k.startswith("net.layer3.1.")}
+    assert dropped and set(full.state_dict()) - set(one.state_dict()) == dropped
+    # the same maps as the full network with its second block replaced by the identity
+    full.net.layer3[1] = nn.Identity()
+    full.load_state_dict(one.state_dict())  # the heads are drawn at random: give both the same
+    img = torch.randn(1, 3, 48, 64)
+    for level in ("coarse", "fine"):
+        torch.testing.assert_close(one.features(img)[level], full.features(img)[level])
+    # all blocks is the default
+    assert len(_net(layer3_blocks=2).net.layer3) == 2
+
+
+@pytest.mark.parametrize("bad", [0, 3, True, 1.5])
+def test_layer3_blocks_out_of_range_is_a_named_error(bad):
+    with pytest.raises(ValueError, match=r"model\.backbone\.layer3_blocks=.* from 1 to 2 \(the blocks of resnet18"):
+        _net(layer3_blocks=bad)
+
+
+def test_from_config_reads_layer3_blocks():
+    cfg = OmegaConf.structured(ModelConfig)
+    cfg.backbone.layer3_blocks = 1
+    assert len(CAPSNet.from_config(cfg).net.layer3) == 1
+    assert len(CAPSNet.from_config(OmegaConf.structured(ModelConfig)).net.layer3) == 2

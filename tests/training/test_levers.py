@@ -206,6 +206,10 @@ def test_cooldown_follows_the_time_budget_when_it_binds_first():
     ("curriculum.input_norm_to=imagenet", "is model.input_norm already"),
     ("curriculum.input_norm_to=imagenet_norm", "curriculum.input_norm_to='imagenet_norm' is not one of"),
     ("evaluation.curve_every_n_steps=-1", "evaluation.curve_every_n_steps=-1"),
+    ("curriculum.image_size_start=[144,192]", "curriculum.image_size_switch_step=0 must be in (0, trainer.max_steps"),
+    ("curriculum.image_size_start=[144,190]", "multiples of 16, at least 32"),
+    ("curriculum.image_size_start=[240,320]", "is data.image_size already"),
+    ("model.backbone.layer3_blocks=3", "model.backbone.layer3_blocks=3 must be null or an integer from 1 to 2"),
 ])
 def test_bad_lever_settings_are_named(override, needle):
     with pytest.raises(ValueError, match=needle.replace(".", r"\.").replace("(", r"\(")):
@@ -254,6 +258,8 @@ LEVER_KEYS = {
     "synth_mix": {"data.extra_train_shards": ["data/synth_rotzoom/train/*.h5"]},
     "synth_exposure": {"data.train_shards": "data/synth_exposure/train/*.h5"},
     "input_instance": {"model.input_norm": "instance"},
+    "layer3_one": {"model.backbone.layer3_blocks": 1},
+    "progressive": {"curriculum.image_size_start": [144, 192], "curriculum.image_size_switch_step": 315},
 }
 
 

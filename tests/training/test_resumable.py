@@ -64,3 +64,42 @@ def test_progress_fn_overrides_prefetch_position():
     next(it), next(it), next(it)  # a pre-fetching consumer ran one batch ahead
     dl.progress_fn = lambda: 2
     assert dl.state_dict() == {"batches": 2}
+
+
+class _Sized(Dataset):
+    """A sample that says the key it was given and the size it was loaded at (PosePairDataset's key forms)."""
+
+    def __init__(self, n):
+        self.n = n
+
+    def __len__(self):
+        return self.n
+
+    def __getitem__(self, key):
+        if isinstance(key, int):
+            epoch, i, size = *divmod(key, self.n), (0, 0)
+        else:
+            epoch, i, size = key[0], key[1], tuple(key[2:])
+        return torch.tensor([epoch * self.n + i, *size])
+
+
+def test_a_size_set_mid_pass_reaches_the_next_samples_with_and_without_workers():
+    """Progressive resizing: the sampler's image_size is read per sample, in the loader's own process, so a change
+    mid-pass reaches the workers too; the order of the samples is the one without sizes."""
+    ref = [b.tolist() for b in ResumableDataLoader(_Echo(12), sampler=EpochSeededSampler(12, seed=2), batch_size=3)]
+    for workers in (0, 2):
+        sampler = EpochSeededSampler(12, seed=2)
+        sampler.image_size = (64, 96)
+        dl = ResumableDataLoader(_Sized(12), sampler=sampler, batch_size=3, num_workers=workers, prefetch_factor=1
+                                 if workers else None)
+        seen = []
+        for k, b in enumerate(dl):
+            seen.append(b)
+            if k == 0:
+                sampler.image_size = None  # the size of data.image_size from now on
+        assert [b[:, 0].tolist() for b in seen] == ref, workers
+        sizes = [tuple(b[0, 1:].tolist()) for b in seen]
+        lag = 1 + workers  # the batches already handed to the workers keep their size
+        assert sizes[0] == (64, 96) and sizes[-1] == (0, 0), (workers, sizes)
+        assert sizes == [(64, 96)] * sizes.count((64, 96)) + [(0, 0)] * sizes.count((0, 0))
+        assert 1 <= sizes.count((64, 96)) <= 1 + lag, (workers, sizes)

@@ -733,3 +733,39 @@ def test_every_metric_the_module_declares_is_what_it_logs(tmp_path, tiny_synth):
 
 
 _ = REPO_ROOT
+
+
+def test_progressive_resizing_trains_small_then_at_data_image_size_and_resumes_there(tmp_path, tiny_synth,
+                                                                                      monkeypatch):
+    """curriculum.image_size_start: the real loader serves the first steps at the start size, data.image_size from
+    the switch on (one prefetched batch late at most), validation at data.image_size; results.json and the
+    checkpoint record the switch, and a resume from after it trains at data.image_size only."""
+    from capslight.training.module import CAPSModule
+
+    seen: list[tuple[str, int, tuple[int, int]]] = []
+    for hook in ("training_step", "validation_step"):
+        original = getattr(CAPSModule, hook)
+
+        def spy(self, batch, batch_idx, _original=original, _hook=hook):
+            seen.append((_hook, int(self.global_step), tuple(batch["image0"].shape[-2:])))
+            return _original(self, batch, batch_idx)
+
+        monkeypatch.setattr(CAPSModule, hook, spy)
+    common = ["trainer.precision=32-true", "trainer.val_check_interval=6", "trainer.log_every_n_steps=1",
+              "evaluation.enabled=false", "curriculum.image_size_start=[64,96]",
+              "curriculum.image_size_switch_step=3"]
+    res = _train(tmp_path / "a", tiny_synth, [*common, "trainer.max_steps=6"])
+    train = [size for hook, _, size in seen if hook == "training_step"]
+    assert len(train) == 6 and train[:3] == [(64, 96)] * 3 and train[-1] == (96, 128)
+    assert train == [(64, 96)] * train.count((64, 96)) + [(96, 128)] * train.count((96, 128))
+    assert train.count((64, 96)) <= 4  # the switch at step 3, at most one prefetched batch late
+    assert {size for hook, _, size in seen if hook == "validation_step"} == {(96, 128)}
+    record = {"step": 3, "from": [64, 96], "to": [96, 128]}
+    assert res["image_size_switch"] == record
+    ckpt = torch.load(tmp_path / "a/checkpoints/last.ckpt", map_location="cpu", weights_only=True)
+    assert ckpt["capslight_image_size_switch"] == record
+    seen.clear()
+    res = _train(tmp_path / "b", tiny_synth, [*common, "trainer.max_steps=8",
+                                              f"ckpt_path={tmp_path / 'a/checkpoints/last.ckpt'}"])
+    assert [size for hook, _, size in seen if hook == "training_step"] == [(96, 128)] * 2
+    assert res["image_size_switch"] == record

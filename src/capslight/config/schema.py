@@ -27,6 +27,9 @@ class BackboneConfig:
     weights: str | None = None
     coarse_dim: int = 128
     fine_dim: int = 128
+    # null: all of the ResNet's layer3 blocks (the paper's) | n: its first n only (a speed lever: layer3 at stride 8
+    # is the costliest stage of the network, docs/results/fp32.md)
+    layer3_blocks: int | None = None
 
 
 @dataclass
@@ -216,6 +219,12 @@ class CurriculumConfig:
     # store it as their model.input_norm, so extraction, export and init_from read what the network was trained on.
     input_norm_to: str | None = None
     input_norm_switch_step: int = 0
+    # Progressive resizing (a training lever): null: off | [H, W]: the training images of the steps before
+    # image_size_switch_step are loaded at this size, data.image_size from that step on (with trainer.max_time, from
+    # the same fraction of the time budget if that comes first, as input_norm_switch_step). Validation, the learning
+    # curve and the test split are not resized. The switch reaches the loader one prefetched batch late.
+    image_size_start: list[int] | None = None
+    image_size_switch_step: int = 0
 
 
 @dataclass

@@ -39,7 +39,12 @@ def validate(cfg: Any) -> None:
     if c.model.matching.window_dense_max_elems < 0:
         errors.append(f"model.matching.window_dense_max_elems={c.model.matching.window_dense_max_elems} must be "
                       ">= 0")
-    from capslight.models.backbone import COARSE_STRIDES  # here: it loads torch
+    from capslight.models.backbone import COARSE_STRIDES, layer3_blocks_error  # here: it loads torch
+
+    if c.model.backbone.name in BACKBONES:
+        problem = layer3_blocks_error(c.model.backbone.name, c.model.backbone.layer3_blocks)
+        if problem:
+            errors.append(problem)
 
     if c.model.coarse_stride not in COARSE_STRIDES:
         errors.append(f"model.coarse_stride={c.model.coarse_stride} is not one of {'|'.join(map(str, COARSE_STRIDES))}")
@@ -189,6 +194,23 @@ def _lever_errors(c: Any) -> list[str]:
         elif not 0 < at < steps:
             errors.append(f"curriculum.input_norm_switch_step={at} must be in (0, trainer.max_steps={steps}): "
                           "move it inside the run, or turn the switch off (curriculum.input_norm_to=null)")
+    start = None if cur is None else cfg_get(cur, "image_size_start")
+    if start is not None:
+        at, steps = cur.image_size_switch_step, c.trainer.max_steps
+        start = list(start)
+        if len(start) != 2 or any(v < 32 or v % 16 for v in start):
+            errors.append(f"curriculum.image_size_start={start} must be [H, W], multiples of 16, at least 32 (as "
+                          "data.image_size)")
+        elif start == list(c.data.image_size):
+            errors.append(f"curriculum.image_size_start={start} is data.image_size already: nothing to switch "
+                          "from (null turns progressive resizing off)")
+        if steps < 1:
+            errors.append("curriculum.image_size_start: the switch is placed by trainer.max_steps, which is "
+                          f"{steps}: set it")
+        elif not 0 < at < steps:
+            errors.append(f"curriculum.image_size_switch_step={at} must be in (0, trainer.max_steps={steps}): "
+                          "move it inside the run, or turn progressive resizing off (curriculum.image_size_start"
+                          "=null)")
     e = c.evaluation
     if cfg_get(e, "checkpoint", "best") not in ("best", "last"):
         errors.append(f"evaluation.checkpoint={e.checkpoint!r} is not one of best|last")

@@ -115,6 +115,14 @@ class PosePairDataModule(L.LightningDataModule):
             self.setup("test")
         return self._loader(self.test_set, train=False)
 
+    def set_train_image_size(self, size: tuple[int, int] | None) -> None:
+        """Load the training samples that the loader asks for from now on at ``size`` ``(H, W)``; None:
+        ``data.image_size`` (progressive resizing, ``curriculum.image_size_start``). The batches that the loader has
+        already fetched keep their size: one batch in the training process, up to ``prefetch_factor`` per worker."""
+        if self._train_sampler is None:
+            raise RuntimeError("set_train_image_size: the training loader does not exist yet (train_dataloader())")
+        self._train_sampler.image_size = None if size is None else (int(size[0]), int(size[1]))
+
     def set_epoch(self, epoch: int) -> None:
         """Reshuffle the training order (Lightning also calls the sampler's ``set_epoch`` itself)."""
         if self._train_sampler is not None:

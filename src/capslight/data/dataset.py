@@ -305,11 +305,18 @@ class PosePairDataset(Dataset):
     def __len__(self) -> int:
         return len(self.index)
 
-    def __getitem__(self, key: int | tuple[int, int]) -> dict[str, Any]:
+    def __getitem__(self, key: int | tuple[int, int] | tuple[int, int, int, int]) -> dict[str, Any]:
+        size: tuple[int, int] | None = None
         if isinstance(key, int | np.integer):
             epoch, i = divmod(int(key), len(self))  # k = epoch * n + i (EpochSeededSampler)
-        else:
+        elif len(key) in (2, 4):
             epoch, i = int(key[0]), int(key[1])
+            if len(key) == 4:  # (epoch, i, H, W): this sample at (H, W) (EpochSeededSampler.image_size)
+                size = (int(key[2]), int(key[3]))
+                if min(size) < 1:
+                    raise ValueError(f"PosePairDataset: image size {size} in key {key} must be positive")
+        else:
+            raise TypeError(f"PosePairDataset key {key!r}: an int, (epoch, i) or (epoch, i, H, W)")
         with self._seen.get_lock():
             self._seen.value += 1
         last: Exception | None = None
@@ -318,7 +325,7 @@ class PosePairDataset(Dataset):
             # The replacement of a bad sample is itself deterministic in (index, attempt).
             j = i if attempt == 0 else int(np.random.default_rng([self.seed, i, attempt]).integers(len(self)))
             try:
-                return self.load(j, epoch)
+                return self.load(j, epoch, size)
             except (ShardError, ValueError) as e:
                 last = e
                 s, p = (int(v) for v in self.index[j])
@@ -339,13 +346,14 @@ class PosePairDataset(Dataset):
                 list(shards), key=getattr(last, "key", None), pair=where) from last
 
     # -- one sample -------------------------------------------------------------------------------------------------
-    def load(self, j: int, epoch: int = 0) -> dict[str, Any]:
-        """Item ``j`` of the (filtered) pair list; raises ``ShardError``/``ValueError`` for bad data."""
+    def load(self, j: int, epoch: int = 0, size: tuple[int, int] | None = None) -> dict[str, Any]:
+        """Item ``j`` of the (filtered) pair list at ``size`` ``(H, W)`` (None: :attr:`image_size`); raises
+        ``ShardError``/``ValueError`` for bad data."""
         s, p = (int(v) for v in self.index[j])
         r = self.readers[s]
         rng = np.random.default_rng([self.seed, epoch, j])
         pair = r.pair(p)
-        H, W = self.image_size
+        H, W = size if size is not None else self.image_size
         # The rules of ``capslight-data check`` (capslight.data.check.check_shard), applied to this pair's data.
         bad_p = validate_pair(pair["image0"], pair["image1"], r.num_images)
         if bad_p:

@@ -25,7 +25,8 @@ def _dist_rank_world() -> tuple[int, int]:
 class EpochSeededSampler(Sampler[int]):
     """Shuffled indices from ``(seed, epoch)``, sharded across DDP ranks, able to start mid-epoch.
 
-    Yields ``epoch * n + i`` (decode with :func:`decode_index`). Each rank gets every ``world``-th element of the
+    Yields ``epoch * n + i`` (decode with :func:`decode_index`), or ``(epoch, i, H, W)`` while :attr:`image_size`
+    is set. Each rank gets every ``world``-th element of the
     permutation (padded by wrapping so all ranks have the same length, as DDP requires).
     """
 
@@ -35,6 +36,9 @@ class EpochSeededSampler(Sampler[int]):
         self.n, self.seed, self.shuffle = n, seed, shuffle
         self.epoch = 0
         self.start = 0  # samples of this rank already consumed in the current epoch (set on resume)
+        # (H, W) to load the next samples at (progressive resizing, curriculum.image_size_start), or None: the
+        # dataset's own image_size. With it, the keys are (epoch, i, H, W) instead of epoch * n + i.
+        self.image_size: tuple[int, int] | None = None
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = epoch
@@ -54,11 +58,19 @@ class EpochSeededSampler(Sampler[int]):
         _, world = _dist_rank_world()
         return -(-self.n // world)
 
-    def __iter__(self) -> Iterator[int]:
+    def __iter__(self) -> Iterator[int | tuple[int, int, int, int]]:
         idx = self._indices()[self.start :]
         self.start = 0
-        base = self.epoch * self.n
-        return iter([base + i for i in idx])
+        return self._keys(self.epoch, idx)
+
+    def _keys(self, epoch: int, idx: list[int]) -> Iterator[int | tuple[int, int, int, int]]:
+        # read per sample, not per pass: a progressive-resizing switch takes effect within the pass, and the keys
+        # reach the workers from this process, so it holds with any number of them (a worker's dataset copy
+        # could not see a size changed in the trainer's process)
+        base = epoch * self.n
+        for i in idx:
+            size = self.image_size
+            yield base + i if size is None else (epoch, i, int(size[0]), int(size[1]))
 
 
 def decode_index(k: int, n: int) -> tuple[int, int]:

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -51,7 +52,7 @@ import torchvision
 from torch import nn
 
 __all__ = ["ResUNet", "COARSE_STRIDE", "COARSE_STRIDES", "COARSE_SOURCES", "FINE_STRIDE", "DECODERS", "covered_hw",
-           "dilate_layer", "load_resnet_weights", "IMAGENET_WEIGHTS"]
+           "dilate_layer", "load_resnet_weights", "IMAGENET_WEIGHTS", "LAYER3_BLOCKS", "layer3_blocks_error"]
 
 COARSE_STRIDE = 16  # the default (the paper's)
 COARSE_STRIDES = (16, 8)
@@ -59,6 +60,8 @@ COARSE_SOURCES = ("layer3", "decoder")  # what the coarse head reads at stride 8
 FINE_STRIDE = 4
 # Channels of (layer1, layer2, layer3) of the torchvision ResNets.
 _CHANNELS = {"resnet18": (64, 128, 256), "resnet34": (64, 128, 256), "resnet50": (256, 512, 1024)}
+# Blocks of layer3 in the torchvision ResNets (model.backbone.layer3_blocks keeps the first n).
+LAYER3_BLOCKS = {"resnet18": 2, "resnet34": 6, "resnet50": 6}
 # ResNet parts we keep; everything else (layer4, fc) is dropped.
 _KEPT_PREFIXES = ("conv1.", "bn1.", "layer1.", "layer2.", "layer3.")
 DECODERS = ("light", "reference")
@@ -157,6 +160,17 @@ def load_resnet_weights(resnet: nn.Module, name: str, weights: str | None) -> No
     resnet.load_state_dict(kept, strict=False)
 
 
+def layer3_blocks_error(name: str, layer3_blocks: Any) -> str | None:
+    """Why ``model.backbone.layer3_blocks`` is not valid for the ResNet ``name`` (None when it is)."""
+    if layer3_blocks is None:
+        return None
+    n_blocks = LAYER3_BLOCKS[name]
+    if isinstance(layer3_blocks, bool) or not isinstance(layer3_blocks, int) or not 1 <= layer3_blocks <= n_blocks:
+        return (f"model.backbone.layer3_blocks={layer3_blocks!r} must be null or an integer from 1 to {n_blocks} "
+                f"(the blocks of {name}'s layer3)")
+    return None
+
+
 class ResUNet(nn.Module):
     """ResNet (truncated after layer3) + U-Net style decoder giving the coarse (1/16 or 1/8) and fine (1/4) maps.
 
@@ -170,11 +184,14 @@ class ResUNet(nn.Module):
         coarse_stride: 16 | 8 (``layer3`` dilated, see the module docstring).
         coarse_source: ``layer3`` | ``decoder`` (stride 8 only: the decoder's stride-8 map, ``layer3`` not dilated).
         align_corners: of the decoder's up-sampling (the pixel convention, module docstring).
+        layer3_blocks: None keeps all of the ResNet's ``layer3`` blocks; ``n`` keeps its first ``n`` (``1`` to their
+            number: the first block is the one that changes the width, so any ``n`` keeps the channels).
     """
 
     def __init__(self, name: str = "resnet18", weights: str | None = None, coarse_dim: int = 128,
                  fine_dim: int = 128, with_coarse: bool = True, channels_last: bool = False, decoder: str = "light",
-                 coarse_stride: int = COARSE_STRIDE, coarse_source: str = "layer3", align_corners: bool = False):
+                 coarse_stride: int = COARSE_STRIDE, coarse_source: str = "layer3", align_corners: bool = False,
+                 layer3_blocks: int | None = None):
         super().__init__()
         if coarse_stride not in COARSE_STRIDES:
             raise ValueError(f"model.coarse_stride={coarse_stride} is not one of {COARSE_STRIDES}")
@@ -191,6 +208,11 @@ class ResUNet(nn.Module):
             raise ValueError(f"model.backbone coarse_dim={coarse_dim} and fine_dim={fine_dim} must be > 0")
         resnet = torchvision.models.get_model(name, weights=None)
         load_resnet_weights(resnet, name, weights)
+        if layer3_blocks is not None:
+            problem = layer3_blocks_error(name, layer3_blocks)
+            if problem:
+                raise ValueError(problem)
+            resnet.layer3 = resnet.layer3[: int(layer3_blocks)]  # ImageNet weights, if any, load before the cut
         dilated = coarse_stride == 8 and coarse_source == "layer3"
         if dilated:
             dilate_layer(resnet.layer3)

@@ -107,6 +107,8 @@ class CAPSNet(nn.Module):
         pixel_convention: ``capslight`` | ``reference`` (:data:`PIXEL_CONVENTIONS`): how pixels map to cells of
             every map, in sampling, matching, the reference std's units and the decoder's up-sampling.
         variance: ``two_pass`` | ``one_pass`` (the authors' ``E[u^2] - E[u]^2``; with ``std_mode=reference``).
+        layer3_blocks: None (all of the backbone's ``layer3`` blocks, the paper's) | ``n``: its first ``n`` only
+            (:class:`~capslight.models.backbone.ResUNet`).
 
     The network runs in the dtype of its parameters and input: float32 maps under bf16 autocast, float64 maps for a
     float64 network (``.double()``), end to end.
@@ -122,7 +124,7 @@ class CAPSNet(nn.Module):
                  coarse_stride: int = COARSE_STRIDE, coarse_source: str = "layer3",
                  descriptor_coarse_weight: float = 1.0, input_norm: str = "imagenet",
                  pixel_convention: str = "capslight", variance: str = "two_pass",
-                 descriptor_scales: tuple[float, ...] | list[float] = (1.0,)):
+                 descriptor_scales: tuple[float, ...] | list[float] = (1.0,), layer3_blocks: int | None = None):
         super().__init__()
         # (the backbone checks its own arguments, coarse_stride included)
         for key, value, allowed in (("model.matching.window_center", window_center, ("argmax", "expectation")),
@@ -142,7 +144,8 @@ class CAPSNet(nn.Module):
         self.padding_mode = "zeros" if self.align_corners else "border"
         self.net = ResUNet(backbone, weights, coarse_dim, fine_dim, with_coarse=coarse_to_fine,
                            channels_last=channels_last, decoder=decoder, coarse_stride=coarse_stride,
-                           coarse_source=coarse_source, align_corners=self.align_corners)
+                           coarse_source=coarse_source, align_corners=self.align_corners,
+                           layer3_blocks=layer3_blocks)
         self.coarse_stride = int(coarse_stride)
         self.strides = {"coarse": self.coarse_stride, "fine": FINE_STRIDE}  # pixels per cell of each level
         self.matcher = Matcher(similarity, temperature, window_impl, window_dense_max_elems, std_mode=std_mode,
@@ -180,7 +183,7 @@ class CAPSNet(nn.Module):
             coarse_source=get(cfg, "coarse_source"),
             descriptor_coarse_weight=float(get(cfg, "descriptor_coarse_weight")),
             input_norm=get(cfg, "input_norm"), pixel_convention=get(cfg, "pixel_convention"),
-            variance=get(m, "variance"),
+            variance=get(m, "variance"), layer3_blocks=get(bb, "layer3_blocks"),
             descriptor_scales=tuple(float(v) for v in get(cfg, "descriptor_scales")),
         )
 

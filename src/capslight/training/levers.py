@@ -35,11 +35,14 @@ from capslight.models.backbone import FINE_STRIDE
 from capslight.models.matching_layer import window_origin, window_size
 
 __all__ = ["lr_factor", "ema_decay_at", "ema_update", "window_frac_at", "set_window_frac", "input_norm_switch_due",
-           "INPUT_NORM_SWITCH_KEY", "fine_window_hits"]
+           "INPUT_NORM_SWITCH_KEY", "IMAGE_SIZE_SWITCH_KEY", "fine_window_hits"]
 
 # The checkpoint key of a run whose input normalisation has switched (curriculum.input_norm_to): {"step", "from",
 # "to"}; a resume continues on the second input, and its config check expects model.input_norm to be that one
 INPUT_NORM_SWITCH_KEY = "capslight_input_norm_switch"
+# The checkpoint key of a run whose training images have switched from curriculum.image_size_start to
+# data.image_size: {"step", "from", "to"}; a resume goes on at data.image_size
+IMAGE_SIZE_SWITCH_KEY = "capslight_image_size_switch"
 
 
 def lr_factor(step: int, o: Any, max_steps: int, time_progress: float = 0.0) -> float:

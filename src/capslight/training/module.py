@@ -11,7 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from capslight.geometry import epipolar_lines, point_line_distance
 from capslight.training.callbacks import time_budget
-from capslight.training.levers import INPUT_NORM_SWITCH_KEY, input_norm_switch_due
+from capslight.training.levers import IMAGE_SIZE_SWITCH_KEY, INPUT_NORM_SWITCH_KEY, input_norm_switch_due
 
 log = logging.getLogger(__name__)
 
@@ -43,7 +43,9 @@ class CAPSModule(L.LightningModule):
     (validation uses ``model.matching.window_frac``). ``curriculum.input_norm_to`` switches what the network (and its
     EMA) reads part-way through the run (:func:`~capslight.training.levers.input_norm_switch_due`): from then on the
     module's stored config says the new input, so every checkpoint describes the network it holds, and the
-    checkpoint records the step (``levers.INPUT_NORM_SWITCH_KEY``) for a resume.
+    checkpoint records the step (``levers.INPUT_NORM_SWITCH_KEY``) for a resume. ``curriculum.image_size_start``
+    loads the training images of the first steps smaller (progressive resizing), through the datamodule's sampler,
+    and the checkpoint records the switch (``levers.IMAGE_SIZE_SWITCH_KEY``).
     """
 
     def __init__(self, cfg: DictConfig | dict):
@@ -78,6 +80,9 @@ class CAPSModule(L.LightningModule):
         cur = c.get("curriculum") or {}
         self._norm_to = cur.get("input_norm_to")
         self.input_norm_switch: dict[str, Any] | None = None  # {"step", "from", "to"} once switched
+        start = cur.get("image_size_start")
+        self._size_start = None if start is None else (int(start[0]), int(start[1]))
+        self.image_size_switch: dict[str, Any] | None = None  # {"step", "from", "to"} once switched
 
     def set_input_norm(self, norm: str) -> None:
         """What the network, its EMA and the module's stored config (``model.input_norm``) read from now on."""
@@ -115,6 +120,24 @@ class CAPSModule(L.LightningModule):
         self.set_input_norm(self._norm_to)
         log.info("curriculum: the network reads input_norm=%s from step %d on (was %s)", self._norm_to, step,
                  self.input_norm_switch["from"])
+
+    def _maybe_switch_image_size(self) -> None:
+        """Progressive resizing (``curriculum.image_size_start``): tell the loader the size of the next samples."""
+        if self._size_start is None:
+            return
+        if self.image_size_switch is None:
+            step = int(self.trainer.global_step)
+            if input_norm_switch_due(step, int(self.c.curriculum.image_size_switch_step),
+                                     int(self.c.trainer.max_steps), *(self._rank0_clock() or (None, None))):
+                self.image_size_switch = {"step": step, "from": list(self._size_start),
+                                          "to": [int(v) for v in self.c.data.image_size]}
+                log.info("curriculum: training images at %s from step %d on (were %s)", self.image_size_switch["to"],
+                         step, self.image_size_switch["from"])
+        dm = getattr(self.trainer, "datamodule", None)
+        if dm is None or not hasattr(dm, "set_train_image_size"):
+            raise RuntimeError("curriculum.image_size_start needs the training data from a PosePairDataModule "
+                               f"(trainer.fit(..., datamodule=...)); got {type(dm).__name__}")
+        dm.set_train_image_size(None if self.image_size_switch is not None else self._size_start)
 
     @property
     def eval_net(self) -> torch.nn.Module:
@@ -159,6 +182,7 @@ class CAPSModule(L.LightningModule):
         if epoch_loop._batches_that_stepped != self.trainer.global_step:
             epoch_loop._batches_that_stepped = self.trainer.global_step
         self._maybe_switch_input_norm()
+        self._maybe_switch_image_size()
         self._update_time_progress()
         cur = self.c.get("curriculum")
         if cur is not None and cur.window_frac_start is not None:
@@ -193,6 +217,8 @@ class CAPSModule(L.LightningModule):
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         if self.input_norm_switch is not None:
             checkpoint[INPUT_NORM_SWITCH_KEY] = dict(self.input_norm_switch)
+        if self.image_size_switch is not None:
+            checkpoint[IMAGE_SIZE_SWITCH_KEY] = dict(self.image_size_switch)
         if self.ema_net is None:
             return
         sd = checkpoint["state_dict"]
@@ -224,6 +250,9 @@ class CAPSModule(L.LightningModule):
         if switch is not None:  # the run had switched its input: continue on the second one
             self.input_norm_switch = dict(switch)
             self.set_input_norm(str(switch["to"]))
+        size_switch = checkpoint.get(IMAGE_SIZE_SWITCH_KEY)
+        if size_switch is not None:  # the run had switched to data.image_size: a resume stays there
+            self.image_size_switch = dict(size_switch)
         sd = checkpoint["state_dict"]
         if self.ema_net is None:
             if any(k.startswith("train_net.") for k in sd):
@@ -250,6 +279,8 @@ class CAPSModule(L.LightningModule):
             if hasattr(dl, "progress_fn"):
                 tr = self.trainer
                 dl.progress_fn = lambda tr=tr: tr.fit_loop.epoch_loop.batch_progress.total.processed
+        # before the first batch is fetched: the first steps load at curriculum.image_size_start
+        self._maybe_switch_image_size()
 
     def _norm_buffers(self) -> list[torch.Tensor]:
         """The running statistics of every BatchNorm layer (updated by the forward pass, not by the optimizer)."""

@@ -136,6 +136,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     results["nonfinite_steps"] = module.nonfinite_total
     if module.input_norm_switch is not None:  # curriculum.input_norm_to: the step the input switched at
         results["input_norm_switch"] = module.input_norm_switch
+    if module.image_size_switch is not None:  # curriculum.image_size_start: the step the images grew at
+        results["image_size_switch"] = module.image_size_switch
     best, score = None, None
     for cb in trainer.checkpoint_callbacks:
         # only a checkpoint the monitor chose is a best one (a run that never validated has none)
