@@ -50,6 +50,12 @@ curriculum:
   # when it binds first, on 144x192 images (cheaper steps), data.image_size from then on (docs/results/fp32.md)
   image_size_start: [144, 192]
   image_size_switch_step: 1512
+evaluation:
+  # The final weights, not the best validation's. The budget fixes the run's length, and with progressive resizing
+  # the validations before the switch score a network trained at another size: in a fresh run the monitor
+  # (val/epipolar_px, 0.5% apart) chose step 1200, 26 steps after the switch, over the final step 1581, which the
+  # val split's MMA@3 + AUC@10 ties with it (docs/results/fp32.md). make train-long does the same.
+  checkpoint: last
 trainer:
   max_steps: 2400
   val_check_interval: 400

@@ -219,7 +219,7 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     assert (short.model.backbone.layer3_blocks, long.model.backbone.layer3_blocks) == (1, None)
     assert list(short.curriculum.image_size_start) == [144, 192] and long.curriculum.image_size_start is None
     assert short.curriculum.image_size_switch_step / short.trainer.max_steps == pytest.approx(0.63)
-    assert (short.evaluation.checkpoint, long.evaluation.checkpoint) == ("best", "last")
+    assert (short.evaluation.checkpoint, long.evaluation.checkpoint) == ("last", "last")
     # and the softmax temperature: 0.05 for both, against the schema's 0.1 (the paper's recipe keeps the schema's)
     assert short.model.matching.temperature == long.model.matching.temperature == 0.05
     assert _compose([]).model.matching.temperature == 0.1
