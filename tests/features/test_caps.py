@@ -869,6 +869,23 @@ def test_descriptor_pyramid_describes_each_scale_and_fuses(tmp_path, tiny_net):
     resized = CapsMethod(caps=base, scales=[1, 2], resize=48)  # the view follows the method's resize
     np.testing.assert_allclose(resized.one_pass().describe(im, kp), CapsMethod(caps=base, resize=48).describe(im, kp),
                                atol=1e-6)
+    # a pyramid without scale 1 runs no scale-1 pass (unless the dense maps are asked for); return_scales adds
+    # each scale's own descriptors without changing the fused ones
+    calls = []
+    features = tiny_net.features
+    tiny_net.features = lambda x: calls.append(tuple(x.shape[-2:])) or features(x)
+    try:
+        no_one = base.with_scales([1.5, 2]).extract(im, keypoints=kp, return_scales=True)
+        assert calls == [(96, 144), (128, 192)]
+        np.testing.assert_allclose(no_one["descriptors_by_scale"][2.0], by_hand[2.0].numpy(), atol=1e-6)
+        np.testing.assert_allclose(no_one["descriptors"], tiny_net.fuse_scales([by_hand[1.5], by_hand[2.0]]).numpy(),
+                                   atol=1e-6)
+        calls.clear()
+        dense = base.with_scales([1.5, 2]).extract(im, keypoints=kp, return_dense=True)
+        assert calls == [(64, 96), (96, 144), (128, 192)] and "descriptors_by_scale" not in dense
+        assert dense["dense"]["fine"].shape[-2:] == (16, 24)
+    finally:
+        del tiny_net.features  # the instance attribute: the class's method again
     for bad in ([], [0], [1, 1], [1, float("nan")], [-2]):
         with pytest.raises(ValueError, match="method.scales"):
             CapsMethod(caps=base, scales=bad)

@@ -181,7 +181,8 @@ class CAPS:
         pyramid = self.descriptor_scales
         for hw, idx in by_size.items():
             batch = torch.stack([inputs[i][0] for i in idx]).to(self.device)
-            feats = self.net.features(batch)
+            # scale 1's maps only where they are used: a pyramid with 1, or the dense maps asked for
+            feats = self.net.features(batch) if (1.0 in pyramid or return_dense) else None
             # each scale of the pyramid: (scale, the input's (sx, sy), its size, its maps); scale 1 is `feats`
             levels_of = []
             for f in pyramid:
@@ -194,18 +195,19 @@ class CAPS:
                 levels_of.append((f, (size[1] / hw[1], size[0] / hw[0]), size, self.net.features(scaled)))
             for b, i in enumerate(idx):
                 xy, scores = self._keypoints(inputs[i][1], hw, kp_list[i], max_kp, superpoint_weights)
-                fb = {k: v[b : b + 1] for k, v in feats.items()}
+                # this image's maps at each scale, sliced once (not once per chunk of keypoints)
+                mine = [(f, sc, size, {k: v[b : b + 1] for k, v in maps.items()}) for f, sc, size, maps in levels_of]
                 desc, by_scale = [], {f: [] for f in pyramid}
                 for s in range(0, len(xy), chunk):
                     part = np.ascontiguousarray(xy[s : s + chunk])
                     per_scale = []
-                    for f, sc, size, maps in levels_of:
+                    for f, sc, size, maps in mine:
                         at = torch.from_numpy(scale_points(part, sc)).to(self.device)[None]
-                        per_scale.append(self.net.describe({k: v[b : b + 1] for k, v in maps.items()}, at, size,
-                                                           levels, self.coarse_weight)[0])
-                        by_scale[f].append(per_scale[-1].float().cpu())
+                        per_scale.append(self.net.describe(maps, at, size, levels, self.coarse_weight)[0])
+                        if return_scales:
+                            by_scale[f].append(per_scale[-1].float().cpu())
                     desc.append(self.net.fuse_scales(per_scale, levels, self.coarse_weight).float().cpu())
-                empty = np.zeros((0, self._dim(fb, levels)), np.float32)
+                empty = np.zeros((0, self._dim(mine[0][3], levels)), np.float32)
                 d = torch.cat(desc).numpy() if desc else empty
                 inv = (1.0 / scales[i][0], 1.0 / scales[i][1])
                 out = {"keypoints": scale_points(xy, inv), "descriptors": d.astype(np.float32),
@@ -213,7 +215,7 @@ class CAPS:
                        "image_hw": np.array(images[i].shape[:2] if isinstance(images[i], np.ndarray)
                                             else images[i].shape[-2:], np.int64)}
                 if return_dense:
-                    out["dense"] = {k: v[0].float().cpu() for k, v in fb.items()}
+                    out["dense"] = {k: v[b].float().cpu() for k, v in feats.items()}
                 if return_scales:
                     out["descriptors_by_scale"] = {f: torch.cat(v).numpy() if v else empty for f, v in by_scale.items()}
                 outs[i] = out

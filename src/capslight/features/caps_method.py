@@ -117,8 +117,7 @@ class CapsMethod(FeatureMethod):
         for im, pts, desc, by_scale in self._recent:
             if im is image and pts is xy:
                 return desc, by_scale
-        levels = None if self.levels == DESCRIPTOR_LEVELS else self.levels
-        out = self.caps.extract(image, keypoints=np.asarray(xy, np.float32), levels=levels, return_scales=True)
+        out = self._net_extract(image, xy, return_scales=True)
         desc, by_scale = out["descriptors"], out["descriptors_by_scale"]
         self._recent.append((image, xy, desc, by_scale))
         return desc, by_scale
@@ -130,10 +129,14 @@ class CapsMethod(FeatureMethod):
         im, s = resize_longer_side(image, self.cfg.resize)
         return self._describe_scales(im, scale_points(np.asarray(keypoints, np.float32), s))[1]
 
-    def _net_describe(self, image, xy):
+    def _net_extract(self, image, xy, return_scales: bool = False) -> dict:
         # the default passes levels=None: both levels, or the fine one alone for a net without the coarse level
         levels = None if self.levels == DESCRIPTOR_LEVELS else self.levels
-        return self.caps.extract(image, keypoints=np.asarray(xy, np.float32), levels=levels)["descriptors"]
+        return self.caps.extract(image, keypoints=np.asarray(xy, np.float32), levels=levels,
+                                 return_scales=return_scales)
+
+    def _net_describe(self, image, xy):
+        return self._net_extract(image, xy)["descriptors"]
 
     def extract(self, image):
         """The features dict; with the frame search on also ``frame_descriptors`` (:meth:`describe_frames`)."""
