@@ -23,7 +23,7 @@ out = {"threads": torch.get_num_threads(), "rows": {}}
 for name, over in VARIANTS.items():
     with initialize_config_dir(config_dir=CONF, version_base="1.3"):
         cfg = compose(config_name="train", overrides=["experiment=cpu_default", "data.root=data/synth",
-                      "paths.output_dir=/tmp/unused", "logger=csv", "curriculum.image_size_start=null", *over])
+                      "paths.output_dir=unused", "logger=csv", "curriculum.image_size_start=null", *over])
     validate(cfg)
     torch.manual_seed(0)
     m = CAPSModule(cfg)
