@@ -17,6 +17,16 @@ from capslight.descriptor_layout import check_coarse_weight, check_descriptor_sc
 __all__ = ["validate", "max_time_seconds"]
 
 
+def _switch_step_errors(key: str, step_key: str, at: int, steps: int, what: str) -> list[str]:
+    """A curriculum switch (``curriculum.<key>``) placed at ``curriculum.<step_key>`` must fall inside the run."""
+    if steps < 1:
+        return [f"curriculum.{key}: the switch is placed by trainer.max_steps, which is {steps}: set it"]
+    if not 0 < at < steps:
+        return [f"curriculum.{step_key}={at} must be in (0, trainer.max_steps={steps}): move it inside the run, or "
+                f"turn {what} off (curriculum.{key}=null)"]
+    return []
+
+
 def validate(cfg: Any) -> None:
     """Semantic checks of a training config (a composed DictConfig or a
     :class:`~capslight.config.schema.TrainConfig`) that run before any data is read. Raises ``ValueError`` naming
@@ -188,12 +198,7 @@ def _lever_errors(c: Any) -> list[str]:
         elif cur.input_norm_to == c.model.input_norm:
             errors.append(f"curriculum.input_norm_to={cur.input_norm_to!r} is model.input_norm already: nothing "
                           "to switch to (null turns the switch off)")
-        if steps < 1:
-            errors.append("curriculum.input_norm_to: the switch is placed by trainer.max_steps, which is "
-                          f"{steps}: set it")
-        elif not 0 < at < steps:
-            errors.append(f"curriculum.input_norm_switch_step={at} must be in (0, trainer.max_steps={steps}): "
-                          "move it inside the run, or turn the switch off (curriculum.input_norm_to=null)")
+        errors += _switch_step_errors("input_norm_to", "input_norm_switch_step", at, steps, "the switch")
     start = None if cur is None else cfg_get(cur, "image_size_start")
     if start is not None:
         at, steps = cur.image_size_switch_step, c.trainer.max_steps
@@ -204,13 +209,8 @@ def _lever_errors(c: Any) -> list[str]:
         elif start == list(c.data.image_size):
             errors.append(f"curriculum.image_size_start={start} is data.image_size already: nothing to switch "
                           "from (null turns progressive resizing off)")
-        if steps < 1:
-            errors.append("curriculum.image_size_start: the switch is placed by trainer.max_steps, which is "
-                          f"{steps}: set it")
-        elif not 0 < at < steps:
-            errors.append(f"curriculum.image_size_switch_step={at} must be in (0, trainer.max_steps={steps}): "
-                          "move it inside the run, or turn progressive resizing off (curriculum.image_size_start"
-                          "=null)")
+        errors += _switch_step_errors("image_size_start", "image_size_switch_step", at, steps,
+                                      "progressive resizing")
     e = c.evaluation
     if cfg_get(e, "checkpoint", "best") not in ("best", "last"):
         errors.append(f"evaluation.checkpoint={e.checkpoint!r} is not one of best|last")
