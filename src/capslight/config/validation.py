@@ -17,6 +17,16 @@ from capslight.descriptor_layout import check_coarse_weight, check_descriptor_sc
 __all__ = ["validate", "max_time_seconds"]
 
 
+def _image_size_errors(key: str, size: list[int]) -> list[str]:
+    """An image size ``[H, W]`` the network trains on (``data.image_size``, ``curriculum.image_size_start``)."""
+    if len(size) != 2:
+        return [f"{key}={size} must be [H, W] (two values: height, width)"]
+    h, w = size
+    if h < 32 or w < 32 or h % 16 or w % 16:
+        return [f"{key}={size} must be multiples of 16, at least 32"]
+    return []
+
+
 def _switch_step_errors(key: str, step_key: str, at: int, steps: int, what: str) -> list[str]:
     """A curriculum switch (``curriculum.<key>``) placed at ``curriculum.<step_key>`` must fall inside the run."""
     if steps < 1:
@@ -92,12 +102,8 @@ def validate(cfg: Any) -> None:
         errors.append(f"optim.lr_step={c.optim.lr_step} must be > 0 and optim.lr_gamma={c.optim.lr_gamma} in (0, 1]")
     errors += _lever_errors(c)
     size = list(c.data.image_size)
-    if len(size) != 2:
-        errors.append(f"data.image_size={size} must be [H, W] (two values: height, width)")
-        size = [256, 256]  # go on with the other checks
-    h, w = size
-    if h < 32 or w < 32 or h % 16 or w % 16:
-        errors.append(f"data.image_size={size} must be multiples of 16, at least 32")
+    errors += _image_size_errors("data.image_size", size)
+    h, w = size if len(size) == 2 else (256, 256)  # a bad size is named above: go on with the other checks
     cj = c.data.color_jitter
     for k in ("brightness", "contrast", "saturation"):
         if not 0 <= getattr(cj, k) < math.inf:
@@ -203,10 +209,9 @@ def _lever_errors(c: Any) -> list[str]:
     if start is not None:
         at, steps = cur.image_size_switch_step, c.trainer.max_steps
         start = list(start)
-        if len(start) != 2 or any(v < 32 or v % 16 for v in start):
-            errors.append(f"curriculum.image_size_start={start} must be [H, W], multiples of 16, at least 32 (as "
-                          "data.image_size)")
-        elif start == list(c.data.image_size):
+        size_errors = _image_size_errors("curriculum.image_size_start", start)
+        errors += size_errors
+        if not size_errors and start == list(c.data.image_size):
             errors.append(f"curriculum.image_size_start={start} is data.image_size already: nothing to switch "
                           "from (null turns progressive resizing off)")
         errors += _switch_step_errors("image_size_start", "image_size_switch_step", at, steps,

@@ -70,7 +70,7 @@ class EpochSeededSampler(Sampler[int]):
         base = epoch * self.n
         for i in idx:
             size = self.image_size
-            yield base + i if size is None else (epoch, i, int(size[0]), int(size[1]))
+            yield base + i if size is None else (epoch, i, *size)
 
 
 def decode_index(k: int, n: int) -> tuple[int, int]:
