@@ -160,7 +160,8 @@ def test_synthetic_batch_follows_the_contract():
 
 def test_options():
     c = perf.resolve_config(["preset=quick", "device=cpu"])
-    assert c.preset == "quick" and c.backbones == ["resnet18"] and c.sizes == [[240, 320]] and c.batches == [2]
+    assert c.preset == "quick" and c.backbones == ["resnet18"] and c.batches == [2]
+    assert c.sizes == [[192, 256], [144, 192]]
     from capslight.training.precision import cpu_has_fast_bf16
 
     assert c.num_queries == 500 and c.precision == ("bf16" if cpu_has_fast_bf16() else "fp32")  # auto, on a CPU
@@ -204,3 +205,27 @@ def test_networks_are_make_trains_unless_told():
         assert coarse.shape[-2:] == (64 // stride, 96 // stride)
     with pytest.raises(ValueError, match="coarse_stride=12"):
         perf.resolve_config(["coarse_stride=12", "device=cpu"])
+
+
+def test_layer3_and_sizes_are_make_trains_unless_told():
+    """The network rows cut layer3 as `make train` does (model.backbone.layer3_blocks) unless told, the CPU preset
+    times its two training sizes (data.image_size and curriculum.image_size_start), and a layer3 cut that the
+    backbone cannot take is refused by name."""
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    from capslight.perf.steps import build_net
+    from capslight.perf.worker import make_spec
+
+    recipe = OmegaConf.load(Path(__file__).parents[2] / "conf/experiment/cpu_default.yaml")
+    quick = perf.resolve_config(["preset=quick", "device=cpu"])
+    assert quick.sizes == [list(recipe.data.image_size), list(recipe.curriculum.image_size_start)]
+    for argv, blocks in (([], recipe.model.backbone.layer3_blocks), (["layer3_blocks=null"], 2)):
+        c = perf.resolve_config(["preset=minimal", "device=cpu", *argv])
+        net = build_net(make_spec(c, backbone="resnet18", device="cpu"))
+        assert len(net.net.layer3) == blocks, argv
+    with pytest.raises(ValueError, match=r"layer3_blocks=3 must be null or an integer from 1 to 2"):
+        perf.resolve_config(["preset=minimal", "device=cpu", "layer3_blocks=3"])
+    with pytest.raises(ValueError, match="backbones: unknown 'vgg16'"):
+        perf.resolve_config(["preset=minimal", "device=cpu", "backbones=[vgg16]"])

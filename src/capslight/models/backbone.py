@@ -160,13 +160,13 @@ def load_resnet_weights(resnet: nn.Module, name: str, weights: str | None) -> No
     resnet.load_state_dict(kept, strict=False)
 
 
-def layer3_blocks_error(name: str, layer3_blocks: Any) -> str | None:
-    """Why ``model.backbone.layer3_blocks`` is not valid for the ResNet ``name`` (None when it is)."""
+def layer3_blocks_error(name: str, layer3_blocks: Any, key: str = "model.backbone.layer3_blocks") -> str | None:
+    """Why ``layer3_blocks`` (the setting ``key``) is not valid for the ResNet ``name`` (None when it is)."""
     if layer3_blocks is None:
         return None
     n_blocks = LAYER3_BLOCKS[name]
     if isinstance(layer3_blocks, bool) or not isinstance(layer3_blocks, int) or not 1 <= layer3_blocks <= n_blocks:
-        return (f"model.backbone.layer3_blocks={layer3_blocks!r} must be null or an integer from 1 to {n_blocks} "
+        return (f"{key}={layer3_blocks!r} must be null or an integer from 1 to {n_blocks} "
                 f"(the blocks of {name}'s layer3)")
     return None
 

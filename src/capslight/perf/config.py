@@ -26,6 +26,9 @@ class BenchConfig:
     channels_last: bool = option(True, help="memory format of the backbone in the train/extract rows")
     # 8 is `make train`'s recipe (experiment=cpu_default), 16 the paper's and the schema default's
     coarse_stride: int = option(8, help="the coarse map's stride in every network row (8: make train's recipe)")
+    # 1 is `make train`'s recipe (model.backbone.layer3_blocks), null the paper's whole layer3
+    layer3_blocks: int | None = option(1, help="layer3 blocks of every network row (1: make train's recipe; "
+                                                "null: all, the paper's)")
     compile: bool = option(False, help="torch.compile the backbone (CUDA; very slow to compile on a CPU)")
     backbones: list[str] | None = option(None, help="backbones, e.g. [resnet18,resnet50]")
     sizes: list[list[int]] | None = option(None, help="image sizes [[H,W],...]")
@@ -53,7 +56,8 @@ class BenchConfig:
 
 
 PRESETS: dict[str, dict[str, Any]] = {
-    "quick": dict(backbones=["resnet18"], sizes=[[240, 320]], batches=[2], num_queries=500,
+    # make train's two training sizes: data.image_size and progressive resizing's first phase (experiment=cpu_default)
+    "quick": dict(backbones=["resnet18"], sizes=[[192, 256], [144, 192]], batches=[2], num_queries=500,
                   query_scaling=[500, 1000, 2000], iters=5, warmup=1, extract_size=[480, 640], num_keypoints=2000,
                   mnn_size=4000, loader_pairs=24, loader_workers=[0, 2], loader_batch=2),
     "full": dict(backbones=["resnet18", "resnet50"], sizes=[[240, 320], [480, 640]], batches=[2, 6],
@@ -108,10 +112,17 @@ def resolve_config(argv: list[str]) -> BenchConfig:
     bad = [p for p in c.train_precisions if p not in ("bf16", "fp32")]
     if bad or not c.train_precisions:
         raise ValueError(f"train_precisions={c.train_precisions} must be a non-empty list of fp32|bf16")
-    from capslight.models.backbone import COARSE_STRIDES  # the network's own list (imported here: it loads torch)
+    # the network's own checks (imported here: it loads torch)
+    from capslight.models.backbone import COARSE_STRIDES, LAYER3_BLOCKS, layer3_blocks_error
 
     if c.coarse_stride not in COARSE_STRIDES:
         raise ValueError(f"coarse_stride={c.coarse_stride} is not one of {COARSE_STRIDES} (model.coarse_stride)")
+    for bb in c.backbones:
+        if bb not in LAYER3_BLOCKS:
+            raise ValueError(f"backbones: unknown {bb!r} (known: {tuple(LAYER3_BLOCKS)})")
+        err = layer3_blocks_error(bb, c.layer3_blocks, key="layer3_blocks")
+        if err:
+            raise ValueError(err)
     bad = [s for s in c.sections if s not in SECTIONS]
     if bad:
         raise ValueError(f"sections: unknown {bad} (known: {SECTIONS})")

@@ -92,7 +92,7 @@ def to_markdown(result: dict[str, Any]) -> str:
              f"{m['cpu_capability']}), torch {m['torch']}, python {m['python']}",
              f"- load average at start / end: {m.get('loadavg_start')} / {m.get('loadavg_end')}",
              f"- precision {c['precision']}, channels_last {c['channels_last']}, coarse stride "
-             f"{c['coarse_stride']}, compile {c['compile']}; "
+             f"{c['coarse_stride']}, layer3 blocks {c.get('layer3_blocks') or 'all'}, compile {c['compile']}; "
              f"median of {c['iters']} after {c['warmup']} warm-up; times in seconds, memory in MiB "
              f"({result.get('memory_method')})", ""]
     for sec in SECTIONS:

@@ -58,6 +58,7 @@ def build_net(spec: dict[str, Any]):
     mcfg.backbone.name = spec["backbone"]
     mcfg.channels_last = bool(spec.get("channels_last", True))
     mcfg.coarse_stride = int(spec.get("coarse_stride", mcfg.coarse_stride))
+    mcfg.backbone.layer3_blocks = spec.get("layer3_blocks", mcfg.backbone.layer3_blocks)
     torch.manual_seed(int(spec.get("seed", 0)))
     net = CAPSNet.from_config(mcfg).to(spec["device"])
     if spec.get("compile"):

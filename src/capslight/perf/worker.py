@@ -55,6 +55,7 @@ def run_isolated(specs: list[dict[str, Any]], cfg: BenchConfig) -> list[dict[str
 
 def make_spec(cfg: BenchConfig, **kw) -> dict[str, Any]:
     base = dict(kind="train", device=cfg.device, precision=cfg.precision, channels_last=cfg.channels_last,
-                coarse_stride=cfg.coarse_stride, compile=cfg.compile, iters=cfg.iters, warmup=cfg.warmup,
+                coarse_stride=cfg.coarse_stride, layer3_blocks=cfg.layer3_blocks, compile=cfg.compile,
+                iters=cfg.iters, warmup=cfg.warmup,
                 seed=cfg.seed, threads=cfg.threads)
     return {**base, **kw}
