@@ -13,10 +13,10 @@ from hydra import compose, initialize_config_dir
 from capslight.config import register_configs, validate
 from capslight.models.matching_layer import window_size
 from capslight.training.levers import (
+    curriculum_switch_due,
     ema_decay_at,
     ema_update,
     fine_window_hits,
-    input_norm_switch_due,
     lr_factor,
     window_frac_at,
 )
@@ -127,11 +127,11 @@ def test_the_module_sets_the_curriculum_window_and_validates_at_the_models():
 
 def test_input_norm_switch_at_its_step_or_its_share_of_the_time_budget():
     # 4400 steps, switch at 3600: step-wise at 3600; within a 75 min budget at 3600/4400 of it = 3681.8 s
-    assert [input_norm_switch_due(s, 3600, 4400) for s in (0, 3599, 3600, 4399)] == [False, False, True, True]
+    assert [curriculum_switch_due(s, 3600, 4400) for s in (0, 3599, 3600, 4399)] == [False, False, True, True]
     budget = 4500.0
-    assert not input_norm_switch_due(2000, 3600, 4400, elapsed_s=3681.0, budget_s=budget)
-    assert input_norm_switch_due(2000, 3600, 4400, elapsed_s=3682.0, budget_s=budget)
-    assert input_norm_switch_due(3600, 3600, 4400, elapsed_s=1.0, budget_s=budget)  # the steps came first
+    assert not curriculum_switch_due(2000, 3600, 4400, elapsed_s=3681.0, budget_s=budget)
+    assert curriculum_switch_due(2000, 3600, 4400, elapsed_s=3682.0, budget_s=budget)
+    assert curriculum_switch_due(3600, 3600, 4400, elapsed_s=1.0, budget_s=budget)  # the steps came first
 
 
 def _at_step(m, step, callbacks=()):

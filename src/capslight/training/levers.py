@@ -34,7 +34,7 @@ from capslight.geometry import image_to_feature
 from capslight.models.backbone import FINE_STRIDE
 from capslight.models.matching_layer import window_origin, window_size
 
-__all__ = ["lr_factor", "ema_decay_at", "ema_update", "window_frac_at", "set_window_frac", "input_norm_switch_due",
+__all__ = ["lr_factor", "ema_decay_at", "ema_update", "window_frac_at", "set_window_frac", "curriculum_switch_due",
            "INPUT_NORM_SWITCH_KEY", "IMAGE_SIZE_SWITCH_KEY", "fine_window_hits"]
 
 # The checkpoint key of a run whose input normalisation has switched (curriculum.input_norm_to): {"step", "from",
@@ -97,11 +97,12 @@ def set_window_frac(net: torch.nn.Module, frac: float) -> None:
     net.window_frac = float(frac)
 
 
-def input_norm_switch_due(step: int, switch_step: int, max_steps: int, elapsed_s: float | None = None,
+def curriculum_switch_due(step: int, switch_step: int, max_steps: int, elapsed_s: float | None = None,
                           budget_s: float | None = None) -> bool:
-    """Whether the optimizer step ``step`` (from 0) trains on ``curriculum.input_norm_to`` (module docstring):
+    """Whether the optimizer step ``step`` (from 0) is past a curriculum switch set at ``switch_step`` of
+    ``max_steps`` (``curriculum.input_norm_switch_step``, ``curriculum.image_size_switch_step``; module docstring):
     ``step >= switch_step``, or, with a time budget of ``budget_s`` seconds of which ``elapsed_s`` are spent,
-    ``elapsed_s >= budget_s * switch_step / max_steps``."""
+    ``elapsed_s >= budget_s * switch_step / max_steps`` (the same share of the budget, when it binds first)."""
     if step >= switch_step:
         return True
     if elapsed_s is None or budget_s is None or max_steps < 1:

@@ -11,7 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from capslight.geometry import epipolar_lines, point_line_distance
 from capslight.training.callbacks import time_budget
-from capslight.training.levers import IMAGE_SIZE_SWITCH_KEY, INPUT_NORM_SWITCH_KEY, input_norm_switch_due
+from capslight.training.levers import IMAGE_SIZE_SWITCH_KEY, INPUT_NORM_SWITCH_KEY, curriculum_switch_due
 
 log = logging.getLogger(__name__)
 
@@ -41,7 +41,7 @@ class CAPSModule(L.LightningModule):
     optimizer trains beside it as ``train_net.*``; :meth:`on_load_checkpoint` swaps them back on a resume, which
     continues both bit-identically. ``curriculum.window_frac_start`` widens the fine window of the training steps
     (validation uses ``model.matching.window_frac``). ``curriculum.input_norm_to`` switches what the network (and its
-    EMA) reads part-way through the run (:func:`~capslight.training.levers.input_norm_switch_due`): from then on the
+    EMA) reads part-way through the run (:func:`~capslight.training.levers.curriculum_switch_due`): from then on the
     module's stored config says the new input, so every checkpoint describes the network it holds, and the
     checkpoint records the step (``levers.INPUT_NORM_SWITCH_KEY``) for a resume. ``curriculum.image_size_start``
     loads the training images of the first steps smaller (progressive resizing), through the datamodule's sampler,
@@ -112,7 +112,7 @@ class CAPSModule(L.LightningModule):
         if self._norm_to is None or self.input_norm_switch is not None:
             return
         step = int(self.trainer.global_step)
-        due = input_norm_switch_due(step, int(self.c.curriculum.input_norm_switch_step),
+        due = curriculum_switch_due(step, int(self.c.curriculum.input_norm_switch_step),
                                     int(self.c.trainer.max_steps), *(self._rank0_clock() or (None, None)))
         if not due:
             return
@@ -127,7 +127,7 @@ class CAPSModule(L.LightningModule):
             return
         if self.image_size_switch is None:
             step = int(self.trainer.global_step)
-            if input_norm_switch_due(step, int(self.c.curriculum.image_size_switch_step),
+            if curriculum_switch_due(step, int(self.c.curriculum.image_size_switch_step),
                                      int(self.c.trainer.max_steps), *(self._rank0_clock() or (None, None))):
                 self.image_size_switch = {"step": step, "from": list(self._size_start),
                                           "to": [int(v) for v in self.c.data.image_size]}
