@@ -87,11 +87,15 @@ def pytest_sessionstart(session):
     import shutil
     import tempfile
 
-    root = Path(os.environ.get("PYTEST_DEBUG_TEMPROOT") or tempfile.gettempdir())
+    basetemp = session.config.option.basetemp  # --basetemp: the folder the suite writes to instead
+    root = Path(basetemp or os.environ.get("PYTEST_DEBUG_TEMPROOT") or tempfile.gettempdir()).absolute()
+    while not root.exists():  # --basetemp may name a folder pytest has yet to create
+        root = root.parent
     free = shutil.disk_usage(root).free
     if free < MIN_FREE_TEMP_BYTES:
         pytest.exit(
-            f"only {free / 1024**3:.1f} GiB free under {root} (pytest's temp folder); the suite needs about "
-            f"{MIN_FREE_TEMP_BYTES / 1024**3:.0f} GiB. Free some space or point TMPDIR elsewhere.",
+            f"only {free / 1024**3:.1f} GiB free under {root} (pytest's temp folder, or its --basetemp); the suite "
+            f"needs about {MIN_FREE_TEMP_BYTES / 1024**3:.0f} GiB. Free some space, or point TMPDIR or --basetemp "
+            "elsewhere.",
             returncode=3,
         )

@@ -66,14 +66,8 @@ def test_progress_fn_overrides_prefetch_position():
     assert dl.state_dict() == {"batches": 2}
 
 
-class _Sized(Dataset):
+class _Sized(_Echo):
     """A sample that says the key it was given and the size it was loaded at (PosePairDataset's key forms)."""
-
-    def __init__(self, n):
-        self.n = n
-
-    def __len__(self):
-        return self.n
 
     def __getitem__(self, key):
         if isinstance(key, int):
