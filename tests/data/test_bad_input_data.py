@@ -406,6 +406,33 @@ def test_synth_bad_args_one_clear_line(tmp_path, capsys, arg):
     assert not (tmp_path / "x").exists()  # refused before anything is written
 
 
+def test_a_second_writer_of_the_same_shards_is_refused_naming_the_first(tmp_path):
+    """While one conversion writes out/<name>_*.h5, a second one of the same shards (here: the same pairs file,
+    changed, so it would rewrite them) is refused naming the holder, and touches nothing; the shard folder gets no
+    lock file; once the first is done the second goes through."""
+    import os
+
+    from capslight.data.folder_lock import exclusive_lock
+    from capslight.data.shard_build import shard_lock_path
+
+    img, names, recs = _pairs_setup(tmp_path)
+    write_pairs_file(tmp_path / "pairs.txt", recs)
+    out, kw = tmp_path / "out", dict(num_keypoints=0, progress=False)
+    (shard,) = convert_pairs_file(tmp_path / "pairs.txt", img, out, **kw)["shards"]
+    name, before = shard.name.rsplit("_", 1)[0], shard.read_bytes()
+    write_pairs_file(tmp_path / "pairs.txt", recs[:2])
+    with exclusive_lock(shard_lock_path(out, name), "held by this test"):
+        with pytest.raises(ValueError, match=rf"{name}_\*\.h5 are being written by another conversion "
+                                             rf"\(pid {os.getpid()} on .*; lock .*\); wait for it to finish"):
+            convert_pairs_file(tmp_path / "pairs.txt", img, out, **kw)
+        assert shard.read_bytes() == before
+        other = tmp_path / "other"  # the same name into another folder is another writer's business
+        convert_pairs_file(tmp_path / "pairs.txt", img, other, **kw)
+    assert sorted(p.name for p in out.iterdir()) == [shard.name]
+    convert_pairs_file(tmp_path / "pairs.txt", img, out, **kw)
+    assert len(ShardReader(shard)) == 2
+
+
 def test_converters_drop_pairs_without_baseline_naming_them(tmp_path, caplog):
     img, names, recs = _pairs_setup(tmp_path)
     R = np.eye(4)

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from capslight.data.folder_lock import exclusive_lock
 from capslight.data.shards import (
     BUILDING_MARKER,
     FORMAT_VERSION,
@@ -52,6 +53,7 @@ __all__ = [
     "Owner",
     "fingerprint",
     "shard_path",
+    "shard_lock_path",
     "numbered_shards",
     "is_finished",
     "remove_stale",
@@ -215,6 +217,21 @@ def _record_digest(rec: ImageRecord) -> str:
     return h.hexdigest()
 
 
+def shard_lock_path(out: Path, name: str) -> Path:
+    """The lock file that a writer of ``out/<name>_*.h5`` holds (:func:`capslight.data.folder_lock.exclusive_lock`).
+
+    It lives in the system's temp folder, keyed by the resolved folder and name, not in ``out``: a shard folder holds
+    only shards (``capslight-data corpus`` refuses a file it did not place in ``train/`` or ``val/``). So the lock
+    keeps out a second writer on the same machine, not one on another host sharing the folder.
+    """
+    import tempfile
+
+    key = hashlib.sha256(f"{Path(out).resolve()}\0{name}".encode()).hexdigest()[:24]
+    folder = Path(tempfile.gettempdir()) / "capslight-locks"
+    folder.mkdir(exist_ok=True)
+    return folder / f"shards-{key}.lock"
+
+
 def write_pair_shards(
     out: Path,
     name: str,
@@ -238,8 +255,9 @@ def write_pair_shards(
     ``attrs``, ``options`` (the caller's settings) and :data:`CONVERTER_VERSION`; a shard already there with the same
     fingerprint is skipped (its images are read to fingerprint them, SIFT is not rerun), one with another is rebuilt
     unless it came from another ``source_id`` (refused with a message naming both). Shards ``<name>_<k>.h5`` of the
-    same source beyond the ones this run writes are removed (one of another source is refused, naming it). Returns
-    the shard paths.
+    same source beyond the ones this run writes are removed (one of another source is refused, naming it). A second
+    writer of the same ``out/<name>_*.h5`` on this machine, while one writes, is refused with a ``ValueError`` naming
+    the first (:func:`shard_lock_path`). Returns the shard paths.
     """
     from tqdm.auto import tqdm
 
@@ -270,26 +288,30 @@ def write_pair_shards(
             dropped.extend(bad)
     pairs = kept
     chunks = [pairs[i : i + pairs_per_shard] for i in range(0, len(pairs), pairs_per_shard)]
-    for k, chunk in enumerate(tqdm(chunks, desc=name, unit="shard", disable=not progress or len(chunks) < 2)):
-        path = shard_path(out, name, k)
-        paths.append(path)
-        fp = fingerprint(settings, *([digests[a], digests[b], float(overlap)] for a, b, overlap in chunk))
-        if is_finished(path, fp, owner):
-            continue
-        shard_attrs = {**(attrs or {}), "fingerprint": fp, "converter_version": CONVERTER_VERSION,
-                       "options": json.dumps(options or {}, sort_keys=True, default=str)}
-        if source_id is not None:
-            shard_attrs["source_id"] = source_id
-        with ShardWriter(path, attrs=shard_attrs) as w:
-            index: dict[str, int] = {}
-            for a, b, overlap in chunk:
-                for key in (a, b):
-                    if key not in index:
-                        rec = load(key)
-                        img = decode_image(rec.data)
-                        kp = detect_sift(img, num_keypoints) if num_keypoints > 0 else None
-                        index[key] = w.add_image(rec.data, rec.K, rec.T_w2c, name=rec.name, scene=rec.scene,
-                                                 depth=rec.depth, keypoints=kp)
-                w.add_pair(index[a], index[b], overlap=overlap)
-    remove_stale(numbered_shards(out, name, start=len(chunks)), owner)
+    out.mkdir(parents=True, exist_ok=True)
+    # one writer at a time of these shards (two would write, skip and remove each other's); other names may be
+    # written into the same folder at once
+    with exclusive_lock(shard_lock_path(out, name), f"{out}/{name}_*.h5 are being written by another conversion"):
+        for k, chunk in enumerate(tqdm(chunks, desc=name, unit="shard", disable=not progress or len(chunks) < 2)):
+            path = shard_path(out, name, k)
+            paths.append(path)
+            fp = fingerprint(settings, *([digests[a], digests[b], float(overlap)] for a, b, overlap in chunk))
+            if is_finished(path, fp, owner):
+                continue
+            shard_attrs = {**(attrs or {}), "fingerprint": fp, "converter_version": CONVERTER_VERSION,
+                           "options": json.dumps(options or {}, sort_keys=True, default=str)}
+            if source_id is not None:
+                shard_attrs["source_id"] = source_id
+            with ShardWriter(path, attrs=shard_attrs) as w:
+                index: dict[str, int] = {}
+                for a, b, overlap in chunk:
+                    for key in (a, b):
+                        if key not in index:
+                            rec = load(key)
+                            img = decode_image(rec.data)
+                            kp = detect_sift(img, num_keypoints) if num_keypoints > 0 else None
+                            index[key] = w.add_image(rec.data, rec.K, rec.T_w2c, name=rec.name, scene=rec.scene,
+                                                     depth=rec.depth, keypoints=kp)
+                    w.add_pair(index[a], index[b], overlap=overlap)
+        remove_stale(numbered_shards(out, name, start=len(chunks)), owner)
     return paths

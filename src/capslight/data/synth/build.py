@@ -29,23 +29,21 @@ from __future__ import annotations
 
 import itertools
 import json
-import os
-import socket
 import time
 from collections.abc import Callable
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from capslight.data.folder_lock import exclusive_lock
 from capslight.data.shard_build import (
     MANIFEST,
     Owner,
     begin_manifest_build,
-    finish_manifest_build,
     fingerprint,
+    finish_manifest_build,
     is_finished,
     remove_stale,
     shard_path,
@@ -324,7 +322,7 @@ def build_synth_dataset(
     if out.exists() and not out.is_dir():
         raise ValueError(f"out={out} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    with _build_lock(out):
+    with exclusive_lock(out / LOCK_FILE, f"out={out} is being built by another capslight-data synth"):
         begin_manifest_build(out, "capslight-data synth")
         jobs = []
         for split, n in splits.items():
@@ -371,33 +369,6 @@ def build_synth_dataset(
         return summary
 
 
-@contextmanager
-def _build_lock(out: Path):
-    """Hold an exclusive lock on ``out`` for one build; a second build into it refuses, naming the holder.
-
-    Two builds into one folder would write, skip and remove each other's shards, and the last manifest written need
-    not match the shards left (HDF5's own file locking, which may be off, does not cover that). ``flock`` is released
-    by the kernel when the holder exits, however it ends (SIGKILL included), so a killed build leaves no stale lock;
-    the lock file itself stays (removing it would let a third build lock a new file while a second holds the old).
-    """
-    import fcntl
-
-    path = out / LOCK_FILE
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        holder = os.read(fd, 512).decode(errors="replace").strip() or "a process that has not yet said who it is"
-        os.close(fd)
-        raise ValueError(f"out={out} is being built by another capslight-data synth ({holder}; lock {path}); wait "
-                         "for it to finish or build into another folder") from None
-    try:
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()}, since {time.strftime('%Y-%m-%d %H:%M:%S')}"
-                      .encode(), 0)
-        yield
-    finally:
-        os.close(fd)
 
 
 class _Job(NamedTuple):
