@@ -921,6 +921,30 @@ def test_a_pyramid_adds_the_one_pass_row(tiny_synth, tiny_net, monkeypatch):
     assert res["caps"]["mma"] != alone["mma"]
 
 
+def test_views_cost_no_forward_pass_with_resize(tiny_net, monkeypatch):
+    """With ``method.resize`` set, the level, weight and one-pass views still read their parent's one extraction of
+    an image (two scales: two network passes), on the resized image, and each equals the method it stands for."""
+    caps = CAPS(tiny_net, device="cpu", scales=[1, 2])
+    img = np.random.default_rng(0).integers(0, 256, (64, 96, 3), dtype=np.uint8)
+    kp = np.array([[10.0, 10.0], [50.0, 30.0], [80.0, 60.0]], np.float32)
+    m = CapsMethod(caps=caps, resize=48)
+    views = {"coarse": m.level("coarse"), "fine": m.level("fine"), "1x": m.one_pass(), "w=1": m.reweighted(1.0)}
+    calls = []
+    features = tiny_net.features
+    monkeypatch.setattr(tiny_net, "features", lambda x: calls.append(tuple(x.shape[-2:])) or features(x))
+    desc = m.describe(img, kp)
+    got = {k: v.describe(img, kp) for k, v in views.items()}
+    assert sorted(calls) == [(32, 48), (64, 96)]  # scale 1 of the image resized to 48 px, and scale 2
+    monkeypatch.undo()
+    alone = {"coarse": CapsMethod(caps=caps, resize=48, levels=["coarse"]),
+             "fine": CapsMethod(caps=caps, resize=48, levels=["fine"]),
+             "1x": CapsMethod(caps=caps, resize=48, scales=[1]),
+             "w=1": CapsMethod(caps=caps, resize=48, coarse_weight=1.0)}
+    np.testing.assert_allclose(desc, CapsMethod(caps=caps, resize=48).describe(img, kp), atol=1e-6)
+    for k, method in alone.items():
+        np.testing.assert_allclose(got[k], method.describe(img, kp), atol=1e-5, err_msg=k)
+
+
 def test_eval_and_export_name_bad_scales(tiny_hpatches, tmp_path, tiny_net, capsys):
     from hydra import compose, initialize_config_dir
 

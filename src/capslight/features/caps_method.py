@@ -109,25 +109,29 @@ class CapsMethod(FeatureMethod):
         return int(self.caps.net.coarse_stride)
 
     def _describe(self, image, xy):
-        return self._describe_scales(image, xy)[0]
+        return self._describe_scales(image, xy, resize=False)[0]
 
-    def _describe_scales(self, image, xy) -> tuple[np.ndarray, dict[float, np.ndarray]]:
-        """The descriptor and each pyramid scale's own (``CAPS.extract(return_scales=True)``), remembered for the
-        last two calls (the level, weight and one-pass views read them at no forward pass)."""
-        for im, pts, desc, by_scale in self._recent:
-            if im is image and pts is xy:
+    def _describe_scales(self, image, xy, resize: bool) -> tuple[np.ndarray, dict[float, np.ndarray]]:
+        """The descriptor and each pyramid scale's own (``CAPS.extract(return_scales=True)``) of the keypoints ``xy``
+        of ``image``: in the given image's pixels, resized to ``cfg.resize`` first when ``resize``, or already in
+        the network's. Remembered for the last two calls by the caller's arrays, before any resizing, so that the
+        level, weight and one-pass views read them at no forward pass with ``resize`` set too."""
+        resize = resize and self.cfg.resize is not None
+        for im, pts, resized, desc, by_scale in self._recent:
+            if im is image and pts is xy and resized == resize:
                 return desc, by_scale
-        out = self._net_extract(image, xy, return_scales=True)
+        net_image, net_xy = image, xy
+        if resize:
+            net_image, s = resize_longer_side(image, self.cfg.resize)
+            net_xy = scale_points(np.asarray(xy, np.float32), s)
+        out = self._net_extract(net_image, net_xy, return_scales=True)
         desc, by_scale = out["descriptors"], out["descriptors_by_scale"]
-        self._recent.append((image, xy, desc, by_scale))
+        self._recent.append((image, xy, resize, desc, by_scale))
         return desc, by_scale
 
     def describe_scales(self, image, keypoints) -> dict[float, np.ndarray]:
         """``{scale: (N, D)}``: each scale's descriptors of ``keypoints`` before the pyramid's fusion."""
-        if self.cfg.resize is None:
-            return self._describe_scales(image, keypoints)[1]
-        im, s = resize_longer_side(image, self.cfg.resize)
-        return self._describe_scales(im, scale_points(np.asarray(keypoints, np.float32), s))[1]
+        return self._describe_scales(image, keypoints, resize=True)[1]
 
     def _net_extract(self, image, xy, return_scales: bool = False) -> dict:
         # the default passes levels=None: both levels, or the fine one alone for a net without the coarse level
@@ -162,9 +166,7 @@ class CapsMethod(FeatureMethod):
         return out
 
     def describe(self, image, keypoints):
-        if self.cfg.resize is None:  # keep the caller's arrays (the identities the memo keys on)
-            return self._describe(image, keypoints)
-        return super().describe(image, keypoints)
+        return self._describe_scales(image, keypoints, resize=True)[0]
 
     def one_pass(self) -> _CapsOnePass:
         """The descriptor from the one pass at the given size (row ``caps[1x]``: the paper's), a view of this
@@ -262,7 +264,7 @@ class _CapsOnePass(FeatureMethod):
         return self.parent.describe_scales(image, keypoints)[1.0]
 
     def _describe(self, image, xy):
-        return self.parent._describe_scales(image, xy)[1][1.0]
+        return self.parent._describe_scales(image, xy, resize=False)[1][1.0]
 
     def _config(self) -> dict[str, Any]:
         return {**self.parent._config(), "scales": [1.0]}
