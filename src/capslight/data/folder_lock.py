@@ -1,4 +1,5 @@
-"""The lock a writer of shards holds while it writes them: ``fcntl.flock`` on a lock file in the output folder.
+"""The lock a writer of shards holds while it writes them: ``fcntl.flock`` on a lock file (the synth build's
+``out/.lock``; a converter's in the temp folder, :func:`capslight.data.shard_build.shard_lock_path`).
 
 Two writers of the same shards would write, skip and remove each other's files, and the last manifest written need
 not match the shards left (HDF5's own file locking, which may be off, does not cover that). ``flock`` is released by

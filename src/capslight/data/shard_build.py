@@ -22,6 +22,7 @@ Which shards are a build's own is an :class:`Owner`: a shard attribute naming th
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
@@ -228,7 +229,10 @@ def shard_lock_path(out: Path, name: str) -> Path:
 
     key = hashlib.sha256(f"{Path(out).resolve()}\0{name}".encode()).hexdigest()[:24]
     folder = Path(tempfile.gettempdir()) / "capslight-locks"
-    folder.mkdir(exist_ok=True)
+    if not folder.is_dir():
+        folder.mkdir(exist_ok=True)
+        with contextlib.suppress(OSError):  # shared by every user of the machine, like /tmp itself
+            folder.chmod(0o1777)
     return folder / f"shards-{key}.lock"
 
 
