@@ -9,8 +9,9 @@ TESTS = Path(__file__).resolve().parent
 SRC = TESTS.parent / "src" / "capslight"
 NOT_PACKAGES = {"helpers", "__pycache__"}  # shared test helpers, not a mirror of a package
 TOP_LEVEL = {"test_cli_args.py": "cli_args.py", "test_geometry.py": "geometry.py",
-             # the project as a whole: its import graph, its documents, its layout, its wheel
-             "test_import_graph.py": None, "test_readme_paths.py": None, "test_layout.py": None, "test_wheel.py": None}
+             # the project as a whole: its import graph, its documents, its layout, its wheel, its test suite's guards
+             "test_import_graph.py": None, "test_readme_paths.py": None, "test_layout.py": None, "test_wheel.py": None,
+             "test_suite_guards.py": None}
 
 
 def test_every_test_folder_mirrors_a_package():
