@@ -113,13 +113,14 @@ def resolve_config(argv: list[str]) -> BenchConfig:
     if bad or not c.train_precisions:
         raise ValueError(f"train_precisions={c.train_precisions} must be a non-empty list of fp32|bf16")
     # the network's own checks (imported here: it loads torch)
-    from capslight.models.backbone import COARSE_STRIDES, LAYER3_BLOCKS, layer3_blocks_error
+    from capslight.config import BACKBONES
+    from capslight.models.backbone import COARSE_STRIDES, layer3_blocks_error
 
     if c.coarse_stride not in COARSE_STRIDES:
         raise ValueError(f"coarse_stride={c.coarse_stride} is not one of {COARSE_STRIDES} (model.coarse_stride)")
     for bb in c.backbones:
-        if bb not in LAYER3_BLOCKS:
-            raise ValueError(f"backbones: unknown {bb!r} (known: {tuple(LAYER3_BLOCKS)})")
+        if bb not in BACKBONES:
+            raise ValueError(f"backbones: unknown {bb!r} (known: {BACKBONES})")
         err = layer3_blocks_error(bb, c.layer3_blocks, key="layer3_blocks")
         if err:
             raise ValueError(err)

@@ -108,13 +108,16 @@ class CAPSModule(L.LightningModule):
         clock = self._rank0_clock()
         self._time_progress = 0.0 if clock is None else clock[0] / max(clock[1], 1e-9)
 
+    def _switch_due(self, step: int, switch_step: int) -> bool:
+        """Whether a curriculum switch set at ``switch_step`` applies to ``step``, by steps or rank 0's clock."""
+        return curriculum_switch_due(step, int(switch_step), int(self.c.trainer.max_steps),
+                                     *(self._rank0_clock() or (None, None)))
+
     def _maybe_switch_input_norm(self) -> None:
         if self._norm_to is None or self.input_norm_switch is not None:
             return
         step = int(self.trainer.global_step)
-        due = curriculum_switch_due(step, int(self.c.curriculum.input_norm_switch_step),
-                                    int(self.c.trainer.max_steps), *(self._rank0_clock() or (None, None)))
-        if not due:
+        if not self._switch_due(step, self.c.curriculum.input_norm_switch_step):
             return
         self.input_norm_switch = {"step": step, "from": str(self.net.input_norm), "to": str(self._norm_to)}
         self.set_input_norm(self._norm_to)
@@ -127,8 +130,7 @@ class CAPSModule(L.LightningModule):
             return
         if self.image_size_switch is None:
             step = int(self.trainer.global_step)
-            if curriculum_switch_due(step, int(self.c.curriculum.image_size_switch_step),
-                                     int(self.c.trainer.max_steps), *(self._rank0_clock() or (None, None))):
+            if self._switch_due(step, self.c.curriculum.image_size_switch_step):
                 self.image_size_switch = {"step": step, "from": list(self._size_start),
                                           "to": [int(v) for v in self.c.data.image_size]}
                 log.info("curriculum: training images at %s from step %d on (were %s)", self.image_size_switch["to"],
