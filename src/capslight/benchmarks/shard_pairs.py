@@ -6,6 +6,8 @@ keypoint i of image 0, lifted with depth0 and moved by the relative pose, projec
 of image 1; keypoints whose ground truth is unknown (no depth, projecting behind the camera or outside image 1,
 or occluded: depth1 at the projection disagrees by more than ``depth_tolerance``) are excluded from the count.
 Relative pose (OpenCV RANSAC on the matches, threshold 1 px) gives rotation/translation accuracy and AUC.
+Every method is also compared with a reference method (SIFT) on the same pairs: the difference of each MMA and pose
+AUC with its paired-bootstrap interval over the pairs (:mod:`capslight.benchmarks.paired`).
 
 Methods are :class:`~capslight.features.methods.Method` objects; only their ``describe`` is used.
 """
@@ -25,6 +27,7 @@ from capslight.benchmarks.base import BenchmarkConfig, register_benchmark
 from capslight.benchmarks.datasets import shard_paths
 from capslight.benchmarks.estimators import estimate_relative_pose
 from capslight.benchmarks.metrics import pose_auc, pose_errors, warp_with_depth
+from capslight.benchmarks.paired import paired_differences
 from capslight.data.shards import ShardReader, validate_depth
 from capslight.features.frames import match_best_frame
 from capslight.features.methods import Method
@@ -37,15 +40,21 @@ __all__ = ["ShardsConfig", "Shards", "evaluate_shards", "format_markdown"]
 
 def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max_pairs: int | None = None,
                     num_keypoints: int = 1024, thresholds: Sequence[float] = (1.0, 3.0, 5.0), *,
-                    pose_threshold_px: float = 1.0, progress: bool = True, pose_workers: int | None = None) -> dict:
+                    pose_threshold_px: float = 1.0, progress: bool = True, pose_workers: int | None = None,
+                    reference: str | None = "sift") -> dict:
     """Compare methods' descriptors on shard pairs with depth (see the module docstring).
 
     The relative poses (one RANSAC per pair and method, most of the evaluation's time) run on ``pose_workers``
     threads beside the descriptor extraction (default: torch's intra-op thread count, so ``OMP_NUM_THREADS=1``
-    keeps a job on one core); each RANSAC is seeded, so the result does not depend on the number of threads.
+    keeps a job on one core); OpenCV's essential-matrix RANSAC is deterministic, so the result does not depend on
+    the number of threads.
+
+    ``reference``: the method every other one is compared with on the same pairs (``"paired"``: the differences of
+    MMA and pose AUC with their 95% paired-bootstrap intervals); None, or a name not among ``methods``, compares none.
 
     Returns ``{"num_pairs", "thresholds", "methods": {name: {"mma": [T], "num_matches", "num_valid_matches",
-    "pose": {"acc_R@5", ..., "auc@5", ...}}}, "flat": {"<name>/mma@<t>": ..., ...}}``. Pairs without depth in
+    "pose": {"acc_R@5", ..., "auc@5", ...}}}, "flat": {"<name>/mma@<t>": ..., ...}, "paired": {<name>: {"reference",
+    "mma@<t>": {"diff", "low", "high", ...}, "auc@<t>": ...}}}``. Pairs without depth in
     image 0 are skipped (counted in ``skipped_no_depth``), and so are pairs with a depth map that has no positive
     finite value (all zero, negative or inf: no keypoint could have ground truth, and scoring them would count every
     match as wrong), counted in ``skipped_invalid_depth`` and named in ``skipped_pairs`` (``"<shard>:<pair>: <key>:
@@ -130,6 +139,10 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
             out["flat"][f"{name}/mma@{t:g}"] = v
         out["flat"][f"{name}/num_matches"] = res["num_matches"]
         out["flat"].update({f"{name}/{k}": v for k, v in res["pose"].items()})
+    if n_pairs and reference in acc and len(acc) > 1:
+        per_pair = {name: {"mma": a["correct"], "pose_error": np.maximum(a["err_R"], a["err_t"])}
+                    for name, a in acc.items()}
+        out["paired"] = paired_differences(per_pair, reference, thresholds)
     return out
 
 
@@ -150,6 +163,18 @@ def format_markdown(results: dict) -> str:
     if results.get("skipped_invalid_depth"):
         lines.append(f"Skipped {results['skipped_invalid_depth']} pair(s) whose depth has no positive finite value: "
                      f"{', '.join(p.split(': ', 1)[0] for p in results['skipped_pairs'])}.")
+    paired = results.get("paired") or {}
+    if paired:
+        first = next(iter(paired.values()))
+        cols = {f"mma@{t:g}": f"Δ MMA@{t:g}px" for t in ths if f"mma@{t:g}" in first} | {"auc@10": "Δ AUC@10"}
+        b = first["auc@10"]
+        lines += ["", f"Against {first['reference']} on the same pairs: the difference in points, and its "
+                  f"{100 * b['level']:.0f}% interval from {b['num_resamples']} paired bootstrap resamples of the "
+                  f"{b['num_pairs']} pairs (how far the difference carries beyond these pairs).", "",
+                  "| method | " + " | ".join(cols.values()) + " |", "|" + "---|" * (len(cols) + 1)]
+        for name, r in paired.items():
+            lines.append(f"| {name} | " + " | ".join(
+                f"{100 * r[c]['diff']:+.1f} [{100 * r[c]['low']:+.1f}, {100 * r[c]['high']:+.1f}]" for c in cols) + " |")
     return "\n".join(lines) + "\n"
 
 

@@ -131,7 +131,7 @@ class LearningCurve(L.Callback):
         from capslight.benchmarks.shard_pairs import evaluate_shards
 
         return evaluate_shards(self.val_shards, methods, max_pairs=self.num_pairs, num_keypoints=self.num_keypoints,
-                               thresholds=THRESHOLDS, progress=False)
+                               thresholds=THRESHOLDS, progress=False, reference=None)
 
     def _point(self, trainer, pl_module) -> None:
         if not trainer.is_global_zero:
