@@ -85,14 +85,16 @@ ablate: setup data ## Hydra multirun over ablation x supervision on the embedded
 
 # CAPS against SIFT on the real sets of ../shared/data, with the settings of the peers table (docs/results/peers.md:
 # 640 px, 1024 keypoints, mutual NN): HPatches-layout MMA (homography/), relative pose AUC (both Strecha scenes of
-# pose/).
+# pose/), and the SfM smoke test of sfm/sacre_coeur at SFM_SEEDS COLMAP seeds from 0 (the same matches mapped at each:
+# one seed of ten photos does not rank two methods, docs/results/real.md#the-sfm-smoke-test-over-ten-seeds).
 REAL   ?= ../shared/data
+SFM_SEEDS ?= 5
 CKPT   ?=
 # FRAMES=1: CAPS with the test-time frame search (not the paper's; docs/results/frame-search.md).
 FRAME_ARGS = 'method.frame_rotations_deg=[0,45,-45,90,-90]' 'method.frame_scales=[1,1.41,2,0.71,0.5]'
 EVAL_REAL_ARGS = benchmark.resize=640 benchmark.max_keypoints=1024 'methods=[caps,sift]' $(if $(CKPT),ckpt=$(CKPT)) \
   $(if $(FRAMES),$(FRAME_ARGS)) $(ARGS)
-eval-real: setup ## CAPS vs SIFT on ../shared/data: make eval-real [CKPT=run/checkpoints/last.ckpt (default: the shipped weights)] [FRAMES=1] [OUT=dir] [REAL=dir]
+eval-real: setup ## CAPS vs SIFT on ../shared/data: make eval-real [CKPT=run/checkpoints/last.ckpt (default: the shipped weights)] [FRAMES=1] [OUT=dir] [REAL=dir] [SFM_SEEDS=5]
 	@test -z "$(CKPT)" -o -f "$(CKPT)" || { echo "error: CKPT=$(CKPT) is not a file"; exit 2; }
 	@test -d "$(REAL)/homography" -a -d "$(REAL)/pose" -a -d "$(REAL)/sfm/sacre_coeur" || { echo "error: $(REAL)/homography, $(REAL)/pose or $(REAL)/sfm/sacre_coeur not found (REAL=...)"; exit 2; }
 	$(eval OUT ?= $(if $(CKPT),$(abspath $(dir $(CKPT))..),outputs/pretrained)/eval_real$(if $(FRAMES),_frames))
@@ -102,7 +104,8 @@ eval-real: setup ## CAPS vs SIFT on ../shared/data: make eval-real [CKPT=run/che
 	  $(VENV)/bin/capslight-eval benchmark=pose benchmark.root=$(REAL)/pose/$$scene $(EVAL_REAL_ARGS) \
 	    output_dir=$(OUT)/pose_$$scene || exit 1; \
 	done
-	$(VENV)/bin/capslight-eval benchmark=sfm benchmark.root=$(REAL)/sfm/sacre_coeur benchmark.seed=0 $(EVAL_REAL_ARGS) \
+	$(VENV)/bin/capslight-eval benchmark=sfm benchmark.root=$(REAL)/sfm/sacre_coeur benchmark.seed=0 \
+	  benchmark.num_seeds=$(SFM_SEEDS) $(EVAL_REAL_ARGS) \
 	  output_dir=$(OUT)/sfm_sacre_coeur
 	cat $(OUT)/hpatches/results.md $(OUT)/pose_*/results.md $(OUT)/sfm_sacre_coeur/results.md > $(OUT)/summary.md
 	@echo "[capslight] CAPS vs SIFT on $(REAL): $(OUT)/summary.md"

@@ -45,7 +45,12 @@ def estimate_relative_pose(xy0: np.ndarray, xy1: np.ndarray, K0: np.ndarray, K1:
                            backend: str = "opencv", threshold_px: float = 1.0, confidence: float = 0.99999,
                            image_sizes: tuple[tuple[int, int], tuple[int, int]] | None = None, seed: int = 0):
     """Relative pose ``(R (3, 3), t (3,), inliers (M,) bool)`` with ``X1 = R X0 + t``, or ``None`` (< 5 matches
-    or no model). ``image_sizes`` = ``((H0, W0), (H1, W1))`` (poselib's camera model wants them)."""
+    or no model). ``image_sizes`` = ``((H0, W0), (H1, W1))`` (poselib's camera model wants them).
+
+    ``seed`` reaches poselib's RANSAC. OpenCV's ``findEssentialMat`` draws its samples from a generator of its own
+    with a fixed seed, so its result is already deterministic and ``cv2.setRNGSeed`` does not change it (seeds 0-19
+    gave the same poses on the 100 synth test pairs of two methods).
+    """
     if backend not in RANSAC_BACKENDS:
         raise ValueError(f"ransac backend={backend!r} is not one of {RANSAC_BACKENDS}")
     xy0 = np.asarray(xy0, np.float64).reshape(-1, 2)

@@ -148,7 +148,7 @@ def merge_point_matches(keypoints: dict[str, np.ndarray], point_matches: dict[tu
 def run_sfm(image_dir: str | Path, method, *, work_dir: str | Path | None = None, match_kwargs=None, cache=None,
             gt_model: str | Path | None = None, min_num_matches: int = 15, progress: bool = True,
             num_threads: int = 2, camera_model: str = "SIMPLE_RADIAL", seed: int | None = 0,
-            merge_px: float = 2.0) -> dict:
+            merge_px: float = 2.0, num_seeds: int = 1, max_runtime_s: int | None = None) -> dict:
     """Reconstruct ``image_dir`` with ``method``'s features; returns the stats dict (see the module docstring).
 
     ``work_dir`` keeps ``database.db`` and ``sparse/`` (default: a temporary folder, removed afterwards).
@@ -157,11 +157,26 @@ def run_sfm(image_dir: str | Path, method, *, work_dir: str | Path | None = None
     one thread (``num_threads`` then applies to unseeded runs only), so the same matches give the same
     reconstruction; ``None``: COLMAP's default, a new seed each run. ``merge_px``: how a point matcher's
     (``caps_soft``) predicted points become keypoints (:func:`merge_point_matches`).
+
+    ``num_seeds`` > 1 verifies and maps the same matches again at the seeds ``seed + 1, ..., seed + num_seeds - 1``
+    (each from its own copy of the database, in ``work_dir/seed<s>/``): ten photos give anywhere from 2 to 10
+    registered images for the same matches depending on the seed, so one seed does not rank two methods. The
+    top-level numbers stay the first seed's; ``"seeds"`` lists every seed's and ``"over_seeds"`` their mean.
+    ``max_runtime_s`` caps each mapping's time (COLMAP's ``max_runtime_seconds``: it keeps the model it has);
+    ``mapping_s`` says how long each mapping took and ``time_limited`` whether it hit the cap.
     """
     import pycolmap
 
     if seed is not None and seed < 0:
         raise ValueError(f"benchmark.seed={seed} must be >= 0 (or null: COLMAP's random seed)")
+    if num_seeds < 1:
+        raise ValueError(f"benchmark.num_seeds={num_seeds} must be >= 1")
+    if num_seeds > 1 and seed is None:
+        raise ValueError(f"benchmark.num_seeds={num_seeds} needs a benchmark.seed to count from (got null: "
+                         "unseeded runs do not repeat, so their spread over seeds cannot be named)")
+    if max_runtime_s is not None and not (float(max_runtime_s).is_integer() and max_runtime_s >= 1):
+        raise ValueError(f"benchmark.max_runtime_s={max_runtime_s} must be a whole number of seconds >= 1 (COLMAP's "
+                         "max_runtime_seconds), or null: no time limit")
     image_dir = Path(image_dir)
     names = list_images(image_dir, min_count=2, purpose="SfM")
     cache = cache or NullCache()
@@ -202,34 +217,67 @@ def run_sfm(image_dir: str | Path, method, *, work_dir: str | Path | None = None
                 db.write_matches(ids[a], ids[b], np.ascontiguousarray(m, np.uint32).reshape(-1, 2))
         pairs_path = work_dir / "pairs.txt"
         pairs_path.write_text("".join(f"{a} {b}\n" for a, b in pairs))
-        vopts = pycolmap.TwoViewGeometryOptions()
-        mopts = pycolmap.IncrementalPipelineOptions()
-        if seed is not None:
-            vopts.ransac.random_seed = seed
-            mopts.random_seed = seed
-        pycolmap.verify_matches(db_path, pairs_path, vopts)
-        # a seed alone does not repeat a multi-threaded mapper (measured on sfm/sacre_coeur: 2 threads gave 172
-        # and 254 points in two seeded runs, 1 thread 340 both times), so a seeded run maps on one thread
-        mopts.num_threads = 1 if seed is not None else num_threads
-        mopts.min_num_matches = min_num_matches
-        sparse = work_dir / "sparse"
-        if sparse.exists():
-            shutil.rmtree(sparse)
-        sparse.mkdir()
-        recs = pycolmap.incremental_mapping(db_path, image_dir, sparse, mopts)
-        out: dict = {"num_images": len(names), "num_models": len(recs)}
-        if not recs:
-            out.update(registered_images=0, points3D=0, observations=0, mean_track_length=0.0,
-                       mean_reprojection_error=float("nan"))
-            return out
-        rec = max(recs.values(), key=lambda r: r.num_reg_images())
-        out.update(reconstruction_stats(rec))
-        if gt_model is not None:
+        seeds = [seed] if seed is None else [seed + k for k in range(num_seeds)]
+        pristine = work_dir / "matches.db"  # the keypoints and matches before any verification wrote into them
+        if len(seeds) > 1:
+            shutil.copyfile(db_path, pristine)
+        runs = []
+        for k, s in enumerate(seeds):
+            run_dir = work_dir if k == 0 else work_dir / f"seed{s}"
+            if k:
+                run_dir.mkdir(exist_ok=True)
+                shutil.copyfile(pristine, run_dir / "database.db")
+            runs.append(_verify_and_map(pycolmap, run_dir / "database.db", image_dir, pairs_path, run_dir / "sparse",
+                                        seed=s, num_threads=num_threads, min_num_matches=min_num_matches,
+                                        max_runtime_s=max_runtime_s))
+        rec, out = runs[0]
+        out = {"num_images": len(names), "seed": seeds[0], **out}
+        if rec is not None and gt_model is not None:
             out["gt"] = compare_to_gt(rec, gt_model)
+        if len(seeds) > 1:
+            per_seed = [{"seed": s, **r} for s, (_, r) in zip(seeds, runs)]
+            out["seeds"] = per_seed
+            out["over_seeds"] = {
+                "registered_images_mean": float(np.mean([r["registered_images"] for r in per_seed])),
+                "points3D_mean": float(np.mean([r["points3D"] for r in per_seed])),
+                "runs_all_registered": int(sum(r["registered_images"] == len(names) for r in per_seed)),
+                "num_seeds": len(seeds)}
         return out
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _verify_and_map(pycolmap, db_path: Path, image_dir: Path, pairs_path: Path, sparse: Path, *, seed: int | None,
+                    num_threads: int, min_num_matches: int, max_runtime_s: int | None):
+    """Geometric verification and incremental mapping of one database: ``(largest model or None, its stats)``."""
+    import time
+
+    vopts = pycolmap.TwoViewGeometryOptions()
+    mopts = pycolmap.IncrementalPipelineOptions()
+    if seed is not None:
+        vopts.ransac.random_seed = seed
+        mopts.random_seed = seed
+    pycolmap.verify_matches(db_path, pairs_path, vopts)
+    # a seed alone does not repeat a multi-threaded mapper (measured on sfm/sacre_coeur: 2 threads gave 172
+    # and 254 points in two seeded runs, 1 thread 340 both times), so a seeded run maps on one thread
+    mopts.num_threads = 1 if seed is not None else num_threads
+    mopts.min_num_matches = min_num_matches
+    if max_runtime_s is not None:
+        mopts.max_runtime_seconds = int(max_runtime_s)
+    if sparse.exists():
+        shutil.rmtree(sparse)
+    sparse.mkdir()
+    t0 = time.perf_counter()
+    recs = pycolmap.incremental_mapping(db_path, image_dir, sparse, mopts)
+    took = time.perf_counter() - t0
+    out: dict = {"num_models": len(recs), "mapping_s": round(took, 2),
+                 "time_limited": bool(max_runtime_s is not None and took >= max_runtime_s)}
+    if not recs:
+        return None, {**out, "registered_images": 0, "points3D": 0, "observations": 0, "mean_track_length": 0.0,
+                      "mean_reprojection_error": float("nan")}
+    rec = max(recs.values(), key=lambda r: r.num_reg_images())
+    return rec, {**out, **reconstruction_stats(rec)}
 
 
 @dataclass
@@ -238,6 +286,10 @@ class SfmConfig(BenchmarkConfig):
     gt_model: str | None = None  # ground-truth COLMAP model to align to
     min_num_matches: int = 15  # COLMAP's mapper option
     seed: int | None = 0  # COLMAP's random seed (verification RANSAC and mapper): repeatable numbers; null: random
+    # the same matches verified and mapped at seeds seed .. seed+num_seeds-1: the mean registered images over them
+    # (one seed of a ten-photo scene does not rank methods; docs/results/real.md#the-sfm-smoke-test-over-ten-seeds)
+    num_seeds: int = 1
+    max_runtime_s: int | None = None  # COLMAP's cap on each mapping, in whole seconds (it keeps the model it has)
     # matcher=caps_soft: a predicted point within merge_px of a keypoint becomes it, the others merge on a merge_px grid
     merge_px: float = 2.0
 
@@ -257,17 +309,28 @@ class Sfm(MethodBenchmark):
         return run_sfm(data, method, work_dir=Path(ctx.output_dir) / f"sfm_{method.name}",
                        match_kwargs=ctx.match_kwargs, cache=cache, gt_model=cfg.gt_model,
                        min_num_matches=cfg.min_num_matches, progress=ctx.progress, seed=cfg.seed,
-                       merge_px=cfg.merge_px)
+                       merge_px=cfg.merge_px, num_seeds=cfg.num_seeds, max_runtime_s=cfg.max_runtime_s)
 
     def table(self, results):
         head = ["method", "#registered", "#points3D", "#observations", "track length", "reproj. err (px)",
                 "rot err (deg)", "centre err"]
+        seeded = [r["seeds"] for r in results.values() if r.get("seeds")]
+        if seeded:  # every method mapped at the same seeds
+            head.insert(2, f"#registered, seeds {seeded[0][0]['seed']}-{seeded[0][-1]['seed']}: mean (each)")
         rows = []
         for name, r in results.items():
             gt = r.get("gt") or {}
-            rows.append([name, f"{r['registered_images']}/{r['num_images']}", str(r["points3D"]),
-                         str(r["observations"]), f"{r['mean_track_length']:.2f}",
-                         f"{r['mean_reprojection_error']:.2f}",
-                         f"{gt['rotation_error_deg_median']:.2f}" if gt.get("aligned") else "-",
-                         f"{gt['center_error_median']:.3f}" if gt.get("aligned") else "-"])
-        return markdown_table(head, rows)
+            row = [name, f"{r['registered_images']}/{r['num_images']}", str(r["points3D"]),
+                   str(r["observations"]), f"{r['mean_track_length']:.2f}", f"{r['mean_reprojection_error']:.2f}",
+                   f"{gt['rotation_error_deg_median']:.2f}" if gt.get("aligned") else "-",
+                   f"{gt['center_error_median']:.3f}" if gt.get("aligned") else "-"]
+            if seeded:
+                row.insert(2, f"{r['over_seeds']['registered_images_mean']:.1f} "
+                              f"({', '.join(str(x['registered_images']) for x in r['seeds'])})" if r.get("seeds")
+                           else "-")
+            rows.append(row)
+        limited = [f"{name} (seed {x.get('seed', r.get('seed'))})" for name, r in results.items()
+                   for x in (r.get("seeds") or [r]) if x.get("time_limited")]
+        note = (f"\nCut short by benchmark.max_runtime_s (COLMAP kept the model it had): {', '.join(limited)}.\n"
+                if limited else "")
+        return markdown_table(head, rows) + note
