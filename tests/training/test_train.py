@@ -689,6 +689,28 @@ def test_multirun_jobs_have_own_dirs_and_an_aggregated_table(tmp_path, tiny_synt
     table = (sweep / "summary.md").read_text()
     assert "| pose |" in table and "| gt_l2 |" in table and "| MMA@3 [%] |" in table and "| sift |" in table
     assert (sweep / "summary.csv").is_file() and (sweep / "mma_curves.png").is_file()
+    # the same sweep folder again: refused before the first job, so no job's .hydra/ record or output is replaced
+    before = _tree(sweep)
+    p = _cli(["-m", f"hydra.sweep.dir={sweep}", f"data.root={tiny_synth}", *TINY, "trainer.max_steps=3",
+              "supervision=triplet,gt_l2"], cwd=tmp_path)
+    out, _ = p.communicate(timeout=300)
+    assert p.returncode == 1, out[-3000:]
+    assert f"RunDirError: hydra.sweep.dir={sweep} already holds a sweep (multirun.yaml, {jobs[0].name}, " in out, out[-3000:]
+    assert _tree(sweep) == before
+
+
+def test_a_sweep_folder_without_an_earlier_sweep_is_accepted(tmp_path):
+    from capslight.training.resume import RunDirError, check_sweep_dir_is_new
+
+    check_sweep_dir_is_new(tmp_path / "absent")
+    (tmp_path / "notes").mkdir()  # a folder that holds no job record
+    (tmp_path / "README.md").write_text("a sweep is planned here")
+    check_sweep_dir_is_new(tmp_path)
+    for i in range(8):
+        (tmp_path / f"{i}_pose").mkdir()
+        (tmp_path / f"{i}_pose" / ".hydra").mkdir()
+    with pytest.raises(RunDirError, match=r"already holds a sweep \(0_pose, 1_pose, .*5_pose and 2 more\)"):
+        check_sweep_dir_is_new(tmp_path)
 
 
 @pytest.mark.slow

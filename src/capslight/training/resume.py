@@ -26,7 +26,7 @@ log = logging.getLogger(__name__)
 
 __all__ = ["CheckpointError", "ResumeConfigError", "RunDirError", "resolve_ckpt_path", "load_training_checkpoint",
            "config_differences", "flatten_keys", "key_covered",
-           "check_resume_config", "check_run_dir_is_new", "RunDirGuard", "carry_metric_history",
+           "check_resume_config", "check_run_dir_is_new", "check_sweep_dir_is_new", "RunDirGuard", "carry_metric_history",
            "best_before_resume", "best_overall", "check_resume_data", "BEST_BEFORE_RESUME_KEY", "DATA_FINGERPRINT_KEY",
            "DATA_FINGERPRINT_ALLOW", "RESUME_FREE_KEYS", "RUN_OUTPUTS"]
 
@@ -216,6 +216,21 @@ def check_run_dir_is_new(run_dir: Path, ckpt: Path | None, key: str = "paths.out
             "timestamped folder; ckpt_path=last finds the newest sibling run) or give a new one")
 
 
+def check_sweep_dir_is_new(sweep_dir: Path, key: str = "hydra.sweep.dir") -> None:
+    """``sweep_dir`` must not hold an earlier sweep: its ``multirun.yaml``, or a job folder with a ``.hydra/``
+    record or a run's outputs (a new sweep's job of the same number would replace them)."""
+    if not sweep_dir.is_dir():
+        return
+    held = ["multirun.yaml"] if (sweep_dir / "multirun.yaml").exists() else []
+    held += sorted(d.name for d in sweep_dir.iterdir() if d.is_dir() and any(
+        (d / n).exists() for n in (".hydra", *RUN_OUTPUTS)))
+    if held:
+        shown = ", ".join(held[:6]) + (f" and {len(held) - 6} more" if len(held) > 6 else "")
+        raise RunDirError(
+            f"{key}={sweep_dir} already holds a sweep ({shown}); a new sweep would overwrite its jobs' records and "
+            "outputs. Leave hydra.sweep.dir at its default (a new timestamped folder) or give a new one")
+
+
 class RunDirGuard(Callback):
     """Hydra callback: refuse a ``hydra.run.dir`` that holds another run before Hydra's job starts.
 
@@ -227,6 +242,17 @@ class RunDirGuard(Callback):
     The refusal leaves as ``SystemExit`` (status 1, the :class:`RunDirError` message on stderr): Hydra turns an
     ``Exception`` raised by a callback into a warning and starts the job anyway.
     """
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        """A multirun's jobs get their folders under ``hydra.sweep.dir`` one by one, each after Hydra has written
+        its ``.hydra/`` record there, so a sweep folder that holds an earlier sweep is refused before any job."""
+        sweep_dir = OmegaConf.select(config, "hydra.sweep.dir")
+        if sweep_dir is None or not _is_first_process():
+            return
+        try:
+            check_sweep_dir_is_new(Path(str(sweep_dir)))
+        except RunDirError as e:
+            raise SystemExit(f"{type(e).__name__}: {e}") from e
 
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
         run_dir = OmegaConf.select(config, "hydra.run.dir")
