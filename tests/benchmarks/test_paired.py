@@ -71,6 +71,40 @@ def test_the_same_seed_repeats_the_interval_and_another_one_moves_it():
     assert other["diff"] == one["diff"] and (other["low"], other["high"]) != (one["low"], one["high"])
 
 
+def test_a_scene_of_one_pair_each_is_the_pair_bootstrap():
+    """Batch against loop: with every pair its own group (labels in pair order), the cluster bootstrap draws the
+    same resamples as the pair bootstrap; the vectorised mean matches the loop under groups too."""
+    rng = np.random.default_rng(8)
+    a, b = rng.uniform(0, 1, 40), rng.uniform(0, 1, 40)
+    one = paired_bootstrap(a, b, num_resamples=300, seed=3)
+    grouped = paired_bootstrap(a, b, groups=np.arange(40), num_resamples=300, seed=3)
+    assert {k: grouped[k] for k in one if k != "num_groups"} == pytest.approx({k: one[k] for k in one
+                                                                              if k != "num_groups"})
+    assert one["num_groups"] is None and grouped["num_groups"] == 40
+    labels = np.repeat(np.arange(8), 5)
+    fast = paired_bootstrap(a, b, groups=labels, num_resamples=300, seed=3)
+    loop = paired_bootstrap(a, b, lambda x: float(np.mean(x)), groups=labels, num_resamples=300, seed=3)
+    for k in ("diff", "low", "high", "std", "p_ge_0"):
+        assert fast[k] == pytest.approx(loop[k], abs=1e-12), k
+
+
+def test_scenes_drawn_whole_show_the_spread_that_pairs_drawn_one_by_one_hide():
+    """Analytic value: 10 scenes of 10 pairs whose difference is the scene's (the pairs of a scene agree): the
+    spread of the mean difference is that of 10 draws, sd / sqrt(10), not of 100; a shift shared by every pair
+    still has none."""
+    rng = np.random.default_rng(9)
+    per_scene = rng.normal(0.0, 1.0, 10)
+    labels = np.repeat([f"s{k}" for k in range(10)], 10)
+    b = rng.uniform(0, 1, 100)
+    a = b + np.repeat(per_scene, 10)
+    scenes = paired_bootstrap(a, b, groups=labels, num_resamples=4000)
+    pairs = paired_bootstrap(a, b, num_resamples=4000)
+    assert scenes["std"] == pytest.approx(np.std(per_scene) / np.sqrt(10), rel=0.15)
+    assert scenes["std"] > 2.5 * pairs["std"] and scenes["num_groups"] == 10
+    shifted = paired_bootstrap(b + 0.2, b, groups=labels)
+    assert shifted["low"] == pytest.approx(0.2) and shifted["high"] == pytest.approx(0.2)
+
+
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="same pairs for both methods: got 3 and 2 values"):
         paired_bootstrap([1, 2, 3], [1, 2])
@@ -82,6 +116,8 @@ def test_bad_input_is_named():
         paired_bootstrap([1.0], [1.0], level=1.5)
     with pytest.raises(ValueError, match="num_resamples=0"):
         paired_bootstrap([1.0], [1.0], num_resamples=0)
+    with pytest.raises(ValueError, match="got 2 group labels for 3 pairs"):
+        paired_bootstrap([1.0, 2.0, 3.0], [1.0, 2.0, 3.0], groups=["a", "b"])
     with pytest.raises(ValueError, match=r"reference method 'sift' is not among the scored methods \['caps'\]"):
         paired_differences({"caps": {"mma": [[0.5]], "pose_error": [1.0]}}, "sift", [3.0])
 
@@ -120,9 +156,53 @@ def test_the_shard_evaluation_reports_each_method_against_sift(tiny_synth):
     assert p["rootsift"]["auc@10"]["diff"] == pytest.approx(m["rootsift"]["pose"]["auc@10"]
                                                             - m["sift"]["pose"]["auc@10"])
     assert p["rootsift"]["auc@10"]["num_pairs"] == res["num_pairs"] == 4
+    from capslight.data.shards import ShardReader
+
+    r = ShardReader(shards[0])
+    scenes = [f"{shards[0].name}:{r.pair(i)['scene']}" for i in range(4)]
+    assert res["per_pair"]["scene"] == scenes and res["per_pair"]["pair"] == [f"{shards[0].name}:{i}" for i in range(4)]
+    assert p["rootsift"]["auc@10"]["num_groups"] == len(set(scenes))  # a scene's pairs are drawn together
+    pp = res["per_pair"]["methods"]
+    assert np.mean(pp["sift"]["mma"], axis=0) == pytest.approx(m["sift"]["mma"], abs=1e-4)
+    errs = [np.inf if e is None else e for e in pp["sift"]["pose_error_deg"]]
+    assert pose_auc(errs, (10.0,))[0] == pytest.approx(m["sift"]["pose"]["auc@10"], abs=1e-4)
     md = format_markdown(res)
     assert "Against sift on the same pairs" in md and "| method | Δ MMA@1px | Δ MMA@3px | Δ MMA@5px | Δ AUC@10 |" in md
+    assert f"resamples of the {len(set(scenes))} scenes (4 pairs; a scene's pairs are drawn together)" in md
     d = p["rootsift"]["mma@3"]
     assert f"| rootsift | " in md and f"{100 * d['diff']:+.1f} [{100 * d['low']:+.1f}, {100 * d['high']:+.1f}]" in md
     assert "paired" not in evaluate_shards(shards, methods, max_pairs=2, num_keypoints=100, progress=False,
                                            reference=None)
+
+
+def test_the_pose_benchmark_reports_each_method_against_sift(tiny_synth, tmp_path):
+    """capslight-eval benchmark=pose with two methods (real config, real RANSAC): each non-SIFT method's result has
+    its AUC differences from SIFT on the same pairs, equal to the difference of the two AUCs, and the table shows
+    them; pairs that do not line up are refused."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    from capslight.benchmarks.cli import CONF_DIR, run_eval
+    from capslight.benchmarks.pose import compare_with_reference
+
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["benchmark=pose", f"benchmark.root={tiny_synth / 'test'}",
+                                         "methods=[rootsift,sift]", "benchmark.max_keypoints=300",
+                                         "benchmark.max_pairs=6", "plots=false", "progress=false",
+                                         "cache.enabled=false"])
+    with open_dict(cfg):
+        cfg.output_dir = str(tmp_path / "out")
+    res = run_eval(cfg)
+    assert "paired" not in res["sift"]
+    p = res["rootsift"]["paired"]
+    assert p["reference"] == "sift" and sorted(p) == ["auc@10", "auc@20", "auc@5", "reference"]
+    for k, t in enumerate((5, 10, 20)):
+        d = res["rootsift"]["groups"]["all"]["auc"][k] - res["sift"]["groups"]["all"]["auc"][k]
+        assert p[f"auc@{t}"]["diff"] == pytest.approx(d) and p[f"auc@{t}"]["num_pairs"] == 6
+    md = (tmp_path / "out" / "results.md").read_text()
+    assert "Against sift on the same pairs" in md and "| method | Δ AUC@5 | Δ AUC@10 | Δ AUC@20 |" in md
+    shifted = {"sift": res["sift"], "rootsift": {**res["rootsift"], "per_pair": res["rootsift"]["per_pair"][1:]
+                                                 + res["rootsift"]["per_pair"][:1]}}
+    with pytest.raises(ValueError, match="'rootsift' and 'sift' were scored on different pairs"):
+        compare_with_reference(shifted)
+    assert compare_with_reference({"sift": res["sift"]}) == {"sift": res["sift"]}

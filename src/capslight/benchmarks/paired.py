@@ -18,12 +18,12 @@ import numpy as np
 
 from capslight.benchmarks.metrics import pose_auc
 
-__all__ = ["paired_bootstrap", "paired_differences", "DEFAULT_RESAMPLES"]
+__all__ = ["paired_bootstrap", "paired_differences", "paired_table", "DEFAULT_RESAMPLES"]
 
 DEFAULT_RESAMPLES = 2000
 
 
-def paired_bootstrap(a, b, statistic: Callable[[np.ndarray], float] = np.mean, *,
+def paired_bootstrap(a, b, statistic: Callable[[np.ndarray], float] = np.mean, *, groups: Sequence | None = None,
                      num_resamples: int = DEFAULT_RESAMPLES, level: float = 0.95, seed: int = 0) -> dict:
     """``statistic(a) - statistic(b)`` of two methods' per-pair values, with its paired-bootstrap interval.
 
@@ -32,14 +32,17 @@ def paired_bootstrap(a, b, statistic: Callable[[np.ndarray], float] = np.mean, *
             degrees, inf for a failure, or a per-pair MMA).
         statistic: ``(N,) -> float``, the benchmark's summary of one method (``np.mean`` for MMA, the AUC of the
             errors for pose).
-        num_resamples: bootstrap resamples of the N pairs.
+        groups: ``(N,)`` a label per pair (its scene), or None. Given, a resample draws whole groups with
+            replacement (a cluster bootstrap): pairs of one scene share its textures and geometry, so they are not
+            independent draws, and resampling them one by one would understate the spread.
+        num_resamples: bootstrap resamples of the N pairs (or of the groups).
         level: coverage of the percentile interval.
         seed: the resampling's seed.
 
     Returns:
-        ``{"diff", "low", "high", "std", "p_ge_0", "level", "num_pairs", "num_resamples"}``: the difference on the
-        pairs as given, the interval's ends, the resampled differences' standard deviation and the fraction of
-        resamples in which ``a`` is at or above ``b``.
+        ``{"diff", "low", "high", "std", "p_ge_0", "level", "num_pairs", "num_groups", "num_resamples"}``: the
+        difference on the pairs as given, the interval's ends, the resampled differences' standard deviation and the
+        fraction of resamples in which ``a`` is at or above ``b``; ``num_groups`` is None without groups.
     """
     a = np.asarray(a, np.float64).ravel()
     b = np.asarray(b, np.float64).ravel()
@@ -54,29 +57,48 @@ def paired_bootstrap(a, b, statistic: Callable[[np.ndarray], float] = np.mean, *
     if num_resamples < 1:
         raise ValueError(f"num_resamples={num_resamples} must be at least 1")
     n = a.size
-    idx = np.random.default_rng(seed).integers(0, n, size=(num_resamples, n))
-    if statistic is np.mean:  # the MMA's statistic, vectorised over the resamples
-        diffs = a[idx].mean(axis=1) - b[idx].mean(axis=1)
+    rng = np.random.default_rng(seed)
+    if groups is None:
+        idx = rng.integers(0, n, size=(num_resamples, n))
+        if statistic is np.mean:  # the MMA's statistic, vectorised over the resamples
+            diffs = a[idx].mean(axis=1) - b[idx].mean(axis=1)
+        else:
+            diffs = np.array([statistic(a[i]) - statistic(b[i]) for i in idx], np.float64)
+        num_groups = None
     else:
-        diffs = np.array([statistic(a[i]) - statistic(b[i]) for i in idx], np.float64)
+        labels = np.asarray(groups).ravel()
+        if labels.size != n:
+            raise ValueError(f"paired_bootstrap got {labels.size} group labels for {n} pairs")
+        _, member = np.unique(labels, return_inverse=True)
+        num_groups = int(member.max()) + 1
+        draws = rng.integers(0, num_groups, size=(num_resamples, num_groups))
+        if statistic is np.mean:  # per-group sums and counts: a resample's mean without building it
+            count = np.bincount(member, minlength=num_groups).astype(np.float64)
+            sa, sb = (np.bincount(member, weights=v, minlength=num_groups) for v in (a, b))
+            diffs = (sa[draws].sum(1) - sb[draws].sum(1)) / count[draws].sum(1)
+        else:
+            rows = [np.flatnonzero(member == g) for g in range(num_groups)]
+            picks = (np.concatenate([rows[g] for g in d]) for d in draws)
+            diffs = np.array([statistic(a[i]) - statistic(b[i]) for i in picks], np.float64)
     tail = (1.0 - level) / 2.0
     low, high = np.quantile(diffs, [tail, 1.0 - tail])
     return {"diff": float(statistic(a) - statistic(b)), "low": float(low), "high": float(high),
             "std": float(diffs.std()), "p_ge_0": float((diffs >= 0).mean()), "level": float(level),
-            "num_pairs": int(n), "num_resamples": int(num_resamples)}
+            "num_pairs": int(n), "num_groups": num_groups, "num_resamples": int(num_resamples)}
 
 
-def paired_differences(per_pair: dict[str, dict], reference: str, mma_thresholds: Sequence[float],
+def paired_differences(per_pair: dict[str, dict], reference: str, mma_thresholds: Sequence[float] = (),
                        auc_thresholds: Sequence[float] = (5.0, 10.0, 20.0), **bootstrap) -> dict[str, dict]:
     """Every method against ``reference`` on the same pairs: MMA at each threshold and pose AUC at each threshold.
 
     Args:
         per_pair: ``{method: {"mma": (N, T) per-pair MMA at mma_thresholds, "pose_error": (N,) max(R, t) error in
-            degrees, inf for a failure}}``, the pairs in the same order for every method.
+            degrees, inf for a failure}}``, the pairs in the same order for every method (no ``"mma"`` needed
+            without mma_thresholds).
         reference: the method the others are compared with (it gets no entry of its own).
-        mma_thresholds: the T pixel thresholds of the ``mma`` columns.
+        mma_thresholds: the T pixel thresholds of the ``mma`` columns (none: pose AUC only).
         auc_thresholds: pose AUC thresholds in degrees.
-        **bootstrap: passed to :func:`paired_bootstrap` (``num_resamples``, ``level``, ``seed``).
+        **bootstrap: passed to :func:`paired_bootstrap` (``groups``, ``num_resamples``, ``level``, ``seed``).
 
     Returns:
         ``{method: {"reference": reference, "mma@<t>": paired_bootstrap(...), "auc@<t>": ...}}``, MMA and AUC as
@@ -90,11 +112,31 @@ def paired_differences(per_pair: dict[str, dict], reference: str, mma_thresholds
         if name == reference:
             continue
         res: dict = {"reference": reference}
-        mma, ref_mma = np.asarray(r["mma"], np.float64), np.asarray(ref["mma"], np.float64)
-        for k, t in enumerate(mma_thresholds):
-            res[f"mma@{float(t):g}"] = paired_bootstrap(mma[:, k], ref_mma[:, k], **bootstrap)
+        if len(mma_thresholds):
+            mma, ref_mma = np.asarray(r["mma"], np.float64), np.asarray(ref["mma"], np.float64)
+            for k, t in enumerate(mma_thresholds):
+                res[f"mma@{float(t):g}"] = paired_bootstrap(mma[:, k], ref_mma[:, k], **bootstrap)
         for t in auc_thresholds:
             res[f"auc@{float(t):g}"] = paired_bootstrap(r["pose_error"], ref["pose_error"],
                                                         lambda e, t=t: pose_auc(e, (t,))[0], **bootstrap)
         out[name] = res
     return out
+
+
+def paired_table(paired: dict[str, dict], columns: dict[str, str], what: str = "pairs") -> list[str]:
+    """Markdown lines: one row per method of ``paired`` (``{method: {"reference", key: paired_bootstrap(...)}}``),
+    a column per ``columns`` key (``{key: header}``), each cell the difference in points and its interval."""
+    if not paired:
+        return []
+    first = next(iter(paired.values()))
+    b = first[next(iter(columns))]
+    of = (f"{b['num_groups']} scenes ({b['num_pairs']} {what}; a scene's {what} are drawn together)"
+          if b.get("num_groups") is not None else f"{b['num_pairs']} {what}")
+    lines = ["", f"Against {first['reference']} on the same {what}: the difference in points, and its "
+             f"{100 * b['level']:.0f}% interval from {b['num_resamples']} paired bootstrap resamples of the "
+             f"{of} (how far the difference carries beyond these {what}).", "",
+             "| method | " + " | ".join(columns.values()) + " |", "|" + "---|" * (len(columns) + 1)]
+    for name, r in paired.items():
+        lines.append(f"| {name} | " + " | ".join(
+            f"{100 * r[c]['diff']:+.1f} [{100 * r[c]['low']:+.1f}, {100 * r[c]['high']:+.1f}]" for c in columns) + " |")
+    return lines

@@ -28,9 +28,10 @@ from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import PoseSample, pose_samples
 from capslight.benchmarks.estimators import estimate_relative_pose
 from capslight.benchmarks.metrics import difficulty_of, pose_auc, pose_errors, rotation_error_deg
+from capslight.benchmarks.paired import paired_differences, paired_table
 from capslight.features.matcher_registry import match_points, pair_match_array
 
-__all__ = ["PoseConfig", "Pose", "evaluate_pose", "summarize_pose"]
+__all__ = ["PoseConfig", "Pose", "evaluate_pose", "summarize_pose", "compare_with_reference"]
 
 
 def _rot_deg(T: np.ndarray) -> float:
@@ -105,6 +106,28 @@ def summarize_pose(per_pair: list[dict], acc_thresholds=(5.0, 10.0), auc_thresho
     return out
 
 
+REFERENCE = "sift"  # the method every other one is compared with on the same pairs, when both were scored
+
+
+def compare_with_reference(results: dict[str, dict], reference: str = REFERENCE) -> dict[str, dict]:
+    """Every method's pose AUC against ``reference``'s on the same pairs (``"paired"`` in its result: each AUC
+    threshold's difference with its 95% paired-bootstrap interval, :mod:`capslight.benchmarks.paired`); results
+    without ``reference``, or with it alone, are returned as they are."""
+    if reference not in results or len(results) < 2:
+        return results
+    ref = results[reference]
+    keys = [p["pair"] for p in ref["per_pair"]]
+    errors = {}
+    for name, r in results.items():
+        if [p["pair"] for p in r["per_pair"]] != keys:
+            raise ValueError(f"pose: {name!r} and {reference!r} were scored on different pairs; they cannot be "
+                             "compared pair by pair")
+        errors[name] = {"pose_error": [max(p["err_R"], p["err_t"]) for p in r["per_pair"]]}
+    for name, d in paired_differences(errors, reference, auc_thresholds=ref["auc_thresholds"]).items():
+        results[name]["paired"] = d
+    return results
+
+
 @dataclass
 class PoseConfig(BenchmarkConfig):
     name: str = "pose"
@@ -127,9 +150,17 @@ class Pose(MethodBenchmark):
         return evaluate_pose(data, method, backend=cfg.ransac, threshold_px=cfg.ransac_threshold_px,
                              match_kwargs=ctx.match_kwargs, cache=cache, progress=ctx.progress)
 
+    def run(self, cfg, methods, ctx):
+        return compare_with_reference(super().run(cfg, methods, ctx), REFERENCE)
+
     def table(self, results):
         head = ["method", "subset", "#pairs", "R@5", "t@5", "R@10", "t@10", "AUC@5", "AUC@10", "AUC@20", "#matches"]
         rows = [[name, g, str(v["num_pairs"]), pct(v["acc_R"][0]), pct(v["acc_t"][0]), pct(v["acc_R"][1]),
                  pct(v["acc_t"][1])] + [pct(a) for a in v["auc"]] + [f"{v['mean_matches']:.0f}"]
                 for name, r in results.items() for g, v in r["groups"].items()]
-        return markdown_table(head, rows)
+        paired = {name: r["paired"] for name, r in results.items() if r.get("paired")}
+        if not paired:
+            return markdown_table(head, rows)
+        ths = next(iter(results.values()))["auc_thresholds"]
+        return markdown_table(head, rows) + "\n".join(
+            paired_table(paired, {f"auc@{t:g}": f"Δ AUC@{t:g}" for t in ths})) + "\n"

@@ -7,7 +7,7 @@ of image 1; keypoints whose ground truth is unknown (no depth, projecting behind
 or occluded: depth1 at the projection disagrees by more than ``depth_tolerance``) are excluded from the count.
 Relative pose (OpenCV RANSAC on the matches, threshold 1 px) gives rotation/translation accuracy and AUC.
 Every method is also compared with a reference method (SIFT) on the same pairs: the difference of each MMA and pose
-AUC with its paired-bootstrap interval over the pairs (:mod:`capslight.benchmarks.paired`).
+AUC with its paired-bootstrap interval, which draws each scene's pairs together (:mod:`capslight.benchmarks.paired`).
 
 Methods are :class:`~capslight.features.methods.Method` objects; only their ``describe`` is used.
 """
@@ -27,7 +27,7 @@ from capslight.benchmarks.base import BenchmarkConfig, register_benchmark
 from capslight.benchmarks.datasets import shard_paths
 from capslight.benchmarks.estimators import estimate_relative_pose
 from capslight.benchmarks.metrics import pose_auc, pose_errors, warp_with_depth
-from capslight.benchmarks.paired import paired_differences
+from capslight.benchmarks.paired import paired_differences, paired_table
 from capslight.data.shards import ShardReader, validate_depth
 from capslight.features.frames import match_best_frame
 from capslight.features.methods import Method
@@ -54,7 +54,8 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
 
     Returns ``{"num_pairs", "thresholds", "methods": {name: {"mma": [T], "num_matches", "num_valid_matches",
     "pose": {"acc_R@5", ..., "auc@5", ...}}}, "flat": {"<name>/mma@<t>": ..., ...}, "paired": {<name>: {"reference",
-    "mma@<t>": {"diff", "low", "high", ...}, "auc@<t>": ...}}}``. Pairs without depth in
+    "mma@<t>": {"diff", "low", "high", ...}, "auc@<t>": ...}}, "per_pair": {"pair", "scene", "methods": {<name>:
+    {"mma": [N][T], "pose_error_deg": [N] (null: no pose)}}}}``. Pairs without depth in
     image 0 are skipped (counted in ``skipped_no_depth``), and so are pairs with a depth map that has no positive
     finite value (all zero, negative or inf: no keypoint could have ground truth, and scoring them would count every
     match as wrong), counted in ``skipped_invalid_depth`` and named in ``skipped_pairs`` (``"<shard>:<pair>: <key>:
@@ -69,6 +70,8 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
     acc = {m: {"correct": [], "matches": [], "valid": [], "err_R": [], "err_t": []} for m in methods}
     n_pairs = skipped = 0
     skipped_pairs: list[str] = []
+    scenes: list[str] = []  # each scored pair's scene (the paired bootstrap draws a scene's pairs together)
+    pair_names: list[str] = []
     todo = []
     for sp in paths:
         r = ShardReader(sp)
@@ -97,6 +100,8 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
             k0, k1 = sift.detect(im0)[0], sift.detect(im1)[0]
             gt1, valid = warp_with_depth(k0, depth0, c0["K"], c1["K"], T, im1.shape[:2], depth1)
             n_pairs += 1
+            scenes.append(f"{r.path.name}:{p.get('scene', i)}")
+            pair_names.append(f"{r.path.name}:{i}")
             for name, method in methods.items():
                 d0 = np.asarray(method.describe(im0, k0), np.float32)
                 d1 = np.asarray(method.describe(im1, k1), np.float32)
@@ -139,10 +144,17 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
             out["flat"][f"{name}/mma@{t:g}"] = v
         out["flat"][f"{name}/num_matches"] = res["num_matches"]
         out["flat"].update({f"{name}/{k}": v for k, v in res["pose"].items()})
+    per_pair = {name: {"mma": a["correct"], "pose_error": np.maximum(a["err_R"], a["err_t"])}
+                for name, a in acc.items()}
+    if n_pairs:
+        # per pair, to re-analyse without re-describing: its MMA at each threshold and its pose error (degrees,
+        # max of R and t; null where no pose was found)
+        out["per_pair"] = {"pair": pair_names, "scene": scenes, "methods": {
+            name: {"mma": [[round(float(x), 4) for x in row] for row in v["mma"]],
+                   "pose_error_deg": [round(float(e), 4) if np.isfinite(e) else None for e in v["pose_error"]]}
+            for name, v in per_pair.items()}}
     if n_pairs and reference in acc and len(acc) > 1:
-        per_pair = {name: {"mma": a["correct"], "pose_error": np.maximum(a["err_R"], a["err_t"])}
-                    for name, a in acc.items()}
-        out["paired"] = paired_differences(per_pair, reference, thresholds)
+        out["paired"] = paired_differences(per_pair, reference, thresholds, groups=scenes)
     return out
 
 
@@ -167,14 +179,7 @@ def format_markdown(results: dict) -> str:
     if paired:
         first = next(iter(paired.values()))
         cols = {f"mma@{t:g}": f"Δ MMA@{t:g}px" for t in ths if f"mma@{t:g}" in first} | {"auc@10": "Δ AUC@10"}
-        b = first["auc@10"]
-        lines += ["", f"Against {first['reference']} on the same pairs: the difference in points, and its "
-                  f"{100 * b['level']:.0f}% interval from {b['num_resamples']} paired bootstrap resamples of the "
-                  f"{b['num_pairs']} pairs (how far the difference carries beyond these pairs).", "",
-                  "| method | " + " | ".join(cols.values()) + " |", "|" + "---|" * (len(cols) + 1)]
-        for name, r in paired.items():
-            lines.append(f"| {name} | " + " | ".join(
-                f"{100 * r[c]['diff']:+.1f} [{100 * r[c]['low']:+.1f}, {100 * r[c]['high']:+.1f}]" for c in cols) + " |")
+        lines += paired_table(paired, cols)
     return "\n".join(lines) + "\n"
 
 
