@@ -170,7 +170,7 @@ def test_the_shard_evaluation_reports_each_method_against_sift(tiny_synth):
     assert "Against sift on the same pairs" in md and "| method | Δ MMA@1px | Δ MMA@3px | Δ MMA@5px | Δ AUC@10 |" in md
     assert f"resamples of the {len(set(scenes))} scenes (4 pairs; a scene's pairs are drawn together)" in md
     d = p["rootsift"]["mma@3"]
-    assert f"| rootsift | " in md and f"{100 * d['diff']:+.1f} [{100 * d['low']:+.1f}, {100 * d['high']:+.1f}]" in md
+    assert "| rootsift | " in md and f"{100 * d['diff']:+.1f} [{100 * d['low']:+.1f}, {100 * d['high']:+.1f}]" in md
     assert "paired" not in evaluate_shards(shards, methods, max_pairs=2, num_keypoints=100, progress=False,
                                            reference=None)
 

@@ -49,7 +49,8 @@ def test_every_seed_is_the_single_seed_run_at_that_seed(views, tmp_path):
     assert len({s["points3D"] for s in many["seeds"]}) > 1  # the seeds do reach COLMAP (measured: 405, 452, 459)
     table = Sfm().table({"sift": many})
     assert "#registered, seeds 0-2: mean (each)" in table
-    assert f"{o['registered_images_mean']:.1f} ({', '.join(str(s['registered_images']) for s in many['seeds'])})" in table
+    each = ", ".join(str(s["registered_images"]) for s in many["seeds"])
+    assert f"{o['registered_images_mean']:.1f} ({each})" in table
     assert (tmp_path / "many" / "seed2" / "sparse").is_dir() and (tmp_path / "many" / "matches.db").is_file()
 
 

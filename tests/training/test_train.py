@@ -695,7 +695,8 @@ def test_multirun_jobs_have_own_dirs_and_an_aggregated_table(tmp_path, tiny_synt
               "supervision=triplet,gt_l2"], cwd=tmp_path)
     out, _ = p.communicate(timeout=300)
     assert p.returncode == 1, out[-3000:]
-    assert f"RunDirError: hydra.sweep.dir={sweep} already holds a sweep (multirun.yaml, {jobs[0].name}, " in out, out[-3000:]
+    refused = f"RunDirError: hydra.sweep.dir={sweep} already holds a sweep (multirun.yaml, {jobs[0].name}, "
+    assert refused in out, out[-3000:]
     assert _tree(sweep) == before
 
 

@@ -123,18 +123,18 @@ def paired_differences(per_pair: dict[str, dict], reference: str, mma_thresholds
     return out
 
 
-def paired_table(paired: dict[str, dict], columns: dict[str, str], what: str = "pairs") -> list[str]:
+def paired_table(paired: dict[str, dict], columns: dict[str, str]) -> list[str]:
     """Markdown lines: one row per method of ``paired`` (``{method: {"reference", key: paired_bootstrap(...)}}``),
     a column per ``columns`` key (``{key: header}``), each cell the difference in points and its interval."""
     if not paired:
         return []
     first = next(iter(paired.values()))
     b = first[next(iter(columns))]
-    of = (f"{b['num_groups']} scenes ({b['num_pairs']} {what}; a scene's {what} are drawn together)"
-          if b.get("num_groups") is not None else f"{b['num_pairs']} {what}")
-    lines = ["", f"Against {first['reference']} on the same {what}: the difference in points, and its "
+    of = (f"{b['num_groups']} scenes ({b['num_pairs']} pairs; a scene's pairs are drawn together)"
+          if b.get("num_groups") is not None else f"{b['num_pairs']} pairs")
+    lines = ["", f"Against {first['reference']} on the same pairs: the difference in points, and its "
              f"{100 * b['level']:.0f}% interval from {b['num_resamples']} paired bootstrap resamples of the "
-             f"{of} (how far the difference carries beyond these {what}).", "",
+             f"{of} (how far the difference carries beyond these pairs).", "",
              "| method | " + " | ".join(columns.values()) + " |", "|" + "---|" * (len(columns) + 1)]
     for name, r in paired.items():
         lines.append(f"| {name} | " + " | ".join(

@@ -158,9 +158,9 @@ class Pose(MethodBenchmark):
         rows = [[name, g, str(v["num_pairs"]), pct(v["acc_R"][0]), pct(v["acc_t"][0]), pct(v["acc_R"][1]),
                  pct(v["acc_t"][1])] + [pct(a) for a in v["auc"]] + [f"{v['mean_matches']:.0f}"]
                 for name, r in results.items() for g, v in r["groups"].items()]
+        table = markdown_table(head, rows)
         paired = {name: r["paired"] for name, r in results.items() if r.get("paired")}
         if not paired:
-            return markdown_table(head, rows)
+            return table
         ths = next(iter(results.values()))["auc_thresholds"]
-        return markdown_table(head, rows) + "\n".join(
-            paired_table(paired, {f"auc@{t:g}": f"Δ AUC@{t:g}" for t in ths})) + "\n"
+        return table + "\n".join(paired_table(paired, {f"auc@{t:g}": f"Δ AUC@{t:g}" for t in ths})) + "\n"

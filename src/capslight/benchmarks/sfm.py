@@ -16,6 +16,7 @@ from __future__ import annotations
 import itertools
 import shutil
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -251,8 +252,6 @@ def run_sfm(image_dir: str | Path, method, *, work_dir: str | Path | None = None
 def _verify_and_map(pycolmap, db_path: Path, image_dir: Path, pairs_path: Path, sparse: Path, *, seed: int | None,
                     num_threads: int, min_num_matches: int, max_runtime_s: int | None):
     """Geometric verification and incremental mapping of one database: ``(largest model or None, its stats)``."""
-    import time
-
     vopts = pycolmap.TwoViewGeometryOptions()
     mopts = pycolmap.IncrementalPipelineOptions()
     if seed is not None:
@@ -329,7 +328,7 @@ class Sfm(MethodBenchmark):
                               f"({', '.join(str(x['registered_images']) for x in r['seeds'])})" if r.get("seeds")
                            else "-")
             rows.append(row)
-        limited = [f"{name} (seed {x.get('seed', r.get('seed'))})" for name, r in results.items()
+        limited = [f"{name} (seed {x['seed']})" for name, r in results.items()
                    for x in (r.get("seeds") or [r]) if x.get("time_limited")]
         note = (f"\nCut short by benchmark.max_runtime_s (COLMAP kept the model it had): {', '.join(limited)}.\n"
                 if limited else "")

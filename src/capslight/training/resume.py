@@ -26,7 +26,8 @@ log = logging.getLogger(__name__)
 
 __all__ = ["CheckpointError", "ResumeConfigError", "RunDirError", "resolve_ckpt_path", "load_training_checkpoint",
            "config_differences", "flatten_keys", "key_covered",
-           "check_resume_config", "check_run_dir_is_new", "check_sweep_dir_is_new", "RunDirGuard", "carry_metric_history",
+           "check_resume_config", "check_run_dir_is_new", "check_sweep_dir_is_new", "RunDirGuard",
+           "carry_metric_history",
            "best_before_resume", "best_overall", "check_resume_data", "BEST_BEFORE_RESUME_KEY", "DATA_FINGERPRINT_KEY",
            "DATA_FINGERPRINT_ALLOW", "RESUME_FREE_KEYS", "RUN_OUTPUTS"]
 
