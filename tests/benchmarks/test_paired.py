@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from capslight.benchmarks.metrics import pose_auc
-from capslight.benchmarks.paired import paired_bootstrap, paired_differences
+from capslight.benchmarks.paired import MIN_UNITS, paired_bootstrap, paired_differences, paired_table
 
 
 def _auc10(e):
@@ -105,6 +105,37 @@ def test_scenes_drawn_whole_show_the_spread_that_pairs_drawn_one_by_one_hide():
     assert shifted["low"] == pytest.approx(0.2) and shifted["high"] == pytest.approx(0.2)
 
 
+def test_too_few_units_give_the_difference_without_an_interval():
+    """Below MIN_UNITS resampling units (groups, or pairs without groups) there is no interval, only the difference;
+    from MIN_UNITS on there is one (k units have C(2k-1, k) distinct resamples: 35 for 4, 126 for 5)."""
+    rng = np.random.default_rng(10)
+    a, b = rng.uniform(0, 1, 40), rng.uniform(0, 1, 40)
+    few = paired_bootstrap(a, b, groups=np.repeat(np.arange(MIN_UNITS - 1), 10))
+    assert few["diff"] == pytest.approx(np.mean(a) - np.mean(b)) and few["num_groups"] == MIN_UNITS - 1
+    assert (few["low"], few["high"], few["std"], few["p_ge_0"]) == (None, None, None, None)
+    assert paired_bootstrap(a[:4], b[:4])["low"] is None  # four pairs drawn one by one: as few
+    labels = np.repeat(np.arange(MIN_UNITS), 8)
+    enough = paired_bootstrap(a, b, groups=labels, num_resamples=20000)
+    assert enough["low"] < enough["diff"] < enough["high"] and enough["num_groups"] == MIN_UNITS
+
+
+def test_the_table_shows_intervals_only_where_there_are_enough_units():
+    rng = np.random.default_rng(11)
+    a, b = rng.uniform(0, 1, 30), rng.uniform(0, 1, 30)
+    with_ci = {"m": {"reference": "sift", "mma@3": paired_bootstrap(a, b, groups=np.repeat(np.arange(6), 5))}}
+    lines = paired_table(with_ci, {"mma@3": "Δ MMA@3"}, group="sequence", where=", viewpoint sequences (v_)")
+    d = with_ci["m"]["mma@3"]
+    assert lines[1].startswith("Against sift on the same pairs, viewpoint sequences (v_): the difference in points, "
+                               "and its 95% interval from 2000 paired bootstrap resamples of the 6 sequences (30 pairs;"
+                               " a sequence's pairs are drawn together)")
+    assert lines[-1] == f"| m | {100 * d['diff']:+.1f} [{100 * d['low']:+.1f}, {100 * d['high']:+.1f}] |"
+    one = {"m": {"reference": "sift", "mma@3": paired_bootstrap(a[:5], b[:5], groups=["s"] * 5)}}
+    lines = paired_table(one, {"mma@3": "Δ MMA@3"}, group="sequence")
+    assert "without an interval: 1 sequence (5 pairs) is too few to resample (an interval needs at least 5 " \
+           "sequences), so the difference holds for these pairs only." in lines[1]
+    assert lines[-1] == f"| m | {100 * (a[:5].mean() - b[:5].mean()):+.1f} |"
+
+
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="same pairs for both methods: got 3 and 2 values"):
         paired_bootstrap([1, 2, 3], [1, 2])
@@ -168,9 +199,13 @@ def test_the_shard_evaluation_reports_each_method_against_sift(tiny_synth):
     assert pose_auc(errs, (10.0,))[0] == pytest.approx(m["sift"]["pose"]["auc@10"], abs=1e-4)
     md = format_markdown(res)
     assert "Against sift on the same pairs" in md and "| method | Δ MMA@1px | Δ MMA@3px | Δ MMA@5px | Δ AUC@10 |" in md
-    assert f"resamples of the {len(set(scenes))} scenes (4 pairs; a scene's pairs are drawn together)" in md
+    # these 4 pairs are fewer scenes than an interval needs: the differences come alone, and the lead-in says why
+    assert len(set(scenes)) < MIN_UNITS
+    assert (f"without an interval: {len(set(scenes))} scene{'s' * (len(set(scenes)) != 1)} (4 pairs) "
+            f"{'is' if len(set(scenes)) == 1 else 'are'} too few to resample") in md
     d = p["rootsift"]["mma@3"]
-    assert "| rootsift | " in md and f"{100 * d['diff']:+.1f} [{100 * d['low']:+.1f}, {100 * d['high']:+.1f}]" in md
+    assert d["low"] is None and d["high"] is None and d["p_ge_0"] is None
+    assert f"| rootsift | {100 * p['rootsift']['mma@1']['diff']:+.1f} | {100 * d['diff']:+.1f} |" in md
     assert "paired" not in evaluate_shards(shards, methods, max_pairs=2, num_keypoints=100, progress=False,
                                            reference=None)
 
@@ -206,3 +241,82 @@ def test_the_pose_benchmark_reports_each_method_against_sift(tiny_synth, tmp_pat
     with pytest.raises(ValueError, match="'rootsift' and 'sift' were scored on different pairs"):
         compare_with_reference(shifted)
     assert compare_with_reference({"sift": res["sift"]}) == {"sift": res["sift"]}
+
+
+@pytest.fixture(scope="module")
+def hpatches_seven(tmp_path_factory):
+    """Seven HPatches-layout sequences of 120x160 multi-scale noise textures: two i_ (gain and offset changes) and
+    five v_ (rotation, shift and a little perspective), each with its own texture and homographies."""
+    import cv2
+
+    root = tmp_path_factory.mktemp("hp7")
+    names = ["i_a", "i_b"] + [f"v_{c}" for c in "abcde"]
+    for n, name in enumerate(names):
+        rng = np.random.default_rng(100 + n)
+        img = np.zeros((120, 160, 3), np.float32)
+        for s in (4, 16, 64):
+            noise = rng.random((120 // s + 2, 160 // s + 2, 3)).astype(np.float32)
+            img += cv2.resize(noise, (160 + 2 * s, 120 + 2 * s), interpolation=cv2.INTER_CUBIC)[s:s + 120, s:s + 160]
+        base = ((img - img.min()) / (img.max() - img.min()) * 255).astype(np.uint8)
+        d = root / name
+        d.mkdir()
+        cv2.imwrite(str(d / "1.ppm"), base[..., ::-1])
+        for k in range(2, 7):
+            if name.startswith("i_"):
+                H = np.eye(3)
+                view = np.clip(base.astype(np.float32) * (1 - 0.1 * k) + 6 * k, 0, 255).astype(np.uint8)
+            else:
+                a = np.radians((2 + n) * k)
+                H = np.array([[np.cos(a), -np.sin(a), 3.0 * k], [np.sin(a), np.cos(a), -1.5 * k],
+                              [2e-4 * k * (n - 4), 1e-4 * k, 1.0]])
+                view = cv2.warpPerspective(base, H, (160, 120), flags=cv2.INTER_LINEAR)
+            cv2.imwrite(str(d / f"{k}.ppm"), view[..., ::-1])
+            np.savetxt(d / f"H_1_{k}", H)
+    return root
+
+
+def test_the_hpatches_benchmark_reports_each_method_against_sift_split_by_split(hpatches_seven, tmp_path):
+    """capslight-eval benchmark=hpatches with two methods (real config, real OpenCV SIFT): each non-SIFT method has
+    its MMA differences from SIFT per split, equal to the difference of the split's MMAs; the five v_ sequences get
+    an interval, the two i_ ones the difference alone; the table shows both; pairs that do not line up are refused."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    from capslight.benchmarks.cli import CONF_DIR, run_eval
+    from capslight.benchmarks.hpatches import compare_mma_with_reference
+
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=["benchmark=hpatches", f"benchmark.root={hpatches_seven}",
+                                         "methods=[rootsift,sift]", "plots=false", "progress=false",
+                                         "cache.enabled=false"])
+    with open_dict(cfg):
+        cfg.output_dir = str(tmp_path / "out")
+    res = run_eval(cfg)
+    assert "paired" not in res["sift"]
+    p = res["rootsift"]["paired"]
+    assert sorted(p) == ["i", "overall", "v"]
+    ths = res["sift"]["thresholds"]
+    for split in p:
+        assert p[split]["reference"] == "sift" and sorted(k for k in p[split] if k != "reference") == sorted(
+            f"mma@{t:g}" for t in ths)
+        for k, t in enumerate(ths):
+            assert p[split][f"mma@{t:g}"]["diff"] == pytest.approx(res["rootsift"]["mma"][split][k]
+                                                                   - res["sift"]["mma"][split][k])
+    assert (p["overall"]["mma@3"]["num_groups"], p["v"]["mma@3"]["num_groups"], p["i"]["mma@3"]["num_groups"]) == (
+        7, 5, 2)
+    assert p["v"]["mma@3"]["num_pairs"] == 25 and p["v"]["mma@3"]["low"] is not None
+    assert p["i"]["mma@3"]["low"] is None
+    md = (tmp_path / "out" / "results.md").read_text()
+    assert "| method | Δ MMA@1 | Δ MMA@3 | Δ MMA@5 |" in md
+    assert ("Against sift on the same pairs, viewpoint sequences (v_): the difference in points, and its 95% interval "
+            "from 2000 paired bootstrap resamples of the 5 sequences (25 pairs; a sequence's pairs are drawn "
+            "together)") in md
+    assert ("Against sift on the same pairs, illumination sequences (i_): the difference in points, without an "
+            "interval: 2 sequences (10 pairs) are too few to resample") in md
+    d = p["v"]["mma@3"]
+    assert f"{100 * d['diff']:+.1f} [{100 * d['low']:+.1f}, {100 * d['high']:+.1f}]" in md
+    rolled = {"sift": res["sift"], "rootsift": {**res["rootsift"], "per_pair": res["rootsift"]["per_pair"][1:]
+                                                + res["rootsift"]["per_pair"][:1]}}
+    with pytest.raises(ValueError, match="'rootsift' and 'sift' were scored on different pairs or thresholds"):
+        compare_mma_with_reference(rolled)
+    assert compare_mma_with_reference({"sift": res["sift"]}) == {"sift": res["sift"]}

@@ -7,7 +7,11 @@ difficulty cancels and only the methods' disagreement is resampled. On a split o
 method moves by several points from pair to pair, so "above SIFT" by one or two points is a statement about those
 100 pairs; the interval says how far it carries (docs/results/fp32.md#what-the-test-split-can-tell-apart).
 
-The interval is the percentile interval of the resampled differences (seeded, so a table repeats itself).
+The interval is the percentile interval of the resampled differences (seeded, so a table repeats itself). It
+needs :data:`MIN_UNITS` resampling units (pairs, or the groups drawn together) or more: k units have only
+C(2k-1, k) distinct resamples (1, 3, 10 and 35 for k = 1..4, 126 for 5), so below it a "95% interval" would be a
+handful of values, and one unit none at all (its interval is the difference itself). With fewer units the
+difference is reported without an interval.
 """
 
 from __future__ import annotations
@@ -18,9 +22,11 @@ import numpy as np
 
 from capslight.benchmarks.metrics import pose_auc
 
-__all__ = ["paired_bootstrap", "paired_differences", "paired_table", "DEFAULT_RESAMPLES"]
+__all__ = ["paired_bootstrap", "paired_differences", "paired_table", "DEFAULT_RESAMPLES", "MIN_UNITS", "REFERENCE"]
 
 DEFAULT_RESAMPLES = 2000
+MIN_UNITS = 5  # the fewest resampling units (pairs, or groups) with an interval: 126 distinct resamples
+REFERENCE = "sift"  # the method every other one is compared with on the same pairs, when both were scored
 
 
 def paired_bootstrap(a, b, statistic: Callable[[np.ndarray], float] = np.mean, *, groups: Sequence | None = None,
@@ -42,7 +48,9 @@ def paired_bootstrap(a, b, statistic: Callable[[np.ndarray], float] = np.mean, *
     Returns:
         ``{"diff", "low", "high", "std", "p_ge_0", "level", "num_pairs", "num_groups", "num_resamples"}``: the
         difference on the pairs as given, the interval's ends, the resampled differences' standard deviation and the
-        fraction of resamples in which ``a`` is at or above ``b``; ``num_groups`` is None without groups.
+        fraction of resamples in which ``a`` is at or above ``b``; ``num_groups`` is None without groups. With fewer
+        than :data:`MIN_UNITS` units (pairs, or groups) nothing is resampled: ``low``, ``high``, ``std`` and
+        ``p_ge_0`` are None.
     """
     a = np.asarray(a, np.float64).ravel()
     b = np.asarray(b, np.float64).ravel()
@@ -57,20 +65,23 @@ def paired_bootstrap(a, b, statistic: Callable[[np.ndarray], float] = np.mean, *
     if num_resamples < 1:
         raise ValueError(f"num_resamples={num_resamples} must be at least 1")
     n = a.size
+    labels = None if groups is None else np.asarray(groups).ravel()
+    if labels is not None and labels.size != n:
+        raise ValueError(f"paired_bootstrap got {labels.size} group labels for {n} pairs")
+    num_groups = None if labels is None else int(np.unique(labels).size)
+    result = {"diff": float(statistic(a) - statistic(b)), "low": None, "high": None, "std": None, "p_ge_0": None,
+              "level": float(level), "num_pairs": int(n), "num_groups": num_groups, "num_resamples": int(num_resamples)}
+    if (n if num_groups is None else num_groups) < MIN_UNITS:
+        return result  # too few units to resample (the module docstring)
     rng = np.random.default_rng(seed)
-    if groups is None:
+    if labels is None:
         idx = rng.integers(0, n, size=(num_resamples, n))
         if statistic is np.mean:  # the MMA's statistic, vectorised over the resamples
             diffs = a[idx].mean(axis=1) - b[idx].mean(axis=1)
         else:
             diffs = np.array([statistic(a[i]) - statistic(b[i]) for i in idx], np.float64)
-        num_groups = None
     else:
-        labels = np.asarray(groups).ravel()
-        if labels.size != n:
-            raise ValueError(f"paired_bootstrap got {labels.size} group labels for {n} pairs")
         _, member = np.unique(labels, return_inverse=True)
-        num_groups = int(member.max()) + 1
         draws = rng.integers(0, num_groups, size=(num_resamples, num_groups))
         if statistic is np.mean:  # per-group sums and counts: a resample's mean without building it
             count = np.bincount(member, minlength=num_groups).astype(np.float64)
@@ -82,9 +93,8 @@ def paired_bootstrap(a, b, statistic: Callable[[np.ndarray], float] = np.mean, *
             diffs = np.array([statistic(a[i]) - statistic(b[i]) for i in picks], np.float64)
     tail = (1.0 - level) / 2.0
     low, high = np.quantile(diffs, [tail, 1.0 - tail])
-    return {"diff": float(statistic(a) - statistic(b)), "low": float(low), "high": float(high),
-            "std": float(diffs.std()), "p_ge_0": float((diffs >= 0).mean()), "level": float(level),
-            "num_pairs": int(n), "num_groups": num_groups, "num_resamples": int(num_resamples)}
+    result.update(low=float(low), high=float(high), std=float(diffs.std()), p_ge_0=float((diffs >= 0).mean()))
+    return result
 
 
 def paired_differences(per_pair: dict[str, dict], reference: str, mma_thresholds: Sequence[float] = (),
@@ -123,20 +133,38 @@ def paired_differences(per_pair: dict[str, dict], reference: str, mma_thresholds
     return out
 
 
-def paired_table(paired: dict[str, dict], columns: dict[str, str]) -> list[str]:
+def paired_table(paired: dict[str, dict], columns: dict[str, str], *, group: str = "scene",
+                 where: str = "") -> list[str]:
     """Markdown lines: one row per method of ``paired`` (``{method: {"reference", key: paired_bootstrap(...)}}``),
-    a column per ``columns`` key (``{key: header}``), each cell the difference in points and its interval."""
+    a column per ``columns`` key (``{key: header}``), each cell the difference in points and its interval (the
+    difference alone where there were too few units to resample, which the lead-in says).
+
+    ``group``: what a resampling group is, in the lead-in (``"scene"``, ``"sequence"``); ``where``: words after
+    "on the same pairs" (e.g. ``" of the viewpoint split"``)."""
     if not paired:
         return []
     first = next(iter(paired.values()))
     b = first[next(iter(columns))]
-    of = (f"{b['num_groups']} scenes ({b['num_pairs']} pairs; a scene's pairs are drawn together)"
-          if b.get("num_groups") is not None else f"{b['num_pairs']} pairs")
-    lines = ["", f"Against {first['reference']} on the same pairs: the difference in points, and its "
-             f"{100 * b['level']:.0f}% interval from {b['num_resamples']} paired bootstrap resamples of the "
-             f"{of} (how far the difference carries beyond these pairs).", "",
-             "| method | " + " | ".join(columns.values()) + " |", "|" + "---|" * (len(columns) + 1)]
-    for name, r in paired.items():
-        lines.append(f"| {name} | " + " | ".join(
-            f"{100 * r[c]['diff']:+.1f} [{100 * r[c]['low']:+.1f}, {100 * r[c]['high']:+.1f}]" for c in columns) + " |")
+    grouped = b.get("num_groups") is not None
+    units = b["num_groups"] if grouped else b["num_pairs"]
+    plural = "s" * (units != 1)
+    lead = f"Against {first['reference']} on the same pairs{where}: the difference in points"
+    if b["low"] is None:
+        what = f"{units} {group}{plural} ({b['num_pairs']} pairs)" if grouped else f"{units} pair{plural}"
+        lead += (f", without an interval: {what} {'is' if units == 1 else 'are'} too few to resample (an interval "
+                 f"needs at least {MIN_UNITS} {group + 's' if grouped else 'pairs'}), so the difference holds for "
+                 "these pairs only.")
+    else:
+        of = (f"{units} {group}s ({b['num_pairs']} pairs; a {group}'s pairs are drawn together)" if grouped
+              else f"{units} pairs")
+        lead += (f", and its {100 * b['level']:.0f}% interval from {b['num_resamples']} paired bootstrap resamples "
+                 f"of the {of} (how far the difference carries beyond these pairs).")
+
+    def cell(d: dict) -> str:
+        if d["low"] is None:
+            return f"{100 * d['diff']:+.1f}"
+        return f"{100 * d['diff']:+.1f} [{100 * d['low']:+.1f}, {100 * d['high']:+.1f}]"
+
+    lines = ["", lead, "", "| method | " + " | ".join(columns.values()) + " |", "|" + "---|" * (len(columns) + 1)]
+    lines += [f"| {name} | " + " | ".join(cell(r[c]) for c in columns) + " |" for name, r in paired.items()]
     return lines

@@ -28,7 +28,7 @@ from capslight.benchmarks.cache import NullCache
 from capslight.benchmarks.datasets import PoseSample, pose_samples
 from capslight.benchmarks.estimators import estimate_relative_pose
 from capslight.benchmarks.metrics import difficulty_of, pose_auc, pose_errors, rotation_error_deg
-from capslight.benchmarks.paired import paired_differences, paired_table
+from capslight.benchmarks.paired import REFERENCE, paired_differences, paired_table
 from capslight.features.matcher_registry import match_points, pair_match_array
 
 __all__ = ["PoseConfig", "Pose", "evaluate_pose", "summarize_pose", "compare_with_reference"]
@@ -104,9 +104,6 @@ def summarize_pose(per_pair: list[dict], acc_thresholds=(5.0, 10.0), auc_thresho
         }
     out["per_pair"] = per_pair
     return out
-
-
-REFERENCE = "sift"  # the method every other one is compared with on the same pairs, when both were scored
 
 
 def compare_with_reference(results: dict[str, dict], reference: str = REFERENCE) -> dict[str, dict]:
