@@ -7,10 +7,25 @@ import pytest
 
 from capslight.benchmarks.metrics import pose_auc
 from capslight.benchmarks.paired import MIN_UNITS, paired_bootstrap, paired_differences, paired_table
+from tests.helpers.hpatches_layout import noise_texture, write_sequence
 
 
 def _auc10(e):
     return pose_auc(e, (10.0,))[0]
+
+
+def _run_eval(overrides: list[str], out) -> dict:
+    """capslight-eval's run on a composed config (the real Hydra config, no plots, no cache), into ``out``."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    from capslight.benchmarks.cli import CONF_DIR, run_eval
+
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=overrides + ["plots=false", "progress=false", "cache.enabled=false"])
+    with open_dict(cfg):
+        cfg.output_dir = str(out)
+    return run_eval(cfg)
 
 
 def test_a_method_against_itself_differs_by_exactly_zero():
@@ -214,20 +229,10 @@ def test_the_pose_benchmark_reports_each_method_against_sift(tiny_synth, tmp_pat
     """capslight-eval benchmark=pose with two methods (real config, real RANSAC): each non-SIFT method's result has
     its AUC differences from SIFT on the same pairs, equal to the difference of the two AUCs, and the table shows
     them; pairs that do not line up are refused."""
-    from hydra import compose, initialize_config_dir
-    from omegaconf import open_dict
-
-    from capslight.benchmarks.cli import CONF_DIR, run_eval
     from capslight.benchmarks.pose import compare_with_reference
 
-    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-        cfg = compose("eval", overrides=["benchmark=pose", f"benchmark.root={tiny_synth / 'test'}",
-                                         "methods=[rootsift,sift]", "benchmark.max_keypoints=300",
-                                         "benchmark.max_pairs=6", "plots=false", "progress=false",
-                                         "cache.enabled=false"])
-    with open_dict(cfg):
-        cfg.output_dir = str(tmp_path / "out")
-    res = run_eval(cfg)
+    res = _run_eval(["benchmark=pose", f"benchmark.root={tiny_synth / 'test'}", "methods=[rootsift,sift]",
+                     "benchmark.max_keypoints=300", "benchmark.max_pairs=6"], tmp_path / "out")
     assert "paired" not in res["sift"]
     p = res["rootsift"]["paired"]
     assert p["reference"] == "sift" and sorted(p) == ["auc@10", "auc@20", "auc@5", "reference"]
@@ -247,31 +252,19 @@ def test_the_pose_benchmark_reports_each_method_against_sift(tiny_synth, tmp_pat
 def hpatches_seven(tmp_path_factory):
     """Seven HPatches-layout sequences of 120x160 multi-scale noise textures: two i_ (gain and offset changes) and
     five v_ (rotation, shift and a little perspective), each with its own texture and homographies."""
-    import cv2
-
     root = tmp_path_factory.mktemp("hp7")
     names = ["i_a", "i_b"] + [f"v_{c}" for c in "abcde"]
     for n, name in enumerate(names):
-        rng = np.random.default_rng(100 + n)
-        img = np.zeros((120, 160, 3), np.float32)
-        for s in (4, 16, 64):
-            noise = rng.random((120 // s + 2, 160 // s + 2, 3)).astype(np.float32)
-            img += cv2.resize(noise, (160 + 2 * s, 120 + 2 * s), interpolation=cv2.INTER_CUBIC)[s:s + 120, s:s + 160]
-        base = ((img - img.min()) / (img.max() - img.min()) * 255).astype(np.uint8)
-        d = root / name
-        d.mkdir()
-        cv2.imwrite(str(d / "1.ppm"), base[..., ::-1])
+        base = noise_texture(120, 160, seed=100 + n)
+        if name.startswith("i_"):
+            write_sequence(root / name, base, gains=[(1 - 0.1 * k, 6 * k) for k in range(2, 7)])
+            continue
+        hs = []
         for k in range(2, 7):
-            if name.startswith("i_"):
-                H = np.eye(3)
-                view = np.clip(base.astype(np.float32) * (1 - 0.1 * k) + 6 * k, 0, 255).astype(np.uint8)
-            else:
-                a = np.radians((2 + n) * k)
-                H = np.array([[np.cos(a), -np.sin(a), 3.0 * k], [np.sin(a), np.cos(a), -1.5 * k],
-                              [2e-4 * k * (n - 4), 1e-4 * k, 1.0]])
-                view = cv2.warpPerspective(base, H, (160, 120), flags=cv2.INTER_LINEAR)
-            cv2.imwrite(str(d / f"{k}.ppm"), view[..., ::-1])
-            np.savetxt(d / f"H_1_{k}", H)
+            a = np.radians((2 + n) * k)
+            hs.append(np.array([[np.cos(a), -np.sin(a), 3.0 * k], [np.sin(a), np.cos(a), -1.5 * k],
+                                [2e-4 * k * (n - 4), 1e-4 * k, 1.0]]))
+        write_sequence(root / name, base, homographies=hs)
     return root
 
 
@@ -279,19 +272,10 @@ def test_the_hpatches_benchmark_reports_each_method_against_sift_split_by_split(
     """capslight-eval benchmark=hpatches with two methods (real config, real OpenCV SIFT): each non-SIFT method has
     its MMA differences from SIFT per split, equal to the difference of the split's MMAs; the five v_ sequences get
     an interval, the two i_ ones the difference alone; the table shows both; pairs that do not line up are refused."""
-    from hydra import compose, initialize_config_dir
-    from omegaconf import open_dict
-
-    from capslight.benchmarks.cli import CONF_DIR, run_eval
     from capslight.benchmarks.hpatches import compare_mma_with_reference
 
-    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-        cfg = compose("eval", overrides=["benchmark=hpatches", f"benchmark.root={hpatches_seven}",
-                                         "methods=[rootsift,sift]", "plots=false", "progress=false",
-                                         "cache.enabled=false"])
-    with open_dict(cfg):
-        cfg.output_dir = str(tmp_path / "out")
-    res = run_eval(cfg)
+    res = _run_eval(["benchmark=hpatches", f"benchmark.root={hpatches_seven}", "methods=[rootsift,sift]"],
+                    tmp_path / "out")
     assert "paired" not in res["sift"]
     p = res["rootsift"]["paired"]
     assert sorted(p) == ["i", "overall", "v"]

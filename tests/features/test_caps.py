@@ -17,41 +17,23 @@ from capslight.features.classical import SiftMethod
 from capslight.features.descriptors import sift_describe
 from capslight.keypoints import grid_points
 from capslight.models.caps_net import CAPSNet
+from tests.helpers.hpatches_layout import noise_texture, write_sequence
 
 MODEL_CFG = {"backbone": {"name": "resnet18", "weights": None, "coarse_dim": 32, "fine_dim": 32},
              "matching": {"similarity": "correlation", "temperature": 0.1, "window_frac": 0.125,
                           "window_center": "argmax"}, "coarse_to_fine": True, "channels_last": False}
 
 
-def _texture(h, w, seed=0):
-    rng = np.random.default_rng(seed)
-    img = np.zeros((h, w, 3), np.float32)
-    for s in (4, 16, 64):  # multi-scale noise: SIFT finds blobs at several scales
-        n = rng.random((h // s + 2, w // s + 2, 3)).astype(np.float32)
-        img += cv2.resize(n, (w + 2 * s, h + 2 * s), interpolation=cv2.INTER_CUBIC)[s : s + h, s : s + w]
-    img = (img - img.min()) / (img.max() - img.min())
-    return (img * 255).astype(np.uint8)
-
-
 @pytest.fixture(scope="module")
 def tiny_hpatches(tmp_path_factory):
     """Two HPatches-layout sequences (i_ and v_) of 120x160 textures with known homographies."""
     root = tmp_path_factory.mktemp("hp")
-    base = _texture(120, 160)
-    for name in ("i_tex", "v_tex"):
-        d = root / name
-        d.mkdir()
-        cv2.imwrite(str(d / "1.ppm"), base[..., ::-1])
-        for k in range(2, 7):
-            if name.startswith("i_"):
-                H = np.eye(3)
-                img = np.clip(base.astype(np.float32) * (1 - 0.08 * k) + 5 * k, 0, 255).astype(np.uint8)
-            else:
-                a = np.radians(3 * k)
-                H = np.array([[np.cos(a), -np.sin(a), 4.0 * k], [np.sin(a), np.cos(a), -2.0 * k], [0, 0, 1]])
-                img = cv2.warpPerspective(base, H, (160, 120), flags=cv2.INTER_LINEAR)
-            cv2.imwrite(str(d / f"{k}.ppm"), img[..., ::-1])
-            np.savetxt(d / f"H_1_{k}", H)
+    base = noise_texture(120, 160)
+    write_sequence(root / "i_tex", base, gains=[(1 - 0.08 * k, 5 * k) for k in range(2, 7)])
+    rot = [np.radians(3 * k) for k in range(2, 7)]
+    write_sequence(root / "v_tex", base, homographies=[
+        np.array([[np.cos(a), -np.sin(a), 4.0 * k], [np.sin(a), np.cos(a), -2.0 * k], [0, 0, 1]])
+        for k, a in zip(range(2, 7), rot)])
     return root
 
 
@@ -63,7 +45,7 @@ def tiny_net():
 
 def test_extract_shapes_norms_and_batching(tiny_net):
     caps = CAPS(tiny_net, device="cpu")
-    im0, im1 = _texture(100, 130, 1), _texture(64, 96, 2)  # sizes not multiples of 16: the net pads
+    im0, im1 = noise_texture(100, 130, 1), noise_texture(64, 96, 2)  # sizes not multiples of 16: the net pads
     f = caps.extract(im0, keypoints="sift", max_keypoints=50, return_dense=True)
     assert f["keypoints"].shape[1] == 2 and 0 < len(f["keypoints"]) <= 50
     assert f["descriptors"].shape == (len(f["keypoints"]), 64)
@@ -97,7 +79,7 @@ def test_extract_shapes_norms_and_batching(tiny_net):
 
 
 def test_extract_levels(tiny_net):
-    im = _texture(64, 96, 3)
+    im = noise_texture(64, 96, 3)
     kp = np.array([[1, 2], [50.5, 30.25], [95, 63]], np.float32)
     both = CAPS(tiny_net, device="cpu").extract(im, keypoints=kp)["descriptors"]
     fine_caps = CAPS(tiny_net, device="cpu", levels=("fine",))
@@ -114,7 +96,7 @@ def test_coarse_weight_from_the_checkpoint_an_override_and_the_level_views(tmp_p
     """The checkpoint's ``model.descriptor_coarse_weight`` is the default of CAPS and of the eval method; a method's
     ``coarse_weight`` overrides it without touching a shared CAPS, enters the cache key, and the level views still
     give each unit level."""
-    im = _texture(64, 96, 3)
+    im = noise_texture(64, 96, 3)
     kp = np.array([[1, 2], [50.5, 30.25], [95, 63]], np.float32)
     base = CAPS(tiny_net, device="cpu")
     coarse = base.extract(im, keypoints=kp, levels=["coarse"])["descriptors"]
@@ -146,7 +128,7 @@ def test_from_checkpoint_weights_only(tmp_path, tiny_net):
             "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}
     torch.save(ckpt, tmp_path / "m.ckpt")
     caps = CAPS.from_checkpoint(tmp_path / "m.ckpt", device="cpu")
-    im = _texture(64, 80, 3)
+    im = noise_texture(64, 80, 3)
     kp = np.array([[10, 10], [40, 30]], np.float32)
     np.testing.assert_allclose(caps.extract(im, keypoints=kp)["descriptors"],
                                CAPS(tiny_net, device="cpu").extract(im, keypoints=kp)["descriptors"], atol=1e-6)
@@ -451,7 +433,7 @@ def test_export_into_existing_files_keeps_equal_features_and_refuses_other_ones(
     with pytest.raises(ValueError, match=rf"{f} already holds '1.ppm' with other features.*\(128-d descriptors "
                                          r"in the file, 64-d now\).*2 other image\(s\).*2.ppm, 3.ppm"):
         main(caps)
-    cv2.imwrite(str(images / "2.ppm"), _texture(120, 160, seed=7))  # another photo under the same name
+    cv2.imwrite(str(images / "2.ppm"), noise_texture(120, 160, seed=7))  # another photo under the same name
     with pytest.raises(ValueError, match=r"holds '2.ppm' with other features.*keypoints"):
         main(sift + [f"pairs={tmp_path / 'more.txt'}"])
     assert _h5_tree(f) == before and _h5_tree(m) == before_m
@@ -622,7 +604,7 @@ def test_exif_rotated_jpeg_keypoints_land_where_pycolmap_reads_the_pixels(tmp_pa
 def test_feature_method_resize_maps_keypoints_back_by_hand():
     """SIFT descriptors at grid keypoints with resize: the grid is laid on the resized image and its points come
     back in the original image's pixels (centre of the top-left pixel at 0): x = (x_resized + 0.5) / s - 0.5."""
-    im = _texture(64, 96, 5)  # longer side 96 -> resize=48: s = 0.5, a 32 x 48 image
+    im = noise_texture(64, 96, 5)  # longer side 96 -> resize=48: s = 0.5, a 32 x 48 image
     small = cv2.resize(im, (48, 32), interpolation=cv2.INTER_AREA)
     method = SiftMethod(detector="grid", resize=48, max_keypoints=None)
     f = method.extract(im)
@@ -642,7 +624,7 @@ def test_feature_method_resize_maps_keypoints_back_by_hand():
 
 
 def test_caps_resize_maps_keypoints_back_by_hand(tiny_net):
-    im = _texture(64, 96, 6)
+    im = noise_texture(64, 96, 6)
     small = cv2.resize(im, (48, 32), interpolation=cv2.INTER_AREA)
     caps, native = CAPS(tiny_net, device="cpu", resize=48), CAPS(tiny_net, device="cpu")
     dense = caps.extract(im)  # the stride-4 grid of the 32 x 48 network input: x_resized = 1.5, 5.5, ..., 45.5
@@ -663,7 +645,7 @@ def test_the_frame_search_matches_a_quarter_turned_image_at_its_frame(tiny_net):
     from capslight.features.frames import FRAME_DESCRIPTORS, match_best_frame
     from capslight.features.matcher_registry import NNMatcher, match_features
 
-    img = _texture(120, 160, seed=3)
+    img = noise_texture(120, 160, seed=3)
     turned = np.ascontiguousarray(np.rot90(img))  # a quarter turn counter-clockwise on screen, 160 x 120
     caps = CapsMethod(caps=CAPS(tiny_net, device="cpu"), max_keypoints=200, frame_rotations_deg=[0, 90, -90],
                       frame_scales=[1])
@@ -706,7 +688,7 @@ def test_export_with_the_frame_search_matches_a_quarter_turned_photo(tiny_net, t
 
     images = tmp_path / "images"
     images.mkdir()
-    img = _texture(120, 160, seed=3)
+    img = noise_texture(120, 160, seed=3)
     cv2.imwrite(str(images / "a.png"), img)
     cv2.imwrite(str(images / "turned.png"), np.ascontiguousarray(np.rot90(img)))
     (tmp_path / "pairs.txt").write_text("a.png turned.png\n")
@@ -824,7 +806,7 @@ def test_descriptor_pyramid_describes_each_scale_and_fuses(tmp_path, tiny_net):
     method's ``scales`` overrides it without touching a shared CAPS and enters the cache key; bad scales are named."""
     from capslight.image import normalize, scale_points, to_tensor
 
-    im = _texture(64, 96, 4)
+    im = noise_texture(64, 96, 4)
     kp = np.array([[0, 0], [50.5, 30.25], [95, 63], [10, 40]], np.float32)
     base = CAPS(tiny_net, device="cpu")
     one = base.extract(im, keypoints=kp)["descriptors"]
