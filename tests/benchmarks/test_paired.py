@@ -304,3 +304,50 @@ def test_the_hpatches_benchmark_reports_each_method_against_sift_split_by_split(
     with pytest.raises(ValueError, match="'rootsift' and 'sift' were scored on different pairs or thresholds"):
         compare_mma_with_reference(rolled)
     assert compare_mma_with_reference({"sift": res["sift"]}) == {"sift": res["sift"]}
+
+
+class _Counting:
+    """A method that delegates to another and counts its describe calls (a real SIFT underneath)."""
+
+    def __init__(self, inner, wrong_count: bool = False):
+        self.inner, self.calls, self.wrong_count = inner, 0, wrong_count
+        self.name = "counting"
+
+    def describe(self, image, keypoints):
+        self.calls += 1
+        d = self.inner.describe(image, keypoints)
+        return d[:-1] if self.wrong_count else d
+
+
+def test_the_shard_evaluation_describes_each_image_once_with_the_results_of_describing_it_per_pair(tiny_synth,
+                                                                                                  monkeypatch):
+    """Batch against loop: an image in several pairs of its scene is described once, and the results equal those
+    of describing both images of every pair again; a method that returns the wrong number of descriptors is named
+    with the shard and image."""
+    from capslight.benchmarks import shard_pairs
+    from capslight.data.shards import ShardReader
+    from capslight.features.classical import RootSiftMethod, SiftMethod
+
+    shards = sorted((tiny_synth / "test").glob("*.h5"))
+    r = ShardReader(shards[0])
+    images = {j for i in range(6) for j in (r.pair(i)["image0"], r.pair(i)["image1"])}
+    assert len(images) < 12  # the fixture's pairs share images, or this test shows nothing
+    counting = _Counting(SiftMethod())
+    once = shard_pairs.evaluate_shards(shards, {"sift": SiftMethod(), "counting": counting,
+                                                "rootsift": RootSiftMethod()},
+                                       max_pairs=6, num_keypoints=200, progress=False)
+    assert counting.calls == len(images)
+    features = shard_pairs._image_features
+    monkeypatch.setattr(shard_pairs, "_image_features",
+                        lambda described, *a: (described.clear(), features(described, *a))[1])
+    again = _Counting(SiftMethod())
+    per_pair = shard_pairs.evaluate_shards(shards, {"sift": SiftMethod(), "counting": again,
+                                                    "rootsift": RootSiftMethod()},
+                                           max_pairs=6, num_keypoints=200, progress=False)
+    assert again.calls == 12
+    assert per_pair["per_pair"] == once["per_pair"] and per_pair["flat"] == once["flat"]
+    monkeypatch.undo()
+    with pytest.raises(ValueError, match=rf"method 'bad' returned 199 descriptors for 200 keypoints of "
+                                         rf"{shards[0].name} image \d+"):
+        shard_pairs.evaluate_shards(shards, {"bad": _Counting(SiftMethod(), wrong_count=True)}, max_pairs=1,
+                                    num_keypoints=200, progress=False)

@@ -263,8 +263,8 @@ def test_shards_eval_caps_vs_sift(tiny_synth, tiny_net):
 
 
 def test_shards_eval_level_rows_cost_no_forward_pass(tiny_synth, tiny_net, monkeypatch):
-    """``make train``'s three CAPS rows (coarse || fine and each level) run the network once per image, and each
-    level row equals extracting that level alone."""
+    """``make train``'s three CAPS rows (coarse || fine and each level) run the network once per image (an image in
+    two of the pairs, once too), and each level row equals extracting that level alone."""
     from capslight.benchmarks.shard_pairs import evaluate_shards
 
     caps = CAPS(tiny_net, device="cpu")
@@ -275,7 +275,11 @@ def test_shards_eval_level_rows_cost_no_forward_pass(tiny_synth, tiny_net, monke
     rows = {"caps": method, "caps[coarse]": method.level("coarse"), "caps[fine]": method.level("fine")}
     shards = sorted((tiny_synth / "test").glob("*.h5"))
     res = evaluate_shards(shards, rows, max_pairs=3, num_keypoints=128, progress=False)
-    assert res["num_pairs"] == 3 and len(calls) == 2 * 3  # two images a pair, one pass each
+    from capslight.data.shards import ShardReader
+
+    r = ShardReader(shards[0])
+    images = {j for i in range(3) for j in (r.pair(i)["image0"], r.pair(i)["image1"])}
+    assert res["num_pairs"] == 3 and len(calls) == len(images)  # one pass per image, however many pairs it is in
     monkeypatch.undo()
     alone = evaluate_shards(shards, {f"caps[{lv}]": CapsMethod(caps=caps, levels=[lv]) for lv in ("coarse", "fine")},
                             max_pairs=3, num_keypoints=128, progress=False)

@@ -44,8 +44,10 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
                     reference: str | None = "sift") -> dict:
     """Compare methods' descriptors on shard pairs with depth (see the module docstring).
 
-    The relative poses (one RANSAC per pair and method, most of the evaluation's time) run on ``pose_workers``
-    threads beside the descriptor extraction (default: torch's intra-op thread count, so ``OMP_NUM_THREADS=1``
+    Each image's keypoints and descriptors are computed once for a run of consecutive pairs of its scene, however
+    many of them it is in (one scene's images are kept at a time; the generator's shards keep a scene's pairs
+    together). The relative poses (one RANSAC per pair and method) run on ``pose_workers`` threads beside the
+    descriptor extraction (default: torch's intra-op thread count, so ``OMP_NUM_THREADS=1``
     keeps a job on one core); OpenCV's essential-matrix RANSAC is deterministic, so the result does not depend on
     the number of threads.
 
@@ -79,6 +81,8 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
     if max_pairs is not None:
         todo = todo[:max_pairs]
     poses = []  # (method, T_0to1, the RANSAC's future), in pair order
+    described: dict = {}  # this scene's images: (keypoints, {method: (descriptors, frame descriptors)})
+    described_scene = None
     workers = max(1, pose_workers or torch.get_num_threads())
     with ThreadPoolExecutor(workers) as pool:  # OpenCV's RANSAC releases the GIL
         for r, i in tqdm(todo, desc="shards eval", disable=not progress):
@@ -95,22 +99,17 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
             if bad:
                 skipped_pairs.append(f"{r.path.name}:{i}: {'; '.join(bad)}")
                 continue
-            im0, im1 = r.image(j0), r.image(j1)
             T = relative_pose(c0["T_w2c"], c1["T_w2c"])
-            k0, k1 = sift.detect(im0)[0], sift.detect(im1)[0]
-            gt1, valid = warp_with_depth(k0, depth0, c0["K"], c1["K"], T, im1.shape[:2], depth1)
+            scene = f"{r.path.name}:{p.get('scene', i)}"
+            if scene != described_scene:  # the pairs of a scene come together: keep one scene's images at a time
+                described, described_scene = {}, scene
+            (k0, _, desc0), (k1, hw1, desc1) = (_image_features(described, r, j, methods, sift) for j in (j0, j1))
+            gt1, valid = warp_with_depth(k0, depth0, c0["K"], c1["K"], T, hw1, depth1)
             n_pairs += 1
-            scenes.append(f"{r.path.name}:{p.get('scene', i)}")
+            scenes.append(scene)
             pair_names.append(f"{r.path.name}:{i}")
-            for name, method in methods.items():
-                d0 = np.asarray(method.describe(im0, k0), np.float32)
-                d1 = np.asarray(method.describe(im1, k1), np.float32)
-                if d0.shape[0] != len(k0) or d1.shape[0] != len(k1):
-                    raise ValueError(f"method {name!r} returned {d0.shape[0]}/{d1.shape[0]} descriptors for "
-                                     f"{len(k0)}/{len(k1)} keypoints")
-                describe_frames = getattr(method, "describe_frames", None)  # caps with the test-time frame search
-                fd0, fd1 = ((describe_frames(im0, k0, d0), describe_frames(im1, k1, d1)) if describe_frames
-                            else (None, None))
+            for name in methods:
+                (d0, fd0), (d1, fd1) = desc0[name], desc1[name]
                 m = match_best_frame(d0, d1, mutual_nn_match, fd0, fd1)[0].indices
                 ok = valid[m[:, 0]]
                 err = np.linalg.norm(gt1[m[ok, 0]] - k1[m[ok, 1]], axis=1)
@@ -156,6 +155,27 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
     if n_pairs and reference in acc and len(acc) > 1:
         out["paired"] = paired_differences(per_pair, reference, thresholds, groups=scenes)
     return out
+
+
+def _image_features(described: dict, reader: ShardReader, j: int, methods: dict[str, Method],
+                    sift: SiftDetector) -> tuple[np.ndarray, tuple[int, int], dict[str, tuple]]:
+    """Image ``j``'s SIFT keypoints, its ``(H, W)`` and every method's descriptors of the keypoints (with the frame
+    search's frame descriptors, or None), computed once per image: an image is in several pairs of its scene (the
+    embedded test split's 100 pairs have 60 images), and its keypoints and descriptors depend on it alone.
+    ``described`` keeps them by ``j``."""
+    if j not in described:
+        im = reader.image(j)
+        k = sift.detect(im)[0]
+        per_method = {}
+        for name, method in methods.items():
+            d = np.asarray(method.describe(im, k), np.float32)
+            if d.shape[0] != len(k):
+                raise ValueError(f"method {name!r} returned {d.shape[0]} descriptors for {len(k)} keypoints of "
+                                 f"{reader.path.name} image {j}")
+            describe_frames = getattr(method, "describe_frames", None)  # caps with the test-time frame search
+            per_method[name] = (d, describe_frames(im, k, d) if describe_frames else None)
+        described[j] = (k, im.shape[:2], per_method)
+    return described[j]
 
 
 def format_markdown(results: dict) -> str:
