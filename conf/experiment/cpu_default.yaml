@@ -61,5 +61,6 @@ trainer:
   val_check_interval: 400
   # The 20-minute bound of `make train` on any 2-core CPU, set-up, data and evaluation included (their measured
   # share: docs/results/make-train.md). A CPU that cannot reach max_steps in it stops at the step it reaches,
-  # is evaluated, and says so. trainer.max_time=null runs every step.
-  max_time: "00:00:13:30"
+  # is evaluated, and says so. trainer.max_time=null runs every step. 14.5 min since the evaluation describes each
+  # test image once (about a minute less of it, docs/results/fp32.md#the-evaluation-describes-each-image-once).
+  max_time: "00:00:14:30"

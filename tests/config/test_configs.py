@@ -239,7 +239,7 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     assert long.trainer.max_steps > short.trainer.max_steps and long.evaluation.curve_every_n_steps > 0
     assert short.model.coarse_stride == 8
     # time budgets (trainer.max_time): make train's 20 min in all, train-long's 75 min of training
-    assert max_time_seconds(short.trainer.max_time) == 810 and max_time_seconds(long.trainer.max_time) == 4500
+    assert max_time_seconds(short.trainer.max_time) == 870 and max_time_seconds(long.trainer.max_time) == 4500
     default = _compose([])  # the schema's defaults: stride 16 (the paper's), so every other experiment keeps it
     assert default.model.coarse_stride == 16 and default.optim.ema_decay is None  # the EMA is off by default
     assert list(default.data.image_size) == [240, 320]
