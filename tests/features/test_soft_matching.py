@@ -14,7 +14,8 @@ from capslight.features.matcher_registry import match_features, match_points, pa
 from capslight.features.nearest_neighbours import PointMatches
 from capslight.features.soft_matching import caps_soft_match, nearest_points, select_soft_matches
 from capslight.models.caps_net import CAPSNet
-from tests.features.test_caps import MODEL_CFG, _texture
+from tests.features.test_caps import MODEL_CFG
+from tests.helpers.hpatches_layout import noise_texture
 
 
 @pytest.fixture(scope="module")
@@ -155,7 +156,7 @@ def test_nearest_points_by_hand_and_chunked():
 
 def test_caps_soft_match_chunks_like_one_call_and_the_cycle_check_filters(tiny_net):
     caps = CAPS(tiny_net, device="cpu")
-    im0, im1 = _texture(96, 128, seed=1), _texture(96, 128, seed=2)
+    im0, im1 = noise_texture(96, 128, seed=1), noise_texture(96, 128, seed=2)
     m0, m1 = caps.dense_maps(im0), caps.dense_maps(im1)
     kp = np.random.default_rng(0).random((40, 2)).astype(np.float32) * [127, 95]
     a = caps_soft_match(caps, m0, m1, kp, cycle_px=None)
@@ -181,7 +182,7 @@ def test_caps_soft_match_chunks_like_one_call_and_the_cycle_check_filters(tiny_n
 # ------------------------------------------------------------------------------------------------ the matcher
 def test_matcher_caps_soft_returns_point_matches_and_names_what_is_missing(tiny_net):
     method = CapsMethod(caps=CAPS(tiny_net, device="cpu"), max_keypoints=100, resize=96)
-    im0, im1 = _texture(120, 160, seed=1), _texture(120, 160, seed=2)
+    im0, im1 = noise_texture(120, 160, seed=1), noise_texture(120, 160, seed=2)
     f0, f1 = method.extract(im0), method.extract(im1)
     calls = []
     m = match_features(f0, f1, {"name": "caps_soft", "cycle_px": None}, method,
@@ -216,7 +217,7 @@ def test_matcher_caps_soft_returns_point_matches_and_names_what_is_missing(tiny_
     with pytest.raises(ValueError, match="matcher.sigma_max"):
         match_features(f0, f1, {"name": "caps_soft", "sigma_max": -1.0}, method, images=(im0, im1))
     with pytest.raises(ValueError, match="image 1 is 128x96"):
-        match_features(f0, f1, {"name": "caps_soft"}, method, images=(im0, _texture(96, 128)))
+        match_features(f0, f1, {"name": "caps_soft"}, method, images=(im0, noise_texture(96, 128)))
 
 
 def test_merge_point_matches_by_hand():
@@ -267,7 +268,7 @@ def test_caps_soft_through_the_cli_hpatches_and_homography_and_refused_where_it_
     root = tmp_path / "hp"
     d = root / "i_tex"
     d.mkdir(parents=True)
-    base = _texture(96, 128)
+    base = noise_texture(96, 128)
     for k in range(1, 7):
         cv2.imwrite(str(d / f"{k}.ppm"), base[..., ::-1])
         if k > 1:
@@ -305,7 +306,7 @@ def test_sfm_writes_the_predicted_points_as_keypoints(tmp_path, tiny_net):
     from capslight.benchmarks.sfm import run_sfm
 
     for i in range(3):
-        cv2.imwrite(str(tmp_path / f"{i}.png"), _texture(96, 128, seed=i % 2))
+        cv2.imwrite(str(tmp_path / f"{i}.png"), noise_texture(96, 128, seed=i % 2))
     method = CapsMethod(caps=CAPS(tiny_net, device="cpu"), max_keypoints=50)
     r = run_sfm(tmp_path, method, work_dir=tmp_path / "work", match_kwargs={"name": "caps_soft", "cycle_px": None},
                 progress=False)
@@ -324,11 +325,11 @@ def test_sigma_is_bounded_by_the_fine_window(tiny_net):
     # the scale of sigma: the fine window's cell centres span L = 4 (n - 1) px per axis, so the total variance is at
     # most 2 (L / 2)^2 (all mass on two opposite corners)
     caps = CAPS(tiny_net, device="cpu")
-    im = _texture(96, 128, seed=3)
+    im = noise_texture(96, 128, seed=3)
     m = caps.dense_maps(im)
     assert all(torch.allclose(v.norm(dim=1), torch.ones(1)) for v in m.feats.values())
     kp = np.random.default_rng(1).random((30, 2)).astype(np.float32) * [127, 95]
-    r = caps.soft_match(m, caps.dense_maps(_texture(96, 128, seed=4)), kp)
+    r = caps.soft_match(m, caps.dense_maps(noise_texture(96, 128, seed=4)), kp)
     from capslight.models.matching_layer import window_size
 
     n = window_size(tuple(m.feats["fine"].shape[-2:]), tiny_net.window_frac)
@@ -354,7 +355,7 @@ def test_export_writes_sigma_into_matches_h5_and_leaves_features_h5_as_mnn_write
     from capslight.features.export import export
 
     for i in range(2):
-        cv2.imwrite(str(tmp_path / f"{i}.png"), _texture(96, 128, seed=0))  # the same image twice
+        cv2.imwrite(str(tmp_path / f"{i}.png"), noise_texture(96, 128, seed=0))  # the same image twice
     (tmp_path / "pairs.txt").write_text("0.png 1.png\n")
     method = CapsMethod(caps=CAPS(tiny_net, device="cpu"), max_keypoints=50)
     out = {}

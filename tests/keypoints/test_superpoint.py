@@ -18,7 +18,8 @@ from capslight.keypoints.superpoint import (
     superpoint_keypoints,
 )
 from capslight.models.caps_net import CAPSNet
-from tests.features.test_caps import MODEL_CFG, _texture
+from tests.features.test_caps import MODEL_CFG
+from tests.helpers.hpatches_layout import noise_texture
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +86,7 @@ def test_heatmap_keypoints_isolated_peaks_and_plateaus():
 
 def test_superpoint_keypoints_from_file(sp_file):
     path, net = sp_file
-    img = _texture(100, 130, 4)  # sides not multiples of 8: padded, heatmap cropped back
+    img = noise_texture(100, 130, 4)  # sides not multiples of 8: padded, heatmap cropped back
     xy, s = superpoint_keypoints(img, path, max_keypoints=60, device="cpu")
     assert xy.shape == (60, 2) and s.shape == (60,) and xy.dtype == np.float32 and s.dtype == np.float32
     assert (np.diff(s) <= 0).all() and (s >= 0.005).all()
@@ -106,7 +107,7 @@ def test_superpoint_keypoints_from_file(sp_file):
 
 
 def test_bad_weights_files(tmp_path, sp_file):
-    img = _texture(64, 64, 5)
+    img = noise_texture(64, 64, 5)
     with pytest.raises(ValueError, match="needs weights"):
         detect_keypoints(img, "superpoint")
     with pytest.raises(ValueError, match="nope.pth"):
@@ -130,7 +131,7 @@ def test_superpoint_plus_caps_end_to_end(sp_file):
     path, _ = sp_file
     torch.manual_seed(0)
     caps = CAPS(CAPSNet.from_config(MODEL_CFG).eval(), device="cpu", superpoint_weights=str(path))
-    img = _texture(96, 120, 6)
+    img = noise_texture(96, 120, 6)
     f = caps.extract(img, keypoints="superpoint", max_keypoints=40)
     xy, s = superpoint_keypoints(img, path, max_keypoints=40, device="cpu")
     np.testing.assert_array_equal(f["keypoints"], xy)
