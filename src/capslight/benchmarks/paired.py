@@ -68,7 +68,8 @@ def paired_bootstrap(a, b, statistic: Callable[[np.ndarray], float] = np.mean, *
     labels = None if groups is None else np.asarray(groups).ravel()
     if labels is not None and labels.size != n:
         raise ValueError(f"paired_bootstrap got {labels.size} group labels for {n} pairs")
-    num_groups = None if labels is None else int(np.unique(labels).size)
+    member = None if labels is None else np.unique(labels, return_inverse=True)[1].ravel()  # each pair's group index
+    num_groups = None if member is None else int(member.max()) + 1
     result = {"diff": float(statistic(a) - statistic(b)), "low": None, "high": None, "std": None, "p_ge_0": None,
               "level": float(level), "num_pairs": int(n), "num_groups": num_groups, "num_resamples": int(num_resamples)}
     if (n if num_groups is None else num_groups) < MIN_UNITS:
@@ -81,7 +82,6 @@ def paired_bootstrap(a, b, statistic: Callable[[np.ndarray], float] = np.mean, *
         else:
             diffs = np.array([statistic(a[i]) - statistic(b[i]) for i in idx], np.float64)
     else:
-        _, member = np.unique(labels, return_inverse=True)
         draws = rng.integers(0, num_groups, size=(num_resamples, num_groups))
         if statistic is np.mean:  # per-group sums and counts: a resample's mean without building it
             count = np.bincount(member, minlength=num_groups).astype(np.float64)

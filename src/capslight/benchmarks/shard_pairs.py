@@ -27,7 +27,7 @@ from capslight.benchmarks.base import BenchmarkConfig, register_benchmark
 from capslight.benchmarks.datasets import shard_paths
 from capslight.benchmarks.estimators import estimate_relative_pose
 from capslight.benchmarks.metrics import pose_auc, pose_errors, warp_with_depth
-from capslight.benchmarks.paired import paired_differences, paired_table
+from capslight.benchmarks.paired import REFERENCE, paired_differences, paired_table
 from capslight.data.shards import ShardReader, validate_depth
 from capslight.features.frames import match_best_frame
 from capslight.features.methods import Method
@@ -41,7 +41,7 @@ __all__ = ["ShardsConfig", "Shards", "evaluate_shards", "format_markdown"]
 def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max_pairs: int | None = None,
                     num_keypoints: int = 1024, thresholds: Sequence[float] = (1.0, 3.0, 5.0), *,
                     pose_threshold_px: float = 1.0, progress: bool = True, pose_workers: int | None = None,
-                    reference: str | None = "sift") -> dict:
+                    reference: str | None = REFERENCE) -> dict:
     """Compare methods' descriptors on shard pairs with depth (see the module docstring).
 
     Each image's keypoints and descriptors are computed once for a run of consecutive pairs of its scene, however
@@ -81,7 +81,7 @@ def evaluate_shards(paths: Sequence[str | Path], methods: dict[str, Method], max
     if max_pairs is not None:
         todo = todo[:max_pairs]
     poses = []  # (method, T_0to1, the RANSAC's future), in pair order
-    described: dict = {}  # this scene's images: (keypoints, {method: (descriptors, frame descriptors)})
+    described: dict = {}  # this scene's images: (keypoints, (H, W), {method: (descriptors, frame descriptors)})
     described_scene = None
     workers = max(1, pose_workers or torch.get_num_threads())
     with ThreadPoolExecutor(workers) as pool:  # OpenCV's RANSAC releases the GIL
