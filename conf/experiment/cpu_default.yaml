@@ -36,6 +36,10 @@ model:
     # (mutual NN on unit descriptors) does not read it.
     temperature: 0.05
 optim:
+  # Twice the paper's Adam lr (1e-4): in fp32 the budget stops at 1300-1700 steps. Chosen on the 300-pair tuning draw
+  # (MMA@3 + pose AUC@10) against 1e-4 and 3e-4, then on the 1000-pair draw above the 1e-4 checkpoint of 1664 steps
+  # on MMA@1 and MMA@3 in 1449 (docs/results/fp32.md#a-higher-learning-rate).
+  lr: 2.0e-4
   ema_decay: 0.99
 data:
   # 2 pairs a step, twice the steps: more updates for the same images, which won at equal wall-clock time on the

@@ -25,6 +25,9 @@ model:
   # one that ships
   backbone:
     layer3_blocks: null
+optim:
+  # the paper's lr, not make train's 2e-4: this recipe's 4400 steps were measured at 1e-4, and its checkpoint ships
+  lr: 1.0e-4
 curriculum:
   input_norm_to: instance
   input_norm_switch_step: 3600

@@ -207,7 +207,7 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     against the schema's 0.1 (docs/results/temperature.md). And make train describes with the test-time pyramid
     [1, 2], train-long (whose checkpoint ships for real photos) with the one pass (docs/results/fp32.md). And make
     train buys steps in fp32 with a one-block layer3 and progressive resizing from 144x192, which train-long (whose
-    checkpoint ships) does not use."""
+    checkpoint ships) does not use, and make train's Adam lr is 2e-4 (train-long: the paper's 1e-4)."""
     args, short = _make_job("train")
     assert "experiment=cpu_default" in args
     args, long = _make_job("train-long")
@@ -224,6 +224,9 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     assert short.model.matching.temperature == long.model.matching.temperature == 0.05
     assert _compose([]).model.matching.temperature == 0.1
     assert (list(short.model.descriptor_scales), list(long.model.descriptor_scales)) == ([1.0, 2.0], [1.0])
+    # make train's Adam lr is twice the paper's (its fp32 budget stops at 1300-1700 steps); train-long keeps 1e-4
+    assert (short.optim.lr, long.optim.lr) == (pytest.approx(2e-4), pytest.approx(1e-4))
+    long.optim.lr = short.optim.lr
     long.model.input_norm = short.model.input_norm
     long.model.descriptor_scales = short.model.descriptor_scales
     long.curriculum.input_norm_to, long.curriculum.input_norm_switch_step = None, 0
@@ -245,9 +248,9 @@ def test_make_train_and_train_long_are_one_recipe_at_two_lengths():
     assert list(default.data.image_size) == [240, 320]
     # the test-time descriptor: make train leans on the fine level, the schema keeps the paper's equal halves
     assert short.model.descriptor_coarse_weight == 0.75 and default.model.descriptor_coarse_weight == 1.0
-    assert short.optim.ema_decay == 0.99
-    assert {k: v for k, v in short.optim.items() if k != "ema_decay"} == {
-        k: v for k, v in default.optim.items() if k != "ema_decay"}
+    assert short.optim.ema_decay == 0.99 and default.optim.lr == pytest.approx(1e-4)  # the schema keeps the paper's lr
+    assert {k: v for k, v in short.optim.items() if k not in ("ema_decay", "lr")} == {
+        k: v for k, v in default.optim.items() if k not in ("ema_decay", "lr")}
     assert {k: v for k, v in short.curriculum.items() if not k.startswith("image_size")} == {
         k: v for k, v in default.curriculum.items() if not k.startswith("image_size")}
     assert default.curriculum.image_size_start is None and default.model.backbone.layer3_blocks is None
