@@ -8,6 +8,7 @@ import pytest
 from capslight.benchmarks.metrics import pose_auc
 from capslight.benchmarks.paired import MIN_UNITS, paired_bootstrap, paired_differences, paired_table
 from tests.helpers.hpatches_layout import noise_texture, write_sequence
+from tests.helpers.shards import distinct_images
 
 
 def _auc10(e):
@@ -325,12 +326,10 @@ def test_the_shard_evaluation_describes_each_image_once_with_the_results_of_desc
     of describing both images of every pair again; a method that returns the wrong number of descriptors is named
     with the shard and image."""
     from capslight.benchmarks import shard_pairs
-    from capslight.data.shards import ShardReader
     from capslight.features.classical import RootSiftMethod, SiftMethod
 
     shards = sorted((tiny_synth / "test").glob("*.h5"))
-    r = ShardReader(shards[0])
-    images = {j for i in range(6) for j in (r.pair(i)["image0"], r.pair(i)["image1"])}
+    images = distinct_images(shards[0], 6)
     assert len(images) < 12  # the fixture's pairs share images, or this test shows nothing
     counting = _Counting(SiftMethod())
     once = shard_pairs.evaluate_shards(shards, {"sift": SiftMethod(), "counting": counting,

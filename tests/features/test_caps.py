@@ -18,6 +18,7 @@ from capslight.features.descriptors import sift_describe
 from capslight.keypoints import grid_points
 from capslight.models.caps_net import CAPSNet
 from tests.helpers.hpatches_layout import noise_texture, write_sequence
+from tests.helpers.shards import distinct_images
 
 MODEL_CFG = {"backbone": {"name": "resnet18", "weights": None, "coarse_dim": 32, "fine_dim": 32},
              "matching": {"similarity": "correlation", "temperature": 0.1, "window_frac": 0.125,
@@ -262,14 +263,6 @@ def test_shards_eval_caps_vs_sift(tiny_synth, tiny_net):
         assert again["flat"] == res["flat"], workers
 
 
-def _num_images(shard, num_pairs: int) -> int:
-    """The distinct images of a shard's first ``num_pairs`` pairs (the shards evaluation describes each once)."""
-    from capslight.data.shards import ShardReader
-
-    r = ShardReader(shard)
-    return len({j for i in range(num_pairs) for j in (r.pair(i)["image0"], r.pair(i)["image1"])})
-
-
 def test_shards_eval_level_rows_cost_no_forward_pass(tiny_synth, tiny_net, monkeypatch):
     """``make train``'s three CAPS rows (coarse || fine and each level) run the network once per image (an image in
     two of the pairs, once too), and each level row equals extracting that level alone."""
@@ -283,7 +276,7 @@ def test_shards_eval_level_rows_cost_no_forward_pass(tiny_synth, tiny_net, monke
     rows = {"caps": method, "caps[coarse]": method.level("coarse"), "caps[fine]": method.level("fine")}
     shards = sorted((tiny_synth / "test").glob("*.h5"))
     res = evaluate_shards(shards, rows, max_pairs=3, num_keypoints=128, progress=False)
-    assert res["num_pairs"] == 3 and len(calls) == _num_images(shards[0], 3)  # one pass per image
+    assert res["num_pairs"] == 3 and len(calls) == len(distinct_images(shards[0], 3))  # one pass per image
     monkeypatch.undo()
     alone = evaluate_shards(shards, {f"caps[{lv}]": CapsMethod(caps=caps, levels=[lv]) for lv in ("coarse", "fine")},
                             max_pairs=3, num_keypoints=128, progress=False)
@@ -306,7 +299,7 @@ def test_a_weighted_descriptor_adds_the_papers_row_at_no_forward_pass(tiny_synth
     monkeypatch.setattr(tiny_net, "features", lambda x: calls.append(x.shape) or features(x))
     shards = sorted((tiny_synth / "test").glob("*.h5"))
     res = evaluate_shards(shards, rows, max_pairs=3, num_keypoints=128, progress=False)
-    assert len(calls) == _num_images(shards[0], 3)  # one pass per image of the three pairs
+    assert len(calls) == len(distinct_images(shards[0], 3))  # one pass per image of the three pairs
     monkeypatch.undo()
     paper = evaluate_shards(shards, {"caps": CapsMethod(caps=CAPS(tiny_net, device="cpu"))}, max_pairs=3,
                             num_keypoints=128, progress=False)["methods"]["caps"]
@@ -902,7 +895,7 @@ def test_a_pyramid_adds_the_one_pass_row(tiny_synth, tiny_net, monkeypatch):
     monkeypatch.setattr(tiny_net, "features", lambda x: calls.append(x.shape) or features(x))
     shards = sorted((tiny_synth / "test").glob("*.h5"))
     res = evaluate_shards(shards, rows, max_pairs=3, num_keypoints=128, progress=False)["methods"]
-    assert len(calls) == 2 * _num_images(shards[0], 3)  # two scales per image: every row a view of one extraction
+    assert len(calls) == 2 * len(distinct_images(shards[0], 3))  # two scales per image, every row a view
     monkeypatch.undo()
     alone = evaluate_shards(shards, {"caps": CapsMethod(caps=CAPS(tiny_net, device="cpu"))}, max_pairs=3,
                             num_keypoints=128, progress=False)["methods"]["caps"]
