@@ -10,5 +10,5 @@ def distinct_images(shard: str | Path, num_pairs: int) -> set[int]:
     image once, however many of those pairs it is in)."""
     from capslight.data.shards import ShardReader
 
-    r = ShardReader(shard)
-    return {j for i in range(num_pairs) for j in (r.pair(i)["image0"], r.pair(i)["image1"])}
+    with ShardReader(shard) as r:  # closed here, not left to the garbage collector
+        return {j for i in range(num_pairs) for j in (r.pair(i)["image0"], r.pair(i)["image1"])}
