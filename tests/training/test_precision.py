@@ -18,6 +18,8 @@ Tolerances, chosen from measurement (seeds 0-3, train and eval mode, this file's
 
 from __future__ import annotations
 
+import os
+
 import cv2
 import numpy as np
 import pytest
@@ -123,12 +125,17 @@ def test_precision_is_auto_and_channels_last_on_by_default():
     assert OmegaConf.load(conf / "model" / "caps.yaml").channels_last is True
 
 
+ISA_CAP_VARIABLES = ("ONEDNN_MAX_CPU_ISA", "DNNL_MAX_CPU_ISA", "ATEN_CPU_CAPABILITY")
+
+
 @pytest.mark.parametrize(("bf16", "amx", "want"), [(False, False, "32-true"), (True, False, "bf16-mixed"),
                                                    (False, True, "bf16-mixed"), (True, True, "bf16-mixed")])
 def test_auto_precision_on_a_cpu_follows_its_native_bf16(monkeypatch, bf16, amx, want):
     """precision=auto on a CPU: bf16-mixed only with AVX512-BF16 or AMX (an AVX2-only CPU measured bf16 slower)."""
     from capslight.training import precision as P
 
+    for name in ISA_CAP_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
     monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: bf16, raising=False)
     monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: amx, raising=False)
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
@@ -163,3 +170,57 @@ def test_an_explicit_precision_passes_through(value):
     from capslight.training.precision import resolve_precision
 
     assert resolve_precision(value, "cpu") == (value, "set in the config")
+
+
+@pytest.mark.parametrize(("environ", "want"), [
+    ({}, None),
+    ({"ONEDNN_MAX_CPU_ISA": ""}, None),
+    ({"ONEDNN_MAX_CPU_ISA": "AVX2"}, "ONEDNN_MAX_CPU_ISA=AVX2"),
+    ({"ONEDNN_MAX_CPU_ISA": "avx512_core"}, "ONEDNN_MAX_CPU_ISA=avx512_core"),  # AVX-512 without its BF16
+    ({"ONEDNN_MAX_CPU_ISA": "AVX512_CORE_BF16"}, None),
+    ({"ONEDNN_MAX_CPU_ISA": "AVX512_CORE_AMX"}, None),
+    ({"ONEDNN_MAX_CPU_ISA": "ALL"}, None),
+    ({"DNNL_MAX_CPU_ISA": "AVX2"}, "DNNL_MAX_CPU_ISA=AVX2"),  # oneDNN's older name
+    ({"ONEDNN_MAX_CPU_ISA": "AVX512_CORE_BF16", "DNNL_MAX_CPU_ISA": "AVX2"}, None),  # the newer name wins
+    ({"ATEN_CPU_CAPABILITY": "avx2"}, "ATEN_CPU_CAPABILITY=avx2"),
+    ({"ATEN_CPU_CAPABILITY": "default"}, "ATEN_CPU_CAPABILITY=default"),
+    ({"ATEN_CPU_CAPABILITY": "avx512"}, None),
+    ({"ONEDNN_MAX_CPU_ISA": "AVX512_CORE_BF16", "ATEN_CPU_CAPABILITY": "avx2"}, "ATEN_CPU_CAPABILITY=avx2"),
+])
+def test_isa_caps_below_native_bf16_are_named(environ, want):
+    """The environment variables that cap the CPU kernels below native bf16 (each value as oneDNN / ATen spell it)."""
+    from capslight.training.precision import isa_cap_without_bf16
+
+    assert isa_cap_without_bf16(environ) == want
+
+
+def test_auto_precision_is_fp32_where_the_isa_is_capped_below_bf16(monkeypatch):
+    """A CPU with native bf16 whose kernels are capped at AVX2 (how an AVX2-only CPU is stood in for) trains in
+    fp32 under auto, and says which variable decided it; the cap lifted, auto is bf16 again."""
+    from capslight.training import precision as P
+
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: True, raising=False)
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    for name in ISA_CAP_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+    assert P.resolve_precision("auto", "cpu")[0] == "bf16-mixed"
+    monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", "AVX2")
+    assert P.cpu_has_fast_bf16() is False
+    got, why = P.resolve_precision("auto", "cpu")
+    assert got == "32-true" and "ONEDNN_MAX_CPU_ISA=AVX2" in why
+    assert P.resolve_precision("bf16-mixed", "cpu")[0] == "bf16-mixed"  # an explicit value is still obeyed
+
+
+def test_aten_cpu_capability_is_the_variable_torch_reads():
+    """The ATen variable that isa_cap_without_bf16 reads is the one torch obeys: a fresh interpreter with it set to
+    avx2 reports that capability (a real torch, not a mock)."""
+    import subprocess
+    import sys
+
+    cap = torch.backends.cpu.get_cpu_capability()
+    if cap not in ("AVX2", "AVX512"):
+        pytest.skip(f"this CPU's ATen capability is {cap}, not AVX2 or AVX-512")
+    code = "import torch; print(torch.backends.cpu.get_cpu_capability())"
+    env = {**os.environ, "ATEN_CPU_CAPABILITY": "avx2"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "AVX2"
