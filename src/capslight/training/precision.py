@@ -12,8 +12,9 @@ of the hardware (no timing probe), so a run repeats itself on the same machine, 
 The hardware is what the process is allowed to use. ``ONEDNN_MAX_CPU_ISA`` (or its older name ``DNNL_MAX_CPU_ISA``)
 caps the instruction sets of oneDNN's kernels, and ``ATEN_CPU_CAPABILITY`` those of ATen's; below AVX512-BF16 (oneDNN)
 or AVX-512 (ATen) bf16 autocast loses its native kernels on any CPU. An AVX512-BF16 CPU with both capped at AVX2
-measured a bf16 training step 8x slower than fp32 (docs/results/precision.md), so a capped process counts as a CPU
-without native bf16. The same two variables are how an AVX2-only CPU is stood in for on a newer one.
+measured a bf16 training step several times slower than fp32 (docs/results/precision.md), so a capped process
+counts as a CPU without native bf16. The same two variables are how an AVX2-only CPU is stood in for on a newer
+one.
 """
 
 from __future__ import annotations
