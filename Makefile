@@ -10,6 +10,16 @@ DATA   ?= data/synth
 # Arguments passed through to Hydra, e.g. `make train ARGS="trainer.max_steps=100"`.
 ARGS   ?=
 export PYTHONHASHSEED ?= 0
+# CPU_ISA=avx2: PyTorch's CPU kernels capped at AVX2 (ATen and oneDNN) in every target, so that a newer CPU stands in
+# for an AVX2-only one, in speed and in its kernels (docs/results/precision.md); trainer.precision=auto then trains
+# in fp32. Unset: the CPU's own instruction sets.
+CPU_ISA ?=
+ifeq ($(CPU_ISA),avx2)
+export ATEN_CPU_CAPABILITY := avx2
+export ONEDNN_MAX_CPU_ISA := AVX2
+else ifneq ($(CPU_ISA),)
+$(error CPU_ISA=$(CPU_ISA) is not supported: avx2, or leave it unset)
+endif
 
 help: ## Show this help
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*?## "}; {printf "  \033[36m%-12s\033[0m %s\n", $$1, $$2}'

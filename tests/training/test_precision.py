@@ -224,3 +224,31 @@ def test_aten_cpu_capability_is_the_variable_torch_reads():
     env = {**os.environ, "ATEN_CPU_CAPABILITY": "avx2"}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "AVX2"
+
+
+def test_make_cpu_isa_avx2_caps_the_kernels_and_auto_trains_in_fp32():
+    """`make <target> CPU_ISA=avx2` exports both caps to every command it runs (the real make, the repository's own
+    Makefile), a process under them resolves precision=auto to fp32, and any other CPU_ISA is refused by name."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    make = shutil.which("make")
+    if make is None:
+        pytest.skip("no make on PATH")
+    repo = Path(__file__).resolve().parents[2]
+    env = {k: v for k, v in os.environ.items() if k not in ISA_CAP_VARIABLES}
+    show = ["--eval", 'show-isa: ; @echo "$$ATEN_CPU_CAPABILITY|$$ONEDNN_MAX_CPU_ISA"', "show-isa"]
+
+    def run(*args):
+        return subprocess.run([make, "-s", "-C", str(repo), *show, *args], env=env, capture_output=True, text=True)
+
+    assert run("CPU_ISA=avx2").stdout.strip() == "avx2|AVX2"
+    assert run().stdout.strip() == "|"
+    bad = run("CPU_ISA=avx512")
+    assert bad.returncode != 0 and "CPU_ISA=avx512 is not supported" in bad.stderr
+    code = "from capslight.training.precision import resolve_precision; print(resolve_precision('auto', 'cpu')[0])"
+    capped = {**env, "ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2"}
+    out = subprocess.run([sys.executable, "-c", code], env=capped, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "32-true"
