@@ -206,9 +206,12 @@ def test_evaluation_has_coarse_and_fine_rows_by_default(tmp_path, tiny_synth):
     assert set(ev["methods"]) == {"caps", "caps[coarse]", "caps[fine]", "sift"}
     assert res["global_step"] == 1
     # the default trainer.precision=auto reached Lightning resolved for this machine, and results.json says which
-    from capslight.training.precision import resolve_precision
+    from capslight.training.precision import isa_cap_without_bf16, resolve_precision
 
     assert res["precision"] == resolve_precision("auto", "cpu")[0] in ("32-true", "bf16-mixed")
+    assert res["precision_reason"] == resolve_precision("auto", "cpu")[1]
+    assert res["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert res["cpu_isa_cap"] == isa_cap_without_bf16()  # None unless the test runs under ONEDNN_MAX_CPU_ISA & co.
     # the rows come from slicing one forward's descriptor: they equal extracting each level on its own; and the run
     # trained at TINY's 96x128 while the shards store 240x320, so equality with this direct evaluation of the stored
     # images is also what make train's 192x256 recipe relies on: the test split is scored at its stored size

@@ -25,7 +25,7 @@ from omegaconf import DictConfig, OmegaConf
 from capslight.config import conf_search_path, register_configs, validate
 from capslight.training.builders import build_callbacks, build_loggers
 from capslight.training.callbacks import time_budget
-from capslight.training.precision import resolve_precision
+from capslight.training.precision import isa_cap_without_bf16, resolve_precision
 from capslight.training.resume import (
     best_before_resume,
     best_overall,
@@ -50,6 +50,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     ``resumed_from``.
     """
     import lightning as L
+    import torch
 
     from capslight.data.datamodule import PosePairDataModule
     from capslight.training.init_from import adopt_checkpoint_model, apply_init_from, read_init_checkpoint
@@ -107,6 +108,10 @@ def train(cfg: DictConfig) -> dict[str, Any]:
                                # the step this process started at: train_seconds covers global_step - start_step
                                "start_step": int(stored.get("global_step", 0)) if stored is not None else 0,
                                "precision": trainer_kwargs["precision"],
+                               # why auto chose it, and the instruction sets the CPU kernels ran at: fp32 digits
+                               # differ between capabilities, and a capped process stands in for another CPU
+                               "precision_reason": why, "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+                               "cpu_isa_cap": isa_cap_without_bf16(),
                                "config": OmegaConf.to_container(cfg, resolve=True)}
     t0 = time.time()
     if cfg.train:
