@@ -138,12 +138,20 @@ def test_naive_window_matcher_replaces_only_the_grid_window():
 
 
 def test_peak_memory_meter_sees_torch_allocations():
-    """A 64 MiB tensor allocated and freed inside the region is what the CPU meter reports (tracemalloc would not)."""
-    with perf.PeakMemory("cpu") as mem:
-        x = torch.ones(16 * 2**20)  # 64 MiB of float32, touched
-        del x
+    """A 64 MiB tensor allocated and freed inside the region is what the CPU meter reports (tracemalloc would not).
+
+    A region in which the kernel reclaimed the process's file pages (mapped libraries, RssFile) can under-read the
+    peak by that much, and the meter says so (``rss_file_drop_mb``): such a region is measured again, up to 5 times.
+    """
+    for _ in range(5):
+        with perf.PeakMemory("cpu") as mem:
+            x = torch.ones(16 * 2**20)  # 64 MiB of float32, touched
+            del x
+        if mem.rss_file_drop_mb < 1:
+            break
     assert mem.method in ("VmHWM-reset", "ru_maxrss-delta")
     if mem.method == "VmHWM-reset":
+        assert mem.rss_file_drop_mb < 1, f"file pages reclaimed in all 5 regions ({mem.rss_file_drop_mb} MiB)"
         assert 60 <= mem.peak_mb <= 80
 
 

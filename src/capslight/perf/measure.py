@@ -99,6 +99,9 @@ class PeakMemory:
 
     def __init__(self, device: str):
         self.device, self.method, self.peak_mb = device, None, None
+        # VmHWM-reset only: how far the file-backed resident set fell inside the region (MiB). The kernel may reclaim
+        # the process's file pages (mapped libraries) meanwhile; the peak then under-reads by up to this much.
+        self.rss_file_drop_mb = 0.0
 
     @staticmethod
     def _status_kb(key: str) -> int:
@@ -123,6 +126,7 @@ class PeakMemory:
         try:
             Path("/proc/self/clear_refs").write_text("5")  # reset VmHWM to the current RSS (Linux >= 4.0)
             self._base = self._status_kb("VmRSS")
+            self._file_base = self._status_kb("RssFile")
             self.method = "VmHWM-reset"
         except OSError:
             self._base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -137,6 +141,7 @@ class PeakMemory:
             self.peak_mb = (torch.cuda.max_memory_allocated() - self._base) / 2**20
         elif self.method == "VmHWM-reset":
             self.peak_mb = max(0, self._status_kb("VmHWM") - self._base) / 1024
+            self.rss_file_drop_mb = max(0, self._file_base - self._status_kb("RssFile")) / 1024
         else:
             import resource
 
