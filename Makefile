@@ -102,12 +102,15 @@ SFM_SEEDS ?= 5
 CKPT   ?=
 # FRAMES=1: CAPS with the test-time frame search (not the paper's; docs/results/frame-search.md).
 FRAME_ARGS = 'method.frame_rotations_deg=[0,45,-45,90,-90]' 'method.frame_scales=[1,1.41,2,0.71,0.5]'
+# STEER=1: CAPS steered by each SIFT keypoint's orientation and size (not the paper's; docs/results/steering.md).
+STEER_ARGS = method.steer_rotation_bins=8 'method.steer_scales=[1,0.71,0.5,0.35,0.25]' method.steer_canonical_size=2.6
 EVAL_REAL_ARGS = benchmark.resize=640 benchmark.max_keypoints=1024 'methods=[caps,sift]' $(if $(CKPT),ckpt=$(CKPT)) \
-  $(if $(FRAMES),$(FRAME_ARGS)) $(ARGS)
-eval-real: setup ## CAPS vs SIFT on ../shared/data: make eval-real [CKPT=run/checkpoints/last.ckpt (default: the shipped weights)] [FRAMES=1] [OUT=dir] [REAL=dir] [SFM_SEEDS=5]
+  $(if $(FRAMES),$(FRAME_ARGS)) $(if $(STEER),$(STEER_ARGS)) $(ARGS)
+eval-real: setup ## CAPS vs SIFT on ../shared/data: make eval-real [CKPT=run/checkpoints/last.ckpt (default: the shipped weights)] [STEER=1] [FRAMES=1] [OUT=dir] [REAL=dir] [SFM_SEEDS=5]
 	@test -z "$(CKPT)" -o -f "$(CKPT)" || { echo "error: CKPT=$(CKPT) is not a file"; exit 2; }
 	@test -d "$(REAL)/homography" -a -d "$(REAL)/pose" -a -d "$(REAL)/sfm/sacre_coeur" || { echo "error: $(REAL)/homography, $(REAL)/pose or $(REAL)/sfm/sacre_coeur not found (REAL=...)"; exit 2; }
-	$(eval OUT ?= $(if $(CKPT),$(abspath $(dir $(CKPT))..),outputs/pretrained)/eval_real$(if $(FRAMES),_frames))
+	@test -z "$(STEER)" -o -z "$(FRAMES)" || { echo "error: STEER=1 and FRAMES=1 do not combine (steering and the frame search); give one"; exit 2; }
+	$(eval OUT ?= $(if $(CKPT),$(abspath $(dir $(CKPT))..),outputs/pretrained)/eval_real$(if $(FRAMES),_frames)$(if $(STEER),_steer))
 	$(VENV)/bin/capslight-eval benchmark=hpatches benchmark.root=$(REAL)/homography $(EVAL_REAL_ARGS) \
 	  output_dir=$(OUT)/hpatches
 	for scene in strecha_fountain_p11 strecha_herz_jesus_p8; do \

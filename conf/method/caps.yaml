@@ -12,3 +12,10 @@ scales: null  # the descriptor pyramid's input scales, e.g. [1,1.5,2]; null: the
 # frame_rotations_deg=[0,45,-45,90,-90] frame_scales=[1,1.41,2,0.71,0.5]
 frame_rotations_deg: null
 frame_scales: null
+# keypoint-frame steering (capslight.features.steering, not the paper's): each keypoint described in the image
+# turned by its SIFT orientation (steer_rotation_bins bins) and resized toward steer_canonical_size px by
+# steer_scales, the frames around each keypoint blended; one descriptor per keypoint, exportable. `make eval-real
+# STEER=1` sets steer_rotation_bins=8 steer_scales=[1,0.71,0.5,0.35,0.25] steer_canonical_size=2.6
+steer_rotation_bins: null
+steer_scales: null
+steer_canonical_size: 8.0

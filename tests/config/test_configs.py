@@ -316,6 +316,7 @@ def test_cluster_launcher_composes():
     (["CKPT=/nonexistent/last.ckpt"], "CKPT=/nonexistent/last.ckpt is not a file"),
     (["CKPT=pyproject.toml", "REAL=/nonexistent"], "/nonexistent/homography"),
     (["REAL=/nonexistent"], "/nonexistent/sfm/sacre_coeur"),  # no CKPT: the shipped weights, the data checked
+    (["STEER=1", "FRAMES=1"], "STEER=1 and FRAMES=1 do not combine"),
 ])
 def test_make_eval_real_names_what_is_missing(args, needle):
     """`make eval-real` stops before any evaluation, naming the missing checkpoint or data folder."""

@@ -38,7 +38,9 @@ def build_methods(cfg) -> dict:
               "superpoint_weights": m.superpoint_weights, "levels": list(m.levels) if m.levels else None,
               "resize": cfg.benchmark.resize, "detector": m.detector, "coarse_weight": m.coarse_weight,
               "frame_rotations_deg": _list_or_none(m.get("frame_rotations_deg")),
-              "frame_scales": _list_or_none(m.get("frame_scales")), "scales": _list_or_none(m.get("scales"))}
+              "frame_scales": _list_or_none(m.get("frame_scales")), "scales": _list_or_none(m.get("scales")),
+              "steer_rotation_bins": m.get("steer_rotation_bins"), "steer_scales": _list_or_none(m.get("steer_scales")),
+              "steer_canonical_size": float(m.get("steer_canonical_size", 8.0))}
     out = {}
     for name in list(cfg.methods or [m.name]):
         known = {f.name for f in fields(method_class(name).Config)}

@@ -37,6 +37,12 @@ class MethodConfig:
     # distinctive matches; null / null: off
     frame_rotations_deg: list[float] | None = None
     frame_scales: list[float] | None = None
+    # caps: keypoint-frame steering (capslight.features.steering, not the paper's): each keypoint described in the
+    # image turned by its detected orientation (this many bins) and resized toward steer_canonical_size px by one of
+    # steer_scales; null / null: off
+    steer_rotation_bins: int | None = None
+    steer_scales: list[float] | None = None
+    steer_canonical_size: float = 8.0
     max_keypoints: int = 2048
     ratio: float | None = None  # ratio test (null: mutual NN only, the paper's protocols)
     max_distance: float | None = None
@@ -126,6 +132,23 @@ def validate(cfg) -> None:
         if matcher not in (None, "mnn", "ratio"):
             errors.append(f"method.frame_rotations_deg / method.frame_scales need matcher=mnn or ratio (the search "
                           f"matches each frame by nearest neighbours), not matcher={matcher}")
+    if m.get("steer_rotation_bins") is not None or m.get("steer_scales") is not None:
+        from capslight.features.caps_method import STEERABLE_DETECTORS
+        from capslight.features.steering import steering_frames
+
+        try:
+            steering_frames(1 if m.steer_rotation_bins is None else m.steer_rotation_bins, m.steer_scales,
+                            m.steer_canonical_size)
+        except ValueError as e:
+            errors.append(str(e))
+        if m.detector not in STEERABLE_DETECTORS:
+            errors.append(f"method.steer_rotation_bins / method.steer_scales need a detector with orientations and "
+                          f"sizes, method.detector one of {STEERABLE_DETECTORS}; got {m.detector!r}")
+        if b.name in ("pck", "shards"):  # these describe given points, which have no orientation
+            errors.append(f"method.steer_rotation_bins / method.steer_scales do not apply to benchmark={b.name} "
+                          f"(it describes given points, without orientations); use hpatches, homography, pose or sfm")
+        if m.get("frame_rotations_deg") is not None or m.get("frame_scales") is not None:
+            errors.append("method.steer_* and method.frame_* (the frame search) do not combine; turn one off")
     if m.detector == "superpoint" and not m.superpoint_weights:
         errors.append("method.detector=superpoint needs method.superpoint_weights=<path to a SuperPoint state dict>")
     if "ransac" in b and b.ransac not in RANSAC_BACKENDS:

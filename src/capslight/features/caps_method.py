@@ -12,6 +12,7 @@ import numpy as np
 from capslight.descriptor_layout import DESCRIPTOR_LEVELS, check_coarse_weight, descriptor_levels, level_scales
 from capslight.features.frames import FRAME_DESCRIPTORS, SELECT_RATIO, frame_grid, similarity_warp, warp_points
 from capslight.features.methods import FeatureMethod, MethodConfig, file_fingerprint, register_method
+from capslight.features.steering import describe_steered, steering_frames
 from capslight.image import resize_longer_side, scale_points
 
 __all__ = ["CapsConfig", "CapsMethod", "DENSE_MAPS_MEMO"]
@@ -43,6 +44,17 @@ class CapsConfig(MethodConfig):
     # None / None: off (one description per image, the paper's protocol)
     frame_rotations_deg: list[float] | None = None
     frame_scales: list[float] | None = None
+    # keypoint-frame steering (capslight.features.steering; not the paper's): each keypoint described in the image
+    # turned by its detector's orientation (this many bins) and resized toward steer_canonical_size px by steer_scales,
+    # the frames around each keypoint blended bilinearly. None: off. Needs a detector with orientations and sizes
+    # (sift, orb)
+    steer_rotation_bins: int | None = None
+    steer_scales: list[float] | None = None
+    steer_canonical_size: float = 8.0
+
+
+# detectors whose keypoints have an orientation and a size (cv2.KeyPoint), which steering needs
+STEERABLE_DETECTORS = ("sift", "orb")
 
 
 @register_method("caps")
@@ -76,6 +88,17 @@ class CapsMethod(FeatureMethod):
         if cfg.frame_rotations_deg is not None or cfg.frame_scales is not None:
             grid = frame_grid(cfg.frame_rotations_deg, cfg.frame_scales)
             self.frames = grid if len(grid) > 1 else None
+        self.steering = None
+        if cfg.steer_rotation_bins is not None or cfg.steer_scales is not None:
+            self.steering = steering_frames(1 if cfg.steer_rotation_bins is None else cfg.steer_rotation_bins,
+                                            cfg.steer_scales, cfg.steer_canonical_size)
+            if cfg.detector not in STEERABLE_DETECTORS:
+                raise ValueError(f"method caps: steering (steer_rotation_bins / steer_scales) needs keypoints with an "
+                                 f"orientation and a size, detector one of {STEERABLE_DETECTORS}; got "
+                                 f"detector={cfg.detector!r}")
+            if self.frames is not None:
+                raise ValueError("method caps: steering and the frame search (frame_rotations_deg / frame_scales) "
+                                 "do not combine; turn one off")
         # (image, keypoints, descriptors) of the last two describe calls. The shards benchmark hands every method the
         # same image and keypoint arrays, image 0 then image 1 of a pair, and the level views repeat both calls:
         # remembering two calls (holding the arrays keeps their identities from being reused) lets the level views
@@ -109,7 +132,24 @@ class CapsMethod(FeatureMethod):
         return int(self.caps.net.coarse_stride)
 
     def _describe(self, image, xy):
+        if self.steering is not None:
+            raise ValueError("method caps with steering describes its own detector's keypoints only (their "
+                             "orientations and sizes steer it): use extract(image), or turn steering off")
         return self._describe_scales(image, xy, resize=False)[0]
+
+    def _extract(self, image):
+        if self.steering is None:
+            return super()._extract(image)
+        from capslight.keypoints.detectors import detect_cv
+
+        kps = detect_cv(image, self.cfg.detector, self.cfg.max_keypoints)
+        xy = np.array([k.pt for k in kps], np.float32).reshape(-1, 2)
+        angle = np.array([k.angle for k in kps], np.float64)
+        size = np.array([k.size for k in kps], np.float64)
+        desc = describe_steered(image, xy, angle, size, self.steering, self._net_describe)
+        oris = (np.mod(angle + 180.0, 360.0) - 180.0).astype(np.float32)  # hloc's convention, as method sift writes
+        attrs = {"scales": (size / 2.0).astype(np.float32), "oris": oris}
+        return xy, desc, np.array([k.response for k in kps], np.float32), attrs
 
     def _describe_scales(self, image, xy, resize: bool) -> tuple[np.ndarray, dict[float, np.ndarray]]:
         """The descriptor and each pyramid scale's own (``CAPS.extract(return_scales=True)``) of the keypoints ``xy``
@@ -166,6 +206,8 @@ class CapsMethod(FeatureMethod):
         return out
 
     def describe(self, image, keypoints):
+        if self.steering is not None:
+            self._describe(image, keypoints)  # raises: steering needs the keypoints' orientations
         return self._describe_scales(image, keypoints, resize=True)[0]
 
     def one_pass(self) -> _CapsOnePass:
@@ -192,6 +234,7 @@ class CapsMethod(FeatureMethod):
                 # the selection rule's constant too, so that a changed rule does not reuse cached matches
                 **({"frames": self.frames.tolist(), "frame_select_ratio": SELECT_RATIO}
                    if self.frames is not None else {}),
+                **({"steer": repr(self.steering)} if self.steering is not None else {}),
                 **self._sp_config()}
 
 

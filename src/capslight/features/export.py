@@ -395,6 +395,13 @@ class ExtractArgs:
                                                             "rotations (deg), e.g. [0,45,-45,90,-90]; not the paper's")
     frame_scales: list[float] | None = option(None, help="method caps, with pairs: the frame search's scales, e.g. "
                                                          "[1,1.41,2,0.71,0.5]")
+    steer_rotation_bins: int | None = option(None, help="method caps: keypoint-frame steering, each keypoint "
+                                                        "described turned by its SIFT orientation in this many bins "
+                                                        "(e.g. 8; not the paper's; one descriptor per keypoint)")
+    steer_scales: list[float] | None = option(None, help="method caps: steering's scales, blended around "
+                                                         "steer_canonical_size / keypoint size "
+                                                         "(e.g. [1,0.71,0.5,0.35,0.25])")
+    steer_canonical_size: float = option(8.0, help="method caps: steering's canonical keypoint diameter (px)")
     resize: int | None = option(None, help="longer image side before extraction (null: native)")
     pairs: str | None = option(None, help="hloc pairs list (name0 name1 per line): match these pairs")
     matches: str | None = option(None, help="matches.h5 to write (needs pairs)")
@@ -451,12 +458,22 @@ def main(argv: list[str] | None = None) -> int:
                      "pair is matched (features.h5 keeps the descriptors of the images as they are)")
     if frames and a.matcher != "mnn":
         _usage_error(f"frame_rotations / frame_scales need matcher=mnn, not {a.matcher}")
+    steer = a.steer_rotation_bins is not None or a.steer_scales is not None
+    if steer and a.method != "caps":
+        _usage_error(f"steer_rotation_bins / steer_scales apply to method=caps, not {a.method}")
+    if steer and frames:
+        _usage_error("steer_* and frame_* (the frame search) do not combine; give one")
+    if steer and a.matcher == "caps_soft":
+        _usage_error("steer_* describe keypoints; matcher=caps_soft matches the dense maps and would not use them")
+    caps_only = ("ckpt", "device", "coarse_weight", "frame_rotations_deg", "frame_scales", "scales",
+                 "steer_rotation_bins", "steer_scales", "steer_canonical_size")
     opts = {"max_keypoints": a.max_keypoints, "detector": a.detector, "ckpt": a.ckpt, "device": a.device,
             "superpoint_weights": a.superpoint_weights, "resize": a.resize, "coarse_weight": a.coarse_weight,
-            "frame_rotations_deg": a.frame_rotations, "frame_scales": a.frame_scales, "scales": a.scales}
-    if a.method != "caps":  # only CAPS has a checkpoint, a device, level weights, a pyramid and the frame search
-        opts = {k: v for k, v in opts.items()
-                if k not in ("ckpt", "device", "coarse_weight", "frame_rotations_deg", "frame_scales", "scales")}
+            "frame_rotations_deg": a.frame_rotations, "frame_scales": a.frame_scales, "scales": a.scales,
+            "steer_rotation_bins": a.steer_rotation_bins, "steer_scales": a.steer_scales,
+            "steer_canonical_size": a.steer_canonical_size if steer else None}
+    if a.method != "caps":  # only CAPS has a checkpoint, a device, level weights, a pyramid, frames and steering
+        opts = {k: v for k, v in opts.items() if k not in caps_only}
     opts = {k: v for k, v in opts.items() if v is not None or k == "resize"}
     method = build_method(a.method, **opts)
     if a.matcher == "caps_soft" and a.method != "caps":

@@ -1,0 +1,185 @@
+"""Keypoint-frame steering (capslight.features.steering): the frame assignment's analytic values, the descriptors
+batch against one by one, a quarter-turned image matched by steered descriptors, and every way in (CapsMethod,
+capslight-eval, capslight-extract) with its errors."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from capslight import CAPS
+from capslight.features.caps_method import CapsMethod
+from capslight.features.steering import describe_steered, steer_assign, steering_frames
+from capslight.models.caps_net import CAPSNet
+from tests.helpers.hpatches_layout import noise_texture, write_sequence
+
+MODEL_CFG = {"backbone": {"name": "resnet18", "weights": None, "coarse_dim": 32, "fine_dim": 32},
+             "matching": {"similarity": "correlation", "temperature": 0.1, "window_frac": 0.125,
+                          "window_center": "argmax"}, "coarse_to_fine": True, "channels_last": False}
+
+
+@pytest.fixture(scope="module")
+def tiny_net():
+    torch.manual_seed(0)
+    return CAPSNet.from_config(MODEL_CFG).eval()
+
+
+def _weights_at(index, weights, n_frames):
+    """(N, F) dense weights from steer_assign's (N, 4) index / weights."""
+    dense = np.zeros((len(index), n_frames))
+    np.add.at(dense, (np.repeat(np.arange(len(index)), 4), index.ravel()), weights.ravel())
+    return dense
+
+
+def test_the_assignment_blends_the_frames_around_each_keypoint():
+    fr = steering_frames(8, [1, 0.5], canonical_size=4.0)
+    assert fr.angles.tolist() == [0, 45, 90, 135, 180, 225, 270, 315] and fr.scales.tolist() == [0.5, 1.0]
+    # frame (r, s) is s * 8 + r, the scales sorted: s = 0 is 0.5, s = 1 is 1
+    oris = np.array([0.0, 22.5, 350.0, -10.0, 90.0, 45.0])
+    sizes = np.array([4.0, 8.0, 4.0, 4.0, 100.0, 4 * 2 ** 0.5])
+    index, weights = steer_assign(oris, sizes, fr)
+    np.testing.assert_allclose(weights.sum(1), 1.0)
+    dense = _weights_at(index, weights, 16)
+    expect = np.zeros((6, 16))
+    expect[0, 8 + 0] = 1  # on a bin, at the canonical size: that frame alone
+    expect[1, [0, 1]] = 0.5  # half way between two bins, twice the canonical size: half each at scale 0.5
+    expect[2, [8 + 7, 8 + 0]] = [1 - 35 / 45, 35 / 45]  # 350 deg: between 315 and 0 (wrapped)
+    expect[3] = expect[2]  # -10 is 350
+    expect[4, 0 + 2] = 1  # far larger than the canonical size: clamped to the smallest scale
+    expect[5, [0 + 1, 8 + 1]] = 0.5  # sqrt(2) times the canonical size: half way between 1 and 0.5 in log
+    np.testing.assert_allclose(dense, expect, atol=1e-12)
+    # one scale, one bin: weight 1 on frame 0 whatever the keypoint
+    idx1, w1 = steer_assign(np.array([123.0]), np.array([2.0]), steering_frames(1))
+    np.testing.assert_allclose(_weights_at(idx1, w1, 1), [[1.0]])
+
+
+def test_bad_steering_settings_and_keypoints_are_named():
+    for args, culprit in (((0,), r"steer_rotation_bins=0 must be an integer in \[1, 64\]"),
+                          ((8, []), r"steer_scales=\[\] must be a non-empty"),
+                          ((8, [1, 20]), r"steer_scales=\[1, 20\]"),
+                          ((8, None, -1.0), r"steer_canonical_size=-1.0 must be a positive")):
+        with pytest.raises(ValueError, match=culprit):
+            steering_frames(*args)
+    with pytest.raises(ValueError, match="sizes must be positive"):
+        steer_assign(np.zeros(2), np.array([1.0, 0.0]), steering_frames(8))
+    with pytest.raises(ValueError, match=r"oris_deg \(2,\) and sizes \(3,\)"):
+        steer_assign(np.zeros(2), np.ones(3), steering_frames(8))
+
+
+def test_steered_descriptors_batch_against_one_by_one(tiny_net):
+    caps = CAPS(tiny_net, device="cpu")
+    img = noise_texture(96, 128, seed=5)
+    fr = steering_frames(8, [1, 0.71, 0.5], canonical_size=3.0)
+    rng = np.random.default_rng(0)
+    xy = rng.uniform([8, 8], [120, 88], (12, 2)).astype(np.float32)
+    oris, sizes = rng.uniform(-180, 360, 12), rng.uniform(1.5, 9.0, 12)
+    calls = []
+
+    def describe(im, pts):
+        calls.append(len(pts))
+        return caps.extract(im, keypoints=pts)["descriptors"]
+
+    both = describe_steered(img, xy, oris, sizes, fr, describe)
+    assert both.shape == (12, 64) and len(calls) <= 24  # one pass per needed frame, not per keypoint
+    np.testing.assert_allclose(np.linalg.norm(both, axis=1), 1.0, atol=1e-5)
+    for i in range(12):
+        one = describe_steered(img, xy[i:i + 1], oris[i:i + 1], sizes[i:i + 1], fr, describe)
+        np.testing.assert_allclose(one[0], both[i], atol=1e-5)
+    empty = describe_steered(img, xy[:0], oris[:0], sizes[:0], fr, describe)
+    assert empty.shape == (0, 64)
+
+
+def test_steering_matches_a_quarter_turned_image_that_the_plain_descriptor_misses(tiny_net):
+    from capslight.features.matcher_registry import match_features
+
+    img = noise_texture(120, 160, seed=3)
+    turned = np.ascontiguousarray(np.rot90(img))  # a quarter turn counter-clockwise on screen, 160 x 120
+    net = CAPS(tiny_net, device="cpu")
+    steered = CapsMethod(caps=net, max_keypoints=200, steer_rotation_bins=4)
+    plain = CapsMethod(caps=net, max_keypoints=200)
+    assert "steer" in steered.config() and "steer" not in plain.config()
+
+    def correct(method):
+        f0, f1 = method.extract(img), method.extract(turned)
+        m = match_features(f0, f1).indices
+        p0, p1 = f0["keypoints"][m[:, 0]], f1["keypoints"][m[:, 1]]
+        # image pixel (x, y) is pixel (y, 159 - x) of the turned image
+        ok = np.linalg.norm(np.c_[p0[:, 1], 159 - p0[:, 0]] - p1, axis=1) <= 1.0
+        return f0, ok
+
+    f0, ok = correct(steered)
+    _, ok_plain = correct(plain)
+    assert {"scales", "oris"} <= set(f0)  # the SIFT frames that steered the descriptors are in the features
+    assert ok.mean() > 0.6 and ok.sum() > 2 * ok_plain.sum(), (ok.mean(), ok_plain.mean())
+    with pytest.raises(ValueError, match="describes its own detector's keypoints only"):
+        steered.describe(img, f0["keypoints"][:5])
+    with pytest.raises(ValueError, match="detector one of \\('sift', 'orb'\\); got detector='grid'"):
+        CapsMethod(caps=net, detector="grid", steer_rotation_bins=8)
+    with pytest.raises(ValueError, match="do not combine"):
+        CapsMethod(caps=net, steer_rotation_bins=8, frame_rotations_deg=[0, 90])
+
+
+def test_eval_and_export_steer_and_name_bad_values(tiny_net, tmp_path, capsys):
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    from capslight.benchmarks.cli import CONF_DIR, run_eval
+    from capslight.features.export import main
+
+    torch.save({"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
+                "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}, tmp_path / "m.ckpt")
+    root = tmp_path / "hp"
+    base_img = noise_texture(120, 160)
+    write_sequence(root / "v_turn", base_img, homographies=[
+        cv2.getRotationMatrix2D((79.5, 59.5), 30.0 * k, 1.0).tolist() + [[0, 0, 1]] for k in range(1, 6)])
+    base = [f"benchmark.root={root}", "method=caps", f"ckpt={tmp_path / 'm.ckpt'}",
+            f"cache.dir={tmp_path / 'cache'}", "progress=false", "plots=false", "method.max_keypoints=150"]
+    results = {}
+    for name, extra in (("plain", []), ("steer", ["method.steer_rotation_bins=12", "method.steer_scales=[1,0.71]",
+                                                  "method.steer_canonical_size=3"])):
+        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+            cfg = compose("eval", overrides=base + extra)
+        with open_dict(cfg):
+            cfg.output_dir = str(tmp_path / name)
+        results[name] = run_eval(cfg)["caps"]
+    assert len(list((tmp_path / "cache" / "hpatches").glob("caps-*"))) == 2  # steering is part of the cache key
+    got = json.loads((tmp_path / "steer" / "results.json").read_text())["config"]["method"]
+    assert got["steer_rotation_bins"] == 12 and got["steer_scales"] == [1, 0.71]
+    # turns of 30-150 degrees: the steered descriptor matches them, the plain one barely
+    assert results["steer"]["mma"]["overall"][2] > results["plain"]["mma"]["overall"][2] + 0.2, results
+    for extra, culprit in ((["method.steer_rotation_bins=0"], r"method.steer_rotation_bins=0 must be"),
+                           (["method.steer_scales=[]"], r"method.steer_scales=\[\] must be a non-empty"),
+                           (["method.steer_rotation_bins=8", "method.detector=grid"], "method.detector one of"),
+                           (["method.steer_rotation_bins=8", "method.frame_rotations_deg=[0,90]"], "do not combine")):
+        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+            bad = compose("eval", overrides=base + extra)
+        with pytest.raises(ValueError, match=culprit):
+            run_eval(bad)
+
+    images = tmp_path / "images"
+    images.mkdir()
+    cv2.imwrite(str(images / "a.png"), base_img)
+    cv2.imwrite(str(images / "turned.png"), np.ascontiguousarray(np.rot90(base_img)))
+    (tmp_path / "pairs.txt").write_text("a.png turned.png\n")
+    ex = [f"images={images}", "method=caps", f"ckpt={tmp_path / 'm.ckpt'}", "max_keypoints=150",
+          f"pairs={tmp_path / 'pairs.txt'}"]
+    main(ex + [f"output={tmp_path}/f.h5", f"matches={tmp_path}/m.h5", "steer_rotation_bins=4"])
+    with h5py.File(tmp_path / "f.h5") as f, h5py.File(tmp_path / "m.h5") as m:
+        k0, k1, m0 = f["a.png/keypoints"][()], f["turned.png/keypoints"][()], m["a.png/turned.png/matches0"][()]
+        assert f["a.png/descriptors"].shape[1] == len(k0)  # hloc stores (D, N)
+    ok = m0 >= 0
+    err = np.linalg.norm(np.c_[k0[ok, 1], 159 - k0[ok, 0]] - k1[m0[ok]], axis=1)
+    assert ok.sum() > 10 and (err <= 1.0).mean() > 0.6, (ok.sum(), (err <= 1.0).mean())
+    for extra, msg in ((["method=sift"], "apply to method=caps, not sift"),
+                       (["frame_rotations=0,90"], "do not combine"),
+                       (["matcher=caps_soft"], "matcher=caps_soft")):
+        with pytest.raises(SystemExit):
+            main(ex + [f"output={tmp_path / 'bad.h5'}", f"matches={tmp_path / 'bad_m.h5'}",
+                       "steer_rotation_bins=8"] + extra)
+        assert msg in capsys.readouterr().err
+    assert not (tmp_path / "bad.h5").exists()
