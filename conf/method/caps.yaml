@@ -15,7 +15,7 @@ frame_scales: null
 # keypoint-frame steering (capslight.features.steering, not the paper's): each keypoint described in the image
 # turned by its SIFT orientation (steer_rotation_bins bins) and resized toward steer_canonical_size px by
 # steer_scales, the frames around each keypoint blended; one descriptor per keypoint, exportable. `make eval-real
-# STEER=1` sets steer_rotation_bins=8 steer_scales=[1,0.71,0.5,0.35,0.25] steer_canonical_size=2.6
+# STEER=1` sets steer_rotation_bins=8 steer_scales=[2,1.41,1,0.71,0.5,0.35,0.25] steer_canonical_size=5.2
 steer_rotation_bins: null
 steer_scales: null
 steer_canonical_size: 8.0

@@ -58,6 +58,25 @@ def test_the_assignment_blends_the_frames_around_each_keypoint():
     np.testing.assert_allclose(_weights_at(idx1, w1, 1), [[1.0]])
 
 
+def test_a_counter_clockwise_turn_lowers_sift_angles_by_the_turn():
+    """The sign steering rests on: similarity_warp's +a (counter-clockwise on screen) lowers OpenCV's SIFT angle of
+    the same keypoint by a, so turning by +theta brings a keypoint of angle theta to zero."""
+    from capslight.features.frames import similarity_warp, warp_points
+    from capslight.keypoints.detectors import detect_cv
+
+    img = noise_texture(200, 240, seed=7)
+    kp = detect_cv(img, "sift", 300)
+    for turn in (30.0, -60.0):
+        warped, m = similarity_warp(img, turn, 1.0)
+        kw = detect_cv(warped, "sift", 1000)
+        at = warp_points(np.array([k.pt for k in kp]), m)
+        d = np.linalg.norm(at[:, None] - np.array([k.pt for k in kw])[None], axis=2)
+        same = d.min(1) < 0.5
+        assert same.sum() > 50
+        delta = np.array([kw[j].angle for j in d.argmin(1)[same]]) - np.array([k.angle for k in kp])[same]
+        assert abs(np.median(np.mod(delta + turn + 180.0, 360.0) - 180.0)) < 1.0, np.median(delta)
+
+
 def test_bad_steering_settings_and_keypoints_are_named():
     for args, culprit in (((0,), r"steer_rotation_bins=0 must be an integer in \[1, 64\]"),
                           ((8, []), r"steer_scales=\[\] must be a non-empty"),
