@@ -17,6 +17,7 @@ from capslight.features.classical import SiftMethod
 from capslight.features.descriptors import sift_describe
 from capslight.keypoints import grid_points
 from capslight.models.caps_net import CAPSNet
+from tests.helpers.eval_runs import assert_eval_refuses, run_eval_variants
 from tests.helpers.hpatches_layout import noise_texture, write_sequence
 from tests.helpers.shards import distinct_images
 
@@ -724,35 +725,23 @@ def test_export_with_the_frame_search_matches_a_quarter_turned_photo(tiny_net, t
 
 
 def test_cli_frame_search_runs_gets_its_own_cache_and_names_bad_values(tiny_hpatches, tiny_net, tmp_path):
-    from hydra import compose, initialize_config_dir
-    from omegaconf import open_dict
-
-    from capslight.benchmarks.cli import CONF_DIR, run_eval
-
     ckpt = {"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
             "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}
     torch.save(ckpt, tmp_path / "m.ckpt")
     base = [f"benchmark.root={tiny_hpatches}", "method=caps", f"ckpt={tmp_path / 'm.ckpt'}",
             f"cache.dir={tmp_path / 'cache'}", "progress=false", "plots=false", "method.max_keypoints=100"]
-    results = {}
-    for name, extra in (("plain", []), ("frames", ["method.frame_rotations_deg=[0,90]", "method.frame_scales=[1,2]"])):
-        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-            cfg = compose("eval", overrides=base + extra)
-        with open_dict(cfg):
-            cfg.output_dir = str(tmp_path / name)
-        results[name] = run_eval(cfg)["caps"]
+    runs = run_eval_variants(base, {"plain": [], "frames": ["method.frame_rotations_deg=[0,90]",
+                                                            "method.frame_scales=[1,2]"]}, tmp_path)
+    results = {name: r["caps"] for name, r in runs.items()}
     assert len(list((tmp_path / "cache" / "hpatches").glob("caps-*"))) == 2  # the frames are part of the key
     assert json.loads((tmp_path / "frames" / "results.json").read_text())["config"]["method"]["frame_scales"] == [1, 2]
     assert results["frames"]["num_pairs"] == results["plain"]["num_pairs"]
     assert "caps: test-time frame search over 4 frames" in (tmp_path / "frames" / "results.md").read_text()
     assert "frame search" not in (tmp_path / "plain" / "results.md").read_text()
-    for extra, culprit in ((["method.frame_scales=[0]"], r"method.frame_scales=\[0(\.0)?\]"),
-                           (["method.frame_rotations_deg=[]"], r"method.frame_rotations_deg=\[\] must be a non-empty"),
-                           (["method.frame_rotations_deg=[0,90]", "matcher=lightglue"], "matcher=lightglue")):
-        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-            bad = compose("eval", overrides=base + extra)
-        with pytest.raises(ValueError, match=culprit):
-            run_eval(bad)
+    assert_eval_refuses(base, (
+        (["method.frame_scales=[0]"], r"method.frame_scales=\[0(\.0)?\]"),
+        (["method.frame_rotations_deg=[]"], r"method.frame_rotations_deg=\[\] must be a non-empty"),
+        (["method.frame_rotations_deg=[0,90]", "matcher=lightglue"], "matcher=lightglue")))
 
 
 def test_the_shards_benchmark_searches_frames_and_pck_refuses_them(tiny_synth, tiny_hpatches, tiny_net, tmp_path,

@@ -16,6 +16,7 @@ from capslight import CAPS
 from capslight.features.caps_method import CapsMethod
 from capslight.features.steering import describe_steered, steer_assign, steering_frames
 from capslight.models.caps_net import CAPSNet
+from tests.helpers.eval_runs import assert_eval_refuses, run_eval_variants
 from tests.helpers.hpatches_layout import noise_texture, write_sequence
 
 MODEL_CFG = {"backbone": {"name": "resnet18", "weights": None, "coarse_dim": 32, "fine_dim": 32},
@@ -144,10 +145,6 @@ def test_steering_matches_a_quarter_turned_image_that_the_plain_descriptor_misse
 
 
 def test_eval_and_export_steer_and_name_bad_values(tiny_net, tmp_path, capsys):
-    from hydra import compose, initialize_config_dir
-    from omegaconf import open_dict
-
-    from capslight.benchmarks.cli import CONF_DIR, run_eval
     from capslight.features.export import main
 
     torch.save({"state_dict": {f"net.{k}": v for k, v in tiny_net.state_dict().items()},
@@ -158,27 +155,19 @@ def test_eval_and_export_steer_and_name_bad_values(tiny_net, tmp_path, capsys):
         cv2.getRotationMatrix2D((79.5, 59.5), 30.0 * k, 1.0).tolist() + [[0, 0, 1]] for k in range(1, 6)])
     base = [f"benchmark.root={root}", "method=caps", f"ckpt={tmp_path / 'm.ckpt'}",
             f"cache.dir={tmp_path / 'cache'}", "progress=false", "plots=false", "method.max_keypoints=150"]
-    results = {}
-    for name, extra in (("plain", []), ("steer", ["method.steer_rotation_bins=12", "method.steer_scales=[1,0.71]",
-                                                  "method.steer_canonical_size=3"])):
-        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-            cfg = compose("eval", overrides=base + extra)
-        with open_dict(cfg):
-            cfg.output_dir = str(tmp_path / name)
-        results[name] = run_eval(cfg)["caps"]
+    steer = ["method.steer_rotation_bins=12", "method.steer_scales=[1,0.71]", "method.steer_canonical_size=3"]
+    runs = run_eval_variants(base, {"plain": [], "steer": steer}, tmp_path)
+    results = {name: r["caps"] for name, r in runs.items()}
     assert len(list((tmp_path / "cache" / "hpatches").glob("caps-*"))) == 2  # steering is part of the cache key
     got = json.loads((tmp_path / "steer" / "results.json").read_text())["config"]["method"]
     assert got["steer_rotation_bins"] == 12 and got["steer_scales"] == [1, 0.71]
     # turns of 30-150 degrees: the steered descriptor matches them, the plain one barely
     assert results["steer"]["mma"]["overall"][2] > results["plain"]["mma"]["overall"][2] + 0.2, results
-    for extra, culprit in ((["method.steer_rotation_bins=0"], r"method.steer_rotation_bins=0 must be"),
-                           (["method.steer_scales=[]"], r"method.steer_scales=\[\] must be a non-empty"),
-                           (["method.steer_rotation_bins=8", "method.detector=grid"], "method.detector one of"),
-                           (["method.steer_rotation_bins=8", "method.frame_rotations_deg=[0,90]"], "do not combine")):
-        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-            bad = compose("eval", overrides=base + extra)
-        with pytest.raises(ValueError, match=culprit):
-            run_eval(bad)
+    assert_eval_refuses(base, (
+        (["method.steer_rotation_bins=0"], r"method.steer_rotation_bins=0 must be"),
+        (["method.steer_scales=[]"], r"method.steer_scales=\[\] must be a non-empty"),
+        (["method.steer_rotation_bins=8", "method.detector=grid"], "method.detector one of"),
+        (["method.steer_rotation_bins=8", "method.frame_rotations_deg=[0,90]"], "do not combine")))
 
     images = tmp_path / "images"
     images.mkdir()
