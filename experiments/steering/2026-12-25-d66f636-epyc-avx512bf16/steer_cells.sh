@@ -37,3 +37,11 @@ pose $OUT/pose_r8_up/ 'methods=[caps]' method.steer_rotation_bins=8 $UP
 sfm $OUT/sfm_r8_up 'methods=[caps]' method.steer_rotation_bins=8 $UP
 pose $OUT/pose_r1_up/ 'methods=[caps]' method.steer_rotation_bins=1 $UP
 sfm $OUT/sfm_r1_up 'methods=[caps]' method.steer_rotation_bins=1 $UP
+# the rolled-and-zoomed checkpoint of rot2.sh (second clone), two threads, after its training: rot2/
+export OMP_NUM_THREADS=2
+CK=ckpt=<scratch>/rot2/run/checkpoints/last.ckpt
+for r in 8 1; do
+  $HP 'methods=[caps]' $CK method.steer_rotation_bins=$r $UP output_dir=$OUT/rot2/r${r}_up/hpatches
+  pose $OUT/rot2/r${r}_up/pose_ 'methods=[caps]' $CK method.steer_rotation_bins=$r $UP
+  sfm $OUT/rot2/r${r}_up/sfm_sacre_coeur 'methods=[caps]' $CK method.steer_rotation_bins=$r $UP
+done
