@@ -103,7 +103,8 @@ CKPT   ?=
 # FRAMES=1: CAPS with the test-time frame search (not the paper's; docs/results/frame-search.md).
 FRAME_ARGS = 'method.frame_rotations_deg=[0,45,-45,90,-90]' 'method.frame_scales=[1,1.41,2,0.71,0.5]'
 # STEER=1: CAPS steered by each SIFT keypoint's orientation and size (not the paper's; docs/results/steering.md).
-STEER_ARGS = method.steer_rotation_bins=8 'method.steer_scales=[2,1.41,1,0.71,0.5,0.35,0.25]' method.steer_canonical_size=5.2
+STEER_ARGS = method.steer_rotation_bins=8 'method.steer_scales=[2,1.41,1,0.71,0.5,0.35,0.25]' method.steer_canonical_size=5.2 \
+  method.steer_keep_upright=true
 EVAL_REAL_ARGS = benchmark.resize=640 benchmark.max_keypoints=1024 'methods=[caps,sift]' $(if $(CKPT),ckpt=$(CKPT)) \
   $(if $(FRAMES),$(FRAME_ARGS)) $(if $(STEER),$(STEER_ARGS)) $(ARGS)
 eval-real: setup ## CAPS vs SIFT on ../shared/data: make eval-real [CKPT=run/checkpoints/last.ckpt (default: the shipped weights)] [STEER=1] [FRAMES=1] [OUT=dir] [REAL=dir] [SFM_SEEDS=5]

@@ -16,6 +16,10 @@ frame_scales: null
 # turned by its SIFT orientation (steer_rotation_bins bins) and resized toward steer_canonical_size px by
 # steer_scales, the frames around each keypoint blended; one descriptor per keypoint, exportable. `make eval-real
 # STEER=1` sets steer_rotation_bins=8 steer_scales=[2,1.41,1,0.71,0.5,0.35,0.25] steer_canonical_size=5.2
+# steer_keep_upright=true
 steer_rotation_bins: null
 steer_scales: null
 steer_canonical_size: 8.0
+# the upright descriptor (turn 0, the same scale blend) beside the steered one, twice the width per keypoint:
+# keeps the "up" of gravity-aligned photos at no extra forward pass; needs steer_rotation_bins > 1
+steer_keep_upright: false

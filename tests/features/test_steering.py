@@ -114,6 +114,41 @@ def test_steered_descriptors_batch_against_one_by_one(tiny_net):
     assert empty.shape == (0, 64)
 
 
+def test_keep_upright_puts_the_upright_blend_beside_the_steered_one_at_no_extra_pass(tiny_net):
+    caps = CAPS(tiny_net, device="cpu")
+    img = noise_texture(96, 128, seed=6)
+    fr = steering_frames(8, [1, 0.71], canonical_size=3.0)
+    rng = np.random.default_rng(1)
+    xy = rng.uniform([8, 8], [120, 88], (10, 2)).astype(np.float32)
+    oris, sizes = rng.uniform(0, 360, 10), rng.uniform(1.5, 6.0, 10)
+    calls = []
+
+    def describe(im, pts):
+        calls.append(im.shape)
+        return caps.extract(im, keypoints=pts)["descriptors"]
+
+    pair = describe_steered(img, xy, oris, sizes, fr, describe, keep_upright=True)
+    steered = describe_steered(img, xy, oris, sizes, fr, describe)
+    upright = describe_steered(img, xy, np.zeros(10), sizes, fr, describe)
+    assert pair.shape == (10, 128)
+    np.testing.assert_allclose(np.linalg.norm(pair, axis=1), 1.0, atol=1e-5)
+    np.testing.assert_allclose(pair[:, :64] * np.sqrt(2), steered, atol=1e-5)
+    np.testing.assert_allclose(pair[:, 64:] * np.sqrt(2), upright, atol=1e-5)
+    calls.clear()
+    describe_steered(img, xy, oris, sizes, fr, describe, keep_upright=True)
+    n_pair = len(calls)
+    calls.clear()
+    describe_steered(img, xy, oris, sizes, fr, describe)
+    assert n_pair <= len(calls) + 2  # the upright frames (turn 0, two scales) at most, each once
+    assert describe_steered(img, xy[:0], oris[:0], sizes[:0], fr, describe, keep_upright=True).shape == (0, 128)
+    net = CAPS(tiny_net, device="cpu")
+    with pytest.raises(ValueError, match=r"steer_keep_upright=True needs steering with turns.*rotation_bins=1"):
+        CapsMethod(caps=net, steer_rotation_bins=1, steer_scales=[1, 0.5], steer_keep_upright=True)
+    keep = CapsMethod(caps=net, steer_rotation_bins=4, steer_keep_upright=True)
+    assert keep.config() != CapsMethod(caps=net, steer_rotation_bins=4).config()  # part of the cache key
+    assert keep.extract(img)["descriptors"].shape[1] == 128
+
+
 def test_steering_matches_a_quarter_turned_image_that_the_plain_descriptor_misses(tiny_net):
     from capslight.features.matcher_registry import match_features
 
@@ -167,7 +202,9 @@ def test_eval_and_export_steer_and_name_bad_values(tiny_net, tmp_path, capsys):
         (["method.steer_rotation_bins=0"], r"method.steer_rotation_bins=0 must be"),
         (["method.steer_scales=[]"], r"method.steer_scales=\[\] must be a non-empty"),
         (["method.steer_rotation_bins=8", "method.detector=grid"], "method.detector one of"),
-        (["method.steer_rotation_bins=8", "method.frame_rotations_deg=[0,90]"], "do not combine")))
+        (["method.steer_rotation_bins=8", "method.frame_rotations_deg=[0,90]"], "do not combine"),
+        (["method.steer_rotation_bins=1", "method.steer_keep_upright=true"],
+         "method.steer_keep_upright=true needs steering with turns, method.steer_rotation_bins > 1; got 1")))
 
     images = tmp_path / "images"
     images.mkdir()

@@ -40,7 +40,8 @@ def build_methods(cfg) -> dict:
               "frame_rotations_deg": _list_or_none(m.get("frame_rotations_deg")),
               "frame_scales": _list_or_none(m.get("frame_scales")), "scales": _list_or_none(m.get("scales")),
               "steer_rotation_bins": m.get("steer_rotation_bins"), "steer_scales": _list_or_none(m.get("steer_scales")),
-              "steer_canonical_size": float(m.get("steer_canonical_size", 8.0))}
+              "steer_canonical_size": float(m.get("steer_canonical_size", 8.0)),
+              "steer_keep_upright": bool(m.get("steer_keep_upright", False))}
     out = {}
     for name in list(cfg.methods or [m.name]):
         known = {f.name for f in fields(method_class(name).Config)}

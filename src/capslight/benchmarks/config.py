@@ -43,6 +43,8 @@ class MethodConfig:
     steer_rotation_bins: int | None = None
     steer_scales: list[float] | None = None
     steer_canonical_size: float = 8.0
+    # caps: the upright descriptor (turn 0) beside the steered one, 2 D per keypoint; needs steer_rotation_bins > 1
+    steer_keep_upright: bool = False
     max_keypoints: int = 2048
     ratio: float | None = None  # ratio test (null: mutual NN only, the paper's protocols)
     max_distance: float | None = None
@@ -149,6 +151,9 @@ def validate(cfg) -> None:
                           f"(it describes given points, without orientations); use hpatches, homography, pose or sfm")
         if m.get("frame_rotations_deg") is not None or m.get("frame_scales") is not None:
             errors.append("method.steer_* and method.frame_* (the frame search) do not combine; turn one off")
+    if m.get("steer_keep_upright") and (m.get("steer_rotation_bins") is None or m.steer_rotation_bins < 2):
+        errors.append(f"method.steer_keep_upright=true needs steering with turns, method.steer_rotation_bins > 1; "
+                      f"got {m.get('steer_rotation_bins')!r}")
     if m.detector == "superpoint" and not m.superpoint_weights:
         errors.append("method.detector=superpoint needs method.superpoint_weights=<path to a SuperPoint state dict>")
     if "ransac" in b and b.ransac not in RANSAC_BACKENDS:

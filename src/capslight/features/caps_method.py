@@ -51,6 +51,9 @@ class CapsConfig(MethodConfig):
     steer_rotation_bins: int | None = None
     steer_scales: list[float] | None = None
     steer_canonical_size: float = 8.0
+    # steering: the upright descriptor (turn 0, the same scale blend) beside the steered one, (2 D) per keypoint;
+    # needs steer_rotation_bins > 1
+    steer_keep_upright: bool = False
 
 
 # detectors whose keypoints have an orientation and a size (cv2.KeyPoint), which steering needs
@@ -99,6 +102,9 @@ class CapsMethod(FeatureMethod):
             if self.frames is not None:
                 raise ValueError("method caps: steering and the frame search (frame_rotations_deg / frame_scales) "
                                  "do not combine; turn one off")
+        if cfg.steer_keep_upright and (self.steering is None or len(self.steering.angles) < 2):
+            raise ValueError(f"method caps: steer_keep_upright=True needs steering with turns, "
+                             f"steer_rotation_bins > 1; got steer_rotation_bins={cfg.steer_rotation_bins!r}")
         # (image, keypoints, descriptors) of the last two describe calls. The shards benchmark hands every method the
         # same image and keypoint arrays, image 0 then image 1 of a pair, and the level views repeat both calls:
         # remembering two calls (holding the arrays keeps their identities from being reused) lets the level views
@@ -146,7 +152,7 @@ class CapsMethod(FeatureMethod):
         xy = np.array([k.pt for k in kps], np.float32).reshape(-1, 2)
         angle = np.array([k.angle for k in kps], np.float64)
         size = np.array([k.size for k in kps], np.float64)
-        desc = describe_steered(image, xy, angle, size, self.steering, self._net_describe)
+        desc = describe_steered(image, xy, angle, size, self.steering, self._net_describe, self.cfg.steer_keep_upright)
         oris = (np.mod(angle + 180.0, 360.0) - 180.0).astype(np.float32)  # hloc's convention, as method sift writes
         attrs = {"scales": (size / 2.0).astype(np.float32), "oris": oris}
         return xy, desc, np.array([k.response for k in kps], np.float32), attrs
@@ -235,6 +241,7 @@ class CapsMethod(FeatureMethod):
                 **({"frames": self.frames.tolist(), "frame_select_ratio": SELECT_RATIO}
                    if self.frames is not None else {}),
                 **({"steer": repr(self.steering)} if self.steering is not None else {}),
+                **({"steer_keep_upright": True} if self.cfg.steer_keep_upright else {}),
                 **self._sp_config()}
 
 

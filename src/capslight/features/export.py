@@ -402,6 +402,8 @@ class ExtractArgs:
                                                          "steer_canonical_size / keypoint size "
                                                          "(e.g. [1,0.71,0.5,0.35,0.25])")
     steer_canonical_size: float = option(8.0, help="method caps: steering's canonical keypoint diameter (px)")
+    steer_keep_upright: bool = option(False, help="method caps, steering with turns: the upright descriptor beside "
+                                                  "the steered one (twice the width)")
     resize: int | None = option(None, help="longer image side before extraction (null: native)")
     pairs: str | None = option(None, help="hloc pairs list (name0 name1 per line): match these pairs")
     matches: str | None = option(None, help="matches.h5 to write (needs pairs)")
@@ -466,12 +468,13 @@ def main(argv: list[str] | None = None) -> int:
     if steer and a.matcher == "caps_soft":
         _usage_error("steer_* describe keypoints; matcher=caps_soft matches the dense maps and would not use them")
     caps_only = ("ckpt", "device", "coarse_weight", "frame_rotations_deg", "frame_scales", "scales",
-                 "steer_rotation_bins", "steer_scales", "steer_canonical_size")
+                 "steer_rotation_bins", "steer_scales", "steer_canonical_size", "steer_keep_upright")
     opts = {"max_keypoints": a.max_keypoints, "detector": a.detector, "ckpt": a.ckpt, "device": a.device,
             "superpoint_weights": a.superpoint_weights, "resize": a.resize, "coarse_weight": a.coarse_weight,
             "frame_rotations_deg": a.frame_rotations, "frame_scales": a.frame_scales, "scales": a.scales,
             "steer_rotation_bins": a.steer_rotation_bins, "steer_scales": a.steer_scales,
-            "steer_canonical_size": a.steer_canonical_size if steer else None}
+            "steer_canonical_size": a.steer_canonical_size if steer else None,
+            "steer_keep_upright": a.steer_keep_upright or None}
     if a.method != "caps":  # only CAPS has a checkpoint, a device, level weights, a pyramid, frames and steering
         opts = {k: v for k, v in opts.items() if k not in caps_only}
     opts = {k: v for k, v in opts.items() if v is not None or k == "resize"}

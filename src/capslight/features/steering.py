@@ -113,27 +113,39 @@ def _frame(image: np.ndarray, xy: np.ndarray, angle: float, scale: float) -> tup
 
 
 def describe_steered(image: np.ndarray, xy: np.ndarray, oris_deg: np.ndarray, sizes: np.ndarray,
-                     frames: SteeringFrames, describe: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
+                     frames: SteeringFrames, describe: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                     keep_upright: bool = False) -> np.ndarray:
     """Steered descriptors ``(N, D)`` float32, unit-norm, of keypoints ``xy (N, 2)`` (pixels of ``image (H, W, 3)``)
     with OpenCV orientations ``oris_deg (N,)`` and diameters ``sizes (N,)``: for each frame of the grid that some
     keypoint needs, ``describe(warped_image, warped_xy (M, 2)) -> (M, D)`` once, for the keypoints that need it;
-    each keypoint's descriptor is the blend of its four frames (:func:`steer_assign`), renormalised."""
+    each keypoint's descriptor is the blend of its four frames (:func:`steer_assign`), renormalised.
+
+    ``keep_upright``: ``(N, 2 D)``, the steered descriptor beside the upright one (the same scale blend at the turn
+    of zero, as if every orientation were 0), each unit-norm, the pair scaled by ``1 / sqrt(2)``. The upright half
+    keeps the "up" of a gravity-aligned photo, which a detected orientation loses; the upright frames are part of
+    the grid already, so it costs no forward pass."""
     xy = np.asarray(xy, np.float32).reshape(-1, 2)
     index, weights = steer_assign(oris_deg, sizes, frames)
     if len(xy) != len(index):
         raise ValueError(f"xy {xy.shape} and the {len(index)} orientations must be (N, ...) alike")
+    blends = [(index, weights)]
+    if keep_upright:
+        blends.append(steer_assign(np.zeros(len(index)), sizes, frames))
     r = len(frames.angles)
-    out = None
+    outs = None
     for f in range(r * len(frames.scales)):
-        rows, col = np.nonzero((index == f) & (weights > 0))
-        if len(rows) == 0:
+        hits = [np.nonzero((idx == f) & (w > 0)) for idx, w in blends]
+        need = np.unique(np.concatenate([rows for rows, _ in hits]))
+        if len(need) == 0:
             continue
-        need = np.unique(rows)
         warped, pts = _frame(image, xy[need], float(frames.angles[f % r]), float(frames.scales[f // r]))
         desc = np.asarray(describe(warped, pts), np.float32)
-        if out is None:
-            out = np.zeros((len(xy), desc.shape[1]), np.float32)
-        np.add.at(out, rows, desc[np.searchsorted(need, rows)] * weights[rows, col][:, None].astype(np.float32))
-    if out is None:  # no keypoints
-        return np.asarray(describe(image, xy[:0]), np.float32)
-    return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-12)
+        if outs is None:
+            outs = [np.zeros((len(xy), desc.shape[1]), np.float32) for _ in blends]
+        for out, (rows, col), (_, w) in zip(outs, hits, blends):
+            np.add.at(out, rows, desc[np.searchsorted(need, rows)] * w[rows, col][:, None].astype(np.float32))
+    if outs is None:  # no keypoints
+        empty = np.asarray(describe(image, xy[:0]), np.float32)
+        return np.concatenate([empty] * len(blends), axis=1)
+    outs = [o / np.maximum(np.linalg.norm(o, axis=1, keepdims=True), 1e-12) for o in outs]
+    return outs[0] if len(outs) == 1 else np.concatenate(outs, axis=1) / np.float32(np.sqrt(2.0))
