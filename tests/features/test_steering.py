@@ -217,6 +217,10 @@ def test_eval_and_export_steer_and_name_bad_values(tiny_net, tmp_path, capsys):
     with h5py.File(tmp_path / "f.h5") as f, h5py.File(tmp_path / "m.h5") as m:
         k0, k1, m0 = f["a.png/keypoints"][()], f["turned.png/keypoints"][()], m["a.png/turned.png/matches0"][()]
         assert f["a.png/descriptors"].shape[1] == len(k0)  # hloc stores (D, N)
+        width = f["a.png/descriptors"].shape[0]
+    main(ex + [f"output={tmp_path}/f2.h5", "pairs=", "matches=", "steer_rotation_bins=4", "steer_keep_upright=true"])
+    with h5py.File(tmp_path / "f2.h5") as f:
+        assert f["a.png/descriptors"].shape == (2 * width, len(k0))  # the upright descriptor beside the steered one
     ok = m0 >= 0
     err = np.linalg.norm(np.c_[k0[ok, 1], 159 - k0[ok, 0]] - k1[m0[ok]], axis=1)
     assert ok.sum() > 10 and (err <= 1.0).mean() > 0.6, (ok.sum(), (err <= 1.0).mean())

@@ -45,3 +45,8 @@ for r in 8 1; do
   pose $OUT/rot2/r${r}_up/pose_ 'methods=[caps]' $CK method.steer_rotation_bins=$r $UP
   sfm $OUT/rot2/r${r}_up/sfm_sacre_coeur 'methods=[caps]' $CK method.steer_rotation_bins=$r $UP
 done
+# steer_keep_upright=true (code 9b30d48) on the shipped weights, two threads: keep/
+export OMP_NUM_THREADS=2
+sfm $OUT/keep/sfm_sacre_coeur 'methods=[caps]' method.steer_rotation_bins=8 $UP method.steer_keep_upright=true
+pose $OUT/keep/pose_ 'methods=[caps]' method.steer_rotation_bins=8 $UP method.steer_keep_upright=true
+$HP 'methods=[caps]' method.steer_rotation_bins=8 $UP method.steer_keep_upright=true output_dir=$OUT/keep/hpatches
