@@ -146,16 +146,14 @@ class CapsMethod(FeatureMethod):
     def _extract(self, image):
         if self.steering is None:
             return super()._extract(image)
-        from capslight.keypoints.detectors import detect_cv
+        from capslight.keypoints.detectors import cv_keypoint_arrays, detect_cv
 
         kps = detect_cv(image, self.cfg.detector, self.cfg.max_keypoints)
-        xy = np.array([k.pt for k in kps], np.float32).reshape(-1, 2)
+        xy, responses, attrs = cv_keypoint_arrays(kps)  # scales / oris as method sift writes them
         angle = np.array([k.angle for k in kps], np.float64)
         size = np.array([k.size for k in kps], np.float64)
         desc = describe_steered(image, xy, angle, size, self.steering, self._net_describe, self.cfg.steer_keep_upright)
-        oris = (np.mod(angle + 180.0, 360.0) - 180.0).astype(np.float32)  # hloc's convention, as method sift writes
-        attrs = {"scales": (size / 2.0).astype(np.float32), "oris": oris}
-        return xy, desc, np.array([k.response for k in kps], np.float32), attrs
+        return xy, desc, responses, attrs
 
     def _describe_scales(self, image, xy, resize: bool) -> tuple[np.ndarray, dict[float, np.ndarray]]:
         """The descriptor and each pyramid scale's own (``CAPS.extract(return_scales=True)``) of the keypoints ``xy``

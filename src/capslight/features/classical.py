@@ -13,7 +13,7 @@ import numpy as np
 from capslight.features.descriptors import orb_describe, rootsift, sift_describe
 from capslight.features.methods import FeatureMethod, MethodConfig, register_method
 from capslight.image import to_gray
-from capslight.keypoints import detect_cv
+from capslight.keypoints import cv_keypoint_arrays, detect_cv
 
 __all__ = ["SiftConfig", "SiftMethod", "RootSiftMethod", "OrbConfig", "OrbMethod"]
 
@@ -21,12 +21,7 @@ __all__ = ["SiftConfig", "SiftMethod", "RootSiftMethod", "OrbConfig", "OrbMethod
 def _own_keypoints(image: np.ndarray, detector: str, max_keypoints: int | None, extractor, dim: int, dtype):
     """OpenCV's keypoints of ``detector`` described by ``extractor`` (their own scale and orientation): ``(N, 2)``
     xy, ``(N, dim)`` descriptors, ``(N,)`` responses and the keypoint attributes ``{"scales": (N,), "oris": (N,)}``
-    hloc writes (:meth:`FeatureMethod._extract`); empty arrays when nothing is detected or kept.
-
-    ``scales`` is OpenCV's ``size / 2`` (for SIFT the blob's sigma, COLMAP's scale; hloc's ORB extractor does
-    the same); ``oris`` is OpenCV's ``angle`` in degrees wrapped to [-180, 180): the convention of the
-    orientation hloc's SIFT writes (pycolmap's, in degrees), which OpenCV's SIFT and ORB angles already follow
-    (checked against ``pycolmap.Sift`` in tests/features/test_peers.py)."""
+    hloc writes (:func:`~capslight.keypoints.cv_keypoint_arrays`); empty arrays when nothing is detected or kept."""
     kps = detect_cv(image, detector, max_keypoints)
     desc = None
     if kps:
@@ -34,9 +29,8 @@ def _own_keypoints(image: np.ndarray, detector: str, max_keypoints: int | None, 
     if not kps or desc is None:
         return (np.zeros((0, 2), np.float32), np.zeros((0, dim), dtype), np.zeros(0, np.float32),
                 {"scales": np.zeros(0, np.float32), "oris": np.zeros(0, np.float32)})
-    oris = np.mod(np.array([k.angle for k in kps], np.float64) + 180.0, 360.0) - 180.0
-    attrs = {"scales": np.array([k.size / 2.0 for k in kps], np.float32), "oris": oris.astype(np.float32)}
-    return np.array([k.pt for k in kps], np.float32), desc, np.array([k.response for k in kps], np.float32), attrs
+    xy, responses, attrs = cv_keypoint_arrays(kps)
+    return xy, desc, responses, attrs
 
 
 @dataclass

@@ -21,7 +21,7 @@ import torch
 from capslight.image import to_gray
 from capslight.keypoints.sift import SiftDetector
 
-__all__ = ["DETECTORS", "detect_keypoints", "detect_cv", "grid_points"]
+__all__ = ["DETECTORS", "detect_keypoints", "detect_cv", "cv_keypoint_arrays", "grid_points"]
 
 DETECTORS = ("sift", "orb", "harris", "gftt", "hessian", "dog", "grid", "superpoint", "disk", "aliked")
 
@@ -49,6 +49,20 @@ def detect_cv(image: np.ndarray, method: str = "sift", max_keypoints: int | None
     kps.sort(key=lambda k: -k.response)
     return kps[:max_keypoints] if max_keypoints is not None else kps
 
+
+
+def cv_keypoint_arrays(kps: list[cv2.KeyPoint]) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """OpenCV keypoints as arrays: ``xy (N, 2)`` f32, ``responses (N,)`` f32 and the keypoint attributes hloc writes,
+    ``{"scales": (N,), "oris": (N,)}`` f32 (:meth:`capslight.features.methods.FeatureMethod._extract`).
+
+    ``scales`` is OpenCV's ``size / 2`` (for SIFT the blob's sigma, COLMAP's scale; hloc's ORB extractor does
+    the same); ``oris`` is OpenCV's ``angle`` in degrees wrapped to [-180, 180): the convention of the
+    orientation hloc's SIFT writes (pycolmap's, in degrees), which OpenCV's SIFT and ORB angles already follow
+    (checked against ``pycolmap.Sift`` in tests/features/test_peers.py)."""
+    xy = np.array([k.pt for k in kps], np.float32).reshape(-1, 2)
+    oris = np.mod(np.array([k.angle for k in kps], np.float64) + 180.0, 360.0) - 180.0
+    attrs = {"scales": np.array([k.size / 2.0 for k in kps], np.float32), "oris": oris.astype(np.float32)}
+    return xy, np.array([k.response for k in kps], np.float32), attrs
 
 def grid_points(image_hw: tuple[int, int], step: float, offset: float | None = None) -> np.ndarray:
     """Regular grid ``(N, 2)`` float32 of pixel coordinates with the given step, starting at ``offset`` (default
