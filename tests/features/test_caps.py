@@ -17,7 +17,7 @@ from capslight.features.classical import SiftMethod
 from capslight.features.descriptors import sift_describe
 from capslight.keypoints import grid_points
 from capslight.models.caps_net import CAPSNet
-from tests.helpers.eval_runs import assert_eval_refuses, run_eval_variants
+from tests.helpers.eval_runs import assert_eval_refuses, assert_extract_refuses, run_eval_variants
 from tests.helpers.hpatches_layout import noise_texture, write_sequence
 from tests.helpers.shards import distinct_images
 
@@ -714,14 +714,10 @@ def test_export_with_the_frame_search_matches_a_quarter_turned_photo(tiny_net, t
         if name == "frames":
             assert (err <= 1.0).mean() > 0.8
     assert exact["frames"] > 2 * exact["plain"], exact
-    for extra, msg in ((["method=sift"], "apply to method=caps, not sift"),
-                       (["pairs=", "matches="], "need pairs and matches"),
-                       (["frame_scales=1,x"], "bad value for frame_scales (list[float] | None)")):
-        with pytest.raises(SystemExit):
-            main(base + [f"output={tmp_path / 'bad.h5'}", f"matches={tmp_path / 'bad_m.h5'}",
-                         "frame_rotations=0,90"] + extra)
-        assert msg in capsys.readouterr().err
-    assert not (tmp_path / "bad.h5").exists()
+    assert_extract_refuses([*base, "frame_rotations=0,90"], (
+        (["method=sift"], "apply to method=caps, not sift"),
+        (["pairs=", "matches="], "need pairs and matches"),
+        (["frame_scales=1,x"], "bad value for frame_scales (list[float] | None)")), tmp_path, capsys)
 
 
 def test_cli_frame_search_runs_gets_its_own_cache_and_names_bad_values(tiny_hpatches, tiny_net, tmp_path):

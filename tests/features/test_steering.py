@@ -16,7 +16,7 @@ from capslight import CAPS
 from capslight.features.caps_method import CapsMethod
 from capslight.features.steering import describe_steered, steer_assign, steering_frames
 from capslight.models.caps_net import CAPSNet
-from tests.helpers.eval_runs import assert_eval_refuses, run_eval_variants
+from tests.helpers.eval_runs import assert_eval_refuses, assert_extract_refuses, run_eval_variants
 from tests.helpers.hpatches_layout import noise_texture, write_sequence
 
 MODEL_CFG = {"backbone": {"name": "resnet18", "weights": None, "coarse_dim": 32, "fine_dim": 32},
@@ -224,11 +224,7 @@ def test_eval_and_export_steer_and_name_bad_values(tiny_net, tmp_path, capsys):
     ok = m0 >= 0
     err = np.linalg.norm(np.c_[k0[ok, 1], 159 - k0[ok, 0]] - k1[m0[ok]], axis=1)
     assert ok.sum() > 10 and (err <= 1.0).mean() > 0.6, (ok.sum(), (err <= 1.0).mean())
-    for extra, msg in ((["method=sift"], "apply to method=caps, not sift"),
-                       (["frame_rotations=0,90"], "do not combine"),
-                       (["matcher=caps_soft"], "matcher=caps_soft")):
-        with pytest.raises(SystemExit):
-            main(ex + [f"output={tmp_path / 'bad.h5'}", f"matches={tmp_path / 'bad_m.h5'}",
-                       "steer_rotation_bins=8"] + extra)
-        assert msg in capsys.readouterr().err
-    assert not (tmp_path / "bad.h5").exists()
+    assert_extract_refuses([*ex, "steer_rotation_bins=8"], ((["method=sift"], "apply to method=caps, not sift"),
+                                                            (["frame_rotations=0,90"], "do not combine"),
+                                                            (["matcher=caps_soft"], "matcher=caps_soft")),
+                           tmp_path, capsys)

@@ -1,4 +1,5 @@
-"""Running ``capslight-eval`` in-process on composed configs, one run per variant of the overrides."""
+"""Running ``capslight-eval`` in-process on composed configs, one run per variant of the overrides, and checking
+that it and ``capslight-extract`` refuse bad arguments by name."""
 
 from __future__ import annotations
 
@@ -38,3 +39,17 @@ def assert_eval_refuses(base: Sequence[str], cases: Sequence[tuple[Sequence[str]
             bad = compose("eval", overrides=[*base, *extra])
         with pytest.raises(ValueError, match=culprit):
             run_eval(bad)
+
+
+def assert_extract_refuses(args: Sequence[str], cases: Sequence[tuple[Sequence[str], str]], out: Path, capsys) -> None:
+    """Each ``(extra, message)``: ``capslight-extract`` on ``args`` plus ``extra``, writing to ``out/bad.h5`` and
+    ``out/bad_m.h5``, exits with a usage error whose stderr contains ``message``; no ``bad.h5`` is left behind."""
+    import pytest
+
+    from capslight.features.export import main
+
+    for extra, message in cases:
+        with pytest.raises(SystemExit):
+            main([*args, f"output={out / 'bad.h5'}", f"matches={out / 'bad_m.h5'}", *extra])
+        assert message in capsys.readouterr().err
+    assert not (out / "bad.h5").exists()
