@@ -80,7 +80,7 @@ REAL_RUN   ?= outputs/train/real/$(NOW)
 real-data: setup ## Build the real corpus's pose shards: make real-data [CORPUS=dir VAL_SCENES=a,b REAL_DATA=dir]
 	$(VENV)/bin/capslight-data corpus root=$(CORPUS) out=$(REAL_DATA) val_scenes=$(VAL_SCENES)
 
-train-real: setup data real-data ## Learn from real photos (experiment=real: the shipped weights + corpus + embedded pairs), then make eval-real
+train-real: setup data $(DATA)_rotzoom/.complete real-data ## Learn from real photos (experiment=real: the shipped weights + corpus + embedded and rolled pairs), then make eval-real [STEER=1]
 	$(VENV)/bin/capslight-train experiment=real data.root=$(REAL_DATA) hydra.run.dir=$(REAL_RUN) $(ARGS)
 	$(MAKE) --no-print-directory eval-real CKPT=$(REAL_RUN)/checkpoints/last.ckpt REAL=$(REAL)
 

@@ -477,7 +477,7 @@ def test_experiment_real_starts_from_a_weights_file_on_the_photos(photos_out, tm
                                                       f"data.root={photos_out}", f"paths.output_dir={tmp_path / 'run'}",
                                                       *tiny])
     assert default.init_from == "pretrained" and default.supervision.name == "pose"
-    assert list(default.data.extra_train_shards) == ["data/synth/train/*.h5"]
+    assert list(default.data.extra_train_shards) == ["data/synth/train/*.h5", "data/synth_rotzoom/train/*.h5"]
     res = train(cfg)
     assert res["global_step"] == 1
     assert res["config"]["model"]["coarse_stride"] == 8 and res["config"]["model"]["input_norm"] == "instance"
