@@ -50,7 +50,6 @@ def detect_cv(image: np.ndarray, method: str = "sift", max_keypoints: int | None
     return kps[:max_keypoints] if max_keypoints is not None else kps
 
 
-
 def cv_keypoint_arrays(kps: list[cv2.KeyPoint]) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
     """OpenCV keypoints as arrays: ``xy (N, 2)`` f32, ``responses (N,)`` f32 and the keypoint attributes hloc writes,
     ``{"scales": (N,), "oris": (N,)}`` f32 (:meth:`capslight.features.methods.FeatureMethod._extract`).
@@ -63,6 +62,7 @@ def cv_keypoint_arrays(kps: list[cv2.KeyPoint]) -> tuple[np.ndarray, np.ndarray,
     oris = np.mod(np.array([k.angle for k in kps], np.float64) + 180.0, 360.0) - 180.0
     attrs = {"scales": np.array([k.size / 2.0 for k in kps], np.float32), "oris": oris.astype(np.float32)}
     return xy, np.array([k.response for k in kps], np.float32), attrs
+
 
 def grid_points(image_hw: tuple[int, int], step: float, offset: float | None = None) -> np.ndarray:
     """Regular grid ``(N, 2)`` float32 of pixel coordinates with the given step, starting at ``offset`` (default
