@@ -124,9 +124,10 @@ eval-real: setup ## CAPS vs SIFT on ../shared/data: make eval-real [CKPT=run/che
 	cat $(OUT)/hpatches/results.md $(OUT)/pose_*/results.md $(OUT)/sfm_sacre_coeur/results.md > $(OUT)/summary.md
 	@echo "[capslight] CAPS vs SIFT on $(REAL): $(OUT)/summary.md"
 
-weights: setup ## The shipped weights from a checkpoint: make weights CKPT=run/checkpoints/last.ckpt PROVENANCE=file.json
+weights: setup ## The shipped weights from a checkpoint: make weights CKPT=run/checkpoints/last.ckpt PROVENANCE=file.json [BLEND=alpha: blended with the weights the run started from] [OUT=file]
 	@test -f "$(CKPT)" || { echo "error: weights needs CKPT=path/to/a/capslight/checkpoint.ckpt"; exit 2; }
-	$(PY) -m capslight.pretrained ckpt=$(CKPT) $(if $(PROVENANCE),provenance=$(PROVENANCE))
+	$(PY) -m capslight.pretrained ckpt=$(CKPT) $(if $(PROVENANCE),provenance=$(PROVENANCE)) \
+	  $(if $(BLEND),blend_with=init blend_alpha=$(BLEND)) $(if $(OUT),out=$(OUT))
 
 eval: setup ## Evaluate: make eval ARGS="benchmark=hpatches benchmark.root=../shared/data/homography method=sift"
 	$(VENV)/bin/capslight-eval $(ARGS)

@@ -13,6 +13,7 @@ from capslight.models.caps_net import CAPSNet
 from capslight.pretrained import (
     DEFAULT_WEIGHTS,
     PretrainedWeightsError,
+    blend_states,
     export_weights,
     load_pretrained,
     read_weights,
@@ -107,6 +108,85 @@ def test_the_cli_writes_a_checked_file(trained_ckpt, tmp_path, capsys):
     assert main([f"ckpt={tmp_path / 'nope.ckpt'}", f"out={tmp_path / 'x.pt'}"]) == 1
     assert "nope.ckpt" in capsys.readouterr().err and not (tmp_path / "x.pt").exists()
     assert main(["chkpt=x"]) == 2
+
+
+def test_blend_is_the_convex_combination_of_the_two_networks():
+    ft = {"w": torch.tensor([1.0, 2.0, -4.0]), "h": torch.tensor([2.0], dtype=torch.float16),
+          "n": torch.tensor(7)}
+    base = {"w": torch.tensor([3.0, 2.0, 0.0]), "h": torch.tensor([4.0], dtype=torch.float16),
+            "n": torch.tensor(3)}
+    out = blend_states(ft, base, 0.25)
+    torch.testing.assert_close(out["w"], torch.tensor([2.5, 2.0, -1.0]), rtol=0, atol=0)
+    assert out["h"].dtype == torch.float16 and out["h"].item() == 3.5  # the fine-tuned tensor's dtype
+    assert out["n"].item() == 7  # a counter is the fine-tuned network's, not averaged
+    for alpha, want in ((1.0, ft), (0.0, base)):
+        assert torch.equal(blend_states(ft, base, alpha)["w"], want["w"])
+
+
+@pytest.mark.parametrize("case", ["alpha", "names", "shape"])
+def test_blend_names_what_does_not_fit(case):
+    ft = {"a.weight": torch.zeros(3), "b.weight": torch.zeros(2)}
+    base = {"a.weight": torch.zeros(3), "b.weight": torch.zeros(2)}
+    alpha, expect = 0.5, ""
+    if case == "alpha":
+        alpha, expect = 1.5, "alpha must be in"
+    elif case == "names":
+        base = {"a.weight": torch.zeros(3), "c.weight": torch.zeros(2)}
+        expect = "b.weight, c.weight"
+    else:
+        base = {"a.weight": torch.zeros(4), "b.weight": torch.zeros(2)}
+        expect = "a.weight: \\(3,\\)"
+    with pytest.raises(ValueError, match=expect):
+        blend_states(ft, base, alpha)
+
+
+def test_export_blends_with_a_base_file_and_records_it(trained_ckpt, tmp_path, capsys):
+    ckpt, net = trained_ckpt
+    torch.manual_seed(1)
+    other = CAPSNet.from_config(MODEL_CFG)
+    other_ckpt = tmp_path / "base.ckpt"
+    torch.save({"state_dict": {f"net.{k}": v for k, v in other.state_dict().items()},
+                "hyper_parameters": {"cfg": {"model": MODEL_CFG}}}, other_ckpt)
+    base_file = export_weights(other_ckpt, tmp_path / "base.pt")
+    out = export_weights(ckpt, tmp_path / "blend.pt", {"recipe": "test"}, blend_with=base_file, blend_alpha=0.5)
+    doc = read_weights(out)
+    assert doc["provenance"]["blend"] == {"base": str(base_file), "alpha": 0.5,
+                                          "base_sha256": read_weights(base_file)["sha256"]}
+    k = "net.stem.0.weight"
+    want = (0.5 * net.state_dict()[k] + 0.5 * read_weights(base_file)["state_dict"][k].float()).half()
+    torch.testing.assert_close(doc["state_dict"][k], want, rtol=0, atol=0)
+    # the CLI: blend_with= a file; a base of another network is named
+    from capslight.pretrained import main
+
+    assert main([f"ckpt={ckpt}", f"out={tmp_path / 'c.pt'}", f"blend_with={base_file}", "blend_alpha=0.5"]) == 0
+    assert torch.equal(read_weights(tmp_path / "c.pt")["state_dict"][k], want)
+    capsys.readouterr()
+    assert main([f"ckpt={ckpt}", f"out={tmp_path / 'd.pt'}", "blend_with=shipped"]) == 1  # 32-d against 128-d
+    err = capsys.readouterr().err
+    assert f"cannot blend {ckpt} with {DEFAULT_WEIGHTS}" in err and "coarse_head.weight" in err
+    assert not (tmp_path / "d.pt").exists()
+
+
+def test_blend_with_init_finds_what_the_run_started_from(trained_ckpt, tmp_path, capsys):
+    from capslight.pretrained import main, run_init_weights
+
+    ckpt, _ = trained_ckpt
+    assert main([f"ckpt={ckpt}", f"out={tmp_path / 'e.pt'}", "blend_with=init"]) == 1  # started from scratch
+    assert "did not start from weights" in capsys.readouterr().err and not (tmp_path / "e.pt").exists()
+    doc = torch.load(ckpt, weights_only=True)
+    for init, want in (("pretrained", DEFAULT_WEIGHTS), (str(tmp_path / "gone.pt"), None)):
+        doc["hyper_parameters"]["cfg"]["init_from"] = init
+        torch.save(doc, tmp_path / "ft.ckpt")
+        if want is None:
+            with pytest.raises(ValueError, match="gone.pt"):
+                run_init_weights(tmp_path / "ft.ckpt")
+        else:
+            assert run_init_weights(tmp_path / "ft.ckpt") == want
+    base = export_weights(ckpt, tmp_path / "base.pt")
+    doc["hyper_parameters"]["cfg"]["init_from"] = str(base)
+    torch.save(doc, tmp_path / "ft.ckpt")
+    assert main([f"ckpt={tmp_path / 'ft.ckpt'}", f"out={tmp_path / 'f.pt'}", "blend_with=init"]) == 0
+    assert read_weights(tmp_path / "f.pt")["provenance"]["blend"]["base"] == str(base)
 
 
 # -- the shipped file ------------------------------------------------------------------------------------------------

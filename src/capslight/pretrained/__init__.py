@@ -12,6 +12,11 @@ reads without running any pickle::
 
 It is made from a training checkpoint by :func:`export_weights` (``make weights CKPT=...``). Float16 halves the
 file; the network runs in float32 after loading (the weights are cast back on ``load_state_dict``).
+
+A fine-tuned checkpoint can be blended with the weights it started from before it is written
+(:func:`blend_states`, ``make weights CKPT=... BLEND=alpha``): every floating tensor becomes
+``alpha * fine-tuned + (1 - alpha) * base``, the weight-space ensembling of WiSE-FT (Wortsman et al., CVPR 2022),
+which keeps much of what the base did well that fine-tuning loses, at no cost at test time.
 """
 
 from __future__ import annotations
@@ -27,8 +32,9 @@ import torch
 
 from capslight.cli_args import REQUIRED, option, parse_command
 
-__all__ = ["DEFAULT_WEIGHTS", "FORMAT", "PretrainedWeightsError", "export_weights", "load_checkpoint_net",
-           "load_pretrained", "read_checkpoint", "read_weights", "check_weights", "state_digest"]
+__all__ = ["DEFAULT_WEIGHTS", "FORMAT", "PretrainedWeightsError", "blend_states", "export_weights",
+           "load_checkpoint_net", "load_pretrained", "read_checkpoint", "read_weights", "check_weights",
+           "run_init_weights", "state_digest"]
 
 FORMAT = "capslight-weights"
 VERSION = 1
@@ -88,17 +94,71 @@ def load_checkpoint_net(path: str | Path, map_location: str | torch.device = "cp
     return net, model_cfg
 
 
-def export_weights(ckpt: str | Path, out: str | Path, provenance: dict[str, Any] | None = None) -> Path:
+def blend_states(finetuned: dict[str, torch.Tensor], base: dict[str, torch.Tensor],
+                 alpha: float) -> dict[str, torch.Tensor]:
+    """``alpha * finetuned + (1 - alpha) * base`` for every floating tensor (in float32, returned in
+    ``finetuned``'s dtype); the others (BatchNorm's ``num_batches_tracked``) are ``finetuned``'s.
+
+    ``alpha`` in [0, 1]: 1 is the fine-tuned network, 0 the base. ``ValueError`` naming the first mismatch when the
+    two are not the same network (names, shapes, dtypes kinds).
+    """
+    if not 0.0 <= alpha <= 1.0:
+        raise ValueError(f"blend alpha must be in [0, 1], got {alpha}")
+    if finetuned.keys() != base.keys():
+        diff = sorted(set(finetuned) ^ set(base))
+        raise ValueError(f"the two networks differ in their tensors: {', '.join(diff[:3])}"
+                         f"{' ...' if len(diff) > 3 else ''}")
+    out = {}
+    for k, a in finetuned.items():
+        b = base[k]
+        if a.shape != b.shape or a.is_floating_point() != b.is_floating_point():
+            raise ValueError(f"{k}: {tuple(a.shape)} {a.dtype} against the base's {tuple(b.shape)} {b.dtype}")
+        out[k] = ((alpha * a.float() + (1.0 - alpha) * b.float()).to(a.dtype) if a.is_floating_point()
+                  else a.clone())
+    return out
+
+
+def run_init_weights(ckpt: str | Path) -> Path:
+    """The weights a training run started from: its checkpoint's ``init_from`` (``pretrained``: the shipped file);
+    ``ValueError`` naming the checkpoint when the run did not start from weights or that file is gone."""
+    try:
+        init = read_checkpoint(ckpt)["hyper_parameters"]["cfg"].get("init_from")
+    except (KeyError, TypeError, AttributeError):
+        raise ValueError(f"{ckpt}: not a capslight training checkpoint (no hyper_parameters.cfg)") from None
+    if not init:
+        raise ValueError(f"{ckpt}: the run did not start from weights (init_from is unset), so it has no base to "
+                         "blend with; name one (blend_with=PATH)")
+    path = DEFAULT_WEIGHTS if init == "pretrained" else Path(init)
+    if not path.is_file():
+        raise ValueError(f"{ckpt}: the run started from init_from={init}, which is not a file here ({path})")
+    return path
+
+
+def export_weights(ckpt: str | Path, out: str | Path, provenance: dict[str, Any] | None = None,
+                   blend_with: str | Path | None = None, blend_alpha: float = 1.0) -> Path:
     """A capslight training checkpoint -> a weights-only float16 file at ``out`` (atomic write); returns ``out``.
 
     The checkpoint's model (``net.*``: the EMA when the run kept one) and its model config are kept; the optimizer,
-    the trained (non-EMA) weights and everything else are dropped.
+    the trained (non-EMA) weights and everything else are dropped. With ``blend_with`` (a weights file or a
+    checkpoint of the same network, typically the one the run started from), the written weights are
+    :func:`blend_states` of the two at ``blend_alpha``, and the provenance records the base and alpha.
     """
     net, model_cfg = load_checkpoint_net(ckpt)
+    state = net.state_dict()
+    provenance = dict(provenance or {})
+    if blend_with is not None:
+        base, _ = load_checkpoint_net(blend_with)
+        try:
+            state = blend_states(state, base.state_dict(), blend_alpha)
+        except ValueError as e:
+            raise ValueError(f"cannot blend {ckpt} with {blend_with}: {e}") from e
+        provenance["blend"] = {"base": str(blend_with), "alpha": blend_alpha,
+                               "base_sha256": state_digest({k: v.to(torch.float16) if v.is_floating_point() else v
+                                                            for k, v in base.state_dict().items()})}
     state = {k: (v.detach().to(torch.float16) if v.is_floating_point() else v.detach()).cpu().clone()
-             for k, v in net.state_dict().items()}
+             for k, v in state.items()}
     doc = {"format": FORMAT, "version": VERSION, "model": model_cfg, "state_dict": state,
-           "sha256": state_digest(state), "provenance": dict(provenance or {})}
+           "sha256": state_digest(state), "provenance": provenance}
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
@@ -177,17 +237,28 @@ class WeightsArgs:
     ckpt: str = option(REQUIRED, help="a capslight training checkpoint")
     out: str = option(str(DEFAULT_WEIGHTS), help="weights file to write")
     provenance: str | None = option(None, help="a JSON file of how it was trained (recipe, data, steps, ...)")
+    blend_with: str | None = option(None, help="blend with these weights before writing: a weights file or "
+                                              "checkpoint, 'init' (what the run started from, its init_from) or "
+                                              "'shipped' (the package's own)")
+    blend_alpha: float = option(0.5, help="with blend_with: the fine-tuned share, alpha*ckpt + (1-alpha)*base")
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m capslight.pretrained ckpt=PATH [out=PATH] [provenance=JSON-FILE]`` (``make weights``)."""
+    """``python -m capslight.pretrained ckpt=PATH [out=PATH] [provenance=JSON-FILE] [blend_with=PATH|init|shipped
+    blend_alpha=A]`` (``make weights``)."""
     args, code = parse_command(WeightsArgs, sys.argv[1:] if argv is None else argv, "capslight.pretrained",
-                               usage="python -m capslight.pretrained ckpt=PATH [out=PATH] [provenance=JSON-FILE]")
+                               usage="python -m capslight.pretrained ckpt=PATH [out=PATH] [provenance=JSON-FILE] "
+                                     "[blend_with=PATH|init|shipped blend_alpha=A]")
     if args is None:
         return code
     try:
         prov = json.loads(Path(args.provenance).read_text()) if args.provenance else {}
-        out = export_weights(args.ckpt, args.out, prov)
+        base: str | Path | None = args.blend_with
+        if base == "shipped":
+            base = DEFAULT_WEIGHTS
+        elif base == "init":
+            base = run_init_weights(args.ckpt)
+        out = export_weights(args.ckpt, args.out, prov, blend_with=base, blend_alpha=args.blend_alpha)
         read_weights(out)
     except (ValueError, OSError) as e:
         print(f"capslight.pretrained: error: {e}", file=sys.stderr)
