@@ -80,9 +80,14 @@ REAL_RUN   ?= outputs/train/real/$(NOW)
 real-data: setup ## Build the real corpus's pose shards: make real-data [CORPUS=dir VAL_SCENES=a,b REAL_DATA=dir]
 	$(VENV)/bin/capslight-data corpus root=$(CORPUS) out=$(REAL_DATA) val_scenes=$(VAL_SCENES)
 
-train-real: setup data $(DATA)_rotzoom/.complete real-data ## Learn from real photos (experiment=real: the shipped weights + corpus + embedded and rolled pairs), then make eval-real [STEER=1]
+# The fine-tuned network is blended with the weights it started from (REAL_BLEND: its share; 1 = no blend) and the
+# blend is what make eval-real scores: it keeps what the start did well (docs/results/real.md#the-blend).
+REAL_BLEND ?= 0.5
+train-real: setup data $(DATA)_rotzoom/.complete real-data ## Learn from real photos (experiment=real: the shipped weights + corpus + embedded and rolled pairs, blended with the start), then make eval-real [STEER=1]
 	$(VENV)/bin/capslight-train experiment=real data.root=$(REAL_DATA) hydra.run.dir=$(REAL_RUN) $(ARGS)
-	$(MAKE) --no-print-directory eval-real CKPT=$(REAL_RUN)/checkpoints/last.ckpt REAL=$(REAL)
+	$(PY) -m capslight.pretrained ckpt=$(REAL_RUN)/checkpoints/last.ckpt blend_with=init blend_alpha=$(REAL_BLEND) \
+	  out=$(REAL_RUN)/checkpoints/blended.pt
+	$(MAKE) --no-print-directory eval-real CKPT=$(REAL_RUN)/checkpoints/blended.pt REAL=$(REAL)
 
 levers: setup data-levers ## The lever sweep: one training lever at a time vs the CPU default, aggregated table
 	$(VENV)/bin/capslight-train -m research=levers data.root=$(DATA) $(ARGS)

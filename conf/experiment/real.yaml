@@ -12,6 +12,9 @@
 # on the synth test split, HPatches, the SfM smoke test and both Strecha scenes with the pyramid, and on HPatches
 # steered. The alternatives (from scratch, the corpus alone, no rolled pairs) and what has been measured of each:
 # docs/results/real.md.
+# `make train-real` then blends the final network half and half with the weights it started from (REAL_BLEND,
+# capslight.pretrained.blend_states) and scores the blend: that keeps what the start did well on upright scenes
+# (docs/results/real.md#the-blend). A plain capslight-train run of this config stops at the fine-tuned network.
 defaults:
   - cpu_default
   - override /supervision: pose

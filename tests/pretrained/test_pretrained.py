@@ -200,8 +200,8 @@ def test_the_shipped_file_is_there_and_says_how_it_was_trained():
 
 # The floor: the shipped weights' mutual-NN matches on HPatches i_leuven 1 -> 2 (illumination, identity geometry in
 # the stored images' frame up to the given homography), 640 px, 1024 SIFT keypoints; the share of matches within 3 px
-# of the ground truth. Measured with the shipped file: 604 matches, 88.7% (docs/results/train-long.md, "The shipped
-# weights"); the floor sits well below it.
+# of the ground truth. Measured with the shipped file (the blend of docs/results/real.md#the-blend): 615 matches,
+# 87.2%; with the train-long file it replaced, 604 and 88.7%. The floor sits well below both.
 LEUVEN_MMA3_FLOOR = 0.7
 
 

@@ -152,7 +152,9 @@ def export_weights(ckpt: str | Path, out: str | Path, provenance: dict[str, Any]
             state = blend_states(state, base.state_dict(), blend_alpha)
         except ValueError as e:
             raise ValueError(f"cannot blend {ckpt} with {blend_with}: {e}") from e
-        provenance["blend"] = {"base": str(blend_with), "alpha": blend_alpha,
+        shipped = Path(blend_with).resolve() == DEFAULT_WEIGHTS.resolve()  # named without this machine's path
+        provenance["blend"] = {"base": "the shipped weights (capslight/pretrained/caps.pt)" if shipped
+                               else str(blend_with), "alpha": blend_alpha,
                                "base_sha256": state_digest({k: v.to(torch.float16) if v.is_floating_point() else v
                                                             for k, v in base.state_dict().items()})}
     state = {k: (v.detach().to(torch.float16) if v.is_floating_point() else v.detach()).cpu().clone()
