@@ -179,6 +179,63 @@ def test_steering_matches_a_quarter_turned_image_that_the_plain_descriptor_misse
         CapsMethod(caps=net, steer_rotation_bins=8, frame_rotations_deg=[0, 90])
 
 
+def test_the_api_steers_as_the_method_does(tiny_net):
+    """CAPS(steer=...).extract(image, "sift") is CapsMethod's steered extraction, resize included, bit for bit."""
+    img = noise_texture(150, 200, seed=5)
+    frames = steering_frames(4, [1, 0.5], canonical_size=5.2)
+    api = CAPS(tiny_net, device="cpu", resize=120, steer=frames)
+    f = api.extract(img, keypoints="sift", max_keypoints=60)
+    method = CapsMethod(caps=CAPS(tiny_net, device="cpu"), resize=120, max_keypoints=60, steer_rotation_bins=4,
+                        steer_scales=[1, 0.5], steer_canonical_size=5.2, steer_keep_upright=True)
+    want = method.extract(img)
+    assert len(f["keypoints"]) == len(want["keypoints"]) > 20
+    np.testing.assert_array_equal(f["keypoints"], want["keypoints"])
+    np.testing.assert_array_equal(f["descriptors"], want["descriptors"])
+    np.testing.assert_array_equal(f["scores"], want["scores"])
+    assert f["descriptors"].shape[1] == 2 * 64 and f["image_hw"].tolist() == [150, 200]  # upright half beside
+    # a list of images: one steered extraction each
+    both = api.extract([img, img], keypoints="sift", max_keypoints=60)
+    np.testing.assert_array_equal(both[1]["descriptors"], f["descriptors"])
+    # without the upright half: (N, D), the method's steered descriptor alone
+    alone = CAPS(tiny_net, device="cpu", resize=120, steer=frames, steer_keep_upright=False)
+    np.testing.assert_array_equal(alone.extract(img, keypoints="sift", max_keypoints=60)["descriptors"],
+                                  CapsMethod(caps=CAPS(tiny_net, device="cpu"), resize=120, max_keypoints=60,
+                                             steer_rotation_bins=4, steer_scales=[1, 0.5],
+                                             steer_canonical_size=5.2).extract(img)["descriptors"])
+    assert "rotations=8" in repr(CAPS(tiny_net, device="cpu", steer=True).steering)  # make eval-real STEER=1's
+
+
+def test_the_api_names_what_steering_cannot_do(tiny_net):
+    img = noise_texture(96, 128, seed=1)
+    api = CAPS(tiny_net, device="cpu", steer=steering_frames(2))
+    for kp, expect in ((np.zeros((3, 2), np.float32), "got an array"), (None, "got None"),
+                       ("superpoint", "got 'superpoint'")):
+        with pytest.raises(ValueError, match=expect):
+            api.extract(img, keypoints=kp)
+    with pytest.raises(ValueError, match="return_dense / return_scales"):
+        api.extract(img, keypoints="sift", return_dense=True)
+    with pytest.raises(ValueError, match="steer='yes'"):
+        CAPS(tiny_net, device="cpu", steer="yes")
+    with pytest.raises(ValueError, match="needs steering with turns"):
+        CAPS(tiny_net, device="cpu", steer=steering_frames(1))
+
+
+def test_make_eval_real_steers_with_the_recommended_grid():
+    """The Makefile's STEER=1 arguments are RECOMMENDED_STEERING, what CAPS(steer=True) uses."""
+    import re
+    from pathlib import Path
+
+    from capslight.features.steering import RECOMMENDED_STEERING
+
+    make = (Path(__file__).parents[2] / "Makefile").read_text()
+    steer = make[make.index("STEER_ARGS ="):make.index("EVAL_REAL_ARGS =")]
+    assert int(re.search(r"steer_rotation_bins=(\d+)", steer).group(1)) == RECOMMENDED_STEERING["rotation_bins"]
+    scales = [float(v) for v in re.search(r"steer_scales=\[([^\]]*)\]", steer).group(1).split(",")]
+    assert tuple(scales) == RECOMMENDED_STEERING["scales"]
+    assert float(re.search(r"steer_canonical_size=([\d.]+)", steer).group(1)) == RECOMMENDED_STEERING["canonical_size"]
+    assert "steer_keep_upright=true" in steer  # CAPS(steer=True)'s default steer_keep_upright=True
+
+
 def test_eval_and_export_steer_and_name_bad_values(tiny_net, tmp_path, capsys):
     from capslight.features.export import main
 

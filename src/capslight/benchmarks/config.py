@@ -135,8 +135,7 @@ def validate(cfg) -> None:
             errors.append(f"method.frame_rotations_deg / method.frame_scales need matcher=mnn or ratio (the search "
                           f"matches each frame by nearest neighbours), not matcher={matcher}")
     if m.get("steer_rotation_bins") is not None or m.get("steer_scales") is not None:
-        from capslight.features.caps_method import STEERABLE_DETECTORS
-        from capslight.features.steering import steering_frames
+        from capslight.features.steering import STEERABLE_DETECTORS, steering_frames
 
         try:
             steering_frames(1 if m.steer_rotation_bins is None else m.steer_rotation_bins, m.steer_scales,

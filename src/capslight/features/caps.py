@@ -19,6 +19,13 @@ import torch
 from capslight.descriptor_layout import check_coarse_weight, check_descriptor_scales, descriptor_levels
 from capslight.features.frames import FRAME_DESCRIPTORS, match_best_frame
 from capslight.features.nearest_neighbours import Matches, mutual_nn_match
+from capslight.features.steering import (
+    RECOMMENDED_STEERING,
+    STEERABLE_DETECTORS,
+    SteeringFrames,
+    extract_steered,
+    steering_frames,
+)
 from capslight.image import normalize, resize_longer_side, scale_points, to_tensor
 from capslight.keypoints import DETECTORS, detect_keypoints, grid_points
 from capslight.pretrained import load_checkpoint_net, read_checkpoint  # re-exported: the API reads them here
@@ -84,12 +91,20 @@ class CAPS:
             keypoint's descriptors are fused level by level (``CAPSNet.fuse_scales``); keypoints are detected once,
             at scale 1. ``None`` (default): the network's own ``descriptor_scales`` (``(1.0,)``, the paper's one
             pass, unless its checkpoint's model config says otherwise).
+        steer: keypoint-frame steering (:mod:`capslight.features.steering`; not the paper's): each keypoint of
+            ``keypoints="sift"`` or ``"orb"`` described in the image turned by its orientation and resized toward a
+            canonical size. ``True``: the grid of ``make eval-real STEER=1``
+            (:data:`~capslight.features.steering.RECOMMENDED_STEERING`; 56 forward passes an image), or a
+            :class:`~capslight.features.steering.SteeringFrames`. ``False`` (default): off, one pass.
+        steer_keep_upright: with ``steer``, the upright descriptor beside the steered one, ``(N, 2 D)`` (default;
+            ``make eval-real STEER=1``'s): it keeps the "up" of a gravity-aligned photo.
     """
 
     def __init__(self, net: torch.nn.Module | None = None, device: str | torch.device | None = None,
                  max_keypoints: int = 2048, superpoint_weights: str | None = None,
                  levels: tuple[str, ...] | list[str] | None = None, resize: int | None = None,
-                 coarse_weight: float | None = None, scales: tuple[float, ...] | list[float] | None = None):
+                 coarse_weight: float | None = None, scales: tuple[float, ...] | list[float] | None = None,
+                 steer: bool | SteeringFrames = False, steer_keep_upright: bool = True):
         self.model_cfg: dict[str, Any] | None = None
         if net is None:
             from capslight.pretrained import load_pretrained
@@ -106,6 +121,18 @@ class CAPS:
             check_coarse_weight("coarse_weight", coarse_weight)
         self.coarse_weight = None if coarse_weight is None else float(coarse_weight)
         self.scales = None if scales is None else check_descriptor_scales("scales", scales)
+        if isinstance(steer, SteeringFrames):
+            self.steering: SteeringFrames | None = steer
+        elif steer is True:
+            self.steering = steering_frames(**RECOMMENDED_STEERING, key="CAPS")
+        elif steer is False or steer is None:
+            self.steering = None
+        else:
+            raise ValueError(f"steer={steer!r}: True, False or a SteeringFrames (capslight.features.steering)")
+        if self.steering is not None and steer_keep_upright and len(self.steering.angles) < 2:
+            raise ValueError("steer_keep_upright=True needs steering with turns (rotation_bins > 1); pass "
+                             "steer_keep_upright=False")
+        self.steer_keep_upright = bool(steer_keep_upright)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str | torch.device | None = None, **kwargs) -> CAPS:
@@ -155,6 +182,8 @@ class CAPS:
             A dict (or a list of dicts): ``keypoints (N, 2)`` f32 pixels of the input image, ``descriptors
             (N, D)`` f32 unit-norm, ``scores (N,)`` f32 (detector response; 1 for given points), ``image_hw``.
         """
+        if self.steering is not None:
+            return self._extract_steered(image, keypoints, max_keypoints, levels, return_dense, return_scales)
         batched = isinstance(image, (list, tuple))
         images = list(image) if batched else [image]
         if batched and keypoints is not None and not isinstance(keypoints, str):
@@ -220,6 +249,32 @@ class CAPS:
                     out["descriptors_by_scale"] = {f: torch.cat(v).numpy() if v else empty for f, v in by_scale.items()}
                 outs[i] = out
         results = [outs[i] for i in range(len(images))]
+        return results if batched else results[0]
+
+    def _extract_steered(self, image, keypoints, max_keypoints, levels, return_dense, return_scales):
+        """:meth:`extract` with ``steer``: each image (or list of them) at ``resize``, its ``keypoints`` detector's
+        keypoints described steered (:func:`capslight.features.steering.extract_steered`), one image at a time."""
+        if not isinstance(keypoints, str):
+            raise ValueError(f"CAPS(steer=...) describes its detector's keypoints by their orientations and sizes: "
+                             f"keypoints must be a detector name, one of {STEERABLE_DETECTORS}; got "
+                             f"{'an array' if keypoints is not None else None}")
+        if return_dense or return_scales:
+            raise ValueError("CAPS(steer=...): return_dense / return_scales are not available steered (each "
+                             "keypoint blends several frames); use an extractor without steer")
+        plain = copy.copy(self)  # the same network at the frames' own size, unsteered
+        plain.resize, plain.steering = None, None
+        batched = isinstance(image, (list, tuple))
+        results = []
+        for im in (list(image) if batched else [image]):
+            u8 = _to_input(im)[1]
+            small, s = resize_longer_side(u8, self.resize)
+            xy, desc, responses, _ = extract_steered(
+                small, keypoints, max_keypoints or self.max_keypoints, self.steering,
+                lambda frame, pts: plain.extract(frame, keypoints=pts, levels=levels)["descriptors"],
+                self.steer_keep_upright)
+            results.append({"keypoints": scale_points(xy, (1.0 / s[0], 1.0 / s[1])),
+                            "descriptors": desc.astype(np.float32), "scores": responses.astype(np.float32),
+                            "image_hw": np.array(u8.shape[:2], np.int64)})
         return results if batched else results[0]
 
     @torch.no_grad()

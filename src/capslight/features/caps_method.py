@@ -12,7 +12,7 @@ import numpy as np
 from capslight.descriptor_layout import DESCRIPTOR_LEVELS, check_coarse_weight, descriptor_levels, level_scales
 from capslight.features.frames import FRAME_DESCRIPTORS, SELECT_RATIO, frame_grid, similarity_warp, warp_points
 from capslight.features.methods import FeatureMethod, MethodConfig, file_fingerprint, register_method
-from capslight.features.steering import describe_steered, steering_frames
+from capslight.features.steering import STEERABLE_DETECTORS, extract_steered, steering_frames
 from capslight.image import resize_longer_side, scale_points
 
 __all__ = ["CapsConfig", "CapsMethod", "DENSE_MAPS_MEMO"]
@@ -54,10 +54,6 @@ class CapsConfig(MethodConfig):
     # steering: the upright descriptor (turn 0, the same scale blend) beside the steered one, (2 D) per keypoint;
     # needs steer_rotation_bins > 1
     steer_keep_upright: bool = False
-
-
-# detectors whose keypoints have an orientation and a size (cv2.KeyPoint), which steering needs
-STEERABLE_DETECTORS = ("sift", "orb")
 
 
 @register_method("caps")
@@ -146,14 +142,8 @@ class CapsMethod(FeatureMethod):
     def _extract(self, image):
         if self.steering is None:
             return super()._extract(image)
-        from capslight.keypoints.detectors import cv_keypoint_arrays, detect_cv
-
-        kps = detect_cv(image, self.cfg.detector, self.cfg.max_keypoints)
-        xy, responses, attrs = cv_keypoint_arrays(kps)  # scales / oris as method sift writes them
-        angle = np.array([k.angle for k in kps], np.float64)
-        size = np.array([k.size for k in kps], np.float64)
-        desc = describe_steered(image, xy, angle, size, self.steering, self._net_describe, self.cfg.steer_keep_upright)
-        return xy, desc, responses, attrs
+        return extract_steered(image, self.cfg.detector, self.cfg.max_keypoints, self.steering, self._net_describe,
+                               self.cfg.steer_keep_upright)
 
     def _describe_scales(self, image, xy, resize: bool) -> tuple[np.ndarray, dict[float, np.ndarray]]:
         """The descriptor and each pyramid scale's own (``CAPS.extract(return_scales=True)``) of the keypoints ``xy``

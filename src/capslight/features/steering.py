@@ -27,7 +27,15 @@ import numpy as np
 from capslight.features.frames import similarity_warp, warp_points
 from capslight.image import scale_points
 
-__all__ = ["SteeringFrames", "steering_frames", "steer_assign", "describe_steered"]
+__all__ = ["RECOMMENDED_STEERING", "STEERABLE_DETECTORS", "SteeringFrames", "steering_frames", "steer_assign",
+           "describe_steered", "extract_steered"]
+
+# detectors whose keypoints have an orientation and a size (cv2.KeyPoint), which steering needs
+STEERABLE_DETECTORS = ("sift", "orb")
+
+# the grid of `make eval-real STEER=1` and CAPS(steer=True): 8 turns (45 degrees apart), 7 scales a half octave apart
+# (2x down to 1/4), SIFT's canonical diameter 5.2 px (docs/results/steering.md measures it)
+RECOMMENDED_STEERING = {"rotation_bins": 8, "scales": (2.0, 1.41, 1.0, 0.71, 0.5, 0.35, 0.25), "canonical_size": 5.2}
 
 
 class SteeringFrames:
@@ -149,3 +157,24 @@ def describe_steered(image: np.ndarray, xy: np.ndarray, oris_deg: np.ndarray, si
         return np.concatenate([empty] * len(blends), axis=1)
     outs = [o / np.maximum(np.linalg.norm(o, axis=1, keepdims=True), 1e-12) for o in outs]
     return outs[0] if len(outs) == 1 else np.concatenate(outs, axis=1) / np.float32(np.sqrt(2.0))
+
+
+def extract_steered(image: np.ndarray, detector: str, max_keypoints: int | None, frames: SteeringFrames,
+                    describe: Callable[[np.ndarray, np.ndarray], np.ndarray], keep_upright: bool = False
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """Detect ``detector``'s keypoints (one of :data:`STEERABLE_DETECTORS`, the strongest ``max_keypoints``) in
+    ``image (H, W, 3)`` and describe them steered (:func:`describe_steered`).
+
+    Returns ``xy (N, 2)`` f32, ``descriptors (N, D)`` (``(N, 2 D)`` with ``keep_upright``), ``responses (N,)`` and
+    the keypoint attributes hloc writes (:func:`capslight.keypoints.detectors.cv_keypoint_arrays`)."""
+    from capslight.keypoints.detectors import cv_keypoint_arrays, detect_cv
+
+    if detector not in STEERABLE_DETECTORS:
+        raise ValueError(f"steering needs keypoints with an orientation and a size, a detector of "
+                         f"{STEERABLE_DETECTORS}; got {detector!r}")
+    kps = detect_cv(image, detector, max_keypoints)
+    xy, responses, attrs = cv_keypoint_arrays(kps)
+    # OpenCV's angle and size as detected: attrs' oris are wrapped to [-180, 180) and rounded to float32
+    angle = np.array([k.angle for k in kps], np.float64)
+    size = np.array([k.size for k in kps], np.float64)
+    return xy, describe_steered(image, xy, angle, size, frames, describe, keep_upright), responses, attrs
