@@ -32,13 +32,19 @@ import torch
 
 from capslight.cli_args import REQUIRED, option, parse_command
 
-__all__ = ["DEFAULT_WEIGHTS", "FORMAT", "PretrainedWeightsError", "blend_states", "export_weights",
+__all__ = ["DEFAULT_WEIGHTS", "FORMAT", "SHIPPED_NAME", "PretrainedWeightsError", "blend_states", "export_weights",
            "load_checkpoint_net", "load_pretrained", "read_checkpoint", "read_weights", "check_weights",
-           "run_init_weights", "state_digest"]
+           "run_init_weights", "state_digest", "weights_path"]
 
 FORMAT = "capslight-weights"
 VERSION = 1
 DEFAULT_WEIGHTS = Path(__file__).with_name("caps.pt")
+SHIPPED_NAME = "pretrained"  # the name of DEFAULT_WEIGHTS wherever a weights path is asked for (init_from=pretrained)
+
+
+def weights_path(spec: str | Path) -> Path:
+    """The file a weights argument names: :data:`DEFAULT_WEIGHTS` for :data:`SHIPPED_NAME`, else the path itself."""
+    return DEFAULT_WEIGHTS if str(spec) == SHIPPED_NAME else Path(spec)
 
 
 class PretrainedWeightsError(ValueError):
@@ -128,7 +134,7 @@ def run_init_weights(ckpt: str | Path) -> Path:
     if not init:
         raise ValueError(f"{ckpt}: the run did not start from weights (init_from is unset), so it has no base to "
                          "blend with; name one (blend_with=PATH)")
-    path = DEFAULT_WEIGHTS if init == "pretrained" else Path(init)
+    path = weights_path(init)
     if not path.is_file():
         raise ValueError(f"{ckpt}: the run started from init_from={init}, which is not a file here ({path})")
     return path
@@ -147,18 +153,16 @@ def export_weights(ckpt: str | Path, out: str | Path, provenance: dict[str, Any]
     state = net.state_dict()
     provenance = dict(provenance or {})
     if blend_with is not None:
-        base, _ = load_checkpoint_net(blend_with)
+        base_state = load_checkpoint_net(blend_with)[0].state_dict()
         try:
-            state = blend_states(state, base.state_dict(), blend_alpha)
+            state = blend_states(state, base_state, blend_alpha)
         except ValueError as e:
             raise ValueError(f"cannot blend {ckpt} with {blend_with}: {e}") from e
         shipped = Path(blend_with).resolve() == DEFAULT_WEIGHTS.resolve()  # named without this machine's path
         provenance["blend"] = {"base": "the shipped weights (capslight/pretrained/caps.pt)" if shipped
                                else str(blend_with), "alpha": blend_alpha,
-                               "base_sha256": state_digest({k: v.to(torch.float16) if v.is_floating_point() else v
-                                                            for k, v in base.state_dict().items()})}
-    state = {k: (v.detach().to(torch.float16) if v.is_floating_point() else v.detach()).cpu().clone()
-             for k, v in state.items()}
+                               "base_sha256": state_digest(_as_stored(base_state))}
+    state = _as_stored(state)
     doc = {"format": FORMAT, "version": VERSION, "model": model_cfg, "state_dict": state,
            "sha256": state_digest(state), "provenance": provenance}
     out = Path(out)
@@ -167,6 +171,12 @@ def export_weights(ckpt: str | Path, out: str | Path, provenance: dict[str, Any]
     torch.save(doc, tmp)
     tmp.replace(out)
     return out
+
+
+def _as_stored(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """A state dict as a weights file stores it: floating tensors in float16, the rest as they are, on the CPU."""
+    return {k: (v.detach().to(torch.float16) if v.is_floating_point() else v.detach()).cpu().clone()
+            for k, v in state.items()}
 
 
 def read_weights(path: str | Path | None = None) -> dict[str, Any]:

@@ -61,7 +61,6 @@ def _trained_with(ckpt: Any) -> str:
         return ""
 
 
-PRETRAINED = "pretrained"  # init_from=pretrained: the weights that ship with the package (capslight.pretrained)
 
 
 def read_init_checkpoint(path: str | Path) -> Any:
@@ -70,9 +69,9 @@ def read_init_checkpoint(path: str | Path) -> Any:
     A capslight weights file (:mod:`capslight.pretrained`, ``init_from=pretrained`` for the shipped one) is checked
     by its own reader and returned in a Lightning checkpoint's layout (``net.*`` tensors, the stored model config).
     """
-    from capslight.pretrained import DEFAULT_WEIGHTS, FORMAT, PretrainedWeightsError, check_weights
+    from capslight.pretrained import FORMAT, PretrainedWeightsError, check_weights, weights_path
 
-    p = DEFAULT_WEIGHTS if str(path) == PRETRAINED else Path(path)
+    p = weights_path(path)  # init_from=pretrained: the weights that ship with the package
     if not p.is_file():
         raise InitFromError(f"init_from={path}: no such checkpoint file" + (f" ({p})" if p != Path(path) else ""))
     try:
